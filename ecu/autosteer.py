@@ -59,11 +59,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ecu.autosteer_calibration import AutosteerCalibration
-from ecu.controller import InputStats
-from ecu.diagnostics import InputMonitor
-from ecu.e2e import E2EMonitor
-from ecu.valve_control import ValveController, ValveOutput
+from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
+from steer_sil.ecu.controller import InputStats
+from steer_sil.ecu.diagnostics import InputMonitor
+from steer_sil.ecu.e2e import E2EMonitor
+from steer_sil.ecu.valve_control import ValveController, ValveOutput
 
 __all__ = [
     "AutosteerController",

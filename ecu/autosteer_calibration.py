@@ -18,14 +18,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ecu.calibration import (
+from steer_sil.ecu.calibration import (
     CalibrationError,
     _check_pair,
     _read_table,
     _schema_of,
     _type_name,
 )
-from ecu.valve_control import ValveControlParams
+from steer_sil.ecu.valve_control import ValveControlParams
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -304,7 +304,7 @@ def load_tractor_calibration(name_or_path: str | Path = "tractor") -> AutosteerC
         except OSError as e:
             raise CalibrationError(f"{path}: cannot read calibration: {e.strerror}") from e
         return _parse(str(path), text)
-    res = resources.files("ecu.calibrations").joinpath(f"{s}.toml")
+    res = resources.files("steer_sil.ecu.calibrations").joinpath(f"{s}.toml")
     if not res.is_file():
         raise CalibrationError(f'unknown calibration "{s}" (or give a path to a .toml file)')
-    return _parse(f"ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))
+    return _parse(f"steer_sil.ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))

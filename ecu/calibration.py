@@ -21,8 +21,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from ecu.compensation import CompensationParams
-from ecu.support_map import SupportMap
+from steer_sil.ecu.compensation import CompensationParams
+from steer_sil.ecu.support_map import SupportMap
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -463,7 +463,7 @@ def bundled_calibrations() -> tuple[str, ...]:
     >>> "eps" in bundled_calibrations()
     True
     """
-    root = resources.files("ecu.calibrations")
+    root = resources.files("steer_sil.ecu.calibrations")
     return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
 
 
@@ -547,10 +547,10 @@ def load_calibration(name_or_path: str | Path) -> EpsCalibration:
         except OSError as e:
             raise CalibrationError(f"{path}: cannot read calibration: {e.strerror}") from e
         return _parse(str(path), text)
-    res = resources.files("ecu.calibrations").joinpath(f"{s}.toml")
+    res = resources.files("steer_sil.ecu.calibrations").joinpath(f"{s}.toml")
     if not res.is_file():
         raise CalibrationError(
             f'unknown calibration "{s}" (bundled: {", ".join(bundled_calibrations())}; '
             f"or give a path to a .toml file)"
         )
-    return _parse(f"ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))
+    return _parse(f"steer_sil.ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))

@@ -59,10 +59,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from ecu import foc
-from ecu.calibration import EpsCalibration
-from ecu.compensation import TorqueLead
-from ecu.diagnostics import ROTOR_BITS, Diagnostics, Dtc, InputMonitor, dtc_names
+from steer_sil.ecu import foc
+from steer_sil.ecu.calibration import EpsCalibration
+from steer_sil.ecu.compensation import TorqueLead
+from steer_sil.ecu.diagnostics import ROTOR_BITS, Diagnostics, Dtc, InputMonitor, dtc_names
 
 __all__ = ["ControllerStats", "EcuOutput", "EcuState", "EpsController", "InputStats"]
 

@@ -36,8 +36,8 @@ from __future__ import annotations
 import enum
 import math
 
-from ecu.calibration import DiagnosticParams
-from ecu.e2e import E2EMonitor, E2EStatus
+from steer_sil.ecu.calibration import DiagnosticParams
+from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 
 __all__ = ["DTC_NAMES", "Diagnostics", "Dtc", "InputMonitor", "dtc_names"]
 

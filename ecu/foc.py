@@ -54,7 +54,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from ecu.calibration import FocParams, MotorParams
+from steer_sil.ecu.calibration import FocParams, MotorParams
 
 __all__ = [
     "FocConstants",

@@ -26,11 +26,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
-
-from ecu.calibration import load_calibration
-from ecu.controller import EcuOutput, EpsController
-from harness.clock import RealtimeLoop
-from harness.codec import (
+from steer_sil.ecu.calibration import load_calibration
+from steer_sil.ecu.controller import EcuOutput, EpsController
+from steer_sil.harness.clock import RealtimeLoop
+from steer_sil.harness.codec import (
     Codec,
     Decoded,
     EcuStatus,
@@ -44,9 +43,9 @@ from harness.codec import (
     TasTorque,
     VgwVehicle,
 )
-from harness.node import Mode, StopFlag
-from harness.scenario import Scenario
-from harness.transport import recv_soon
+from steer_sil.harness.node import Mode, StopFlag
+from steer_sil.harness.scenario import Scenario
+from steer_sil.harness.transport import recv_soon
 
 __all__ = ["EcuNode", "EcuResult"]
 
@@ -145,7 +144,7 @@ def ecu_system(scen: Scenario, codec: Codec, tick_s: float) -> Any:
     if scen.system == "tractor":
         import importlib
 
-        module = importlib.import_module("ecu.tractor_process")
+        module = importlib.import_module("steer_sil.ecu.tractor_process")
         return module.TractorEcuSystem(scen, codec, tick_s)
     return EpsEcuSystem(scen, codec, tick_s)
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from ecu.autosteer import AutosteerController
-from ecu.autosteer_calibration import load_tractor_calibration
-from harness.codec import (
+from steer_sil.ecu.autosteer import AutosteerController
+from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
+from steer_sil.harness.codec import (
     AutosteerStatus,
     Codec,
     Decoded,
@@ -22,7 +22,7 @@ from harness.codec import (
     ValveCmd,
     WasAngle,
 )
-from harness.scenario import Scenario
+from steer_sil.harness.scenario import Scenario
 
 __all__ = ["TractorEcuSystem"]
 

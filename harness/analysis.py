@@ -30,11 +30,10 @@ from typing import Any
 
 import can
 import numpy as np
-
-from ecu.calibration import load_calibration
-from harness.codec import Codec
-from harness.node import Mode
-from harness.scenario import Scenario
+from steer_sil.ecu.calibration import load_calibration
+from steer_sil.harness.codec import Codec
+from steer_sil.harness.node import Mode
+from steer_sil.harness.scenario import Scenario
 
 __all__ = ["RunData", "analyse", "decode_log", "load_truth"]
 
@@ -234,7 +233,7 @@ def _ebus_criteria(
     ``headline_rel_max``. The others are reported with the reason they cannot be
     compared (:func:`harness.ebus_analysis.headline_table`), not judged.
     """
-    from harness.ebus_analysis import headline_table
+    from steer_sil.harness.ebus_analysis import headline_table
 
     tr = data.truth
     eb = scen.ebus
@@ -281,8 +280,8 @@ def course_metrics(scen: Scenario, tr: dict[str, np.ndarray]) -> dict[str, Any]:
     have been without touching a bound or a cone; negative figures are not
     searched (then 0 with hits > 0).
     """
-    from plant.process import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES, build_course
-    from plant.track import cone_hits
+    from steer_sil.plant.process import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES, build_course
+    from steer_sil.plant.track import cone_hits
 
     preset = scen.vehicle.preset if scen.vehicle is not None else "touran"
     veh = VEHICLES[preset]
@@ -409,7 +408,7 @@ def analyse(
     lost = int(plant.get("unrecovered_losses", 0))
     c = scen.criteria
     if tractor:
-        from harness.tractor_analysis import tractor_criteria
+        from steer_sil.harness.tractor_analysis import tractor_criteria
 
         criteria, system_metrics = tractor_criteria(data, scen, mode, dt_s)
     elif scen.system == "ebus":

@@ -29,15 +29,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        importlib.import_module(f"harness.commands.{name}").add_subparser(sub)
+        importlib.import_module(f"steer_sil.harness.commands.{name}").add_subparser(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
-    from ecu.calibration import CalibrationError
-    from harness.scenario import ScenarioError
-    from harness.transport import BusSpecError
+    from steer_sil.ecu.calibration import CalibrationError
+    from steer_sil.harness.scenario import ScenarioError
+    from steer_sil.harness.transport import BusSpecError
 
     parser = build_parser()
     args = parser.parse_args(argv)

@@ -56,7 +56,7 @@ import can
 import cantools
 from cantools.autosar import apply_profile2_crc, compute_profile2_crc
 
-import dbc as _dbc
+from steer_sil import dbc as _dbc
 
 __all__ = [
     "AutosteerStatus",

@@ -25,9 +25,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from plant.ebus import E19101, GEARS, EbusPlant, EbusPlantParams, TorqueStep
-from plant.eps import EpsCommand
+from steer_sil.plant.ebus import E19101, GEARS, EbusPlant, EbusPlantParams, TorqueStep
+from steer_sil.plant.eps import EpsCommand
 
 __all__ = ["PAPER", "AssistLaw", "headline_table", "reference_foc", "turn_in_place"]
 

@@ -22,9 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import can
-
-from harness.codec import Codec
-from harness.node import Mode, StopFlag
+from steer_sil.harness.codec import Codec
+from steer_sil.harness.node import Mode, StopFlag
 
 __all__ = ["Recorder", "RecorderResult"]
 

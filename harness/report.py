@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from harness.analysis import RunData
-from harness.node import Mode
-from harness.scenario import Scenario
+from steer_sil.harness.analysis import RunData
+from steer_sil.harness.node import Mode
+from steer_sil.harness.scenario import Scenario
 
 __all__ = ["write_report"]
 
@@ -41,7 +40,7 @@ def write_report(
         _ebus_report(path, data, summary, mode, scenario)
         return
     if scenario is not None and scenario.system == "tractor":
-        from harness.tractor_report import write_tractor_report
+        from steer_sil.harness.tractor_report import write_tractor_report
 
         write_tractor_report(path, data, summary, mode, dt_s, scenario)
         return
@@ -135,8 +134,7 @@ def _lane_change_report(
     """Trajectory with cones and lane bounds; torques; speed; currents; a_y and yaw rate."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
-
-    from plant.process import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES, build_course
+    from steer_sil.plant.process import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES, build_course
 
     tr = data.truth
     t = tr["t_s"]

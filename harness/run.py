@@ -41,11 +41,11 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
-from harness.analysis import analyse
-from harness.codec import Codec
-from harness.node import Mode, StopFlag, announce_ready, install_stop_handlers, write_json
-from harness.scenario import Scenario, ScenarioError, load_scenario
-from harness.transport import DEFAULT_UDP_PORT, BusSpec, open_bus, parse_bus_spec
+from steer_sil.harness.analysis import analyse
+from steer_sil.harness.codec import Codec
+from steer_sil.harness.node import Mode, StopFlag, announce_ready, install_stop_handlers, write_json
+from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario
+from steer_sil.harness.transport import DEFAULT_UDP_PORT, BusSpec, open_bus, parse_bus_spec
 
 __all__ = ["RunError", "RunOutcome", "default_run_dir", "node_main", "run_scenario"]
 
@@ -107,9 +107,9 @@ def node_main(
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
     (peer lost), 130 interrupted.
     """
-    from ecu.process import EcuNode
-    from harness.recorder import Recorder
-    from plant.process import PlantNode
+    from steer_sil.ecu.process import EcuNode
+    from steer_sil.harness.recorder import Recorder
+    from steer_sil.plant.process import PlantNode
 
     scen = load_scenario(scenario) if scenario is not None else None
     spec = parse_bus_spec(bus)
@@ -202,7 +202,7 @@ def _run_processes(
     spec: BusSpec, mode: Mode, run_dir: Path, scen_file: Path, interrupted: StopFlag,
     rt_priority: int,
 ) -> dict[str, int]:
-    base = [sys.executable, "-m", "harness.cli"]
+    base = [sys.executable, "-m", "steer_sil.harness.cli"]
     common = ["--bus", str(spec), "--mode", mode.value, "--out", str(run_dir), "--ready"]
     rt = ["--rt-priority", str(rt_priority)]
     children: list[_Child] = []
@@ -238,9 +238,9 @@ def _run_processes(
 def _run_threads(
     spec: BusSpec, mode: Mode, run_dir: Path, scen: Scenario, interrupted: StopFlag
 ) -> dict[str, int]:
-    from ecu.process import EcuNode
-    from harness.recorder import Recorder
-    from plant.process import PlantNode
+    from steer_sil.ecu.process import EcuNode
+    from steer_sil.harness.recorder import Recorder
+    from steer_sil.plant.process import PlantNode
 
     buses = [open_bus(spec) for _ in range(3)]
     stops = [StopFlag() for _ in range(3)]
@@ -329,7 +329,7 @@ def run_scenario(
         from importlib import resources
 
         scen_file.write_text(
-            (resources.files("harness.scenarios") / f"{scen.name}.toml").read_text(
+            (resources.files("steer_sil.harness.scenarios") / f"{scen.name}.toml").read_text(
                 encoding="utf-8"
             ),
             encoding="utf-8",
@@ -411,7 +411,7 @@ def run_scenario(
         }
     write_json(run_dir / "summary.json", summary)
     if report:
-        from harness.report import write_report
+        from steer_sil.harness.report import write_report
 
         write_report(run_dir / "report.png", data, summary, mode, DT_S, scen)
     status = 130 if interrupted.is_set() else (0 if passed else 1)

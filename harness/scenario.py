@@ -324,7 +324,7 @@ _TRACK_KINDS = ("iso3888-1",)
 def bundled_scenarios() -> dict[str, str]:
     """Names of the bundled scenarios mapped to their one-line descriptions."""
     out: dict[str, str] = {}
-    root = resources.files("harness.scenarios")
+    root = resources.files("steer_sil.harness.scenarios")
     for entry in sorted(root.iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".toml"):
             name = entry.name[:-5]
@@ -342,10 +342,10 @@ def _resolve(name_or_path: str | Path) -> tuple[str, str]:
         if not path.is_file():
             raise ScenarioError(f"scenario file {text_name!r} not found")
         return str(path), path.read_text(encoding="utf-8")
-    entry = resources.files("harness.scenarios") / f"{text_name}.toml"
+    entry = resources.files("steer_sil.harness.scenarios") / f"{text_name}.toml"
     if not entry.is_file():
         names = sorted(
-            p.name[:-5] for p in resources.files("harness.scenarios").iterdir()
+            p.name[:-5] for p in resources.files("steer_sil.harness.scenarios").iterdir()
             if p.name.endswith(".toml")
         )
         raise ScenarioError(

@@ -21,17 +21,16 @@ import math
 from typing import Any
 
 import numpy as np
-
-from harness.analysis import RunData
-from harness.node import Mode
-from harness.scenario import Scenario
+from steer_sil.harness.analysis import RunData
+from steer_sil.harness.node import Mode
+from steer_sil.harness.scenario import Scenario
 
 __all__ = ["linear_reference_rate", "tractor_criteria"]
 
 
 def linear_reference_rate(u_V: np.ndarray, dt_s: float) -> np.ndarray:
     """Ackermann rate (deg/s) of the Fig. 7 model for the input sequence ``u_V``."""
-    from plant.tractor_linear import LinearEhModel
+    from steer_sil.plant.tractor_linear import LinearEhModel
 
     model = LinearEhModel(dt_s=dt_s)
     out = np.empty_like(u_V)

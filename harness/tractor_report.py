@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from harness.analysis import RunData
-from harness.node import Mode
-from harness.scenario import Scenario
+from steer_sil.harness.analysis import RunData
+from steer_sil.harness.node import Mode
+from steer_sil.harness.scenario import Scenario
 
 __all__ = ["write_tractor_report"]
 
@@ -32,8 +31,7 @@ def write_tractor_report(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from harness.tractor_analysis import linear_reference_rate
+    from steer_sil.harness.tractor_analysis import linear_reference_rate
 
     tr = data.truth
     if not tr or tr["t_s"].size == 0:

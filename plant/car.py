@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from plant import driver as drv
-from plant import steering_load as sl
-from plant import vehicle as vh
-from plant.track import TargetTrace
+from steer_sil.plant import driver as drv
+from steer_sil.plant import steering_load as sl
+from steer_sil.plant import vehicle as vh
+from steer_sil.plant.track import TargetTrace
 
 __all__ = ["CarParams", "HeldAngle", "MovingCar"]
 

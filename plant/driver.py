@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 if TYPE_CHECKING:
-    from plant.track import TargetTrace
+    from steer_sil.plant.track import TargetTrace
 
 __all__ = [
     "COMPACT_CAR_PREVIEW",

@@ -132,10 +132,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
-from plant import induction_machine as im
-from plant import inverter as inv
-from plant.eps import EpsCommand, EpsSensors
-from plant.integrate import radau_tick, rk4_steps
+from steer_sil.plant import induction_machine as im
+from steer_sil.plant import inverter as inv
+from steer_sil.plant.eps import EpsCommand, EpsSensors
+from steer_sil.plant.integrate import radau_tick, rk4_steps
 
 __all__ = [
     "E19101",

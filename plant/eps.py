@@ -35,13 +35,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from plant import driver as drv
-from plant import induction_machine as im
-from plant import inverter as inv
-from plant import rack as rk
-from plant import tyre as ty
-from plant.car import MovingCar
-from plant.integrate import radau_tick, rk4_steps
+from steer_sil.plant import driver as drv
+from steer_sil.plant import induction_machine as im
+from steer_sil.plant import inverter as inv
+from steer_sil.plant import rack as rk
+from steer_sil.plant import tyre as ty
+from steer_sil.plant.car import MovingCar
+from steer_sil.plant.integrate import radau_tick, rk4_steps
 
 __all__ = [
     "IDX",

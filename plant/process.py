@@ -43,10 +43,9 @@ from types import MappingProxyType
 from typing import Any, ClassVar, TextIO
 
 import can
-
-from ecu.e2e import E2EMonitor, E2EStatus
-from harness.clock import RealtimeLoop
-from harness.codec import (
+from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
+from steer_sil.harness.clock import RealtimeLoop
+from steer_sil.harness.codec import (
     Codec,
     Frame,
     InvRotor,
@@ -58,14 +57,14 @@ from harness.codec import (
     TasTorque,
     VgwVehicle,
 )
-from harness.node import Mode, StopFlag
-from harness.scenario import Scenario
-from harness.transport import recv_soon
-from plant import vehicle as _vehicle
-from plant.car import CarParams, MovingCar
-from plant.driver import SineReference
-from plant.eps import EpsCommand, EpsPlant, EpsPlantParams, EpsTruth
-from plant.track import Iso3888Course
+from steer_sil.harness.node import Mode, StopFlag
+from steer_sil.harness.scenario import Scenario
+from steer_sil.harness.transport import recv_soon
+from steer_sil.plant import vehicle as _vehicle
+from steer_sil.plant.car import CarParams, MovingCar
+from steer_sil.plant.driver import SineReference
+from steer_sil.plant.eps import EpsCommand, EpsPlant, EpsPlantParams, EpsTruth
+from steer_sil.plant.track import Iso3888Course
 
 __all__ = ["VEHICLES", "PlantNode", "PlantResult", "build_car", "build_course", "build_plant"]
 
@@ -263,13 +262,13 @@ class EbusPlantSystem(EpsPlantSystem):
     )
 
     def __init__(self, scen: Scenario, dt_s: float, codec: Codec) -> None:
-        from plant.ebus import EbusTruth
+        from steer_sil.plant.ebus import EbusTruth
 
         super().__init__(scen, dt_s, codec)
         self.truth_fields = EbusTruth._fields
 
     def _build(self, scen: Scenario, dt_s: float) -> Any:
-        from plant.ebus import E19101, EbusPlant, TorqueStep
+        from steer_sil.plant.ebus import E19101, EbusPlant, TorqueStep
 
         eb = scen.ebus
         assert eb is not None
@@ -289,7 +288,7 @@ def plant_system(scen: Scenario, dt_s: float, codec: Codec | None = None) -> Any
     if scen.system == "tractor":
         import importlib
 
-        module = importlib.import_module("plant.tractor_process")
+        module = importlib.import_module("steer_sil.plant.tractor_process")
         return module.TractorPlantSystem(scen, dt_s, codec or Codec("tractor"))
     if scen.system == "ebus":
         return EbusPlantSystem(scen, dt_s, codec or Codec("ebus"))

@@ -66,10 +66,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from plant import hydraulics as hy
-from plant import linkage as lk
-from plant.integrate import rk4_steps
-from plant.tractor_linear import PAPER_002, U_FULL_V, LinearEhModel, LinearEhParams
+from steer_sil.plant import hydraulics as hy
+from steer_sil.plant import linkage as lk
+from steer_sil.plant.integrate import rk4_steps
+from steer_sil.plant.tractor_linear import PAPER_002, U_FULL_V, LinearEhModel, LinearEhParams
 
 __all__ = [
     "IDX",

@@ -14,9 +14,9 @@ open-loop test voltage, :meth:`harness.scenario.GuidanceSpec.at`).
 
 from __future__ import annotations
 
-from harness.codec import Codec, Frame, GuidanceSetPoint, TgwVehicle, ValveCmd, WasAngle
-from harness.scenario import Scenario
-from plant.tractor import TractorPlant, TractorTruth, WheelLoadSpec
+from steer_sil.harness.codec import Codec, Frame, GuidanceSetPoint, TgwVehicle, ValveCmd, WasAngle
+from steer_sil.harness.scenario import Scenario
+from steer_sil.plant.tractor import TractorPlant, TractorTruth, WheelLoadSpec
 
 __all__ = ["TractorPlantSystem", "build_tractor"]
 

@@ -49,7 +49,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from plant import tyre as ty
+from steer_sil.plant import tyre as ty
 
 __all__ = [
     "GRAVITY_M_S2",

@@ -27,8 +27,7 @@ from pathlib import Path
 
 import can.interfaces.virtual
 import pytest
-
-from harness import transport
+from steer_sil.harness import transport
 
 #: Bounded wait for threads that are shutting down (e.g. a stopped Notifier), s.
 _THREAD_JOIN_S = 2.0

@@ -7,10 +7,9 @@ import timeit
 from pathlib import Path
 
 import pytest
-
-from ecu.autosteer import AutosteerController, AutosteerOutput, AutosteerState
-from ecu.autosteer_calibration import AutosteerCalibration, load_tractor_calibration
-from ecu.calibration import CalibrationError
+from steer_sil.ecu.autosteer import AutosteerController, AutosteerOutput, AutosteerState
+from steer_sil.ecu.autosteer_calibration import AutosteerCalibration, load_tractor_calibration
+from steer_sil.ecu.calibration import CalibrationError
 
 DT = 0.01
 V0 = 100.605 / 43.365  # pot volts at L = 0 mm (θ = 0°)
@@ -211,7 +210,7 @@ def _write(tmp_path: Path, text: str) -> Path:
 def _bundled_text() -> str:
     from importlib import resources
 
-    return resources.files("ecu.calibrations").joinpath("tractor.toml").read_text(encoding="utf-8")
+    return resources.files("steer_sil.ecu.calibrations").joinpath("tractor.toml").read_text(encoding="utf-8")
 
 
 def test_loader_unknown_key(tmp_path: Path) -> None:
@@ -250,8 +249,12 @@ def test_loader_range_and_duplicate_bit(tmp_path: Path) -> None:
 
 
 def test_bundled_matches_defaults(cal: AutosteerCalibration) -> None:
-    from ecu.autosteer_calibration import AutosteerDiagnosticParams, DtcBits, SensorCalibration
-    from ecu.valve_control import ValveControlParams
+    from steer_sil.ecu.autosteer_calibration import (
+        AutosteerDiagnosticParams,
+        DtcBits,
+        SensorCalibration,
+    )
+    from steer_sil.ecu.valve_control import ValveControlParams
 
     assert cal.control == dataclasses.replace(
         ValveControlParams(), model_gain_deg_s_per_V=cal.control.model_gain_deg_s_per_V

@@ -6,10 +6,9 @@ import argparse
 from pathlib import Path
 
 import pytest
-
-from harness.busload import BusLoadError, bus_load, frame_bits
-from harness.codec import load_database
-from harness.commands import busload as busload_cmd
+from steer_sil.harness.busload import BusLoadError, bus_load, frame_bits
+from steer_sil.harness.codec import load_database
+from steer_sil.harness.commands import busload as busload_cmd
 
 
 @pytest.mark.parametrize(
@@ -127,6 +126,6 @@ def test_cli_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def test_doctests() -> None:
     import doctest
 
-    import harness.busload
+    import steer_sil.harness.busload
 
-    assert doctest.testmod(harness.busload).failed == 0
+    assert doctest.testmod(steer_sil.harness.busload).failed == 0

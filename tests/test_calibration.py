@@ -8,8 +8,7 @@ from importlib import resources
 from pathlib import Path
 
 import pytest
-
-from ecu.calibration import (
+from steer_sil.ecu.calibration import (
     EPS_MOTOR,
     CalibrationError,
     DiagnosticParams,
@@ -28,7 +27,7 @@ def eps() -> EpsCalibration:
 
 @pytest.fixture
 def eps_text() -> str:
-    return resources.files("ecu.calibrations").joinpath("eps.toml").read_text(encoding="utf-8")
+    return resources.files("steer_sil.ecu.calibrations").joinpath("eps.toml").read_text(encoding="utf-8")
 
 
 def _write(tmp_path: Path, text: str) -> Path:

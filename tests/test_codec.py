@@ -11,8 +11,7 @@ import can
 import pytest
 from cantools.autosar import compute_profile2_crc
 from crccheck.crc import Crc8Autosar
-
-from harness.codec import (
+from steer_sil.harness.codec import (
     Codec,
     CodecError,
     EcuStatus,
@@ -303,7 +302,7 @@ def test_helpers(codec: Codec) -> None:
 
 
 def test_codec_from_path_and_missing(tmp_path: Path) -> None:
-    import dbc
+    from steer_sil import dbc
 
     assert Codec(dbc.dbc_path("eps")).message_names == Codec("eps.dbc").message_names
     with pytest.raises(FileNotFoundError, match=r"^no CAN matrix 'nope'"):
@@ -362,6 +361,6 @@ def test_frames_are_frozen() -> None:
 def test_module_doctest() -> None:
     import doctest
 
-    import harness.codec
+    import steer_sil.harness.codec
 
-    assert doctest.testmod(harness.codec).failed == 0
+    assert doctest.testmod(steer_sil.harness.codec).failed == 0

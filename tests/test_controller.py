@@ -9,10 +9,9 @@ import timeit
 from dataclasses import dataclass, field
 
 import pytest
-
-from ecu.calibration import EpsCalibration, load_calibration
-from ecu.controller import EcuOutput, EcuState, EpsController
-from ecu.diagnostics import Dtc
+from steer_sil.ecu.calibration import EpsCalibration, load_calibration
+from steer_sil.ecu.controller import EcuOutput, EcuState, EpsController
+from steer_sil.ecu.diagnostics import Dtc
 
 DT = 1e-3
 N_FLUX = 200  # flux ramp 0.2 s

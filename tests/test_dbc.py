@@ -9,7 +9,7 @@ from typing import Any
 import cantools
 import pytest
 
-import dbc
+from steer_sil import dbc
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -46,8 +46,8 @@ def test_found_via_dbc_path() -> None:
 
 def test_listed_in_package_data() -> None:
     config = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
-    assert "*.dbc" in config["tool"]["setuptools"]["package-data"]["dbc"]
-    assert "dbc" in config["tool"]["setuptools"]["packages"]
+    assert "*.dbc" in config["tool"]["setuptools"]["package-data"]["steer_sil.dbc"]
+    assert "steer_sil.dbc" in config["tool"]["setuptools"]["packages"]
 
 
 def test_bus_attributes(db: Any) -> None:

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import pytest
-
-from ecu.calibration import DiagnosticParams
-from ecu.diagnostics import Diagnostics, Dtc, dtc_names
+from steer_sil.ecu.calibration import DiagnosticParams
+from steer_sil.ecu.diagnostics import Diagnostics, Dtc, dtc_names
 
 P = DiagnosticParams(recovery_frames=5)
 

@@ -13,8 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant.driver import (
+from steer_sil.plant.driver import (
     COMPACT_CAR_PREVIEW,
     DriverState,
     PreviewDriver,
@@ -23,7 +22,7 @@ from plant.driver import (
     preview_driver_sync,
     speed_control,
 )
-from plant.track import Iso3888Course, Straight, TargetTrace, Transition, cone_hits
+from steer_sil.plant.track import Iso3888Course, Straight, TargetTrace, Transition, cone_hits
 
 WHEELBASE_M = 2.68
 STEERING_RATIO = 15.6

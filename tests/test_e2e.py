@@ -5,9 +5,8 @@ from __future__ import annotations
 import doctest
 
 import pytest
-
-import ecu.e2e
-from ecu.e2e import E2EMonitor, E2EStatus, counter_next
+import steer_sil.ecu.e2e
+from steer_sil.ecu.e2e import E2EMonitor, E2EStatus, counter_next
 
 S = E2EStatus
 CYCLE = 0.001
@@ -154,4 +153,4 @@ def test_invalid_counter_rejected() -> None:
 
 
 def test_doctests() -> None:
-    assert doctest.testmod(ecu.e2e).failed == 0
+    assert doctest.testmod(steer_sil.ecu.e2e).failed == 0

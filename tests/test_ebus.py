@@ -11,12 +11,11 @@ import pytest
 from scipy.integrate import dblquad, solve_ivp
 from scipy.linalg import eigh
 from scipy.optimize import brentq
-
-from harness.ebus_analysis import AssistLaw, headline_table, turn_in_place
-from plant import ebus
-from plant import induction_machine as im
-from plant import inverter as inv
-from plant.eps import EpsCommand, InverterState
+from steer_sil.harness.ebus_analysis import AssistLaw, headline_table, turn_in_place
+from steer_sil.plant import ebus
+from steer_sil.plant import induction_machine as im
+from steer_sil.plant import inverter as inv
+from steer_sil.plant.eps import EpsCommand, InverterState
 
 D = ebus.E19101.drive
 J4 = ebus.E19101.machine.J_kgm2

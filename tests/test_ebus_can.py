@@ -7,10 +7,8 @@ from typing import Any
 
 import cantools
 import pytest
-
-import dbc
-from harness.busload import bus_load
-from harness.codec import (
+from steer_sil.harness.busload import bus_load
+from steer_sil.harness.codec import (
     Codec,
     CodecError,
     EcuStatus,
@@ -25,6 +23,8 @@ from harness.codec import (
     VgwVehicle,
     load_database,
 )
+
+from steer_sil import dbc
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-from harness.run import run_scenario
+from steer_sil.harness.run import run_scenario
 
 
 @pytest.mark.parametrize("gear", ["12x4", "8x6", "8x5"])

@@ -8,9 +8,8 @@ import math
 
 import numpy as np
 import pytest
-
-from ecu import foc
-from ecu.calibration import EPS_MOTOR, FocParams, MotorParams
+from steer_sil.ecu import foc
+from steer_sil.ecu.calibration import EPS_MOTOR, FocParams, MotorParams
 
 DT = 1e-3
 PAR = FocParams()

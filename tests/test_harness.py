@@ -12,11 +12,10 @@ from pathlib import Path
 
 import can
 import pytest
-
-from harness.cli import main
-from harness.node import Mode
-from harness.run import run_scenario
-from harness.scenario import ScenarioError, load_scenario
+from steer_sil.harness.cli import main
+from steer_sil.harness.node import Mode
+from steer_sil.harness.run import run_scenario
+from steer_sil.harness.scenario import ScenarioError, load_scenario
 
 BASE = """
 [scenario]
@@ -73,7 +72,7 @@ def test_bad_value_is_one_line_error(tmp_path: Path) -> None:
 def test_cli_config_error_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "no-such-scenario", "--bus", "virtual"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    from harness.scenario import bundled_scenarios
+    from steer_sil.harness.scenario import bundled_scenarios
 
     names = ", ".join(sorted(bundled_scenarios()))
     assert err == [
@@ -192,7 +191,7 @@ def test_sigterm_stops_the_run_reaps_children_and_keeps_logs(tmp_path: Path) -> 
     scen = _scenario(tmp_path, duration=60.0)
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "harness.cli", "run", str(scen), "--bus", "udp_multicast",
+        [sys.executable, "-m", "steer_sil.harness.cli", "run", str(scen), "--bus", "udp_multicast",
          "--out", str(out), "--no-report"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )

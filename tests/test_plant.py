@@ -7,12 +7,11 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant import induction_machine as im
-from plant import tyre
-from plant.driver import DEFAULT_HAND, SineReference, hand_torque
-from plant.eps import EpsCommand, EpsPlant, EpsPlantParams
-from plant.rack import PASSENGER_CAR_RACK, RackParams
+from steer_sil.plant import induction_machine as im
+from steer_sil.plant import tyre
+from steer_sil.plant.driver import DEFAULT_HAND, SineReference, hand_torque
+from steer_sil.plant.eps import EpsCommand, EpsPlant, EpsPlantParams
+from steer_sil.plant.rack import PASSENGER_CAR_RACK, RackParams
 
 
 def _steady_state_torque_from_ode(
@@ -199,10 +198,10 @@ def test_rk4_plant_agrees_with_radau_over_the_whole_scenario() -> None:
     The closed loop runs with the RK4 plant; its command sequence is replayed
     into the Radau plant. Torque and rack position within 1 % RMS.
     """
-    from ecu.calibration import load_calibration
-    from ecu.controller import EpsController
-    from harness.scenario import load_scenario
-    from plant.process import build_plant
+    from steer_sil.ecu.calibration import load_calibration
+    from steer_sil.ecu.controller import EpsController
+    from steer_sil.harness.scenario import load_scenario
+    from steer_sil.plant.process import build_plant
 
     scen = load_scenario("eps-standstill-sine")
     fixed = build_plant(scen)

@@ -9,11 +9,10 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant import steering_load as sl
-from plant import tyre as ty
-from plant import vehicle as vh
-from plant.eps import EpsPlantParams
+from steer_sil.plant import steering_load as sl
+from steer_sil.plant import tyre as ty
+from steer_sil.plant import vehicle as vh
+from steer_sil.plant.eps import EpsPlantParams
 
 P = vh.TOURAN
 G = sl.PASSENGER_CAR_STEERING

@@ -6,8 +6,7 @@ import math
 
 import numpy as np
 import pytest
-
-from ecu.support_map import SupportMap
+from steer_sil.ecu.support_map import SupportMap
 
 MH = (0.0, 1.0, 3.0)
 V = (0.0, 50.0, 100.0)

@@ -11,10 +11,8 @@ import can
 import cantools
 import pytest
 from crccheck.crc import Crc8Autosar
-
-import dbc
-from harness.busload import bus_load
-from harness.codec import (
+from steer_sil.harness.busload import bus_load
+from steer_sil.harness.codec import (
     AutosteerStatus,
     Codec,
     CodecError,
@@ -29,7 +27,9 @@ from harness.codec import (
     WasAngle,
     load_database,
 )
-from harness.commands import busload as busload_cmd
+from steer_sil.harness.commands import busload as busload_cmd
+
+from steer_sil import dbc
 
 # name: (id, sender, receivers of the first signal, length, cycle ms, protected)
 EXPECTED = {

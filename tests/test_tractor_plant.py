@@ -8,11 +8,10 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant import hydraulics as hy
-from plant import linkage as lk
-from plant import tractor as tr
-from plant.tractor import MAGNUM_8920, TractorPlant, TractorPlantParams, WheelLoadSpec
+from steer_sil.plant import hydraulics as hy
+from steer_sil.plant import linkage as lk
+from steer_sil.plant import tractor as tr
+from steer_sil.plant.tractor import MAGNUM_8920, TractorPlant, TractorPlantParams, WheelLoadSpec
 
 DT = 1e-3
 T_REST = 1.0  # s of rest before the step (the paper's Figs 8-11 step at t = 1 s)

@@ -8,9 +8,8 @@ from pathlib import Path
 
 import can
 import pytest
-
-from harness import transport
-from harness.transport import (
+from steer_sil.harness import transport
+from steer_sil.harness.transport import (
     BusSpec,
     BusSpecError,
     add_bus_argument,

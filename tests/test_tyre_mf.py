@@ -9,9 +9,8 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant import tyre as ty
-from plant import vehicle as vh
+from steer_sil.plant import tyre as ty
+from steer_sil.plant import vehicle as vh
 
 FZF0, FZR0 = vh.TOURAN.static_axle_loads_N
 AXLES = [

@@ -26,7 +26,7 @@ VM_TIMEOUT_S = 300.0
 
 GUEST_SCRIPT = f"""\
 import can
-from harness.transport import open_bus, parse_bus_spec
+from steer_sil.harness.transport import open_bus, parse_bus_spec
 
 print("AUTO", parse_bus_spec("auto"))
 with open_bus("socketcan:vcan0") as tx, open_bus("socketcan:vcan0") as rx:
@@ -127,7 +127,7 @@ def test_lockstep_run_on_vcan_matches_udp_multicast(tmp_path: Path) -> None:
     identical, byte for byte, to the same scenario run on the host over
     udp_multicast: the transport does not change the simulation.
     """
-    from harness.run import run_scenario
+    from steer_sil.harness.run import run_scenario
 
     vng, kernel = _vng(), _newest_kernel()
     if vng is None or kernel is None or shutil.which("qemu-system-x86_64") is None:

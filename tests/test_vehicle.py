@@ -10,9 +10,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-
-from plant import tyre as ty
-from plant import vehicle as vh
+from steer_sil.plant import tyre as ty
+from steer_sil.plant import vehicle as vh
 
 P = vh.TOURAN
 K_SPEED = 3000.0  # N/(m/s): speed-holding P controller (paper 000 eq. 6, as a force)

@@ -6,9 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from harness.commands.run import _rt_priority, add_mode_argument, add_rt_priority_argument
-from harness.node import Mode
-from harness.transport import add_bus_argument
+from steer_sil.harness.commands.run import _rt_priority, add_mode_argument, add_rt_priority_argument
+from steer_sil.harness.node import Mode
+from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["add_node_subparser"]
 
@@ -35,7 +35,7 @@ def add_node_subparser(
                    help="print READY on stdout once the bus is open (used by `run`)")
 
     def run(args: argparse.Namespace) -> int:
-        from harness.run import node_main
+        from steer_sil.harness.run import node_main
 
         return node_main(
             role,

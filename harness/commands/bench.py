@@ -46,11 +46,11 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def bench_plant(scenario: str, seconds: float) -> tuple[float, float]:
     """One in-process run: (plant-alone rate, plant+controller rate) in sim s / wall s."""
-    from ecu.calibration import load_calibration
-    from ecu.controller import EpsController
-    from harness.scenario import load_scenario
-    from plant.eps import EpsCommand
-    from plant.process import build_plant
+    from steer_sil.ecu.calibration import load_calibration
+    from steer_sil.ecu.controller import EpsController
+    from steer_sil.harness.scenario import load_scenario
+    from steer_sil.plant.eps import EpsCommand
+    from steer_sil.plant.process import build_plant
 
     scen = load_scenario(scenario)
     plant = build_plant(scen)
@@ -82,12 +82,12 @@ def bench_plant(scenario: str, seconds: float) -> tuple[float, float]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench``."""
-    from harness.node import Mode
-    from harness.run import run_scenario
-    from harness.scenario import load_scenario
+    from steer_sil.harness.node import Mode
+    from steer_sil.harness.run import run_scenario
+    from steer_sil.harness.scenario import load_scenario
 
     if args.repeat < 1:
-        from harness.cli import ConfigError
+        from steer_sil.harness.cli import ConfigError
 
         raise ConfigError(f"--repeat must be >= 1, got {args.repeat}")
     alone: list[float] = []
@@ -122,7 +122,8 @@ def run(args: argparse.Namespace) -> int:
 def _bundled_text(name: str) -> str:
     from importlib import resources
 
-    return (resources.files("harness.scenarios") / f"{name}.toml").read_text(encoding="utf-8")
+    entry = resources.files("steer_sil.harness.scenarios") / f"{name}.toml"
+    return entry.read_text(encoding="utf-8")
 
 
 def _with_duration(text: str, duration: float) -> str:

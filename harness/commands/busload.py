@@ -6,8 +6,8 @@ import argparse
 import sys
 from typing import Any
 
-from harness.busload import BusLoadError, BusLoadReport, bus_load
-from harness.codec import CodecError, load_database
+from steer_sil.harness.busload import BusLoadError, BusLoadReport, bus_load
+from steer_sil.harness.codec import CodecError, load_database
 
 __all__ = ["add_subparser", "format_report", "run"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from harness.commands._node import add_node_subparser
+from steer_sil.harness.commands._node import add_node_subparser
 
 __all__ = ["add_subparser"]
 

@@ -8,8 +8,8 @@ import math
 from pathlib import Path
 from typing import Any
 
-from harness.node import Mode
-from harness.transport import add_bus_argument
+from steer_sil.harness.node import Mode
+from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["add_subparser", "run"]
 
@@ -70,7 +70,7 @@ def _fmt(v: Any) -> str:
 
 def _rt_priority(value: int) -> int:
     if not 0 <= value <= 99:
-        from harness.cli import ConfigError
+        from steer_sil.harness.cli import ConfigError
 
         raise ConfigError(f"--rt-priority must be in 0..99, got {value}")
     return value
@@ -78,7 +78,7 @@ def _rt_priority(value: int) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``run``."""
-    from harness.run import run_scenario
+    from steer_sil.harness.run import run_scenario
 
     outcome = run_scenario(
         args.scenario, bus=str(args.bus), mode=Mode(args.mode), out_dir=args.out,

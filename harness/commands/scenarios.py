@@ -20,7 +20,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``scenarios``."""
-    from harness.scenario import bundled_scenarios
+    from steer_sil.harness.scenario import bundled_scenarios
 
     items = bundled_scenarios()
     width = max((len(n) for n in items), default=0)

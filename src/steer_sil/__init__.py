@@ -1,0 +1,20 @@
+"""steer-sil: a software-in-the-loop ECU emulator for vehicle steering over CAN.
+
+The one import package of the distribution ``steer-sil``. Its subpackages live in
+the repository's top-level folders (``setuptools`` ``package-dir`` maps them):
+
+``steer_sil.dbc``
+    The CAN matrices (``*.dbc``) and their loader.
+``steer_sil.plant``
+    Physical models and the plant node.
+``steer_sil.ecu``
+    Control software and the ECU node.
+``steer_sil.harness``
+    Transports, clocks, launch, recording, analysis, scenarios, the CLI.
+"""
+
+from __future__ import annotations
+
+__all__ = ["__version__"]
+
+__version__ = "0.2.0"

@@ -1,0 +1,43 @@
+"""The distribution installs one import package, ``steer_sil``, and nothing else."""
+
+from __future__ import annotations
+
+import json
+from importlib import metadata
+
+import steer_sil
+
+
+def _editable(dist: metadata.Distribution) -> bool:
+    text = dist.read_text("direct_url.json")
+    if not text:
+        return False
+    return bool(json.loads(text).get("dir_info", {}).get("editable", False))
+
+
+def _top_level_names(dist: metadata.Distribution) -> set[str]:
+    names: set[str] = set()
+    for f in dist.files or []:
+        top = f.parts[0]
+        if top in ("..", "__pycache__") or top.endswith((".dist-info", ".pth")):
+            continue
+        if top.startswith("__editable__"):
+            continue
+        names.add(top[:-3] if top.endswith(".py") else top)
+    return names
+
+
+def test_only_top_level_import_name_is_steer_sil() -> None:
+    dist = metadata.distribution("steer-sil")
+    declared = (dist.read_text("top_level.txt") or "").split()
+    assert declared == ["steer_sil"]
+    names = _top_level_names(dist)
+    if _editable(dist):
+        # an editable install lists only its hook files; what it maps is top_level.txt
+        assert names <= {"steer_sil"}
+    else:
+        assert names == {"steer_sil"}, f"the wheel installs {sorted(names)}"
+
+
+def test_version_matches_the_distribution() -> None:
+    assert steer_sil.__version__ == metadata.version("steer-sil")
