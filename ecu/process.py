@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
+
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.ecu.controller import EcuOutput, EpsController
 from steer_sil.harness.clock import RealtimeLoop

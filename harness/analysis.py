@@ -30,6 +30,7 @@ from typing import Any
 
 import can
 import numpy as np
+
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.harness.codec import Codec
 from steer_sil.harness.node import Mode

@@ -8,12 +8,24 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+__all__ = ["main", "subcommand_modules"]
 
-COMMANDS = ("run", "scenarios", "plant", "ecu", "record", "busload", "bench")
+
+def subcommand_modules() -> list[str]:
+    """Names of the subcommand modules in ``steer_sil.harness.commands`` (sorted).
+
+    Every public module there (no leading underscore) is one subcommand and
+    exposes ``add_subparser(subparsers)``.
+    """
+    from steer_sil.harness import commands
+
+    return sorted(
+        m.name for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")
+    )
 
 
 class ConfigError(Exception):
@@ -28,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMANDS:
+    for name in subcommand_modules():
         importlib.import_module(f"steer_sil.harness.commands.{name}").add_subparser(sub)
     return parser
 

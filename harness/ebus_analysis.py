@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from steer_sil.plant.ebus import E19101, GEARS, EbusPlant, EbusPlantParams, TorqueStep
 from steer_sil.plant.eps import EpsCommand
 

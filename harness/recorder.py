@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import can
+
 from steer_sil.harness.codec import Codec
 from steer_sil.harness.node import Mode, StopFlag
 

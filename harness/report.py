@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from steer_sil.harness.analysis import RunData
 from steer_sil.harness.node import Mode
 from steer_sil.harness.scenario import Scenario
@@ -134,6 +135,7 @@ def _lane_change_report(
     """Trajectory with cones and lane bounds; torques; speed; currents; a_y and yaw rate."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
+
     from steer_sil.plant.process import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES, build_course
 
     tr = data.truth

@@ -21,6 +21,7 @@ import math
 from typing import Any
 
 import numpy as np
+
 from steer_sil.harness.analysis import RunData
 from steer_sil.harness.node import Mode
 from steer_sil.harness.scenario import Scenario

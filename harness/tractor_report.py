@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from steer_sil.harness.analysis import RunData
 from steer_sil.harness.node import Mode
 from steer_sil.harness.scenario import Scenario
@@ -31,6 +32,7 @@ def write_tractor_report(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     from steer_sil.harness.tractor_analysis import linear_reference_rate
 
     tr = data.truth

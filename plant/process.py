@@ -43,6 +43,7 @@ from types import MappingProxyType
 from typing import Any, ClassVar, TextIO
 
 import can
+
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 from steer_sil.harness.clock import RealtimeLoop
 from steer_sil.harness.codec import (

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import can.interfaces.virtual
 import pytest
+
 from steer_sil.harness import transport
 
 #: Bounded wait for threads that are shutting down (e.g. a stopped Notifier), s.

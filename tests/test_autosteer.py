@@ -7,6 +7,7 @@ import timeit
 from pathlib import Path
 
 import pytest
+
 from steer_sil.ecu.autosteer import AutosteerController, AutosteerOutput, AutosteerState
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration, load_tractor_calibration
 from steer_sil.ecu.calibration import CalibrationError

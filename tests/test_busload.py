@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 import pytest
+
 from steer_sil.harness.busload import BusLoadError, bus_load, frame_bits
 from steer_sil.harness.codec import load_database
 from steer_sil.harness.commands import busload as busload_cmd

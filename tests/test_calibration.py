@@ -8,6 +8,7 @@ from importlib import resources
 from pathlib import Path
 
 import pytest
+
 from steer_sil.ecu.calibration import (
     EPS_MOTOR,
     CalibrationError,

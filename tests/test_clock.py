@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 import pytest
+
 from steer_sil.harness.clock import RealtimeScheduler, try_realtime_priority
 
 PERIOD = 1e-3

@@ -11,6 +11,7 @@ import can
 import pytest
 from cantools.autosar import compute_profile2_crc
 from crccheck.crc import Crc8Autosar
+
 from steer_sil.harness.codec import (
     Codec,
     CodecError,

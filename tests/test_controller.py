@@ -9,6 +9,7 @@ import timeit
 from dataclasses import dataclass, field
 
 import pytest
+
 from steer_sil.ecu.calibration import EpsCalibration, load_calibration
 from steer_sil.ecu.controller import EcuOutput, EcuState, EpsController
 from steer_sil.ecu.diagnostics import Dtc

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from steer_sil.ecu.calibration import DiagnosticParams
 from steer_sil.ecu.diagnostics import Diagnostics, Dtc, dtc_names
 

@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
 from steer_sil.plant.driver import (
     COMPACT_CAR_PREVIEW,
     DriverState,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import doctest
 
 import pytest
+
 import steer_sil.ecu.e2e
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus, counter_next
 

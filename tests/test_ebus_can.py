@@ -7,6 +7,8 @@ from typing import Any
 
 import cantools
 import pytest
+
+from steer_sil import dbc
 from steer_sil.harness.busload import bus_load
 from steer_sil.harness.codec import (
     Codec,
@@ -23,8 +25,6 @@ from steer_sil.harness.codec import (
     VgwVehicle,
     load_database,
 )
-
-from steer_sil import dbc
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+
 from steer_sil.ecu import foc
 from steer_sil.ecu.calibration import EPS_MOTOR, FocParams, MotorParams
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
+
 from steer_sil.harness.cli import main
 from steer_sil.harness.node import Mode
 from steer_sil.harness.run import run_scenario

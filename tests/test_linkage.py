@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from steer_sil.plant import linkage as lk
 
 # eq (6): theta_a = -0.0005 L^2 - 0.3335 L

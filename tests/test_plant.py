@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import tyre
 from steer_sil.plant.driver import DEFAULT_HAND, SineReference, hand_torque

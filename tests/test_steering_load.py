@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
 from steer_sil.plant import steering_load as sl
 from steer_sil.plant import tyre as ty
 from steer_sil.plant import vehicle as vh

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from steer_sil.ecu.support_map import SupportMap
 
 MH = (0.0, 1.0, 3.0)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from steer_sil.plant.track import (
     Iso3888Course,
     Straight,

@@ -11,6 +11,8 @@ import can
 import cantools
 import pytest
 from crccheck.crc import Crc8Autosar
+
+from steer_sil import dbc
 from steer_sil.harness.busload import bus_load
 from steer_sil.harness.codec import (
     AutosteerStatus,
@@ -28,8 +30,6 @@ from steer_sil.harness.codec import (
     load_database,
 )
 from steer_sil.harness.commands import busload as busload_cmd
-
-from steer_sil import dbc
 
 # name: (id, sender, receivers of the first signal, length, cycle ms, protected)
 EXPECTED = {

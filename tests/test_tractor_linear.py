@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 from scipy import signal
+
 from steer_sil.plant.tractor_linear import (
     PAPER_002,
     PAPER_002_NO_DEADBAND,

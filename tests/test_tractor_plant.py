@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
 from steer_sil.plant import hydraulics as hy
 from steer_sil.plant import linkage as lk
 from steer_sil.plant import tractor as tr

@@ -6,6 +6,7 @@ from importlib import resources
 from pathlib import Path
 
 import pytest
+
 from steer_sil.harness.node import Mode
 from steer_sil.harness.run import run_scenario
 

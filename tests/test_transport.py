@@ -8,6 +8,7 @@ from pathlib import Path
 
 import can
 import pytest
+
 from steer_sil.harness import transport
 from steer_sil.harness.transport import (
     BusSpec,

@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from scipy.signal import cont2discrete, tf2ss
+
 from steer_sil.ecu.valve_control import ValveController, ValveControlParams, duties_from_voltage
 
 DT = 0.01

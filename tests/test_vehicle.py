@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+
 from steer_sil.plant import tyre as ty
 from steer_sil.plant import vehicle as vh
 
