@@ -14,7 +14,11 @@ the CRC delimiter (1), ACK slot and delimiter (2), end of frame (7) **and the
 and nothing is added on top: 8-byte standard frame 111 bits without stuffing,
 135 bits worst case.
 
-Load of a frame = bits / (cycle time · bitrate); the total is the sum.
+Load of a frame = bits / (cycle time · bitrate); the total is the sum over the
+periodic frames. A frame sent spontaneously (``GenMsgSendType`` ``Spontaneous``)
+without a cycle time has no schedule to load the bus with: it is listed in
+:attr:`BusLoadReport.sporadic` and left out of the total (the lockstep
+``SIL_Request``, sent only when frames are missing or the ECU waits).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from typing import Any
 __all__ = ["BusLoadError", "BusLoadReport", "FrameLoad", "bus_load", "frame_bits"]
 
 BAUDRATE_ATTRIBUTE = "Baudrate"
+SPONTANEOUS = "Spontaneous"  # GenMsgSendType of an event frame without a schedule
 
 
 class BusLoadError(ValueError):
@@ -114,11 +119,14 @@ class BusLoadReport:
         Per frame, in DBC order.
     total : float
         Sum of the frame loads, fraction 0..1 (may exceed 1 for an infeasible schedule).
+    sporadic : tuple of str
+        Spontaneous frames without a cycle time (not in the total), DBC order.
     """
 
     bitrate: int
     frames: tuple[FrameLoad, ...]
     total: float
+    sporadic: tuple[str, ...] = ()
 
     @property
     def bits_per_second(self) -> float:
@@ -132,7 +140,9 @@ def bus_load(db: Any, bitrate: int | None = None) -> BusLoadReport:
     Parameters
     ----------
     db : cantools.database.can.Database
-        The loaded matrix; every message needs ``GenMsgCycleTime`` > 0.
+        The loaded matrix; every message needs ``GenMsgCycleTime`` > 0, except
+        spontaneous ones (``GenMsgSendType`` ``Spontaneous``) without a cycle
+        time, which are listed as sporadic.
     bitrate : int or None
         Bitrate, bit/s; None takes the DBC attribute ``Baudrate``.
 
@@ -143,8 +153,8 @@ def bus_load(db: Any, bitrate: int | None = None) -> BusLoadReport:
     Raises
     ------
     BusLoadError
-        A message without a positive cycle time or longer than 8 bytes, a CAN FD
-        message, or no bitrate.
+        A non-spontaneous message without a positive cycle time, a message longer
+        than 8 bytes, a CAN FD message, or no bitrate.
     """
     if bitrate is None:
         attrs = db.dbc.attributes if db.dbc is not None else {}
@@ -157,16 +167,20 @@ def bus_load(db: Any, bitrate: int | None = None) -> BusLoadReport:
     if bitrate <= 0:
         raise BusLoadError(f"expected a bitrate > 0 bit/s, got {bitrate}")
     frames = []
+    sporadic = []
     for message in db.messages:
-        cycle = message.cycle_time
-        if not cycle or cycle <= 0:
-            raise BusLoadError(
-                f'message "{message.name}" has GenMsgCycleTime {cycle}; expected a value > 0 ms'
-            )
         if message.is_fd or message.length > 8:
             raise BusLoadError(
                 f'message "{message.name}" is {message.length} bytes'
                 f"{' (CAN FD)' if message.is_fd else ''}; expected a classic CAN frame of 0..8"
+            )
+        cycle = message.cycle_time
+        if not cycle or cycle <= 0:
+            if message.send_type == SPONTANEOUS:
+                sporadic.append(str(message.name))
+                continue
+            raise BusLoadError(
+                f'message "{message.name}" has GenMsgCycleTime {cycle}; expected a value > 0 ms'
             )
         bits = frame_bits(message.length, extended=bool(message.is_extended_frame))
         frames.append(
@@ -180,4 +194,9 @@ def bus_load(db: Any, bitrate: int | None = None) -> BusLoadReport:
                 load=bits / (float(cycle) / 1000.0 * bitrate),
             )
         )
-    return BusLoadReport(bitrate=bitrate, frames=tuple(frames), total=sum(f.load for f in frames))
+    return BusLoadReport(
+        bitrate=bitrate,
+        frames=tuple(frames),
+        total=sum(f.load for f in frames),
+        sporadic=tuple(sporadic),
+    )

@@ -38,11 +38,13 @@ def test_eps_schedule_within_limit() -> None:
     report = bus_load(load_database("eps"))
     assert report.bitrate == 1_000_000
     assert len(report.frames) == 9
+    assert report.sporadic == ("SIL_Request",)  # spontaneous: not in the total
     by_name = {f.name: f for f in report.frames}
     assert by_name["ECU_MotorCmd"].bits == 135
     assert by_name["ECU_MotorCmd"].load == pytest.approx(0.135)
-    # 1 ms: 95 + 115 + 135 + 105 + 95 bits, 10 ms: 115 + 135 + 135, 100 ms: 75
-    assert report.total == pytest.approx((545 + 38.5 + 0.75) / 1000)
+    assert (by_name["SIL_Tick"].bits, by_name["SIL_Ack"].bits) == (135, 115)
+    # 1 ms: 95 + 115 + 135 + 135 + 115 bits, 10 ms: 115 + 135 + 135, 100 ms: 75
+    assert report.total == pytest.approx((595 + 38.5 + 0.75) / 1000)
     assert report.total <= 0.70
 
 
@@ -85,6 +87,21 @@ def test_missing_cycle_time_is_an_error(tmp_path: Path) -> None:
     assert str(info.value) == 'message "Slow" has GenMsgCycleTime None; expected a value > 0 ms'
 
 
+def test_spontaneous_frame_without_cycle_is_sporadic(tmp_path: Path) -> None:
+    text = TWO_FRAMES.format(slow=0).replace(
+        'BA_DEF_DEF_  "Baudrate" 500000;',
+        'BA_DEF_ BO_  "GenMsgSendType" ENUM  "Cyclic","Spontaneous";\n'
+        'BA_DEF_DEF_  "GenMsgSendType" "Cyclic";\n'
+        'BA_DEF_DEF_  "Baudrate" 500000;',
+    ) + 'BA_ "GenMsgSendType" BO_ 2 1;\n'
+    path = tmp_path / "sporadic.dbc"
+    path.write_text(text, encoding="utf-8")
+    report = bus_load(load_database(path))
+    assert [f.name for f in report.frames] == ["Fast"]
+    assert report.sporadic == ("Slow",)
+    assert report.total == pytest.approx(135 / (1e-3 * 125_000))
+
+
 def run_cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="steer-sil")
     busload_cmd.add_subparser(parser.add_subparsers())
@@ -104,7 +121,8 @@ def test_cli_overloaded_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[st
 def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert run_cli(["busload"]) == 0
     out = capsys.readouterr().out
-    assert "total 58.43 % of 1000000 bit/s" in out
+    assert "total 63.43 % of 1000000 bit/s" in out
+    assert "sporadic, not in the total: SIL_Request" in out
     assert "ECU_MotorCmd" in out
 
 

@@ -17,11 +17,13 @@ from steer_sil.harness.codec import (
     CodecError,
     EcuStatus,
     Frame,
+    FrameSpec,
     InvRotor,
     InvStatus,
     MotorCmd,
     SilAck,
     SilControl,
+    SilRequest,
     SilTick,
     TasTorque,
     VgwVehicle,
@@ -84,8 +86,11 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
         1,
         {"support_torque_ref_Nm": "SupportTorqueRef", "motor_torque_ref_Nm": "MotorTorqueRef"},
     ),
-    (SilTick(tick=2**32 - 1, flags=3), None, {}),
-    (SilAck(tick=123456), None, {}),
+    (SilTick(tick=2**32 - 1, flags=3, count=255, gap=65535), None, {}),
+    (SilTick(tick=7), None, {}),
+    (SilAck(tick=123456, count=4), None, {}),
+    (SilRequest(after_tick=2**32 - 1, kind=1), None, {}),
+    (SilRequest(after_tick=41, kind=2), None, {}),
     (SilControl(command=3, reason=4), None, {}),
 ]
 
@@ -262,12 +267,11 @@ def test_bad_crc_detected_values_still_returned(codec: Codec) -> None:
 def test_unknown_id(codec: Codec) -> None:
     with pytest.raises(CodecError) as info:
         codec.decode(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"\x00"))
-    assert str(info.value) == (
-        "unknown frame id 0x123 (standard); expected one of "
-        "0x090, 0x098, 0x0A0, 0x0A8, 0x0B0, 0x0C0, 0x7F0, 0x7F1, 0x7F2"
-    )
-    with pytest.raises(CodecError, match=r"^unknown frame id 0x0A0 \(extended\)"):
+    # names the id and the DBC, lists nothing (a third-party DBC has hundreds of ids)
+    assert str(info.value) == "unknown frame id 0x123 (standard): not a message of eps.dbc"
+    with pytest.raises(CodecError) as info:
         codec.decode(can.Message(arbitration_id=0xA0, is_extended_id=True, data=b"\x00" * 4))
+    assert str(info.value) == "unknown frame id 0x000000A0 (extended): not a message of eps.dbc"
 
 
 def test_wrong_length_is_an_error(codec: Codec) -> None:
@@ -296,9 +300,13 @@ def test_helpers(codec: Codec) -> None:
     assert codec.cycle_time_s("SIL_Control") == 0.100
     assert codec.protected("ECU_MotorCmd") and not codec.protected("SIL_Tick")
     assert codec.data_id("SIL_Tick") is None
-    assert len(codec.message_names) == 9
+    assert len(codec.message_names) == 10
+    assert codec.cycle_time_s("SIL_Tick") == 0.001
+    assert codec.senders("SIL_Request") == ("EPS_ECU",)
+    with pytest.raises(CodecError, match=r"^message 'SIL_Request' has no GenMsgCycleTime"):
+        codec.cycle_time_s("SIL_Request")
     assert codec.frame_ids["ECU_MotorCmd"] == 0x090
-    with pytest.raises(CodecError, match=r"^unknown message 'Nope'; expected one of"):
+    with pytest.raises(CodecError, match=r"^unknown message 'Nope' in eps.dbc; expected one of"):
         codec.cycle_time_s("Nope")
 
 
@@ -329,27 +337,43 @@ BA_ "E2EDataID" BO_ 160 33;
 """
 
 
-def test_dbc_that_does_not_match_the_table(tmp_path: Path) -> None:
+TAS_SPEC = FrameSpec("TAS_Torque", TasTorque, {"hand_torque_Nm": "HandTorque", "status": "TAS_Status"})
+
+
+def test_dbc_that_does_not_match_the_spec(tmp_path: Path) -> None:
     path = tmp_path / "tiny.dbc"
     path.write_text(TINY_DBC, encoding="utf-8")
     with pytest.raises(CodecError) as info:
-        Codec(path)
+        Codec(path)  # not a bundled matrix: no default frames
     assert str(info.value) == (
-        "message \"TAS_Torque\" has signals ['CRC', 'Counter', 'HandTorque']; "
-        "expected ['CRC', 'Counter', 'HandTorque', 'TAS_Status']"
+        "no default frames for tiny.dbc; expected frames=... or one of the bundled "
+        "matrices ['ebus', 'eps', 'tractor']"
+    )
+    with pytest.raises(CodecError) as info:
+        Codec(path, [TAS_SPEC], system="tiny")
+    assert str(info.value) == (
+        'FrameSpec "TAS_Torque" maps field "status" of TasTorque to signal "TAS_Status", '
+        'which is not in message "TAS_Torque" of tiny.dbc'
     )
 
 
 def test_dbc_with_bad_e2e_layout(tmp_path: Path) -> None:
+    # the counter may sit anywhere now (E2ECounterSignal); the CRC must be a whole byte
     path = tmp_path / "bad_e2e.dbc"
     text = TINY_DBC.replace(
+        ' SG_ CRC : 0|8@1+ (1,0) [0|255] "-" EPS_ECU\n'
         ' SG_ Counter : 8|4@1+ (1,0) [0|15] "-" EPS_ECU\n',
-        ' SG_ Counter : 12|4@1+ (1,0) [0|15] "-" EPS_ECU\n'
-        ' SG_ TAS_Status : 8|4@1+ (1,0) [0|1] "-" EPS_ECU\n',
+        ' SG_ CRC : 4|8@1+ (1,0) [0|255] "-" EPS_ECU\n'
+        ' SG_ Counter : 0|4@1+ (1,0) [0|15] "-" EPS_ECU\n'
+        ' SG_ TAS_Status : 12|4@1+ (1,0) [0|1] "-" EPS_ECU\n',
     )
     path.write_text(text, encoding="utf-8")
-    with pytest.raises(CodecError, match=r'^signal "Counter" in message "TAS_Torque" is 12\|4'):
-        Codec(path)
+    with pytest.raises(CodecError) as info:
+        Codec(path, [TAS_SPEC])
+    assert str(info.value) == (
+        'E2E CRC signal "CRC" of message "TAS_Torque" of bad_e2e.dbc is not an unsigned '
+        "byte-aligned 8-bit signal with scale 1 and offset 0"
+    )
 
 
 def test_frames_are_frozen() -> None:

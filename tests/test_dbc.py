@@ -26,9 +26,10 @@ EXPECTED = {
     "ECU_MotorCmd": (0x090, "EPS_ECU", 8, 1, True),
     "INV_Status": (0x0C0, "INV", 8, 10, True),
     "ECU_Status": (0x098, "EPS_ECU", 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", 5, 1, False),
-    "SIL_Ack": (0x7F1, "EPS_ECU", 4, 1, False),
+    "SIL_Tick": (0x7F0, "SIL", 8, 1, False),
+    "SIL_Ack": (0x7F1, "EPS_ECU", 6, 1, False),
     "SIL_Control": (0x7F2, "SIL", 2, 100, False),
+    "SIL_Request": (0x7F3, "EPS_ECU", 5, None, False),  # spontaneous
 }
 
 
@@ -72,7 +73,7 @@ def test_messages_as_specified(db: Any) -> None:
         ), m.name
         assert not m.is_extended_frame
         assert not m.is_fd
-        assert m.send_type == "Cyclic"
+        assert m.send_type == ("Spontaneous" if cycle is None else "Cyclic"), m.name
         assert m.comment
 
 
@@ -120,7 +121,11 @@ def test_e2e_layout_on_every_product_frame(db: Any) -> None:
         assert (crc.start, crc.length, crc.is_signed) == (0, 8, False), m.name
         assert (counter.start, counter.length, counter.is_signed) == (8, 4, False), m.name
         assert (counter.minimum, counter.maximum) == (0, 15)
-        data_id = m.dbc.attributes["E2EDataID"].value
+        attrs = m.dbc.attributes
+        # set explicitly on every protected message (the defaults are the same)
+        assert (attrs["E2EProfile"].value, attrs["E2ECRCSignal"].value) == ("P02", "CRC")
+        assert attrs["E2ECounterSignal"].value == "Counter"
+        data_id = attrs["E2EDataID"].value
         assert 0 <= data_id <= 255
         data_ids.append(data_id)
     assert len(data_ids) == len(set(data_ids)) == 6

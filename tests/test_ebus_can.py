@@ -20,6 +20,7 @@ from steer_sil.harness.codec import (
     MotorCmd,
     SilAck,
     SilControl,
+    SilRequest,
     SilTick,
     TasTorque,
     VgwVehicle,
@@ -145,10 +146,11 @@ def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 1_000_000
-    # same schedule as eps: 1 ms 95 + 115 + 135 + 105 + 95 bits, 10 ms 115 + 135 + 135,
-    # 100 ms 75 (worst-case stuffing, Davis et al. 2007)
-    assert report.total == pytest.approx((545 + 38.5 + 0.75) / 1000)
-    assert report.total == pytest.approx(0.58425)
+    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135,
+    # 100 ms 75 (worst-case stuffing, Davis et al. 2007); SIL_Request is spontaneous
+    assert report.total == pytest.approx((595 + 38.5 + 0.75) / 1000)
+    assert report.total == pytest.approx(0.63425)
+    assert report.sporadic == ("SIL_Request",)
     assert report.total <= 0.70
 
 
@@ -203,8 +205,9 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
         11,
         {"support_torque_ref_Nm": "SupportTorqueRef", "motor_torque_ref_Nm": "MotorTorqueRef"},
     ),
-    (SilTick(tick=2**32 - 1, flags=3), None, {}),
-    (SilAck(tick=123456), None, {}),
+    (SilTick(tick=2**32 - 1, flags=3, count=12, gap=1), None, {}),
+    (SilAck(tick=123456, count=3), None, {}),
+    (SilRequest(after_tick=9, kind=1), None, {}),
     (SilControl(command=3, reason=4), None, {}),
 ]
 

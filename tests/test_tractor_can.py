@@ -15,13 +15,16 @@ from crccheck.crc import Crc8Autosar
 from steer_sil import dbc
 from steer_sil.harness.busload import bus_load
 from steer_sil.harness.codec import (
+    TRACTOR_FRAMES,
     AutosteerStatus,
     Codec,
     CodecError,
     Frame,
+    FrameSpec,
     GuidanceSetPoint,
     SilAck,
     SilControl,
+    SilRequest,
     SilTick,
     TasTorque,
     TgwVehicle,
@@ -38,9 +41,10 @@ EXPECTED = {
     "GUI_SetPoint": (0x120, "SIL", {"AS_ECU"}, 6, 10, True),
     "AS_ValveCmd": (0x100, "AS_ECU", {"VLV"}, 5, 10, True),
     "AS_Status": (0x108, "AS_ECU", {"SIL"}, 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 5, 10, False),
-    "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 4, 10, False),
+    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 8, 10, False),
+    "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 6, 10, False),
     "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, 100, False),
+    "SIL_Request": (0x7F3, "AS_ECU", {"SIL"}, 5, None, False),  # spontaneous
 }
 
 
@@ -92,7 +96,7 @@ def test_messages_as_specified(db: Any) -> None:
         ), m.name
         assert set(m.signals[0].receivers) == receivers, m.name
         assert not m.is_extended_frame and not m.is_fd
-        assert m.send_type == "Cyclic"
+        assert m.send_type == ("Spontaneous" if cycle is None else "Cyclic"), m.name
         assert m.comment
 
 
@@ -162,7 +166,10 @@ def test_e2e_layout_on_every_product_frame(db: Any, eps_db: Any) -> None:
         assert (crc.start, crc.length, crc.is_signed) == (0, 8, False), m.name
         assert (counter.start, counter.length, counter.is_signed) == (8, 4, False), m.name
         assert (counter.minimum, counter.maximum) == (0, 15)
-        data_ids.append(m.dbc.attributes["E2EDataID"].value)
+        attrs = m.dbc.attributes
+        assert (attrs["E2EProfile"].value, attrs["E2ECRCSignal"].value) == ("P02", "CRC")
+        assert attrs["E2ECounterSignal"].value == "Counter"
+        data_ids.append(attrs["E2EDataID"].value)
     eps_ids = {
         m.dbc.attributes["E2EDataID"].value
         for m in eps_db.messages
@@ -173,7 +180,7 @@ def test_e2e_layout_on_every_product_frame(db: Any, eps_db: Any) -> None:
     assert set(data_ids).isdisjoint(eps_ids)
 
 
-@pytest.mark.parametrize("name", ["SIL_Tick", "SIL_Ack", "SIL_Control"])
+@pytest.mark.parametrize("name", ["SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request"])
 def test_sil_frames_identical_to_eps(db: Any, eps_db: Any, name: str) -> None:
     def layout(m: Any) -> Any:
         return (
@@ -214,9 +221,10 @@ def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 250_000
     assert len(report.frames) == 8
-    # 10 ms: 95 + 115 + 105 + 135 + 105 + 95 bits, 100 ms: 95 + 75 bits (worst-case stuffing)
-    assert report.total == pytest.approx((650 / 10e-3 + 170 / 100e-3) / 250_000)
-    assert report.total == pytest.approx(0.2668)
+    assert report.sporadic == ("SIL_Request",)  # spontaneous: not in the total
+    # 10 ms: 95 + 115 + 105 + 135 + 135 + 115 bits, 100 ms: 95 + 75 bits (worst-case stuffing)
+    assert report.total == pytest.approx((700 / 10e-3 + 170 / 100e-3) / 250_000)
+    assert report.total == pytest.approx(0.2868)
     assert report.total <= 0.70
 
 
@@ -226,7 +234,7 @@ def test_busload_cli_prints_the_total(capsys: pytest.CaptureFixture[str]) -> Non
     args = parser.parse_args(["busload", "tractor"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "total 26.68 % of 250000 bit/s" in out
+    assert "total 28.68 % of 250000 bit/s" in out
     assert "AS_ValveCmd" in out and "SIL_Tick" in out
 
 
@@ -257,8 +265,9 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
             "input_voltage_V": "InputVoltage",
         },
     ),
-    (SilTick(tick=2**32 - 1, flags=3), None, {}),
-    (SilAck(tick=123456), None, {}),
+    (SilTick(tick=2**32 - 1, flags=3, count=4, gap=2), None, {}),
+    (SilAck(tick=123456, count=2), None, {}),
+    (SilRequest(after_tick=0, kind=2), None, {}),
     (SilControl(command=2, reason=1), None, {}),
 ]
 
@@ -296,6 +305,7 @@ def test_frame_types_and_helpers(codec: Codec) -> None:
         SilTick,
         SilAck,
         SilControl,
+        SilRequest,
     )
     assert codec.cycle_time_s("SIL_Tick") == 0.010
     assert codec.cycle_time_s("TGW_Vehicle") == 0.100
@@ -398,7 +408,7 @@ def test_cross_dbc_frames_are_rejected(codec: Codec) -> None:
     assert str(info.value) == (
         'frame type ValveCmd (message "AS_ValveCmd") is not in eps.dbc; expected one of '
         "TasTorque, InvRotor, VgwVehicle, MotorCmd, InvStatus, EcuStatus, "
-        "SilTick, SilAck, SilControl"
+        "SilTick, SilAck, SilControl, SilRequest"
     )
     with pytest.raises(CodecError, match=r'^frame type TasTorque \(message "TAS_Torque"\) is not '):
         codec.encode(TasTorque(hand_torque_Nm=1.0), counter=0)
@@ -407,7 +417,7 @@ def test_cross_dbc_frames_are_rejected(codec: Codec) -> None:
     not_a_frame: Any = 3.0
     with pytest.raises(CodecError, match=r"^float is not a frame dataclass of the codec; "):
         codec.encode(not_a_frame)
-    with pytest.raises(CodecError, match=r"^unknown frame id 0x0A0 \(standard\); expected one "):
+    with pytest.raises(CodecError, match=r"^unknown frame id 0x0A0 \(standard\): not a message "):
         codec.decode(can.Message(arbitration_id=0xA0, is_extended_id=False, data=b"\x00" * 4))
 
 
@@ -431,17 +441,24 @@ BA_ "E2EDataID" BO_ 280 130;
 """
 
 
+TGW_SPEC = FrameSpec("TGW_Vehicle", TgwVehicle, {"ground_speed_kph": "GroundSpeed"})
+
+
 def test_unmapped_dbc_message_is_an_error(tmp_path: Path) -> None:
     path = tmp_path / "extra.dbc"
     path.write_text(EXTRA_MESSAGE_DBC, encoding="utf-8")
     with pytest.raises(CodecError) as info:
-        Codec(path)
-    text = str(info.value)
-    assert text.startswith(
-        'message "TGW_Hitch" of extra.dbc has no frame dataclass; expected one of the codec\'s '
-        "messages ['AS_Status', 'AS_ValveCmd', "
+        Codec(path, [TGW_SPEC], system="tiny")
+    assert str(info.value) == (
+        'message "TGW_Hitch" of extra.dbc is not mapped by system "tiny"; '
+        "expected a FrameSpec for every message of the DBC"
     )
-    assert "\n" not in text
     mapped_only = EXTRA_MESSAGE_DBC.split("BO_ 300")[0] + EXTRA_MESSAGE_DBC.split('"%" AS_ECU')[1]
     path.write_text(mapped_only, encoding="utf-8")
-    assert Codec(path).frame_types == (TgwVehicle,)
+    assert Codec(path, [TGW_SPEC]).frame_types == (TgwVehicle,)
+    # a spec whose message the DBC lacks
+    with pytest.raises(CodecError) as info:
+        Codec(path, [TGW_SPEC, *TRACTOR_FRAMES[:1]], system="tiny")
+    assert str(info.value) == (
+        'FrameSpec "WAS_Angle" (WasAngle) of system "tiny" names no message of extra.dbc'
+    )

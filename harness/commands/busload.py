@@ -59,6 +59,8 @@ def format_report(report: BusLoadReport) -> str:
             f"{f.name:<16} {ident:>10} {f.dlc:>3} {f.cycle_ms:>8g} {f.bits:>5} "
             f"{100.0 * f.load:>7.2f}"
         )
+    if report.sporadic:
+        lines.append(f"sporadic, not in the total: {', '.join(report.sporadic)}")
     lines.append(
         f"total {100.0 * report.total:.2f} % of {report.bitrate} bit/s "
         f"({report.bits_per_second:.0f} bit/s, worst-case stuffing)"
