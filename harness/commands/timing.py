@@ -1,0 +1,189 @@
+"""``steer-sil timing``: cycle times, jitter, E2E counters, bus load and latency of a CAN log."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+
+from steer_sil import dbc as bundled
+from steer_sil.harness.cli import ConfigError
+from steer_sil.harness.timing import TimingConfigError, analyse, build_spec
+from steer_sil.harness.timing_limits import (
+    LatencyLimits,
+    TimingLimits,
+    TimingLimitsError,
+    load_limits,
+)
+from steer_sil.harness.timing_report import format_report, write_outputs
+
+__all__ = ["add_subparser", "load_dbc", "read_frames", "run"]
+
+
+def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
+    """Register the ``timing`` subcommand on an ``add_subparsers()`` object."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        "timing",
+        help="bus timing analysis of a CAN log against a DBC",
+        description=(
+            "Per frame id: count, period, jitter, cycle-time violations (relative rule: a gap "
+            "above --upper-factor x cycle or below --lower-factor x cycle), bursts, timeouts, "
+            "E2E alive-counter gaps/repeats and CRC failures; bus load per second; "
+            "request -> response latencies. Writes timing.json and timing.png into --out. "
+            "Exit status 0 within the limits, 1 when a limit is broken, 2 on a usage error."
+        ),
+    )
+    parser.add_argument("log", metavar="LOG", help="CAN log in any python-can format")
+    parser.add_argument(
+        "--dbc", required=True, help="bundled matrix name (eps, ebus, tractor) or a DBC path"
+    )
+    parser.add_argument("--limits", type=Path, default=None, help="limits TOML file")
+    parser.add_argument(
+        "--out", type=Path, default=None,
+        help="output folder for timing.json and timing.png (default: the log's folder)",
+    )
+    parser.add_argument(
+        "--pace", type=float, default=1.0, metavar="R",
+        help="pace of the run (wall gaps = cycle / R); expected times x 1/R (default 1)",
+    )
+    parser.add_argument("--upper-factor", type=float, default=None, metavar="F",
+                        help="late if gap > F x cycle (default 1.5, or the limits')")
+    parser.add_argument("--lower-factor", type=float, default=None, metavar="F",
+                        help="early if gap < F x cycle (default 0.5, or the limits')")
+    parser.add_argument("--timeout-cycles", type=float, default=None, metavar="N",
+                        help="timeout if silent > N x cycle (default 3, or the limits')")
+    parser.add_argument(
+        "--latency", action="append", default=[], metavar="REQ:RESP",
+        help="request:response pair (message names or ids); repeatable",
+    )
+    parser.set_defaults(func=run)
+    return parser
+
+
+def load_dbc(text: str) -> tuple[Any, list[str]]:
+    """A bundled matrix name or a DBC path, loaded strictly, else non-strictly with a note.
+
+    Timing needs ids, lengths, cycle times and the E2E signals, not a layout
+    free of overlaps, so a third-party DBC that cantools rejects strictly
+    (overlapping signals, ...) is still analysed.
+
+    Raises
+    ------
+    ConfigError
+        Neither a bundled name nor a readable CAN database.
+    """
+    stem = text[:-4] if text.endswith(".dbc") else text
+    if "/" not in text and "\\" not in text and stem in bundled.available():
+        path = bundled.dbc_path(stem)
+    else:
+        path = Path(text)
+        if not path.is_file():
+            raise ConfigError(
+                f"no CAN matrix {text!r}: neither a file nor a bundled name "
+                f"({', '.join(bundled.available())})"
+            )
+    notes: list[str] = []
+    try:
+        db = cantools.database.load_file(str(path), strict=True)
+    except Exception as strict_error:  # cantools raises parser, KeyError, ValueError variants
+        try:
+            db = cantools.database.load_file(str(path), strict=False)
+        except Exception as e:
+            raise ConfigError(f"cannot load CAN matrix {str(path)!r}: {e}") from e
+        notes.append(f"{path.name} loaded non-strictly: {strict_error}")
+    if not isinstance(db, cantools.database.can.Database):
+        raise ConfigError(f"{str(path)!r} is not a CAN database, got {type(db).__name__}")
+    return db, notes
+
+
+def read_frames(path: Path) -> Iterator[can.Message]:
+    """The frames of a log in file order (``can.LogReader``; the suffix picks the format).
+
+    Raises
+    ------
+    ConfigError
+        No such file, an unknown format, or a file the reader cannot parse.
+    """
+    if not path.is_file():
+        raise ConfigError(f"no such log file: {str(path)!r}")
+    try:
+        reader = can.LogReader(path)
+    except Exception as e:  # unknown suffix (ValueError), missing optional module, ...
+        raise ConfigError(f"cannot read log {str(path)!r}: {e}") from e
+    count = 0
+    try:
+        it = iter(reader)
+        while True:
+            try:
+                msg = next(it)
+            except StopIteration:
+                return
+            except Exception as e:  # readers raise ValueError, struct.error, ...
+                raise ConfigError(
+                    f"cannot read log {str(path)!r} after {count} frames: {e}"
+                ) from e
+            count += 1
+            yield msg
+    finally:
+        reader.stop()
+
+
+def _limits(args: argparse.Namespace) -> TimingLimits:
+    limits = load_limits(args.limits) if args.limits is not None else TimingLimits()
+    overrides = {
+        name: value
+        for name, value in (
+            ("upper_factor", args.upper_factor),
+            ("lower_factor", args.lower_factor),
+            ("timeout_cycles", args.timeout_cycles),
+        )
+        if value is not None
+    }
+    try:
+        defaults = dataclasses.replace(limits.defaults, **overrides)
+    except ValueError as e:  # "<field> must be ..., got ...": name the option instead
+        field, _, rest = str(e).partition(" ")
+        raise ConfigError(f"--{field.replace('_', '-')} {rest}") from e
+    pairs = []
+    for text in args.latency:
+        req, sep, resp = text.partition(":")
+        if not sep or not req or not resp:
+            raise ConfigError(f"--latency expects REQ:RESP, got {text!r}")
+        try:
+            pairs.append(LatencyLimits(request=req, response=resp))
+        except ValueError as e:
+            raise ConfigError(f"--latency {text}: {e}") from e
+    return dataclasses.replace(limits, defaults=defaults, latency=limits.latency + tuple(pairs))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse the log; print the report; 0 within the limits, 1 broken, 2 usage error."""
+    if not (math.isfinite(args.pace) and args.pace > 0):
+        raise ConfigError(f"expected --pace R > 0, got {args.pace}")
+    log = Path(args.log)
+    if not log.is_file():
+        raise ConfigError(f"no such log file: {str(log)!r}")
+    try:
+        limits = _limits(args)
+        db, notes = load_dbc(args.dbc)
+        spec = build_spec(
+            db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes
+        )
+    except (TimingLimitsError, TimingConfigError) as e:
+        raise ConfigError(str(e)) from e
+    result = analyse(read_frames(log), spec)
+    out = args.out if args.out is not None else log.parent
+    try:
+        json_path, png_path = write_outputs(result, out)
+    except OSError as e:
+        raise ConfigError(f"cannot write into {str(out)!r}: {e}") from e
+    print(format_report(result))
+    print(f"wrote {json_path} and {png_path}", file=sys.stderr)
+    return 0 if result.passed else 1
