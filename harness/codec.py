@@ -805,7 +805,6 @@ class MessageCodec:
         "_crc_byte",
         "_decode",
         "_encode",
-        "_errors",
         "_layouts",
         "_n_data",
         "_source",
@@ -916,11 +915,11 @@ class MessageCodec:
 
     # -------------------------------------------------------------- generation
 
-    def layout(self, signal: str) -> _Layout:
+    def _layout(self, signal: str) -> _Layout:
         """The precomputed layout of ``signal`` (internal to the codec module)."""
         return self._layouts[signal]
 
-    def errors(self, prefix: str, order: tuple[str, ...]) -> _Errors:
+    def _errors(self, prefix: str, order: tuple[str, ...]) -> _Errors:
         """An error formatter for generated code that indexes signals by ``order``."""
         modulus = self.e2e.counter_modulus if self.e2e is not None else 0
         return _Errors(
@@ -934,7 +933,7 @@ class MessageCodec:
         skip = (self.e2e.crc_signal, self.e2e.counter_signal)
         return tuple(n for n in self.signal_names if n not in skip)
 
-    def pack_lines(
+    def _pack_lines(
         self,
         values: Mapping[str, str],
         wrap: Iterable[str] = (),
@@ -1004,7 +1003,7 @@ class MessageCodec:
             lines.append(f"    raw |= (c ^ 0xff) << {shift}" if shift else "    raw |= c ^ 0xff")
         return lines
 
-    def unpack_lines(self) -> list[str]:
+    def _unpack_lines(self) -> list[str]:
         """Generated lines that read ``data`` into ``r`` (and ``b`` for Motorola signals)."""
         lines = [
             f"    if len(data) != {self.length}:",
@@ -1015,11 +1014,11 @@ class MessageCodec:
             lines.append('    b = _fb(data, "big")')
         return lines
 
-    def value_expr(self, signal: str) -> str:
+    def _value_expr(self, signal: str) -> str:
         """Source of the physical value of ``signal`` from ``r``/``b``."""
         return _value_of(self._layouts[signal], self.length)
 
-    def e2e_exprs(self) -> tuple[list[str], str, str]:
+    def _e2e_exprs(self) -> tuple[list[str], str, str]:
         """(lines computing ``c``, counter expression, CRC-ok expression) from ``r``/``b``."""
         if self.e2e is None:
             return [], "None", "None"
@@ -1028,29 +1027,29 @@ class MessageCodec:
         crc = f"(r >> {shift})" if shift else "r"
         if self._crc_byte < self.length - 1:
             crc = f"({crc} & 0xff)"
-        counter = self.value_expr(self.e2e.counter_signal)
+        counter = self._value_expr(self.e2e.counter_signal)
         return lines, counter, f"(c ^ 0xff) == {crc}"
 
     def _gen_encode(self) -> tuple[Callable[[Mapping[str, Any], int | None], bytes], str]:
         order = self.data_signals()
         values = {n: f"values[{n!r}]" for n in order}
-        lines = ["def encode(values, counter):", *self.pack_lines(values)]
+        lines = ["def encode(values, counter):", *self._pack_lines(values)]
         lines.append(f'    return raw.to_bytes({self.length}, "little")')
         src = "\n".join(lines) + "\n"
-        fn = _compile(src, "encode", f"<codec {self.name} encode>", {"_e": self.errors("", order)})
+        fn = _compile(src, "encode", f"<codec {self.name} encode>", {"_e": self._errors("", order)})
         return fn, src
 
     def _gen_decode(self) -> tuple[Callable[[bytes | bytearray], dict[str, float | int]], str]:
-        items = ", ".join(f"{n!r}: {self.value_expr(n)}" for n in self.signal_names)
-        lines = ["def decode(data):", *self.unpack_lines(), f"    return {{{items}}}"]
+        items = ", ".join(f"{n!r}: {self._value_expr(n)}" for n in self.signal_names)
+        lines = ["def decode(data):", *self._unpack_lines(), f"    return {{{items}}}"]
         src = "\n".join(lines) + "\n"
-        fn = _compile(src, "decode", f"<codec {self.name} decode>", {"_e": self.errors("", ())})
+        fn = _compile(src, "decode", f"<codec {self.name} decode>", {"_e": self._errors("", ())})
         return fn, src
 
     def _gen_check(
         self,
     ) -> tuple[Callable[[bytes | bytearray], tuple[int | None, bool | None]], str]:
-        crc_lines, counter, ok = self.e2e_exprs()
+        crc_lines, counter, ok = self._e2e_exprs()
         lines = ["def check(data):"]
         if self.e2e is None:
             lines += [
@@ -1059,9 +1058,9 @@ class MessageCodec:
                 "    return None, None",
             ]
         else:
-            lines += [*self.unpack_lines(), *crc_lines, f"    return {counter}, {ok}"]
+            lines += [*self._unpack_lines(), *crc_lines, f"    return {counter}, {ok}"]
         src = "\n".join(lines) + "\n"
-        fn = _compile(src, "check", f"<codec {self.name} check>", {"_e": self.errors("", ())})
+        fn = _compile(src, "check", f"<codec {self.name} check>", {"_e": self._errors("", ())})
         return fn, src
 
     # -------------------------------------------------------------- public API
@@ -1109,7 +1108,7 @@ class MessageCodec:
         if unknown:
             names = ", ".join(f'"{n}"' for n in unknown)
             return CodecError(f'message "{self.name}" has no signal(s) {names}')
-        errors = self.errors("", order)
+        errors = self._errors("", order)
         for i, n in enumerate(order):
             if not isinstance(values[n], (int, float)):
                 return errors.value(i, values[n])
@@ -1154,11 +1153,11 @@ class MessageCodec:
         if self.e2e is None:
             raise CodecError(f'message "{self.name}" of {self.source} is not E2E protected')
         if len(data) != self.length:
-            raise self.errors("", ()).length(len(data), self.length)
+            raise self._errors("", ()).length(len(data), self.length)
         payload = bytearray(data)
         if counter is not None:
             if counter.__class__ is not int or not 0 <= counter < self.e2e.counter_modulus:
-                raise self.errors("", ()).counter(counter)
+                raise self._errors("", ()).counter(counter)
             lay = self._layouts[self.e2e.counter_signal]
             order: Literal["big", "little"] = "big" if lay.big_endian else "little"
             raw = int.from_bytes(payload, order)
@@ -1517,7 +1516,8 @@ class Codec:
 
     # -------------------------------------------------------------- compilation
 
-    def _compile(self, spec: FrameSpec, mcodec: MessageCodec) -> _Typed:
+    def _check_spec(self, spec: FrameSpec, mcodec: MessageCodec) -> dict[str, type]:
+        """Every one-line mismatch between a spec and its message; the field types."""
         source = self.matrix.source
         cls = spec.type
         cname = cls.__name__
@@ -1567,7 +1567,7 @@ class Codec:
                 raise CodecError(
                     f'FrameSpec "{spec.message}" wraps "{field}", which is not one of its fields'
                 )
-            lay = mcodec.layout(spec.fields[field])
+            lay = mcodec._layout(spec.fields[field])
             modulus = 1 << lay.length
             if lay.signed or lay.offset != 0 or lay.float_bits:
                 raise CodecError(
@@ -1580,21 +1580,29 @@ class Codec:
                     f"{lay.scale}; expected 2π/{modulus} = {math.tau / modulus}"
                 )
         for field, signal in spec.fields.items():
-            lay = mcodec.layout(signal)
+            lay = mcodec._layout(signal)
             if types[field] is not float and not lay.integer:
                 raise CodecError(
                     f'field "{field}" of {cname} is {types[field].__name__} but signal '
                     f'"{signal}" of message "{mcodec.name}" has scale {lay.scale} and offset '
                     f"{lay.offset}; expected integers"
                 )
-        order = tuple(field_of)  # data signals, DBC order
+        return types
+
+    def _compile(self, spec: FrameSpec, mcodec: MessageCodec) -> _Typed:
+        """The generated encoder and decoder of one spec (checked first)."""
+        types = self._check_spec(spec, mcodec)
+        cls = spec.type
+        cname = cls.__name__
+        field_of = {signal: field for field, signal in spec.fields.items()}
+        order = mcodec.data_signals()  # every one mapped (checked), DBC order
         wrap = {spec.fields[f] for f in spec.wrap}
         ns: dict[str, Any] = {"_C": cls, "_D": Decoded}
         # encode: attribute reads straight into the payload integer
-        ns["_e"] = mcodec.errors(f"{cname}: ", order)
+        ns["_e"] = mcodec._errors(f"{cname}: ", order)
         values = {s: f"frame.{field_of[s]}" for s in order}
         lines = ["def encode(frame, counter=None, timestamp=0.0):"]
-        lines += mcodec.pack_lines(values, wrap, spec.saturate)
+        lines += mcodec._pack_lines(values, wrap, spec.saturate)
         lines.append(
             f"    return _Message(timestamp=timestamp, arbitration_id={mcodec.frame_id}, "
             f"is_extended_id=False, is_fd={mcodec.is_fd}, dlc={mcodec.length}, "
@@ -1603,19 +1611,19 @@ class Codec:
         src_e = "\n".join(lines) + "\n"
         encode = _compile(src_e, "encode", f"<codec {cname} encode>", ns)
         # decode: payload integer straight into the dataclass and Decoded
-        ns = {"_C": cls, "_D": Decoded, "_e": mcodec.errors("", ())}
+        ns = {"_C": cls, "_D": Decoded, "_e": mcodec._errors("", ())}
         exprs = []
         for f in fields(cls):
             signal = spec.fields[f.name]
-            x = mcodec.value_expr(signal)
-            lay = mcodec.layout(signal)
+            x = mcodec._value_expr(signal)
+            lay = mcodec._layout(signal)
             if types[f.name] is bool:
                 x = f"{x} != 0"
             elif types[f.name] is float and lay.integer:
                 x = f"float({x})"
             exprs.append(x)
-        crc_lines, counter, ok = mcodec.e2e_exprs()
-        lines = ["def decode(msg):", "    data = msg.data", *mcodec.unpack_lines(), *crc_lines]
+        crc_lines, counter, ok = mcodec._e2e_exprs()
+        lines = ["def decode(msg):", "    data = msg.data", *mcodec._unpack_lines(), *crc_lines]
         lines += _ctor_lines("f", "_C", _fast_setters(cls, "_s", ns), exprs)
         lines += _ctor_lines(
             "o",
@@ -1778,17 +1786,15 @@ class Codec:
         CodecError
             Unknown message or field.
         """
-        typed = self._by_name.get(message)
-        if typed is None:
-            self.matrix.message(message)  # raises the unknown-message error
-            raise CodecError(f"unknown message {message!r}")  # pragma: no cover
+        self.matrix.message(message)  # the unknown-message error
+        typed = self._by_name[message]
         signal = typed.signal_of.get(field)
         if signal is None:
             raise CodecError(
                 f'message "{message}" has no field {field!r}; expected one of '
                 f"{list(typed.signal_of)}"
             )
-        return typed.codec.layout(signal).physical_range()
+        return typed.codec._layout(signal).physical_range()
 
     def _not_here(self, frame_type: type[Any]) -> CodecError:
         """The error for encoding a frame type that this codec's DBC does not carry."""
