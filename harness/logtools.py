@@ -328,6 +328,11 @@ def format_frame_id(frame_id: int, extended: bool) -> str:
 class DbcIndex:
     """A DBC's messages by (id, extended flag), and its nodes.
 
+    Plain cantools on the strictly loaded database rather than the compiled
+    :class:`~steer_sil.harness.codec.Matrix`: selecting frames by id, name or
+    sender and checking lengths works for any DBC, also one the Matrix does not
+    compile (multiplexed or container messages).
+
     Parameters
     ----------
     dbc

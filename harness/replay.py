@@ -49,6 +49,7 @@ from typing import Any
 
 import can
 import numpy as np
+import numpy.typing as npt
 
 from steer_sil.harness.clock import SPIN_NORMAL_S
 from steer_sil.harness.logtools import FrameSelection, LogFormatError, ReadStats, read_log
@@ -201,13 +202,16 @@ class ReplaySummary:
     log_span_s: float | None = None
     schedule_span_s: float | None = None
     wall_s: float = 0.0
-    lateness_s: Any = None  # numpy array of the sent frames' lateness, s
+    #: Lateness of every sent frame (send time minus deadline), s; empty with ``fast``.
+    lateness_s: npt.NDArray[np.float64] = field(
+        default_factory=lambda: np.zeros(0, dtype=np.float64)
+    )
     end_reason: str = ""
     error: str | None = None
 
     def lateness(self) -> dict[str, Any]:
         """p50/p99/max lateness in µs, or ``null`` figures with the reason."""
-        samples = 0 if self.lateness_s is None else int(self.lateness_s.size)
+        samples = int(self.lateness_s.size)
         if self.options.fast or samples == 0:
             reason = "--fast: no schedule" if self.options.fast else "no frame was sent"
             return {"p50_us": None, "p99_us": None, "max_us": None, "samples": 0,
