@@ -44,13 +44,18 @@ timeout
     including error frames) unless given in the spec. A message that never
     appears is *missing*, not timed out.
 alive counter / CRC (E2E, profile 2 style)
-    For the ids whose E2E is declared (DBC ``E2EDataID``, or the limits'
-    ``e2e``), each frame is checked by one injected callable
-    ``check(data) -> (counter, crc_ok)``. A frame with a bad CRC (or of a
-    length the check cannot read) is a *CRC failure* and its counter is not
-    used. For the frames with a good CRC, ``d = (counter - previous) mod M``
+    For the ids whose E2E is declared (DBC ``E2EDataID`` with ``E2EProfile``,
+    ``E2ECRCSignal``, ``E2ECounterSignal``, or the limits' ``e2e``), each frame
+    is checked by one injected callable ``check(data) -> (counter, crc_ok)``
+    (:class:`E2ECheck`; built from the compiled
+    :class:`~steer_sil.harness.codec.MessageCodec` of the message: profile P02,
+    CRC-8/AUTOSAR over the payload bytes except the CRC byte, then the data id).
+    A frame with a bad CRC (or of a length the check cannot read) is a *CRC
+    failure* and its counter is not used, as an AUTOSAR receiver discards it.
+    For the frames with a good CRC, ``d = (counter - previous good) mod M``
     (``M`` the counter modulus): ``d == 0`` is a *repeat*, ``d > 1`` a *gap*
-    that lost ``d - 1`` frames.
+    that lost ``d - 1`` frames, so the frame after a CRC failure shows a gap
+    of one lost frame.
 bus load
     Bits of every data and remote frame (classic CAN, worst-case stuffing,
     interframe space included: :func:`steer_sil.harness.busload.frame_bits`)
@@ -82,6 +87,7 @@ the log start (``origin``).
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import types
 from array import array
@@ -91,10 +97,17 @@ from typing import Any
 
 import can
 import numpy as np
-from cantools.autosar import compute_profile2_crc
 from numpy.typing import NDArray
 
 from steer_sil.harness.busload import BAUDRATE_ATTRIBUTE, BusLoadError, bus_load, frame_bits
+from steer_sil.harness.codec import (
+    COUNTER_SIGNAL_ATTRIBUTE,
+    CRC_SIGNAL_ATTRIBUTE,
+    DATA_ID_ATTRIBUTE,
+    CodecError,
+    MessageCodec,
+)
+from steer_sil.harness.logtools import SelectionError, format_frame_id, parse_frame_id
 from steer_sil.harness.timing_limits import (
     DEFAULT_LOAD_MAX,
     E2EOverride,
@@ -119,20 +132,11 @@ __all__ = [
     "TimingSpec",
     "analyse",
     "build_spec",
-    "format_frame_id",
     "parse_frame_key",
 ]
 
 #: Tolerance of the gap comparisons, s (half the 1 µs resolution of candump/ASC logs).
 TOLERANCE_S = 0.5e-6
-
-E2E_DATA_ID_ATTRIBUTE = "E2EDataID"
-E2E_CRC_SIGNAL_ATTRIBUTE = "E2ECRCSignal"
-E2E_COUNTER_SIGNAL_ATTRIBUTE = "E2ECounterSignal"
-E2E_PROFILE_ATTRIBUTE = "E2EProfile"
-DEFAULT_CRC_SIGNAL = "CRC"
-DEFAULT_COUNTER_SIGNAL = "Counter"
-SUPPORTED_PROFILES = ("P02",)
 
 FrameKey = tuple[int, bool]
 FloatArray = NDArray[np.float64]
@@ -140,15 +144,6 @@ FloatArray = NDArray[np.float64]
 
 class TimingConfigError(ValueError):
     """The spec cannot be built: a limit names an unknown message, a bad E2E layout, ..."""
-
-
-def format_frame_id(frame_id: int, extended: bool) -> str:
-    """``0x0A0`` for a standard id, ``0x18EBFF00`` for an extended one.
-
-    >>> format_frame_id(0xA0, False), format_frame_id(0x18EBFF00, True)
-    ('0x0A0', '0x18EBFF00')
-    """
-    return f"0x{frame_id:08X}" if extended else f"0x{frame_id:03X}"
 
 
 def parse_frame_key(text: str) -> FrameKey | None:
@@ -159,13 +154,15 @@ def parse_frame_key(text: str) -> FrameKey | None:
     >>> parse_frame_key("0x0A0"), parse_frame_key("0x18EBFF00"), parse_frame_key("TAS_Torque")
     ((160, False), (418119424, True), None)
     """
-    t = text.strip()
-    try:
-        value = int(t, 16) if t.lower().startswith("0x") else int(t, 10)
-    except ValueError:
+    t = text.strip().lower()
+    if not t or not (t[0].isdigit()):
         return None
-    if not 0 <= value <= 0x1FFFFFFF:
-        raise TimingConfigError(f"expected a frame id in 0x0..0x1FFFFFFF, got {text!r}")
+    try:
+        value = parse_frame_id(t)
+    except SelectionError as e:
+        if t.startswith("0x") or t.isdigit():
+            raise TimingConfigError(str(e)) from e
+        return None  # a name that starts with a digit
     return value, value > 0x7FF
 
 
@@ -192,8 +189,8 @@ class E2ECheck:
     counter_modulus: int
     data_id: int
     profile: str = "P02"
-    crc_signal: str = DEFAULT_CRC_SIGNAL
-    counter_signal: str = DEFAULT_COUNTER_SIGNAL
+    crc_signal: str = "CRC"
+    counter_signal: str = "Counter"
 
 
 @dataclass(frozen=True, slots=True)
@@ -351,95 +348,84 @@ class TimingSpec:
         return self._index.get(key)
 
 
-# --------------------------------------------------------------- E2E adapter
+# ------------------------------------------------------------------------- E2E
 
 
-def _e2e_check(message: Any, data_id: int, crc_signal: str, counter_signal: str) -> E2ECheck:
-    """The E2E check of one cantools message (profile 2 style, CRC-8/AUTOSAR 0x2F).
+class _WithE2E:
+    """A cantools message seen with the limits' E2E attributes added to its own.
 
-    The CRC covers the payload bytes except the CRC byte, followed by the data
-    id (:func:`cantools.autosar.compute_profile2_crc`, which expects the CRC in
-    byte 0: for another byte position the payload is passed with that byte
-    moved to the front). The counter is the raw value of ``counter_signal``.
-
-    Raises
-    ------
-    TimingConfigError
-        A signal is missing, or the CRC is not one whole byte.
+    :class:`~steer_sil.harness.codec.MessageCodec` reads the E2E parameters from
+    ``message.dbc.attributes[...].value``; this view adds the limits' ``e2e``
+    there without changing the loaded database.
     """
-    names = {s.name for s in message.signals}
-    for sig_name in (crc_signal, counter_signal):
-        if sig_name not in names:
-            raise TimingConfigError(
-                f'message "{message.name}" declares E2E but has no signal "{sig_name}"; '
-                f"expected one of {sorted(names)}"
-            )
-    crc = message.get_signal_by_name(crc_signal)
-    start_bit = crc.start if crc.byte_order == "little_endian" else crc.start - 7
-    if crc.length != 8 or start_bit % 8 != 0:
-        raise TimingConfigError(
-            f'E2E CRC signal "{crc_signal}" of message "{message.name}" is '
-            f"{crc.start}|{crc.length}; expected one whole byte (8 bits on a byte boundary)"
-        )
-    crc_byte = start_bit // 8
-    length = int(message.length)
-    counter_sig = message.get_signal_by_name(counter_signal)
-    modulus = 1 << int(counter_sig.length)
 
-    def check(data: bytes) -> tuple[int, bool]:
-        if len(data) != length:
-            raise ValueError(f"expected {length} bytes, got {len(data)}")
-        raw = message.decode(data, decode_choices=False, scaling=False)
-        payload = data if crc_byte == 0 else (
-            data[crc_byte : crc_byte + 1] + data[:crc_byte] + data[crc_byte + 1 :]
-        )
-        return int(raw[counter_signal]), compute_profile2_crc(payload, data_id) == data[crc_byte]
+    def __init__(self, message: Any, attributes: Mapping[str, Any]) -> None:
+        own = dict(message.dbc.attributes) if message.dbc is not None else {}
+        own.update({k: types.SimpleNamespace(value=v) for k, v in attributes.items()})
+        self._message = message
+        self.dbc = types.SimpleNamespace(attributes=own)
 
-    return E2ECheck(
-        check=check,
-        counter_modulus=modulus,
-        data_id=data_id,
-        profile="P02",
-        crc_signal=crc_signal,
-        counter_signal=counter_signal,
-    )
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._message, name)
 
 
-def _attribute(message: Any, name: str) -> Any:
-    attrs = message.dbc.attributes if message.dbc is not None else {}
-    return attrs[name].value if name in attrs else None
+def _e2e_for(
+    message: Any, override: E2EOverride | None, defaults: Mapping[str, Any], source: str
+) -> tuple[E2ECheck | None, str | None]:
+    """The E2E check of a DBC message: the compiled :class:`MessageCodec`'s ``check``.
 
-
-def _e2e_for(message: Any, override: E2EOverride | None) -> tuple[E2ECheck | None, str | None]:
-    """E2E of a DBC message from its attributes and the limits' override."""
-    data_id = _attribute(message, E2E_DATA_ID_ATTRIBUTE)
-    declared = data_id is not None
-    if override is not None and override.data_id is not None:
-        data_id = override.data_id
-    if data_id is None:
-        if override is not None:
+    Declared by the DBC (``E2EDataID``, with ``E2EProfile``/``E2ECRCSignal``/
+    ``E2ECounterSignal`` or their DBC-wide defaults) or by the limits' ``e2e``.
+    A DBC declaration the codec cannot check (another profile, a CRC that is no
+    whole byte, ...) is reported as a note, not an error: the rest of a
+    third-party matrix is still timed; a limits declaration that does not fit
+    is a :class:`TimingConfigError`.
+    """
+    declared = message.dbc is not None and DATA_ID_ATTRIBUTE in message.dbc.attributes
+    if override is None and not declared:
+        return None, None
+    target = message
+    if override is not None:
+        if override.data_id is None and not declared:
             raise TimingConfigError(
                 f"limits: message.{message.name}.e2e needs data_id: the DBC has no "
-                f"{E2E_DATA_ID_ATTRIBUTE} for it"
+                f"{DATA_ID_ATTRIBUTE} for it"
             )
-        return None, None
-    crc_signal = str(_attribute(message, E2E_CRC_SIGNAL_ATTRIBUTE) or DEFAULT_CRC_SIGNAL)
-    counter_signal = str(
-        _attribute(message, E2E_COUNTER_SIGNAL_ATTRIBUTE) or DEFAULT_COUNTER_SIGNAL
-    )
-    if override is not None:
-        crc_signal = override.crc_signal or crc_signal
-        counter_signal = override.counter_signal or counter_signal
-    profile = str(_attribute(message, E2E_PROFILE_ATTRIBUTE) or "P02")
-    if profile not in SUPPORTED_PROFILES:
-        note = f"E2E profile {profile!r} not supported (expected {', '.join(SUPPORTED_PROFILES)})"
-        return None, note
+        extra = {
+            key: value
+            for key, value in (
+                (DATA_ID_ATTRIBUTE, override.data_id),
+                (CRC_SIGNAL_ATTRIBUTE, override.crc_signal),
+                (COUNTER_SIGNAL_ATTRIBUTE, override.counter_signal),
+            )
+            if value is not None
+        }
+        target = _WithE2E(message, extra)
     try:
-        return _e2e_check(message, int(data_id), crc_signal, counter_signal), None
-    except TimingConfigError as e:
-        if declared and override is None:
-            return None, str(e)  # a DBC of its own conventions: report, do not fail
-        raise
+        codec = MessageCodec(target, source, defaults)
+    except CodecError as e:
+        if override is None:
+            return None, f"E2E not checked: {e}"
+        raise TimingConfigError(f"limits: message.{message.name}.e2e: {e}") from e
+    e2e = codec.e2e
+    if e2e is None:  # pragma: no cover - a DATA_ID_ATTRIBUTE makes the codec protect it
+        return None, None
+
+    def check(data: bytes) -> tuple[int, bool]:
+        counter, ok = codec.check(data)  # CodecError (a ValueError) for a wrong length
+        return int(counter or 0), bool(ok)
+
+    return (
+        E2ECheck(
+            check=check,
+            counter_modulus=e2e.counter_modulus,
+            data_id=e2e.data_id,
+            profile=e2e.profile,
+            crc_signal=e2e.crc_signal,
+            counter_signal=e2e.counter_signal,
+        ),
+        None,
+    )
 
 
 # ------------------------------------------------------------------ spec builder
@@ -456,9 +442,14 @@ def _resolve(db: Any, text: str, by_name: Mapping[str, Any], where: str) -> tupl
         return (int(m.frame_id), bool(m.is_extended_frame)), str(m.name)
     key = parse_frame_key(text)
     if key is None:
+        names = sorted(by_name)
+        if len(names) <= 20:
+            hint = f"expected one of {', '.join(names) or '(no messages)'} or an id 0x<hex>"
+        else:
+            close = difflib.get_close_matches(text, names, n=3)
+            hint = f"closest {', '.join(close)}" if close else f"{len(names)} messages"
         raise TimingConfigError(
-            f"limits: {where} names {text!r}, which is not a message of the DBC nor an id; "
-            f"expected one of {', '.join(sorted(by_name)) or '(no messages)'} or 0x<hex>"
+            f"limits: {where} names {text!r}, which is not a message of the DBC nor an id; {hint}"
         )
     return key, format_frame_id(*key)
 
@@ -501,21 +492,27 @@ def build_spec(
     lim = limits if limits is not None else TimingLimits()
     d = lim.defaults
     by_name = {str(m.name): m for m in db.messages}
+    # DBC-wide attribute defaults (BA_DEF_DEF_): the E2E parameters a message does not set
+    defaults: dict[str, Any] = {}
+    if db.dbc is not None:
+        for key, definition in db.dbc.attribute_definitions.items():
+            defaults[key] = definition.default_value
+    source_name = dbc_name or "the database"
     by_key = {(int(m.frame_id), bool(m.is_extended_frame)): m for m in db.messages}
     per_key: dict[FrameKey, MessageLimits] = {}
-    for ml in lim.messages:
-        key, _ = _resolve(db, ml.message, by_name, f"message.{ml.message}")
+    for entry in lim.messages:
+        key, _ = _resolve(db, entry.message, by_name, f"message.{entry.message}")
         if key in per_key:
             raise TimingConfigError(
-                f"limits: message.{ml.message} and message.{per_key[key].message} name the "
+                f"limits: message.{entry.message} and message.{per_key[key].message} name the "
                 f"same frame {format_frame_id(*key)}; expected one table per message"
             )
-        if ml.e2e is not None and key not in by_key:
+        if entry.e2e is not None and key not in by_key:
             raise TimingConfigError(
-                f"limits: message.{ml.message}.e2e needs a DBC message (the signals); "
+                f"limits: message.{entry.message}.e2e needs a DBC message (the signals); "
                 f"{format_frame_id(*key)} is not in the DBC"
             )
-        per_key[key] = ml
+        per_key[key] = entry
 
     frames: list[FrameSpec] = []
     for key in list(by_key) + [k for k in per_key if k not in by_key]:
@@ -537,7 +534,7 @@ def build_spec(
             cycle_s, source = (ml.cycle_ms / 1000.0 if ml.cycle_ms > 0 else None), "limits"
         e2e, note = (None, None)
         if message is not None:
-            e2e, note = _e2e_for(message, ml.e2e if ml is not None else None)
+            e2e, note = _e2e_for(message, ml.e2e if ml is not None else None, defaults, source_name)
 
         def pick(name: str, default: int, ml: MessageLimits | None = ml) -> int:
             value = getattr(ml, name) if ml is not None else None
@@ -1201,12 +1198,14 @@ def _bus_stats(
         lengths[-1] = rest
     inside = (times >= origin) & (times <= end)
     k = np.clip(np.floor((times[inside] - origin) / w).astype(np.int64), 0, n - 1)
-    per = np.bincount(k, weights=bits[inside].astype(np.float64), minlength=n)
+    per = np.bincount(k, weights=bits[inside].astype(np.float64), minlength=n).astype(
+        np.float64
+    )
     loads = per / (spec.bitrate * lengths)
     considered = loads[:full] if full else loads
     base["total_bits"] = int(bits[inside].sum())
     return BusLoadStats(
-        window_starts_s=np.arange(n) * w,
+        window_starts_s=np.arange(n, dtype=np.float64) * w,
         window_lengths_s=lengths,
         window_bits=per,
         window_loads=loads,

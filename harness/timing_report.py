@@ -14,7 +14,6 @@ with its limits drawn.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterable, Sequence
@@ -23,13 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from steer_sil.harness.timing import (
-    FrameStats,
-    LatencyStats,
-    LimitCheck,
-    TimingResult,
-    format_frame_id,
-)
+from steer_sil.harness.logtools import format_frame_id, write_strict_json
+from steer_sil.harness.timing import FrameStats, LatencyStats, LimitCheck, TimingResult
 
 __all__ = [
     "MAX_EVENTS",
@@ -233,8 +227,7 @@ def timing_to_dict(result: TimingResult) -> dict[str, Any]:
 def write_json(result: TimingResult, path: str | os.PathLike[str]) -> Path:
     """Write ``timing.json`` (strict JSON: NaN and infinities refused)."""
     p = Path(path)
-    p.write_text(json.dumps(timing_to_dict(result), indent=2, allow_nan=False) + "\n",
-                 encoding="utf-8")
+    write_strict_json(p, timing_to_dict(result))
     return p
 
 
@@ -358,24 +351,26 @@ def plot_timing(result: TimingResult, path: str | os.PathLike[str]) -> Path:
     spec = result.spec
 
     ax = fig.add_subplot(grid[0, :])
+    top = 1.15 * spec.timeout_cycles  # gaps above are drawn at the top edge
     for f in result.frames:
         if f.count < 2 or f.cycle_s is None:
             continue
         t = f.timestamps[1:] - (result.origin or 0.0)
-        ax.plot(t, f.gaps_s / f.cycle_s, ".", ms=2, label=f.spec.name or f.spec.label)
+        ratio = np.minimum(f.gaps_s / f.cycle_s, top)
+        ax.plot(t, ratio, ".", ms=2, label=f.spec.name or f.spec.label)
         late = np.asarray(f.late_times_s)
         early = np.asarray(f.early_times_s)
         for times, marker in ((late, "x"), (early, "+")):
             if times.size:
                 idx = np.searchsorted(t, times)
                 idx = idx[idx < t.size]
-                ax.plot(t[idx], f.gaps_s[idx] / f.cycle_s, marker, color="red", ms=6)
+                ax.plot(t[idx], ratio[idx], marker, color="red", ms=6)
     for level, style in ((spec.upper_factor, "--"), (spec.lower_factor, "--"),
                          (spec.timeout_cycles, ":")):
         ax.axhline(level, color="grey", ls=style, lw=0.8)
-    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(0.0, top * 1.02)
     ax.set_xlabel("time from log start / s")
-    ax.set_ylabel("gap / cycle time")
+    ax.set_ylabel(f"gap / cycle time (cut at {top:g})")
     ax.set_title(
         f"gaps over time (violations red: x late, + early; lines {spec.lower_factor:g}, "
         f"{spec.upper_factor:g}, timeout {spec.timeout_cycles:g} cycles)"
@@ -419,8 +414,9 @@ def plot_timing(result: TimingResult, path: str | os.PathLike[str]) -> Path:
 
     for i, f in enumerate(hist):
         ax = fig.add_subplot(grid[2 + i // cols, i % cols])
-        ax.hist(f.gaps_s * 1e3, bins=50, color="tab:blue")
-        ax.set_yscale("log")
+        right = max(f.gaps_s.max(), f.timeout_s or 0.0, f.upper_s or 0.0) * 1.05e3
+        bins = np.linspace(0.0, right, 150).tolist()
+        ax.hist(f.gaps_s * 1e3, bins=bins, color="tab:blue", log=True)
         for x, color, style in ((f.cycle_s, "green", "-"), (f.lower_s, "red", "--"),
                                 (f.upper_s, "red", "--"), (f.timeout_s, "black", ":")):
             if x is not None:
@@ -433,7 +429,8 @@ def plot_timing(result: TimingResult, path: str | os.PathLike[str]) -> Path:
         ax.text(0.5, 0.5, "no timed frame id (no cycle times)", ha="center", va="center",
                 transform=ax.transAxes)
         ax.set_axis_off()
-    fig.tight_layout()
+    # fixed margins: tight_layout costs more than the drawing itself
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.96, bottom=0.05, hspace=0.55, wspace=0.22)
     p = Path(path)
     fig.savefig(p, dpi=80)
     return p

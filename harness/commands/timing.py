@@ -6,15 +6,14 @@ import argparse
 import dataclasses
 import math
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import can
 import cantools
 
 from steer_sil import dbc as bundled
 from steer_sil.harness.cli import ConfigError
+from steer_sil.harness.logtools import LogFormatError, ReadStats, read_log
 from steer_sil.harness.timing import TimingConfigError, analyse, build_spec
 from steer_sil.harness.timing_limits import (
     LatencyLimits,
@@ -24,7 +23,7 @@ from steer_sil.harness.timing_limits import (
 )
 from steer_sil.harness.timing_report import format_report, write_outputs
 
-__all__ = ["add_subparser", "load_dbc", "read_frames", "run"]
+__all__ = ["add_subparser", "load_dbc", "run"]
 
 
 def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
@@ -103,38 +102,6 @@ def load_dbc(text: str) -> tuple[Any, list[str]]:
     return db, notes
 
 
-def read_frames(path: Path) -> Iterator[can.Message]:
-    """The frames of a log in file order (``can.LogReader``; the suffix picks the format).
-
-    Raises
-    ------
-    ConfigError
-        No such file, an unknown format, or a file the reader cannot parse.
-    """
-    if not path.is_file():
-        raise ConfigError(f"no such log file: {str(path)!r}")
-    try:
-        reader = can.LogReader(path)
-    except Exception as e:  # unknown suffix (ValueError), missing optional module, ...
-        raise ConfigError(f"cannot read log {str(path)!r}: {e}") from e
-    count = 0
-    try:
-        it = iter(reader)
-        while True:
-            try:
-                msg = next(it)
-            except StopIteration:
-                return
-            except Exception as e:  # readers raise ValueError, struct.error, ...
-                raise ConfigError(
-                    f"cannot read log {str(path)!r} after {count} frames: {e}"
-                ) from e
-            count += 1
-            yield msg
-    finally:
-        reader.stop()
-
-
 def _limits(args: argparse.Namespace) -> TimingLimits:
     limits = load_limits(args.limits) if args.limits is not None else TimingLimits()
     overrides = {
@@ -168,17 +135,22 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.pace) and args.pace > 0):
         raise ConfigError(f"expected --pace R > 0, got {args.pace}")
     log = Path(args.log)
-    if not log.is_file():
-        raise ConfigError(f"no such log file: {str(log)!r}")
     try:
         limits = _limits(args)
         db, notes = load_dbc(args.dbc)
-        spec = build_spec(
-            db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes
-        )
-    except (TimingLimitsError, TimingConfigError) as e:
+        spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes)
+        stats = ReadStats()
+        frames = read_log(log, stats)  # checks the file and its format here
+        try:
+            result = analyse(frames, spec)
+        finally:
+            frames.close()
+    except (TimingLimitsError, TimingConfigError, LogFormatError) as e:
         raise ConfigError(str(e)) from e
-    result = analyse(read_frames(log), spec)
+    if stats.malformed:
+        note = f"{stats.malformed} malformed log lines skipped (first: {stats.first_malformed})"
+        spec = dataclasses.replace(spec, notes=(*spec.notes, note))
+        result = dataclasses.replace(result, spec=spec)
     out = args.out if args.out is not None else log.parent
     try:
         json_path, png_path = write_outputs(result, out)
