@@ -44,9 +44,11 @@ Timing
 typed round trip (dataclass → ``can.Message`` → :class:`Decoded`, CRC
 included) against cantools' ``Message.encode`` + ``Message.decode`` of the
 same frames. On the development machine (CPython 3.11, cantools 45.1,
-python-can 4.6; medians): ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes, E2E)
-about 3.5 µs per frame compiled vs about 10-11 µs with cantools (which
-builds neither the ``can.Message`` nor the CRC).
+python-can 4.6; medians of 9 x 20 000 calls, idle machine): ``ECU_MotorCmd``
+and ``AS_Status`` (8 bytes, E2E) 3.7-3.9 µs per frame compiled vs 10.3-10.7 µs
+with cantools, which builds neither the ``can.Message`` nor the CRC (the
+cantools-based codec this one replaced took 15-22 µs for these frames). A
+constructed codec costs about 15 ms (the generated source is compiled once).
 
 Examples
 --------
