@@ -1,56 +1,202 @@
-"""The ECU process: ``receive → decode → EpsController.step → encode → send``.
+"""The ECU node: ``receive → decode → ECU software → encode → send``, for any system.
 
-The ECU node owns ``EPS_ECU`` of ``eps.dbc``. It feeds every received sensor
-frame (value, alive counter, CRC result) to :class:`ecu.controller.EpsController`
-— which does the E2E and plausibility checks — and sends ``ECU_MotorCmd``
-every cycle and ``ECU_Status`` every 10 ms.
+:class:`EcuCore` is the node without a bus: an ECU adapter
+(:class:`steer_sil.harness.system.EcuAdapter`: the system's own ECU software or a
+user's class named by ``[ecu] class``), the codec, the alive counters of the
+frames it sends. It feeds every received input frame to the adapter (which does
+the E2E and plausibility checks of the ECU software); a frame of an input that
+cannot be decoded (wrong length) is reported to the adapter as invalid. Which
+outputs are due in a cycle comes from their DBC cycle times.
 
-* **lockstep** — event-driven by the plant: after ``SIL_Tick(k)`` and every
-  sensor frame due at tick k has arrived (due = cycle time from the DBC), it
-  runs cycle k at simulated time ``k·dt``, sends its frames and ``SIL_Ack(k)``.
-  A retransmitted tick that was already answered is answered again from the
-  cache (same bytes), so a lost answer costs no determinism. Frames whose
-  counter repeats the last one (retransmissions) are not fed twice.
-* **realtime** — its own fixed 1 kHz schedule on the monotonic clock (sleep,
-  then spin; ``SCHED_FIFO`` when permitted): drain the receive queue, step,
-  send; overruns are counted. ``SIL_*`` frames are not needed.
+:class:`EcuNode` drives the core on a bus:
+
+* **lockstep** — event-driven by the plant (:mod:`steer_sil.harness.lockstep`):
+  the frames of a segment are fed when its ``SIL_Tick`` shows it complete; on an
+  ``ANSWER`` tick the ECU runs its cycle and sends its frames and
+  ``SIL_Ack(k)``. A copy of a tick it has answered makes it send the same
+  answer again (cached bytes); an incomplete segment makes it ask for what is
+  missing; idle with an empty queue it says what it waits for
+  (``SIL_Request``). Before the plant's first frame it waits as long as it
+  takes (the launcher or the user supervises start-up); afterwards a plant
+  silent for ``peer_timeout_s`` counts as lost.
+* **realtime** — its own fixed schedule on the monotonic clock (sleep, then
+  spin; ``SCHED_FIFO`` when permitted): each cycle takes in at most a bounded
+  number of received frames (the output deadline comes first; a backlog is
+  counted), stamps them with their arrival time (the kernel's receive time
+  stamp where the bus gives one), runs the ECU software and sends the due
+  outputs, scheduled on the clock (skipped cycles do not stretch their period).
 """
 
 from __future__ import annotations
 
+import importlib
+import math
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 
-from steer_sil.ecu.calibration import load_calibration
-from steer_sil.ecu.controller import EcuOutput, EpsController
 from steer_sil.harness.clock import RealtimeLoop
-from steer_sil.harness.codec import (
-    Codec,
-    Decoded,
-    EcuStatus,
-    Frame,
-    InvRotor,
-    InvStatus,
-    MotorCmd,
-    SilAck,
-    SilControl,
-    SilTick,
-    TasTorque,
-    VgwVehicle,
+from steer_sil.harness.codec import Codec, CodecError
+from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.lockstep import (
+    NO_TICK,
+    PEER_TIMEOUT_S,
+    REQUEST_FRAMES_MISSING,
+    REQUEST_WAITING,
+    TICK_ANSWER,
+    WAITING_FIRST_S,
+    WAITING_MAX_S,
+    Segment,
 )
-from steer_sil.harness.node import Mode, StopFlag
+from steer_sil.harness.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario import Scenario
-from steer_sil.harness.transport import recv_soon
+from steer_sil.harness.system import EcuAdapter, System
+from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready
 
-__all__ = ["EcuNode", "EcuResult"]
+__all__ = ["EcuConfigError", "EcuCore", "EcuNode", "EcuResult", "load_ecu_class", "make_ecu"]
 
-_SENSOR_FRAMES = ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status")
+
+class EcuConfigError(ValueError):
+    """``[ecu] class`` names nothing importable, or not an ECU adapter."""
+
+
+def load_ecu_class(path: str) -> type:
+    """Import ``"package.module:ClassName"``.
+
+    Raises
+    ------
+    EcuConfigError
+        The module or the class cannot be found (one line with the cause).
+    """
+    module_name, sep, attr = path.partition(":")
+    if not sep or not module_name or not attr:
+        raise EcuConfigError(f"ecu class {path!r}: expected 'package.module:ClassName'")
+    try:
+        obj: Any = importlib.import_module(module_name)
+        for part in attr.split("."):
+            obj = getattr(obj, part)
+    except ImportError as e:
+        raise EcuConfigError(f"ecu class {path!r}: cannot import {module_name!r}: {e}") from e
+    except AttributeError:
+        raise EcuConfigError(f"ecu class {path!r}: {module_name!r} has no {attr!r}") from None
+    if not isinstance(obj, type):
+        raise EcuConfigError(f"ecu class {path!r} is a {type(obj).__name__}, expected a class")
+    return obj
+
+
+def make_ecu(
+    system: System, scenario: Scenario, codec: Codec, ecu_class: type | None = None
+) -> EcuAdapter:
+    """The ECU adapter of a run: ``ecu_class``, else ``[ecu] class``, else the system's.
+
+    A user class is constructed as ``cls(scenario, codec)`` and must implement
+    :class:`~steer_sil.harness.system.EcuAdapter` (e.g. by subclassing
+    :class:`~steer_sil.harness.system.EcuBase`); its inputs and outputs must be
+    messages of the system's DBC.
+    """
+    cls = ecu_class
+    if cls is None and scenario.ecu.class_path is not None:
+        cls = load_ecu_class(scenario.ecu.class_path)
+    if cls is None:
+        return system.ecu(scenario, codec)
+    name = f"{cls.__module__}:{cls.__qualname__}"
+    try:
+        ecu = cls(scenario, codec)
+    except (TypeError, ValueError) as e:
+        raise EcuConfigError(f"ecu class {name}: cannot construct it with "
+                             f"(scenario, codec): {e}") from e
+    if not isinstance(ecu, EcuAdapter):
+        missing = [a for a in ("inputs", "outputs", "period_s", "feed", "invalid", "cycle",
+                               "stats") if not hasattr(ecu, a)]
+        raise EcuConfigError(f"ecu class {name} is not an ECU adapter: it lacks "
+                             f"{', '.join(missing)}")
+    known = set(codec.message_names)
+    for msg in (*ecu.inputs, *ecu.outputs):
+        if msg not in known:
+            raise EcuConfigError(f"ecu class {name} names message {msg!r}, which "
+                                 f"{codec.path.name} does not have")
+    if not (math.isfinite(ecu.period_s) and ecu.period_s > 0):
+        raise EcuConfigError(f"ecu class {name}: period_s must be > 0 s, got {ecu.period_s}")
+    return ecu
+
+
+class EcuCore:
+    """The ECU node without a bus (see the module docstring).
+
+    Parameters
+    ----------
+    adapter : EcuAdapter
+        The ECU software.
+    codec : Codec
+        The system's codec.
+    dt_s : float
+        Base tick of the plant, s (lockstep output schedule).
+    """
+
+    def __init__(self, adapter: EcuAdapter, codec: Codec, dt_s: float = 1e-3) -> None:
+        self.adapter = adapter
+        self.codec = codec
+        self.dt_s = dt_s
+        self.period_s = adapter.period_s
+        self.inputs = frozenset(adapter.inputs)
+        self._input_ids = {codec.frame_id(n): n for n in adapter.inputs}
+        self.schedule = Periodic({n: _cycle(codec, n) for n in adapter.outputs},
+                                 tolerance_s=0.5 * self.period_s)
+        self._counters: dict[str, int] = {}
+        self._modulus = {n: (codec.matrix.message(n).e2e.counter_modulus
+                             if codec.protected(n) else 0) for n in adapter.outputs}
+        self.frames_fed = 0
+        self.invalid_frames = 0
+        self.sent_by_message: dict[str, int] = dict.fromkeys(adapter.outputs, 0)
+
+    def feed(self, msg: can.Message, t: float) -> bool:
+        """Give a received frame to the ECU software at ``t`` (s); False if not an input."""
+        if msg.is_extended_id:
+            return False
+        name = self._input_ids.get(msg.arbitration_id)
+        if name is None:
+            return False
+        try:
+            d = self.codec.decode(msg)
+        except CodecError:
+            self.invalid_frames += 1
+            self.adapter.invalid(name, t, "length")
+            return True
+        self.frames_fed += 1
+        self.adapter.feed(d, t)
+        return True
+
+    def cycle(self, t: float, due: Sequence[str]) -> list[can.Message]:
+        """Run one control cycle at ``t`` (s); the encoded frames of the due outputs."""
+        out: list[can.Message] = []
+        enc = self.codec.encode
+        for f in self.adapter.cycle(t, due):
+            name = self.codec.message_name(type(f))
+            mod = self._modulus.get(name, 0)
+            if mod:
+                c = (self._counters.get(name, -1) + 1) % mod
+                self._counters[name] = c
+                out.append(enc(f, counter=c))
+            else:
+                out.append(enc(f))
+            self.sent_by_message[name] = self.sent_by_message.get(name, 0) + 1
+        return out
+
+    def due_at_tick(self, k: int) -> list[str]:
+        """Outputs due at plant tick ``k`` in simulated time."""
+        return self.schedule.due_at_tick(k, self.dt_s)
+
+
+def _cycle(codec: Codec, name: str) -> float | None:
+    try:
+        return codec.cycle_time_s(name)
+    except CodecError:
+        return None
 
 
 @dataclass
@@ -59,9 +205,14 @@ class EcuResult:
 
     cycles: int = 0
     frames_sent: int = 0
+    frames_sent_by_message: dict[str, int] = field(default_factory=dict)
+    frames_resent: int = 0
     frames_received: int = 0
     duplicate_frames: int = 0
     answers_resent: int = 0
+    requests_sent: int = 0
+    invalid_frames: int = 0
+    backlog_cycles: int = 0
     end_reason: str = ""
     controller: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, Any] = field(default_factory=dict)
@@ -71,111 +222,38 @@ class EcuResult:
         return dict(self.__dict__)
 
 
-class EpsEcuSystem:
-    """The EPS ECU software behind its CAN interface (``EPS_ECU`` of ``eps.dbc``).
-
-    The adapter between :class:`ecu.controller.EpsController` and the node
-    loop: it feeds decoded input frames to the controller and turns its output
-    into ``ECU_MotorCmd`` (every cycle) and ``ECU_Status`` (every 10 ms).
-    """
-
-    dbc = "eps"
-    sensor_frames = _SENSOR_FRAMES
-    command_frame = "ECU_MotorCmd"
-
-    def __init__(self, scen: Scenario, codec: Codec, tick_s: float) -> None:
-        cal = load_calibration(scen.ecu.calibration)
-        # command/status saturation at the frame ranges of the system's matrix
-        self.limits = (
-            {"current": 600.0, "field": 1000.0, "support": 20000.0, "motor": 1000.0}
-            if scen.system == "ebus"
-            else {"current": 204.7, "field": 1023.0, "support": 300.0, "motor": 30.0}
-        )
-        self.period_s = codec.cycle_time_s("ECU_MotorCmd")
-        self.controller = EpsController(cal, dt_s=self.period_s, assist_enabled=scen.ecu.assist)
-        self._status_every = max(1, round(codec.cycle_time_s("ECU_Status") / tick_s))
-
-    def feed(self, d: Decoded, t: float) -> None:
-        """One decoded input frame at time ``t`` (s)."""
-        assert d.counter is not None and d.crc_ok is not None
-        c = self.controller
-        f = d.frame
-        if isinstance(f, TasTorque):
-            c.on_hand_torque(t, d.counter, d.crc_ok, f.hand_torque_Nm, f.status)
-        elif isinstance(f, InvRotor):
-            c.on_rotor(t, d.counter, d.crc_ok, f.rotor_speed_rad_s, f.rotor_angle_rad,
-                       f.inverter_state)
-        elif isinstance(f, VgwVehicle):
-            c.on_vehicle(t, d.counter, d.crc_ok, f.vehicle_speed_kph, f.steering_wheel_angle_deg)
-        elif isinstance(f, InvStatus):
-            c.on_inverter_status(t, d.counter, d.crc_ok, f.ids_A, f.iqs_A, f.dc_voltage_V,
-                                 f.inverter_state, f.fault_bits)
-
-    def cycle(self, k: int, t: float) -> list[Frame]:
-        """Run the control cycle at tick ``k`` (time ``t``); the frames to send."""
-        y: EcuOutput = self.controller.step(t)
-        lim = self.limits
-        out: list[Frame] = [
-            MotorCmd(
-                ids_ref_A=_clip(y.ids_ref_A, lim["current"]),
-                iqs_ref_A=_clip(y.iqs_ref_A, lim["current"]),
-                field_angle_rad=y.field_angle_rad,
-                field_speed_rad_s=_clip(y.field_speed_rad_s, lim["field"]),
-                enable=y.enable,
-            )
-        ]
-        if k % self._status_every == 0:
-            out.append(
-                EcuStatus(
-                    state=int(y.state),
-                    dtc=y.dtc,
-                    support_torque_ref_Nm=_clip(y.support_torque_ref_Nm, lim["support"]),
-                    motor_torque_ref_Nm=_clip(y.motor_torque_ref_Nm, lim["motor"]),
-                )
-            )
-        return out
-
-    def stats(self) -> dict[str, Any]:
-        """Controller statistics for ``ecu.json``."""
-        return self.controller.stats().to_dict()
-
-
-def ecu_system(scen: Scenario, codec: Codec, tick_s: float) -> Any:
-    """The ECU adapter of a scenario's system (``eps`` or ``tractor``)."""
-    if scen.system == "tractor":
-        import importlib
-
-        module = importlib.import_module("steer_sil.ecu.tractor_process")
-        return module.TractorEcuSystem(scen, codec, tick_s)
-    return EpsEcuSystem(scen, codec, tick_s)
-
-
 class EcuNode:
-    """The EPS ECU on a bus.
+    """The ECU on a bus.
 
     Parameters
     ----------
     bus : can.BusABC
         An open bus (the node does not close it).
     scenario : Scenario
-        Gives the calibration, assist on/off and fault injections.
+        Gives the system, the ECU (class, calibration, options) and fault injections.
     mode : Mode
         Time mode.
     stop : StopFlag
         Stop request.
     dt_s : float
-        Control period (s).
-    idle_timeout_s : float
-        Lockstep: wall time without any frame after which the ECU gives up.
+        Base tick of the plant, s.
+    system, codec : optional
+        Default: the scenario's system and its codec.
+    ecu_class : type, optional
+        A user ECU class (overrides ``[ecu] class``).
+    peer_timeout_s : float
+        Liveness timeout after the plant's first frame (wall time without a frame), s.
     clock : callable
-        Wall clock (lockstep idle timeout).
-    codec : Codec, optional
-        Shared codec (default: a new one for ``eps.dbc``).
+        Wall clock, s.
     allow_self_kill : bool
         Honour ``faults.ecu_kill_at_s`` by SIGKILL of this process (False in
         thread mode, where it would kill the launcher too).
     rt_priority : int
-        Realtime mode: ``SCHED_FIFO`` priority to ask for (0: do not ask).
+        Realtime: ``SCHED_FIFO`` priority to ask for (0: do not ask).
+    pace : float
+        Realtime: simulated seconds per wall second.
+    faults : TransportFaults, optional
+        Test hook: drop, duplicate or delay this node's transmissions.
     """
 
     def __init__(
@@ -186,68 +264,67 @@ class EcuNode:
         stop: StopFlag,
         *,
         dt_s: float = 1e-3,
-        idle_timeout_s: float = 20.0,
-        clock: Callable[[], float] = time.perf_counter,
+        system: System | None = None,
         codec: Codec | None = None,
+        ecu_class: type | None = None,
+        peer_timeout_s: float = PEER_TIMEOUT_S,
+        clock: Callable[[], float] = time.perf_counter,
         allow_self_kill: bool = True,
         rt_priority: int = 0,
+        pace: float = 1.0,
+        faults: TransportFaults | None = None,
     ) -> None:
-        self.rt_priority = rt_priority
+        from steer_sil.harness import systems
+
         self.bus = bus
         self.scenario = scenario
         self.mode = mode
         self.stop = stop
         self.dt_s = dt_s
-        self.idle_timeout_s = idle_timeout_s
+        self.system = system or systems.get(scenario.system)
+        self.codec = codec or systems.codec_for(self.system)
+        self.core = EcuCore(make_ecu(self.system, scenario, self.codec, ecu_class),
+                            self.codec, dt_s)
+        self.peer_timeout_s = peer_timeout_s
         self.clock = clock
-        dbc_name = {"tractor": "tractor", "ebus": "ebus"}.get(scenario.system, "eps")
-        self.codec = codec or Codec(dbc_name)
         self.allow_self_kill = allow_self_kill
-        self.system = ecu_system(scenario, self.codec, dt_s)
-        self.period_ticks = max(1, round(self.system.period_s / dt_s))
+        self.rt_priority = rt_priority
+        if not (math.isfinite(pace) and pace > 0.0):
+            raise ValueError(f"pace must be a finite value > 0, got {pace}")
+        self.pace = pace
+        self.faults = faults or TransportFaults()
         self.result = EcuResult()
-        self._counters: dict[str, int] = {}
-        self._last_counter: dict[str, int] = {}
-        self._fresh: set[str] = set()
-        self._every = {
-            name: max(1, round(self.codec.cycle_time_s(name) / dt_s))
-            for name in self.system.sensor_frames
-        }
-        self._last_tick = -self.period_ticks
-        self._pending_tick: int | None = None
-        self._cache: list[can.Message] = []
-
-    # -- input -------------------------------------------------------------------
-    def _feed(self, d: Decoded, t: float) -> bool:
-        """Give an input frame to the controller; False for a repeated counter."""
-        assert d.counter is not None and d.crc_ok is not None
-        if self._last_counter.get(d.name) == d.counter and d.crc_ok:
-            self.result.duplicate_frames += 1
-            return False
-        if d.crc_ok:
-            self._last_counter[d.name] = d.counter
-        self.system.feed(d, t)
-        return True
+        self._ids = {n: self.codec.frame_id(n)
+                     for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
     # -- output ------------------------------------------------------------------
-    def _frames(self, k: int, t: float) -> list[can.Message]:
-        out = []
-        for f in self.system.cycle(k, t):
-            name = self.codec.message_name(type(f))
-            c = (self._counters.get(name, -1) + 1) & 0x0F
-            self._counters[name] = c
-            out.append(self.codec.encode(f, counter=c))
-        return out
+    def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
+        self.faults.send(self.bus, msgs, counted=not resend)
+        if resend:
+            self.result.frames_resent += len(msgs)
+        else:
+            self.result.frames_sent += len(msgs)
 
-    def _send(self, msgs: list[can.Message]) -> None:
-        for m in msgs:
-            self.bus.send(m)
-        self.result.frames_sent += len(msgs)
+    def _request(self, after: int | None, kind: int) -> None:
+        """A lockstep request (protocol traffic: not counted among the frames sent)."""
+        self.faults.send(self.bus, [self.codec.encode(
+            SilRequest(after_tick=NO_TICK if after is None else after, kind=kind))],
+            counted=False)
+        self.result.requests_sent += 1
 
     def _maybe_die(self, t: float) -> None:
         kill_at = self.scenario.faults.ecu_kill_at_s
         if kill_at is not None and t >= kill_at and self.allow_self_kill:
             os.kill(os.getpid(), signal.SIGKILL)  # a crashed ECU: no goodbye, no flush
+
+    def _is_stop(self, msg: can.Message) -> bool:
+        if msg.arbitration_id != self._ids["SIL_Control"] or msg.is_extended_id:
+            return False
+        try:
+            d = self.codec.decode(msg)
+        except CodecError:
+            return False
+        return isinstance(d.frame, SilControl) and d.frame.command in (2, 3)
 
     # -- loops -------------------------------------------------------------------
     def run(self) -> EcuResult:
@@ -258,102 +335,130 @@ class EcuNode:
             else:
                 self._run_realtime()
         finally:
-            self.result.controller = self.system.stats()
+            self.result.controller = dict(self.core.adapter.stats())
+            self.result.frames_sent_by_message = dict(self.core.sent_by_message)
+            self.result.invalid_frames = self.core.invalid_frames
             if not self.result.end_reason:
                 self.result.end_reason = self.stop.reason or "stopped"
         return self.result
 
-    def _cycle_lockstep(self, k: int) -> None:
-        t = k * self.dt_s
-        self._maybe_die(t)
-        frames = self._frames(k, t)
-        frames.append(self.codec.encode(SilAck(tick=k)))
-        self._send(frames)
-        self._cache = frames
-        self._last_tick = k
-        self._pending_tick = None
-        self._fresh.clear()
-        self.result.cycles += 1
-
-    def _due(self, k: int) -> bool:
-        return all(
-            name in self._fresh for name, every in self._every.items() if k % every == 0
-        )
-
     def _run_lockstep(self) -> None:
+        core, ids, dt = self.core, self._ids, self.dt_s
+        waiter = Waiter(self.bus)
+        segment = Segment()
+        last_complete: int | None = None
+        cache: list[can.Message] = []
+        cache_tick: int | None = None
+        asked_after: int | None = -1
+        wait_s = WAITING_FIRST_S
         last_rx = self.clock()
+        started = False
         while not self.stop.is_set():
-            msg = recv_soon(self.bus, 0.1)
-            if msg is None:
-                if self.clock() - last_rx > self.idle_timeout_s:
+            msgs = waiter.wait(wait_s)
+            if not msgs:
+                idle = self.clock() - last_rx
+                if started and idle > self.peer_timeout_s:
                     self.result.end_reason = (
-                        f"no frame from the plant for {self.idle_timeout_s:g} s (wall)"
-                    )
+                        f"plant lost: no frame for {idle:.1f} s "
+                        f"(liveness timeout {self.peer_timeout_s:g} s)")
                     return
+                # idle with an empty queue: say what we wait for (before the plant's
+                # first frame too: its first segment may be what was lost)
+                self._request(last_complete, REQUEST_WAITING)
+                wait_s = min(2.0 * wait_s, WAITING_MAX_S)
                 continue
+            wait_s = WAITING_FIRST_S
             last_rx = self.clock()
-            self.result.frames_received += 1
-            try:
+            for msg in msgs:
+                self.result.frames_received += 1
+                aid = msg.arbitration_id
+                if msg.is_extended_id or aid not in (ids["SIL_Tick"], ids["SIL_Control"],
+                                                     ids["SIL_Ack"], ids["SIL_Request"]):
+                    started = True
+                    if not segment.add(msg):
+                        self.result.duplicate_frames += 1
+                    continue
+                if aid == ids["SIL_Control"]:
+                    if self._is_stop(msg):
+                        self.result.end_reason = "SIL_Control stop received"
+                        return
+                    continue
+                if aid != ids["SIL_Tick"]:
+                    continue  # another ECU's ack or request
+                started = True
                 d = self.codec.decode(msg)
-            except ValueError:
-                continue
-            name = d.name
-            if name in self._every:
-                if self._feed(d, (self._last_tick + self.period_ticks) * self.dt_s):
-                    self._fresh.add(name)
-            elif name == "SIL_Tick":
                 assert isinstance(d.frame, SilTick)
-                k = d.frame.tick
-                if k == self._last_tick and self._cache:
-                    self._send(self._cache)
-                    self.result.answers_resent += 1
-                elif k == self._last_tick + self.period_ticks:
-                    self._pending_tick = k
-            elif name == "SIL_Control":
-                assert isinstance(d.frame, SilControl)
-                if d.frame.command in (2, 3):
-                    self.result.end_reason = "SIL_Control stop received"
-                    return
-            if self._pending_tick is not None and self._due(self._pending_tick):
-                self._cycle_lockstep(self._pending_tick)
+                tick = d.frame
+                j = tick.tick
+                if last_complete is not None and j <= last_complete:
+                    # a copy of a tick we hold: the plant lost (part of) our answer
+                    segment.clear()
+                    if cache and cache_tick == j:
+                        self._send(list(cache), resend=True)
+                        self.result.answers_resent += 1
+                    continue
+                prev_ok = (last_complete is None and tick.gap == 0) or (
+                    last_complete is not None and j - tick.gap == last_complete)
+                if not prev_ok or len(segment) != tick.count:
+                    segment.clear()
+                    if asked_after != last_complete:
+                        asked_after = last_complete
+                        self._request(last_complete, REQUEST_FRAMES_MISSING)
+                    continue
+                t = j * dt
+                for f in segment.take():
+                    core.feed(f, t)
+                last_complete = j
+                asked_after = -1
+                if tick.flags & TICK_ANSWER:
+                    self._maybe_die(t)
+                    out = core.cycle(t, core.due_at_tick(j))
+                    out.append(self.codec.encode(SilAck(tick=j, count=len(out))))
+                    self._send(out)
+                    cache, cache_tick = out, j
+                    self.result.cycles += 1
 
     def _run_realtime(self) -> None:
-        period = self.system.period_s
-        with RealtimeLoop(period, self.rt_priority, 1 << 20) as rt:
+        period = self.core.period_s
+        with RealtimeLoop(period / self.pace, self.rt_priority, 1 << 20) as rt:
             try:
-                self._realtime_ticks(rt, period)
+                self._realtime_cycles(rt, period)
             finally:
                 self.result.timing = rt.timing()
 
-    def _realtime_ticks(self, rt: RealtimeLoop, period: float) -> None:
+    def _realtime_cycles(self, rt: RealtimeLoop, period: float) -> None:
+        core = self.core
+        limit = max(16, 8 * len(core.inputs))
         run_t0: float | None = None
+        epoch0 = 0.0
+        last_rx = self.clock()
+        first = True
         while not self.stop.is_set():
             info = rt.sched.wait_next()
-            k = info.k
-            t = k * period
+            if first:
+                epoch0 = time.time() - (time.perf_counter() - info.deadline)
+                first = False
+            t = info.k * period
             if run_t0 is not None:
                 self._maybe_die(t - run_t0)
-            while True:
-                msg = self.bus.recv(0.0)
-                if msg is None:
-                    break
+            msgs = recv_ready(self.bus, limit)
+            if len(msgs) == limit:
+                self.result.backlog_cycles += 1
+            if msgs:
+                last_rx = self.clock()
+            elif run_t0 is not None and self.clock() - last_rx > self.peer_timeout_s:
+                self.result.end_reason = f"plant lost: no frame for {self.peer_timeout_s:g} s"
+                return
+            for msg in msgs:
                 self.result.frames_received += 1
-                try:
-                    d = self.codec.decode(msg)
-                except ValueError:
-                    continue
-                if d.name in self._every:
-                    if run_t0 is None:
-                        run_t0 = t  # the run starts with the plant's first frame
-                    self._feed(d, t)
-                elif d.name == "SIL_Control":
-                    assert isinstance(d.frame, SilControl)
-                    if d.frame.command in (2, 3):
-                        self.result.end_reason = "SIL_Control stop received"
-                        return
-            self._send(self._frames(k * self.period_ticks, t))
+                if self._is_stop(msg):
+                    self.result.end_reason = "SIL_Control stop received"
+                    return
+                arrival = t
+                if msg.timestamp:
+                    arrival = min(t, (float(msg.timestamp) - epoch0) * self.pace)
+                if core.feed(msg, arrival) and run_t0 is None:
+                    run_t0 = t  # the run starts with the plant's first frame
+            self._send(core.cycle(t, core.schedule.due_on_clock(t)))
             self.result.cycles += 1
             rt.work.record(time.perf_counter() - info.wake)
-
-def _clip(v: float, lim: float) -> float:
-    return lim if v > lim else (-lim if v < -lim else v)

@@ -48,14 +48,20 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     from steer_sil.ecu.calibration import CalibrationError
+    from steer_sil.ecu.process import EcuConfigError
+    from steer_sil.harness.codec import CodecError
+    from steer_sil.harness.run import RunError
     from steer_sil.harness.scenario import ScenarioError
-    from steer_sil.harness.transport import BusSpecError
+    from steer_sil.harness.systems import SystemNotFoundError
+    from steer_sil.harness.transport import TransportError
 
+    usage_errors = (ScenarioError, TransportError, CalibrationError, ConfigError,
+                    FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         status = int(args.func(args))
-    except (ScenarioError, BusSpecError, CalibrationError, ConfigError, FileNotFoundError) as e:
+    except usage_errors as e:
         if args.debug:
             raise
         print(f"error: {e}", file=sys.stderr)

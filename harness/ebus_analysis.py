@@ -156,13 +156,16 @@ def _first_time(t: np.ndarray, mask: np.ndarray) -> float:
 
 def _row(quantity: str, paper: float | None, sim: float, unit: str, determined: bool,
          note: str) -> dict[str, Any]:
+    """One row; a simulated value that does not exist (never reached) is None, with why."""
     rel = None
     if paper is not None and math.isfinite(sim) and paper != 0.0:
         rel = (sim - paper) / abs(paper)
+    if not math.isfinite(sim):
+        note += " Not reached within the run: no simulated value."
     return {
         "quantity": quantity,
         "paper": paper,
-        "simulated": sim,
+        "simulated": sim if math.isfinite(sim) else None,
         "unit": unit,
         "relative_difference": rel,
         "determined_by_paper": determined,
@@ -250,7 +253,10 @@ def headline_table(truth: dict[str, np.ndarray], gear: str) -> list[dict[str, An
         "(paper 203 N·m: consistent); the peak adds dynamics."
         + ("" if pg["T3_Nm"] is not None else " No number in the paper for this split."),
     ))
-    ang_at = float(np.interp(turn_s, t, ang)) if t_end >= turn_s else math.nan
+    # the run may end within a tick of the turn time: then its last sample is that time
+    tick = float(t_all[1] - t_all[0]) if t_all.size > 1 else 0.0
+    ang_at = float(np.interp(min(turn_s, t_end), t, ang)) \
+        if t_end >= turn_s - 1.5 * tick else math.nan
     note6 = (
         f"wheel angle at t = {turn_s} s after T_k is applied; depends on the inertias, "
         "stiffnesses and the assist law (not given); only rotor angle / wheel angle = i_s "

@@ -25,7 +25,9 @@ from typing import Any
 __all__ = [
     "LOCKSTEP",
     "REALTIME",
+    "Lifeline",
     "Mode",
+    "Periodic",
     "StopFlag",
     "announce_ready",
     "install_stop_handlers",
@@ -105,3 +107,115 @@ def _json_default(obj: object) -> object:
     if hasattr(obj, "item"):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+# ------------------------------------------------------------------ scheduling
+
+
+class Periodic:
+    """Which periodic messages are due, from their cycle times (``GenMsgCycleTime``).
+
+    Two rules, one per time mode:
+
+    * :meth:`due_at_tick` (lockstep, simulated time): a message is due at every
+      multiple of its cycle time, computed on integer nanoseconds so that it is
+      exact for any tick;
+    * :meth:`due_on_clock` (realtime): a message is due on the first call at or
+      after each point of its grid ``t0 + n·cycle``; a late call sends it once and
+      the grid is kept, so skipped ticks never stretch its period.
+
+    Messages without a cycle time (``None``) are due at every call.
+
+    Parameters
+    ----------
+    cycles_s : mapping
+        Message name → cycle time, s (or None).
+    tolerance_s : float
+        Realtime: a call this much before a grid point counts as on it (half a
+        base tick absorbs the scheduler's jitter).
+
+    Examples
+    --------
+    >>> p = Periodic({"fast": 0.001, "slow": 0.010})
+    >>> [sorted(p.due_at_tick(k, 0.001)) for k in (0, 1, 10)]
+    [['fast', 'slow'], ['fast'], ['fast', 'slow']]
+    """
+
+    def __init__(self, cycles_s: Mapping[str, float | None], tolerance_s: float = 0.0) -> None:
+        self.cycles_s = dict(cycles_s)
+        self._ns = {n: (round(c * 1e9) if c else 0) for n, c in self.cycles_s.items()}
+        self.tolerance_s = tolerance_s
+        self._next: dict[str, float] = {}
+
+    def due_at_tick(self, k: int, dt_s: float) -> list[str]:
+        """Messages due at tick ``k`` of period ``dt_s`` (simulated time ``k·dt``)."""
+        t_ns = k * round(dt_s * 1e9)
+        return [n for n, c in self._ns.items() if c == 0 or t_ns % c == 0]
+
+    def due_on_clock(self, t: float) -> list[str]:
+        """Messages due at clock time ``t`` (s, from the schedule's start)."""
+        out: list[str] = []
+        tol = self.tolerance_s
+        for name, cycle in self.cycles_s.items():
+            if not cycle:
+                out.append(name)
+                continue
+            nxt = self._next.get(name, 0.0)
+            if t + tol >= nxt:
+                out.append(name)
+                nxt += cycle
+                if nxt <= t + tol:  # late by more than a period: keep the grid
+                    nxt += cycle * (int((t + tol - nxt) / cycle) + 1)
+                self._next[name] = nxt
+        return out
+
+
+# ------------------------------------------------------------------ lifeline
+
+
+class Lifeline:
+    """Stop a node when the process that started it goes away, even by SIGKILL.
+
+    ``steer-sil run`` starts every node with a pipe on its stdin and keeps the
+    write end. A thread here reads that pipe: a line ``STOP`` asks for an
+    orderly stop (the recorder drains the bus first); end of file means the
+    launcher is gone (exited, crashed, killed): the node's :class:`StopFlag`
+    is set at once, so its loop ends and closes its files, and if the process
+    is still alive ``grace_s`` later it exits with status 3 anyway.
+
+    Parameters
+    ----------
+    stop : StopFlag
+        Set on ``STOP`` (reason ``"stop requested by the launcher"``) and on end
+        of file (reason ``"launcher gone"``).
+    stream : binary file, optional
+        The pipe (default: this process's stdin).
+    grace_s : float
+        Time the node gets to close its files after the launcher died, s.
+    """
+
+    def __init__(self, stop: StopFlag, stream: Any = None, grace_s: float = 0.8) -> None:
+        self.stop = stop
+        self.stream = stream if stream is not None else sys.stdin.buffer
+        self.grace_s = grace_s
+        self.thread = threading.Thread(target=self._watch, name="lifeline", daemon=True)
+
+    def start(self) -> Lifeline:
+        """Start watching."""
+        self.thread.start()
+        return self
+
+    def _watch(self) -> None:
+        while True:
+            try:
+                line = self.stream.readline()
+            except (OSError, ValueError):
+                line = b""
+            if not line:
+                self.stop.set("launcher gone")
+                timer = threading.Timer(self.grace_s, os._exit, args=(3,))
+                timer.daemon = True
+                timer.start()
+                return
+            if line.strip() == b"STOP":
+                self.stop.set("stop requested by the launcher")

@@ -1,32 +1,55 @@
-"""The recorder: every frame on the bus into a python-can log file.
+"""The recorder: every frame on the bus into a python-can log file, each frame once.
 
 The log is written with python-can's writers (``can.Logger`` picks the format
 from the suffix): the default ``bus.log`` is the can-utils ``candump -l``
-format, readable by ``canplayer``, ``can.LogReader`` and ``cantools decode``.
+format, readable by ``canplayer``, ``can.LogReader`` and ``cantools decode``;
+``.asc`` and ``.blf`` work the same way. The channel written is the bus's
+interface name on SocketCAN (``vcan0``) and the logical name ``can0`` on the
+other transports, never a multicast address.
 
-In lockstep mode frames are stamped with *simulated* time: ``SIL_Tick(k)``
-opens tick k and every following frame gets ``t = k·dt`` until the next tick,
-so two lockstep runs give identical logs. In realtime mode frames keep their
-receive time stamps (the kernel's, seconds since the epoch).
+**Lockstep.** Frames are stamped with *simulated* time and logged in the order
+of their original transmission, each once: the plant's frames of tick k (the
+segment that ``SIL_Tick(k)`` closes) and ``SIL_Tick(k)`` at ``t = k·dt``, then
+the ECU's answer and ``SIL_Ack(k)`` at the same time. Copies sent again on
+request and duplicated datagrams are recognised by content within their
+segment and written to ``retransmissions.log`` instead, together with the
+protocol's requests (``SIL_Request``), so two lockstep runs give identical logs
+whatever was lost or repeated on the way. Telling the plant's frames from the
+ECU's needs the system (its plant nodes in the DBC); without one the recorder
+logs every frame as it comes (and says so in its report).
 
-The recorder stops after the plant's ``SIL_Control`` stop frame (draining what
-is still queued for ``linger_s``), or on a stop request; the log is flushed and
-closed in every case.
+**Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
+the epoch) and are logged as they come.
+
+**Stopping.** Started by ``steer-sil run``, the recorder runs until the launcher
+asks it to stop, which happens after the plant and the ECU have exited: it then
+drains everything the bus still holds (until it has been quiet for
+``quiet_s``), so no frame is cut off. Started by hand it also stops after the
+plant's ``SIL_Control`` stop frame (draining the same way). The log is flushed
+and closed in every case; the report counts frames per message so that the
+summary can compare them with what the nodes say they sent.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import can
 
-from steer_sil.harness.codec import Codec
+from steer_sil.harness.codec import Codec, CodecError
+from steer_sil.harness.frames import SilAck, SilTick
+from steer_sil.harness.lockstep import Segment
 from steer_sil.harness.node import Mode, StopFlag
+from steer_sil.harness.transport import recv_ready
 
-__all__ = ["Recorder", "RecorderResult"]
+__all__ = ["LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
+
+LOGICAL_CHANNEL = "can0"
+"""Channel name written for transports without an interface name."""
 
 
 @dataclass
@@ -34,9 +57,14 @@ class RecorderResult:
     """What the recorder reports (``recorder.json``)."""
 
     frames: int = 0
+    frames_by_message: dict[str, int] = field(default_factory=dict)
+    repeats: int = 0
+    protocol_frames: int = 0
+    missing_in_segments: int = 0
     first_timestamp: float | None = None
     last_timestamp: float | None = None
-    tick_gaps: int = 0
+    drained_after_stop: int = 0
+    canonical: bool = False
     end_reason: str = ""
 
     def to_dict(self) -> dict[str, Any]:
@@ -45,7 +73,7 @@ class RecorderResult:
 
 
 class Recorder:
-    """Write every frame of ``bus`` to ``path``.
+    """Write every frame of ``bus`` to ``path`` (see the module docstring).
 
     Parameters
     ----------
@@ -55,17 +83,27 @@ class Recorder:
         Log file; the suffix selects the python-can writer (``.log``, ``.asc``,
         ``.blf``, ``.csv``, ...).
     mode : Mode
-        Lockstep: stamp simulated time from ``SIL_Tick``.
+        Lockstep: simulated time stamps, each frame once.
     stop : StopFlag
-        Stop request.
+        Stop request; ``"stop requested by the launcher"`` drains first.
     dt_s : float
-        Tick period, for the simulated time stamps.
-    linger_s : float
-        After the stop frame, keep draining this long (wall s).
+        Base tick, s (simulated time stamps).
+    codec : Codec
+        The system's codec (frame ids, SIL frames).
+    plant_ids : collection of int, optional
+        Ids the plant process sends (lockstep: tells segments apart). None: the
+        recorder logs frames as they come.
+    channel : str
+        Channel name written into the log.
+    stop_on_control : bool
+        Also stop (after draining) on the plant's ``SIL_Control`` stop frame.
+    quiet_s : float
+        Draining ends after this long without a frame, s.
     poll_s : float
-        Sleep between polls of an empty receive queue (s).
-    codec : Codec, optional
-        Shared codec (default: a new one for ``eps.dbc``).
+        Sleep between polls of an empty receive queue, s (polling instead of
+        blocking spares the senders a wake-up of this process per frame).
+    retransmissions_path : Path, optional
+        Where copies and protocol requests go (lockstep; default beside ``path``).
     """
 
     def __init__(
@@ -76,61 +114,175 @@ class Recorder:
         stop: StopFlag,
         *,
         dt_s: float = 1e-3,
-        linger_s: float = 0.3,
+        codec: Codec,
+        plant_ids: set[int] | frozenset[int] | None = None,
+        channel: str = LOGICAL_CHANNEL,
+        stop_on_control: bool = True,
+        quiet_s: float = 0.2,
         poll_s: float = 2e-3,
-        codec: Codec | None = None,
+        retransmissions_path: Path | None = None,
     ) -> None:
         self.bus = bus
         self.path = path
         self.mode = mode
         self.stop = stop
         self.dt_s = dt_s
-        self.linger_s = linger_s
+        self.codec = codec
+        self.plant_ids = plant_ids
+        self.channel = channel
+        self.stop_on_control = stop_on_control
+        self.quiet_s = quiet_s
         self.poll_s = poll_s
-        self.codec = codec or Codec("eps")
+        self.retx_path = retransmissions_path or path.with_name("retransmissions.log")
         self.result = RecorderResult()
-        self._tick_id = self.codec.frame_id("SIL_Tick")
-        self._ctrl_id = self.codec.frame_id("SIL_Control")
+        self._tick = codec.frame_id("SIL_Tick")
+        self._ack = codec.frame_id("SIL_Ack")
+        self._ctrl = codec.frame_id("SIL_Control")
+        self._req = codec.frame_id("SIL_Request")
+        self._names: dict[int, str] = {codec.frame_id(n): n for n in codec.message_names}
+        self._counts: Counter[str] = Counter()
+        self._writer: Any = None
+        self._retx: Any = None
+        self._sim_t = 0.0
+        self._last_tick = -1
+        self._last_ack = -1
+        self._plant_seg = Segment()
+        self._ecu_seg = Segment()
 
+    # -- writing -----------------------------------------------------------------
+    def _write(self, msg: can.Message, t: float | None = None) -> None:
+        if t is not None:
+            msg.timestamp = t
+        msg.channel = self.channel
+        self._writer.on_message_received(msg)
+        r = self.result
+        r.frames += 1
+        if r.first_timestamp is None:
+            r.first_timestamp = msg.timestamp
+        r.last_timestamp = msg.timestamp
+        name = None if msg.is_extended_id else self._names.get(msg.arbitration_id)
+        self._counts[name or "<unknown>"] += 1
+
+    def _write_copy(self, msg: can.Message, *, protocol: bool = False) -> None:
+        if self._retx is None:
+            self._retx = can.Logger(str(self.retx_path))
+        msg.channel = self.channel
+        msg.timestamp = self._sim_t
+        self._retx.on_message_received(msg)
+        if protocol:
+            self.result.protocol_frames += 1
+        else:
+            self.result.repeats += 1
+
+    def _marker(self, msg: can.Message) -> SilTick | SilAck | None:
+        try:
+            frame = self.codec.decode(msg).frame
+        except CodecError:
+            return None
+        return frame if isinstance(frame, (SilTick, SilAck)) else None
+
+    def _lockstep(self, msg: can.Message) -> None:
+        aid = -1 if msg.is_extended_id else msg.arbitration_id
+        if aid == self._req:
+            self._write_copy(msg, protocol=True)
+            return
+        if aid == self._ctrl:
+            self._write(msg, self._sim_t)
+            return
+        if aid in (self._tick, self._ack):
+            mark = self._marker(msg)
+            if mark is None:
+                self._write(msg, self._sim_t)
+                return
+            is_tick = isinstance(mark, SilTick)
+            seg = self._plant_seg if is_tick else self._ecu_seg
+            last = self._last_tick if is_tick else self._last_ack
+            if mark.tick <= last:  # a copy of a segment that is logged already
+                for m in seg.take():
+                    self._write_copy(m)
+                self._write_copy(msg)
+                return
+            frames = seg.take()
+            if len(frames) < mark.count:
+                self.result.missing_in_segments += mark.count - len(frames)
+            t = mark.tick * self.dt_s
+            if is_tick:
+                self._last_tick = mark.tick
+                self._sim_t = t
+            else:
+                self._last_ack = mark.tick
+            for m in frames:
+                self._write(m, t)
+            self._write(msg, t)
+            return
+        assert self.plant_ids is not None
+        seg = self._plant_seg if aid in self.plant_ids else self._ecu_seg
+        if not seg.add(msg):
+            self._write_copy(msg)
+
+    def _realtime(self, msg: can.Message) -> None:
+        self._write(msg)
+
+    # -- run -------------------------------------------------------------------
     def run(self) -> RecorderResult:
         """Record until the run ends; returns the counts."""
-        writer = can.Logger(str(self.path))
-        sim_t = 0.0
-        last_tick = -1
-        stop_at: float | None = None
+        self._writer = can.Logger(str(self.path))
+        canonical = self.mode is Mode.LOCKSTEP and self.plant_ids is not None
+        self.result.canonical = canonical
+        if self.mode is Mode.LOCKSTEP and not canonical:
+            handle = self._raw_lockstep
+        else:
+            handle = self._lockstep if canonical else self._realtime
+        draining_since: float | None = None
+        quiet_from = time.monotonic()
         try:
             while True:
-                if stop_at is None and self.stop.is_set():
-                    self.result.end_reason = self.stop.reason or "stop requested"
-                    stop_at = time.monotonic() + min(self.linger_s, 0.1)
-                if stop_at is not None and time.monotonic() >= stop_at:
-                    break
-                msg = self.bus.recv(0.0)
-                if msg is None:
-                    # Poll, do not block: a receiver blocked on the socket makes every
-                    # sender's sendto() wake it (≈ 40 µs of IPI and scheduling per frame
-                    # on this VM, on the senders' critical path); a poll costs the
-                    # senders nothing and the receive buffer holds seconds of traffic.
-                    time.sleep(self.poll_s)
+                msgs = recv_ready(self.bus, 4096)
+                now = time.monotonic()
+                if msgs:
+                    quiet_from = now
+                    for m in msgs:
+                        if (self.stop_on_control and draining_since is None
+                                and not m.is_extended_id and m.arbitration_id == self._ctrl
+                                and len(m.data) >= 1 and m.data[0] in (2, 3)):
+                            self.result.end_reason = "SIL_Control stop received"
+                            draining_since = now
+                        handle(m)
+                        if draining_since is not None:
+                            self.result.drained_after_stop += 1
                     continue
-                aid = msg.arbitration_id
-                if self.mode is Mode.LOCKSTEP:
-                    if aid == self._tick_id and len(msg.data) >= 4:
-                        k = int.from_bytes(bytes(msg.data[0:4]), "little")
-                        if k > last_tick + 1:
-                            self.result.tick_gaps += k - last_tick - 1
-                        last_tick = max(last_tick, k)
-                        sim_t = k * self.dt_s
-                    msg.timestamp = sim_t
-                writer.on_message_received(msg)
-                self.result.frames += 1
-                if self.result.first_timestamp is None:
-                    self.result.first_timestamp = msg.timestamp
-                self.result.last_timestamp = msg.timestamp
-                if aid == self._ctrl_id and stop_at is None and len(msg.data) >= 1:
-                    if msg.data[0] in (2, 3):
-                        self.result.end_reason = "SIL_Control stop received"
-                        stop_at = time.monotonic() + self.linger_s
+                if draining_since is None and self.stop.is_set():
+                    self.result.end_reason = self.stop.reason or "stop requested"
+                    if self.stop.reason == "launcher gone":
+                        break
+                    draining_since = now
+                    quiet_from = now
+                if draining_since is not None and now - quiet_from >= self.quiet_s:
+                    break
+                time.sleep(self.poll_s)
         finally:
-            writer.stop()
+            # segments never closed (an interrupted run): the frames were on the bus
+            for seg in (self._plant_seg, self._ecu_seg):
+                for m in seg.take():
+                    self._write(m, self._sim_t)
+            self._writer.stop()
+            if self._retx is not None:
+                self._retx.stop()
+            self.result.frames_by_message = dict(sorted(self._counts.items()))
         return self.result
+
+    def _raw_lockstep(self, msg: can.Message) -> None:
+        """Lockstep without the system: simulated time from SIL_Tick, frames as they come."""
+        if not msg.is_extended_id and msg.arbitration_id == self._tick:
+            mark = self._marker(msg)
+            if isinstance(mark, SilTick):
+                self._sim_t = mark.tick * self.dt_s
+        self._write(msg, self._sim_t)
+
+
+def channel_name(bus: can.BusABC, interface: str, channel: str) -> str:
+    """The channel to write: the SocketCAN interface, else :data:`LOGICAL_CHANNEL`."""
+    return channel if interface == "socketcan" else LOGICAL_CHANNEL
+
+
+__all__ += ["channel_name"]

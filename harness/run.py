@@ -3,61 +3,101 @@
 On ``socketcan`` and ``udp_multicast`` the plant, the ECU and the recorder are
 three OS processes (``steer-sil plant|ecu|record``, started with this Python);
 on ``virtual`` they are threads of this process (python-can's virtual bus only
-connects buses of one process). The launcher starts the recorder, then the
-ECU, then the plant, each after the previous one has reported its bus open
-(``READY`` on its stdout), waits for the plant to finish, lets the ECU and
-recorder end on the plant's ``SIL_Control`` stop frame, and then builds the run
-folder (ARCHITECTURE.md, "Run folder")::
+connects buses of one process). With ``ecu="external"`` no ECU is started: the
+plant waits for any ECU on the bus (docs/protocol.md).
+
+Start-up: the recorder, then the ECU, then the plant, each after the previous
+one has reported its bus open (``READY`` on its stdout); each wait ends at once
+when the child has exited (its stderr's last lines are shown) and otherwise
+after ``start_timeout_s``, which is long enough for a slow VM. The plant reports
+its progress on its stdout; the launcher shows one refreshing line on a
+terminal (every few seconds otherwise). When the plant has ended, the ECU ends
+on the plant's stop frame; then the recorder is asked to stop and drains what
+the bus still holds; then the run folder is analysed (ARCHITECTURE.md, "Run
+folder")::
 
     scenario.toml          the scenario as run
-    bus.log                every frame (can-utils candump format, python-can writer)
+    bus.log                every frame once (candump format by default)
+    retransmissions.log    lockstep: frames sent again and protocol requests
     decoded_signals.csv    every signal, one row per cycle
     plant_truth.csv        plant internal states, one row per tick
     plant.json ecu.json recorder.json   node reports (counts, timing)
     *.stderr.log           each process's stderr
-    summary.json           scenario, mode, bus, times, frames, E2E, metrics, criteria
-    report.png             plots
+    summary.json           strict JSON, versioned (schema: summary.schema.json)
+    report.png             the system's panels
 
-Ctrl-C or SIGTERM: the children get SIGTERM, close their files and bus and
-exit; any child still alive after a grace period is killed; every child is
-reaped; the summary records the interruption. Exit status: 0 pass, 1 fail,
-2 usage/configuration error, 130 interrupted.
+No orphans: every child reads a pipe from the launcher on its stdin and stops
+(closing its files) when the pipe ends, so a launcher killed by SIGKILL leaves
+nothing behind; ``steer-sil report RUN_DIR`` then rebuilds the summary.
+Ctrl-C or SIGTERM: the children are stopped and reaped; the summary records
+the interruption. Exit status: 0 pass, 1 fail, 2 usage/configuration/
+environment error, 130 interrupted.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import datetime as _dt
+import json
+import math
 import os
-import select
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
-from steer_sil.harness.analysis import analyse
-from steer_sil.harness.codec import Codec
-from steer_sil.harness.node import Mode, StopFlag, announce_ready, install_stop_handlers, write_json
-from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario
-from steer_sil.harness.transport import DEFAULT_UDP_PORT, BusSpec, open_bus, parse_bus_spec
+from steer_sil.harness.analysis import RunData
+from steer_sil.harness.node import Lifeline, Mode, StopFlag, announce_ready, install_stop_handlers
+from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario, to_toml
+from steer_sil.harness.transport import (
+    DEFAULT_UDP_PORT,
+    BusSpec,
+    TransportFaults,
+    check_bus,
+    open_bus,
+    parse_bus_spec,
+)
 
-__all__ = ["RunError", "RunOutcome", "default_run_dir", "node_main", "run_scenario"]
+__all__ = [
+    "DEFAULT_START_TIMEOUT_S",
+    "SCHEMA_VERSION",
+    "RunError",
+    "RunOutDirError",
+    "RunOutcome",
+    "build_summary",
+    "default_run_dir",
+    "node_main",
+    "prepare_out_dir",
+    "run_scenario",
+    "write_outputs",
+]
 
 DT_S = 1e-3
-READY_TIMEOUT_S = 30.0
-GRACE_S = 5.0
+DEFAULT_START_TIMEOUT_S = 120.0
+"""How long a child may take to open its bus (a software-emulated VM needs tens of s)."""
 RT_PRIORITY = 50
 """Default SCHED_FIFO priority of plant and ECU in realtime mode (asked for, if permitted)."""
+SCHEMA_VERSION = "2.0"
+"""Version of ``summary.json`` (``steer_sil/harness/summary.schema.json``)."""
+
+Progress = Callable[[Mapping[str, Any]], None]
 
 
 class RunError(RuntimeError):
-    """A run could not be carried out (a node failed to start, ...)."""
+    """A run could not be carried out (a node failed to start, ...): exit status 2."""
+
+
+class RunOutDirError(RunError, ValueError):
+    """``--out`` names a file, an unwritable folder, or a non-empty one without overwrite."""
 
 
 class RunOutcome:
@@ -88,7 +128,49 @@ def default_run_dir(scen: Scenario, root: Path = Path("runs")) -> Path:
     return path
 
 
+def prepare_out_dir(path: Path, *, overwrite: bool = False) -> Path:
+    """Create the run folder, refusing what would mix or lose runs.
+
+    Raises
+    ------
+    RunOutDirError
+        ``path`` is a file; cannot be created or written; or is a non-empty
+        folder and ``overwrite`` is False (with ``overwrite`` it is emptied).
+    """
+    if path.exists() and not path.is_dir():
+        raise RunOutDirError(f"--out {str(path)!r} is a file; expected a folder for the run")
+    if path.is_dir() and any(path.iterdir()):
+        if not overwrite:
+            raise RunOutDirError(
+                f"--out {str(path)!r} is not empty; expected a new or empty folder "
+                "(--overwrite empties it first)")
+        for entry in path.iterdir():
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".steer-sil-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise RunOutDirError(
+            f"--out {str(path)!r} cannot be written: {e.strerror or e}; expected a "
+            "writable folder") from None
+    return path
+
+
 # ---------------------------------------------------------------------------- nodes
+
+
+def _die_with_parent() -> None:
+    """Linux: get SIGTERM when the launcher dies (besides the stdin lifeline)."""
+    if sys.platform != "linux":
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
 
 
 def node_main(
@@ -101,43 +183,100 @@ def node_main(
     ready: bool,
     log_path: Path | None = None,
     rt_priority: int = RT_PRIORITY,
+    pace: float = 1.0,
+    peer_pid: int | None = None,
+    peer_timeout_s: float | None = None,
+    lifeline: bool = False,
+    batch: bool = False,
+    progress: bool = False,
+    inject: str = "",
+    stop_on_control: bool = True,
+    system_name: str | None = None,
+    ecu_class_path: str | None = None,
 ) -> int:
     """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
 
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
-    (peer lost), 130 interrupted.
+    (peer lost), 130 interrupted (signal, or the launcher gone).
     """
     from steer_sil.ecu.process import EcuNode
-    from steer_sil.harness.recorder import Recorder
-    from steer_sil.plant.process import PlantNode
+    from steer_sil.harness import systems
+    from steer_sil.harness.lockstep import PEER_TIMEOUT_S
+    from steer_sil.harness.node import write_json
+    from steer_sil.harness.recorder import Recorder, channel_name
+    from steer_sil.plant.process import PlantNode, plant_outputs
 
+    if lifeline:
+        _die_with_parent()
     scen = load_scenario(scenario) if scenario is not None else None
     spec = parse_bus_spec(bus)
     out_dir.mkdir(parents=True, exist_ok=True)
     stop = StopFlag()
     install_stop_handlers(stop)
-    b = open_bus(spec)
+    if lifeline:
+        Lifeline(stop).start()
+    faults = TransportFaults(inject)
+    timeout = PEER_TIMEOUT_S if peer_timeout_s is None else peer_timeout_s
+    system = systems.get(scen.system if scen is not None else system_name) \
+        if (scen is not None or system_name) else None
+    codec = systems.codec_for(system) if system is not None else None
+    b = open_bus(spec, batch=batch)
     status = 0
     try:
-        if ready:
-            announce_ready(role)
+        node: Any
         if role == "plant":
-            assert scen is not None
-            pres = PlantNode(b, scen, mode, out_dir, stop, dt_s=DT_S, rt_priority=rt_priority).run()
-            write_json(out_dir / "plant.json", pres.to_dict())
-            status = 0 if pres.end_reason == "end of scenario" else 1
+            assert scen is not None and system is not None
+            if not (out_dir / "scenario.toml").exists():
+                (out_dir / "scenario.toml").write_text(to_toml(scen.data), encoding="utf-8")
+
+            def report(p: Mapping[str, Any]) -> None:
+                sys.stdout.write("PROGRESS " + json.dumps(p) + "\n")
+                sys.stdout.flush()
+
+            node = PlantNode(b, scen, mode, out_dir, stop, dt_s=DT_S, system=system,
+                             codec=codec, peer_pid=peer_pid, peer_timeout_s=timeout,
+                             rt_priority=rt_priority, pace=pace,
+                             progress=report if progress else None, faults=faults)
         elif role == "ecu":
-            assert scen is not None
-            eres = EcuNode(b, scen, mode, stop, dt_s=DT_S, rt_priority=rt_priority).run()
-            write_json(out_dir / "ecu.json", eres.to_dict())
+            assert scen is not None and system is not None
+            from steer_sil.ecu.process import load_ecu_class
+
+            cls = load_ecu_class(ecu_class_path) if ecu_class_path else None
+            node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
+                           ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
+                           pace=pace, faults=faults)
         elif role == "record":
-            rres = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S).run()
-            write_json(out_dir / "recorder.json", rres.to_dict())
+            if codec is None:
+                from steer_sil.harness.codec import Codec
+                from steer_sil.harness.frames import DEFAULT_FRAMES
+
+                codec = Codec("eps", DEFAULT_FRAMES["eps"])
+            plant_ids = None
+            if system is not None:
+                sil_plant = {codec.frame_id(n) for n in ("SIL_Tick", "SIL_Control")}
+                plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | sil_plant
+            if mode is Mode.REALTIME and rt_priority:
+                from steer_sil.harness.clock import try_realtime_priority
+
+                try_realtime_priority(max(1, rt_priority - 10))
+            node = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S,
+                            codec=codec, plant_ids=plant_ids,
+                            channel=channel_name(b, spec.interface, spec.channel),
+                            stop_on_control=stop_on_control)
         else:  # pragma: no cover - guarded by argparse choices
             raise ValueError(f"unknown node role {role!r}")
+        if ready:
+            announce_ready(role)
+        res = node.run()
+        data = res.to_dict()
+        if role == "plant":
+            assert system is not None
+            data.update(mode=mode.value, dt_s=DT_S, pace=pace, bus=str(spec), system=system.name)
+            status = 0 if res.end_reason == "end of scenario" else 1
+        write_json(out_dir / f"{'recorder' if role == 'record' else role}.json", data)
     finally:
         b.shutdown()
-    if stop.reason in ("SIGINT", "SIGTERM"):
+    if stop.reason in ("SIGINT", "SIGTERM", "launcher gone"):
         return 130
     return status
 
@@ -145,155 +284,363 @@ def node_main(
 # ---------------------------------------------------------------------------- launcher
 
 
+def _tail(path: Path, lines: int = 6) -> str:
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(line.strip() for line in text[-lines:] if line.strip())
+
+
 class _Child:
-    def __init__(self, name: str, argv: Sequence[str], run_dir: Path) -> None:
+    """One node process, with a lifeline on its stdin and its stdout read by a thread."""
+
+    def __init__(self, name: str, argv: Sequence[str], run_dir: Path,
+                 on_line: Callable[[str], None] | None = None) -> None:
         self.name = name
-        self.stderr: IO[bytes] = (run_dir / f"{name}.stderr.log").open("wb")
+        self.stderr_path = run_dir / f"{name}.stderr.log"
+        self.stderr: IO[bytes] = self.stderr_path.open("wb")
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        # the child imports what this process imports (user ECU classes, test modules)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         self.proc = subprocess.Popen(
-            list(argv),
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=self.stderr,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            list(argv), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr,
+            env=env,
         )
+        self.ready = threading.Event()
+        self._on_line = on_line
+        self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in self.proc.stdout:
+            line = raw.decode("utf-8", "replace").strip()
+            if line.startswith("READY"):
+                self.ready.set()
+            elif self._on_line is not None:
+                self._on_line(line)
 
     def wait_ready(self, timeout: float) -> None:
-        assert self.proc.stdout is not None
-        fd = self.proc.stdout.fileno()
+        """Until the child has opened its bus; RunError at once if it exits first."""
         deadline = time.monotonic() + timeout
-        buf = b""
-        while time.monotonic() < deadline:
-            r, _, _ = select.select([fd], [], [], 0.1)
-            if r:
-                chunk = os.read(fd, 4096)
-                if not chunk:
-                    break
-                buf += chunk
-                if b"READY" in buf:
+        while not self.ready.wait(0.05):
+            rc = self.proc.poll()
+            if rc is not None:
+                self.ready.wait(0.2)
+                if self.ready.is_set():
                     return
-            elif self.proc.poll() is not None:
-                break
-        raise RunError(
-            f"{self.name} did not start (exit status {self.proc.poll()}); "
-            f"see {self.name}.stderr.log"
-        )
+                self.stderr.flush()
+                tail = _tail(self.stderr_path)
+                raise RunError(f"{self.name} did not start (exit status {rc})"
+                               + (f": {tail}" if tail else "")
+                               + f"; see {self.stderr_path}")
+            if time.monotonic() > deadline:
+                raise RunError(f"{self.name} did not open its bus within {timeout:g} s "
+                               f"(--start-timeout); see {self.stderr_path}")
+
+    def tell(self, line: str) -> None:
+        """Write a line to the child's lifeline (``STOP``)."""
+        if self.proc.stdin is not None and self.proc.poll() is None:
+            with contextlib.suppress(OSError, ValueError):
+                self.proc.stdin.write((line + "\n").encode())
+                self.proc.stdin.flush()
 
     def terminate(self) -> None:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
 
     def reap(self, timeout: float) -> int:
+        """Wait for the exit (SIGTERM, then SIGKILL after ``timeout`` each)."""
         try:
             rc = self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
             self.terminate()
             try:
-                rc = self.proc.wait(timeout)
+                rc = self.proc.wait(5.0)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 rc = self.proc.wait()
-        if self.proc.stdout is not None:
-            self.proc.stdout.close()
+        self._reader.join(2.0)
+        for fh in (self.proc.stdin, self.proc.stdout):
+            if fh is not None:
+                with contextlib.suppress(OSError):
+                    fh.close()
         self.stderr.close()
         return rc
 
 
+@dataclasses.dataclass
+class _Launch:
+    spec: BusSpec
+    mode: Mode
+    run_dir: Path
+    rt_priority: int
+    pace: float
+    start_timeout_s: float
+    peer_timeout_s: float | None
+    external_ecu: bool
+    batch: bool
+    inject: Mapping[str, str]
+    ecu_class: type | None
+
+
 def _run_processes(
-    spec: BusSpec, mode: Mode, run_dir: Path, scen_file: Path, interrupted: StopFlag,
-    rt_priority: int,
+    launch: _Launch, scen_file: Path, interrupted: StopFlag, progress: Progress | None
 ) -> dict[str, int]:
     base = [sys.executable, "-m", "steer_sil.harness.cli"]
-    common = ["--bus", str(spec), "--mode", mode.value, "--out", str(run_dir), "--ready"]
-    rt = ["--rt-priority", str(rt_priority)]
+    lau = launch
+    common = ["--bus", str(lau.spec), "--mode", lau.mode.value, "--out", str(lau.run_dir),
+              "--ready", "--lifeline", "--pace", repr(lau.pace)]
+    if lau.batch:
+        common.append("--batch")
+    if lau.peer_timeout_s is not None:
+        common += ["--peer-timeout", repr(lau.peer_timeout_s)]
+    rt = ["--rt-priority", str(lau.rt_priority)]
+    scen = ["--scenario", str(scen_file)]
     children: list[_Child] = []
     codes: dict[str, int] = {}
+
+    def on_plant_line(line: str) -> None:
+        if progress is not None and line.startswith("PROGRESS "):
+            with contextlib.suppress(ValueError):
+                progress(json.loads(line[9:]))
+
+    def inject(name: str) -> list[str]:
+        spec = lau.inject.get(name, "")
+        return ["--inject", spec] if spec else []
+
     try:
-        rec = _Child("recorder", [*base, "record", *common], run_dir)
+        rec = _Child("recorder", [*base, "record", *scen, *common, *rt, "--no-stop-on-control"],
+                     lau.run_dir)
         children.append(rec)
-        rec.wait_ready(READY_TIMEOUT_S)
-        ecu = _Child("ecu", [*base, "ecu", "--scenario", str(scen_file), *common, *rt], run_dir)
-        children.append(ecu)
-        ecu.wait_ready(READY_TIMEOUT_S)
-        plant = _Child(
-            "plant", [*base, "plant", "--scenario", str(scen_file), *common, *rt], run_dir
-        )
+        rec.wait_ready(lau.start_timeout_s)
+        ecu: _Child | None = None
+        peer: list[str] = []
+        if not lau.external_ecu:
+            ecu_argv = [*base, "ecu", *scen, *common, *rt, *inject("ecu")]
+            if lau.ecu_class is not None:
+                ecu_argv += ["--ecu-class",
+                             f"{lau.ecu_class.__module__}:{lau.ecu_class.__qualname__}"]
+            ecu = _Child("ecu", ecu_argv, lau.run_dir)
+            children.append(ecu)
+            ecu.wait_ready(lau.start_timeout_s)
+            peer = ["--peer-pid", str(ecu.proc.pid)]
+        plant = _Child("plant", [*base, "plant", *scen, *common, *rt, *peer, "--progress",
+                                 *inject("plant")], lau.run_dir, on_line=on_plant_line)
         children.append(plant)
-        plant.wait_ready(READY_TIMEOUT_S)
+        plant.wait_ready(lau.start_timeout_s)
         while plant.proc.poll() is None:
             if interrupted.wait(0.05):
                 for c in children:
                     c.terminate()
                 break
-        codes["plant"] = plant.reap(GRACE_S * 4)
-        codes["ecu"] = ecu.reap(GRACE_S)
-        codes["recorder"] = rec.reap(GRACE_S)
+        codes["plant"] = plant.reap(60.0)
+        if ecu is not None:
+            codes["ecu"] = ecu.reap(30.0)
+        rec.tell("STOP")
+        codes["recorder"] = rec.reap(120.0)
     finally:
         for c in children:  # whatever happened: nobody is left behind
             if c.name not in codes:
+                c.tell("STOP")
                 c.terminate()
-                codes[c.name] = c.reap(GRACE_S)
+                codes[c.name] = c.reap(10.0)
     return codes
 
 
 def _run_threads(
-    spec: BusSpec, mode: Mode, run_dir: Path, scen: Scenario, interrupted: StopFlag
+    launch: _Launch, scen: Scenario, interrupted: StopFlag, progress: Progress | None
 ) -> dict[str, int]:
     from steer_sil.ecu.process import EcuNode
-    from steer_sil.harness.recorder import Recorder
-    from steer_sil.plant.process import PlantNode
+    from steer_sil.harness import systems
+    from steer_sil.harness.node import write_json
+    from steer_sil.harness.recorder import LOGICAL_CHANNEL, Recorder
+    from steer_sil.plant.process import PlantNode, plant_outputs
 
-    buses = [open_bus(spec) for _ in range(3)]
-    stops = [StopFlag() for _ in range(3)]
+    lau = launch
+    system = systems.get(scen.system)
+    codec = systems.codec_for(system)
+    names = ["recorder", "plant"] + ([] if lau.external_ecu else ["ecu"])
+    buses = {n: open_bus(lau.spec) for n in names}
+    stops = {n: StopFlag() for n in names}
     codes: dict[str, int] = {}
     results: dict[str, Any] = {}
+    errors: dict[str, BaseException] = {}
+    plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
+        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
+    kw = {"peer_timeout_s": lau.peer_timeout_s} if lau.peer_timeout_s is not None else {}
     try:
-        rec = Recorder(buses[0], run_dir / "bus.log", mode, stops[0], dt_s=DT_S)
-        ecu = EcuNode(buses[1], scen, mode, stops[1], dt_s=DT_S, allow_self_kill=False)
-        plant = PlantNode(buses[2], scen, mode, run_dir, stops[2], dt_s=DT_S)
+        rec = Recorder(buses["recorder"], lau.run_dir / "bus.log", lau.mode, stops["recorder"],
+                       dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
+                       stop_on_control=False)
+        ecu = None if lau.external_ecu else EcuNode(
+            buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system, codec=codec,
+            ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
+            faults=TransportFaults(lau.inject.get("ecu", "")), **kw)
+        plant = PlantNode(buses["plant"], scen, lau.mode, lau.run_dir, stops["plant"],
+                          dt_s=DT_S, system=system, codec=codec, pace=lau.pace,
+                          progress=progress, faults=TransportFaults(lau.inject.get("plant", "")),
+                          **kw)
 
         def body(name: str, node: Any) -> None:
-            results[name] = node.run()
+            try:
+                results[name] = node.run()
+            except BaseException as e:  # reported below, never lost in a thread
+                errors[name] = e
 
-        threads = [
-            threading.Thread(target=body, args=("recorder", rec), daemon=True),
-            threading.Thread(target=body, args=("ecu", ecu), daemon=True),
-        ]
-        for th in threads:
+        threads = {"recorder": threading.Thread(target=body, args=("recorder", rec),
+                                                name="recorder", daemon=True)}
+        if ecu is not None:
+            threads["ecu"] = threading.Thread(target=body, args=("ecu", ecu), name="ecu",
+                                              daemon=True)
+        for th in threads.values():
             th.start()
-        watcher_done = threading.Event()
+        done = threading.Event()
 
         def watch() -> None:
-            while not watcher_done.is_set():
+            while not done.is_set():
                 if interrupted.wait(0.05):
-                    for s in stops:
+                    for s in stops.values():
                         s.set(interrupted.reason)
                     return
 
-        w = threading.Thread(target=watch, daemon=True)
+        w = threading.Thread(target=watch, name="interrupt-watch", daemon=True)
         w.start()
         body("plant", plant)
-        watcher_done.set()
-        for th in threads:
-            th.join(GRACE_S)
-            if th.is_alive():
-                for s in stops:
-                    s.set("plant ended")
-                th.join(GRACE_S)
-        for name in ("plant", "ecu", "recorder"):
+        if "ecu" in threads:
+            threads["ecu"].join(30.0)
+            if threads["ecu"].is_alive():
+                stops["ecu"].set("plant ended")
+                threads["ecu"].join(10.0)
+        stops["recorder"].set("stop requested by the launcher")
+        threads["recorder"].join(120.0)
+        done.set()
+        w.join(1.0)
+        for name in names:
             if name in results:
-                write_json(run_dir / f"{'plant' if name == 'plant' else name}.json",
-                           results[name].to_dict())
+                data = results[name].to_dict()
+                if name == "plant":
+                    data.update(mode=lau.mode.value, dt_s=DT_S, pace=lau.pace,
+                                bus=str(lau.spec), system=system.name)
+                write_json(lau.run_dir / f"{name}.json", data)
                 codes[name] = 0
             else:
                 codes[name] = -1
+                if name in errors:
+                    e = errors[name]
+                    (lau.run_dir / f"{name}.stderr.log").write_text(
+                        f"{type(e).__name__}: {e}\n", encoding="utf-8")
     finally:
-        for b in buses:
+        for b in buses.values():
             b.shutdown()
+    if errors:
+        name, e = next(iter(errors.items()))
+        if not isinstance(e, Exception):
+            raise e
+        raise RunError(f"{name} failed: {type(e).__name__}: {e}") from e
     return codes
 
 
+def _strict(obj: Any) -> Any:
+    """A JSON-ready copy without NaN/Infinity (None instead)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):
+        return _strict(obj.item())
+    return obj
+
+
+def build_summary(
+    run_dir: Path,
+    scen: Scenario,
+    *,
+    mode: Mode | None = None,
+    bus: str | None = None,
+    codes: Mapping[str, int] | None = None,
+    interrupted: str | None = None,
+    launcher_wall_s: float | None = None,
+    external_ecu: bool = False,
+    pace: float | None = None,
+) -> tuple[dict[str, Any], RunData]:
+    """Analyse a run folder: the summary (strict JSON-ready) and the decoded data.
+
+    Works on any run folder, also one made by starting ``plant``, ``ecu`` and
+    ``record`` by hand: what the launcher knows (mode, bus, pace) comes from
+    ``plant.json`` when not given. :func:`write_outputs` writes the files.
+    """
+    from steer_sil.harness import systems
+    from steer_sil.harness.analysis import RunContext, analyse, read_json
+
+    system = systems.get(scen.system)
+    codec = systems.codec_for(system)
+    plant = read_json(run_dir / "plant.json")
+    mode = mode or Mode(plant.get("mode", Mode.LOCKSTEP.value))
+    bus = bus or str(plant.get("bus", ""))
+    pace = pace if pace is not None else float(plant.get("pace", 1.0))
+    ctx = RunContext(mode=mode, dt_s=float(plant.get("dt_s", DT_S)), pace=pace, bus=bus)
+    part, data = analyse(run_dir, scen, system, ctx, codec,
+                         has_ecu_report=not external_ecu)
+    criteria = part["criteria"]
+    passed = all(c["passed"] for c in criteria) and interrupted is None and bool(plant)
+    failed = [c["name"] for c in criteria if not c["passed"]]
+    if interrupted is not None:
+        reason = f"interrupted ({interrupted})"
+    elif not plant:
+        reason = "no plant report (plant.json): the plant did not finish"
+    elif passed:
+        reason = "all criteria passed"
+    else:
+        reason = "failed: " + ", ".join(failed)
+        end = plant.get("end_reason")
+        if end and end != "end of scenario":
+            reason += f"; {end}"
+    codes = dict(codes or {})
+    ecu_rc = codes.get("ecu")
+    if ecu_rc is not None and ecu_rc < 0 and not bus.startswith("virtual"):
+        with contextlib.suppress(ValueError):
+            reason += f"; ECU process ended by signal {-ecu_rc} ({signal.Signals(-ecu_rc).name})"
+    summary: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "scenario": {"name": scen.name, "system": scen.system, "description": scen.description,
+                     "source": scen.source},
+        "mode": mode.value,
+        "bus": bus,
+        "pace": pace,
+        "ecu": "external" if external_ecu else (scen.ecu.class_path or "system"),
+        "passed": passed,
+        "reason": reason,
+        "launcher_wall_time_s": launcher_wall_s,
+        **{k: v for k, v in part.items() if k != "nodes"},
+        "processes": {"kind": "threads" if bus.startswith("virtual") else "processes",
+                      "exit_status": codes},
+        "nodes": part["nodes"],
+        "scenario_definition": scen.to_dict(),
+    }
+    return _strict(summary), data
+
+
+def write_outputs(
+    run_dir: Path, scen: Scenario, summary: Mapping[str, Any], data: RunData, *,
+    report: bool = True,
+) -> None:
+    """Write ``summary.json`` and, with ``report``, ``report.png``."""
+    from steer_sil.harness import systems
+    from steer_sil.harness.node import write_json
+
+    write_json(run_dir / "summary.json", _strict(dict(summary)))
+    if report:
+        from steer_sil.harness.report import write_report
+
+        write_report(run_dir / "report.png", data, summary, systems.get(scen.system).panels(scen))
+
+
 def run_scenario(
-    scenario: str | Path,
+    scenario: str | Path | Scenario | Mapping[str, Any],
     *,
     bus: str | None = None,
     mode: Mode = Mode.LOCKSTEP,
@@ -302,40 +649,74 @@ def run_scenario(
     handle_signals: bool = True,
     rt_priority: int = RT_PRIORITY,
     shared_port: bool = False,
+    overwrite: bool = False,
+    external_ecu: bool = False,
+    ecu_class: type | None = None,
+    pace: float = 1.0,
+    start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
+    peer_timeout_s: float | None = None,
+    progress: Progress | None = None,
+    on_start: Callable[[Path], None] | None = None,
+    inject: Mapping[str, str] | None = None,
 ) -> RunOutcome:
     """Run a scenario and build its run folder.
 
-    On ``udp_multicast`` with python-can's default port, the run's processes
-    use a private port (a free one picked per run) unless ``shared_port``: two
-    runs on one host (or a run beside the test suite) never hear each other.
-    An explicitly chosen non-default port is used as given.
+    On ``udp_multicast`` with python-can's default port, the run's processes use
+    a private port (a free one picked per run) unless ``shared_port``: two runs
+    on one host (or a run beside the test suite) never hear each other. An
+    explicitly chosen non-default port is used as given. On a private port with
+    the run's own ECU, frames are batched into datagrams.
+
+    Parameters
+    ----------
+    scenario
+        Bundled name, path, mapping (tables built in code) or Scenario.
+    external_ecu
+        Start no ECU: the plant waits for any ECU on the bus (docs/protocol.md).
+    ecu_class
+        A user ECU class (overrides the scenario's ``[ecu] class``).
+    pace
+        Realtime: simulated seconds per wall second.
+    progress
+        Called with the plant's progress figures about twice a second.
+    on_start
+        Called with the run folder before anything is started.
+    inject
+        Test hook: transport faults per node (``{"ecu": "delay@5:0.3"}``).
 
     Raises
     ------
-    ScenarioError, BusSpecError
-        Configuration errors (the CLI maps them to exit status 2).
+    ScenarioError, BusSpecError, BusUnavailableError, RunError
+        Configuration and environment errors (the CLI maps them to exit status 2).
     """
     scen = load_scenario(scenario)
     spec = parse_bus_spec(bus)
+    private = False
     if spec.interface == "udp_multicast" and spec.port == DEFAULT_UDP_PORT and not shared_port:
         spec = dataclasses.replace(spec, port=_free_udp_port())
-    run_dir = out_dir if out_dir is not None else default_run_dir(scen)
-    run_dir.mkdir(parents=True, exist_ok=True)
+        private = True
+    if not (math.isfinite(pace) and pace > 0.0):
+        raise ScenarioError(f"pace must be a finite value > 0, got {pace!r}")
+    check_bus(spec)
+    run_dir = prepare_out_dir(out_dir if out_dir is not None else default_run_dir(scen),
+                              overwrite=overwrite)
+    if on_start is not None:
+        on_start(run_dir)
     scen_file = run_dir / "scenario.toml"
-    src = Path(scen.source)
-    if src.is_file():
-        scen_file.write_text(src.read_text(encoding="utf-8"), encoding="utf-8")
-    else:
-        from importlib import resources
+    scen_file.write_text(to_toml(scen.data), encoding="utf-8")
+    if ecu_class is not None:
+        from steer_sil.ecu.process import make_ecu
+        from steer_sil.harness import systems
 
-        scen_file.write_text(
-            (resources.files("steer_sil.harness.scenarios") / f"{scen.name}.toml").read_text(
-                encoding="utf-8"
-            ),
-            encoding="utf-8",
-        )
-    load_scenario(scen_file)  # the copy must load as the original did
+        system = systems.get(scen.system)
+        make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
 
+    launch = _Launch(
+        spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
+        start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+        external_ecu=external_ecu, batch=private and not external_ecu,
+        inject=dict(inject or {}), ecu_class=ecu_class,
+    )
     interrupted = StopFlag()
     old: dict[int, Any] = {}
     if handle_signals and threading.current_thread() is threading.main_thread():
@@ -348,74 +729,35 @@ def run_scenario(
     t0 = time.perf_counter()
     try:
         if spec.interface == "virtual":
-            codes = _run_threads(spec, mode, run_dir, scen, interrupted)
+            codes = _run_threads(launch, scen, interrupted, progress)
         else:
-            codes = _run_processes(spec, mode, run_dir, scen_file, interrupted, rt_priority)
+            codes = _run_processes(launch, scen_file, interrupted, progress)
     finally:
         for signum, h in old.items():
             signal.signal(signum, h)
     launcher_wall = time.perf_counter() - t0
-
-    codec = Codec({"tractor": "tractor", "ebus": "ebus"}.get(scen.system, "eps"))
-    part, data = analyse(run_dir, scen, mode, DT_S, codec)
-    criteria = part["criteria"]
-    passed = all(c["passed"] for c in criteria) and not interrupted.is_set()
-    failed = [c["name"] for c in criteria if not c["passed"]]
-    plant_info = part["nodes"].get("plant", {})
-    if interrupted.is_set():
-        reason = f"interrupted ({interrupted.reason})"
-    elif passed:
-        reason = "all criteria passed"
-    else:
-        reason = "failed: " + ", ".join(failed)
-        end = plant_info.get("end_reason")
-        if end and end != "end of scenario":
-            reason += f"; {end}"
-    ecu_rc = codes.get("ecu")
-    if ecu_rc is not None and ecu_rc < 0 and spec.interface != "virtual":
-        sig_name = signal.Signals(-ecu_rc).name
-        reason += f"; ECU process ended by signal {-ecu_rc} ({sig_name})"
-    summary: dict[str, Any] = {
-        "scenario": {"name": scen.name, "description": scen.description, "source": scen.source},
-        "mode": mode.value,
-        "bus": str(spec),
-        "passed": passed,
-        "reason": reason,
-        "launcher_wall_time_s": launcher_wall,
-        **{k: v for k, v in part.items() if k != "nodes"},
-        "processes": {
-            "kind": "threads" if spec.interface == "virtual" else "processes",
-            "exit_status": codes,
-        },
-        "nodes": part["nodes"],
-        "scenario_definition": scen.to_dict(),
-    }
+    summary, data = build_summary(
+        run_dir, scen, mode=mode, bus=str(spec), codes=codes,
+        interrupted=interrupted.reason if interrupted.is_set() else None,
+        launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
+    )
     if scen.compare is not None and not interrupted.is_set():
         other = run_scenario(
             scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
             report=report, handle_signals=handle_signals, rt_priority=rt_priority,
-            shared_port=shared_port,
+            shared_port=shared_port, overwrite=True, pace=pace,
+            start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
         )
         o = other.summary
-        mine = summary["metrics"]["hand_torque_peak_Nm"]
-        theirs = o["metrics"]["hand_torque_peak_Nm"]
+        mine = summary["metrics"].get("hand_torque_peak_Nm")
+        theirs = o["metrics"].get("hand_torque_peak_Nm")
         summary["metrics"]["hand_torque_peak_both_Nm"] = {
-            scen.name: mine, o["scenario"]["name"]: theirs,
-        }
+            scen.name: mine, o["scenario"]["name"]: theirs}
         summary["comparison"] = {
-            "scenario": o["scenario"]["name"],
-            "run_dir": str(other.run_dir),
-            "passed": o["passed"],
-            "hand_torque_peak_Nm": theirs,
-            "hand_torque_ratio": mine / theirs if theirs else None,
+            "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
+            "passed": o["passed"], "hand_torque_peak_Nm": theirs,
+            "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
         }
-    write_json(run_dir / "summary.json", summary)
-    if report:
-        from steer_sil.harness.report import write_report
-
-        write_report(run_dir / "report.png", data, summary, mode, DT_S, scen)
-    status = 130 if interrupted.is_set() else (0 if passed else 1)
+    write_outputs(run_dir, scen, summary, data, report=report)
+    status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
     return RunOutcome(status, run_dir, summary)
-
-
-__all__ += ["ScenarioError"]

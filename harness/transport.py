@@ -29,21 +29,28 @@ BusSpec(interface='udp_multicast', channel='239.1.2.3', port=5000, hop_limit=0)
 from __future__ import annotations
 
 import argparse
+import collections
+import ctypes
+import errno
 import ipaddress
+import math
 import os
+import select
 import socket
 import struct
 import sys
 import time
 import weakref
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import can
 import can.interfaces.virtual
+import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
-from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+from can.interfaces.udp_multicast.utils import pack_message
 
 __all__ = [
     "ACCEPTED_FORMS",
@@ -52,16 +59,22 @@ __all__ = [
     "DEFAULT_VIRTUAL_CHANNEL",
     "BusSpec",
     "BusSpecError",
+    "BusUnavailableError",
     "HostLocalUdpMulticastBus",
+    "IdleCores",
     "TransportError",
+    "TransportFaults",
+    "Waiter",
     "add_bus_argument",
+    "check_bus",
     "detect_vcan",
     "multicast_hop_limit",
     "open_bus",
     "open_buses",
     "parse_bus_spec",
     "receive_buffer_bytes",
-    "recv_soon",
+    "recv_ready",
+    "send_frames",
 ]
 
 Interface = Literal["socketcan", "udp_multicast", "virtual"]
@@ -91,6 +104,10 @@ class TransportError(Exception):
 
 class BusSpecError(TransportError, ValueError):
     """A ``--bus`` spec that cannot be parsed or is not allowed."""
+
+
+class BusUnavailableError(TransportError, OSError):
+    """The bus of a valid spec cannot be used on this machine (the message says how to fix it)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -272,6 +289,35 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
     raise _spec_error(text, f"unknown interface {kind!r}")
 
 
+_SO_ATTACH_FILTER = 26
+_SO_TIMESTAMPNS = 35
+_TIMESPEC = struct.Struct("@ll")
+_MAX_BATCH = 64
+"""Most frames packed into one datagram by :meth:`HostLocalUdpMulticastBus.send_batch`."""
+
+
+def _own_port_filter(port: int) -> tuple[bytes, Any]:
+    """A classic BPF socket filter that drops UDP datagrams from source ``port``.
+
+    A UDP socket's filter sees the datagram from its UDP header on, so the
+    source port is the half-word at offset 0. Returns the ``sock_fprog`` and
+    the instruction buffer (which must stay alive while the filter is attached).
+    """
+    insns = [
+        (0x28, 0, 0, 0),  # ldh [0]            A = UDP source port
+        (0x15, 0, 1, port),  # jeq #port       own datagram -> drop
+        (0x06, 0, 0, 0),  # ret #0             drop
+        (0x06, 0, 0, 0x40000),  # ret #262144  keep (whole datagram)
+    ]
+    code = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in insns))
+    return struct.pack("HL", len(insns), ctypes.addressof(code)), code
+
+
+def _message(d: dict[str, Any], timestamp: float) -> can.Message:
+    d["timestamp"] = timestamp
+    return can.Message(check=False, **d)
+
+
 class HostLocalUdpMulticastBus(UdpMulticastBus):
     """python-can's UDP multicast bus, host-local, with python-can's echo semantics.
 
@@ -279,9 +325,21 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
     receives on one socket bound to the group port, and because multicast loopback
     must stay on for other local processes to hear us, that socket also receives
     every frame it sent itself, whatever ``receive_own_messages`` says. This subclass
-    sends from a second socket bound to its own ephemeral port, recognises its own
-    datagrams by that source port (ports are unique per host) and drops them unless
-    ``receive_own_messages`` is true, then marks them ``is_rx=False`` like SocketCAN.
+    sends from a second socket bound to its own ephemeral port and recognises its own
+    datagrams by that source port (ports are unique per host): unless
+    ``receive_own_messages`` is true they are dropped in the kernel by a socket
+    filter (Linux; in Python elsewhere), else they are marked ``is_rx=False`` like
+    SocketCAN.
+
+    The datagram format is python-can's (one msgpack map per frame), so plain
+    python-can ``udp_multicast`` peers interoperate. With ``batch=True``,
+    :meth:`send_batch` packs up to 64 frames into one datagram (a msgpack array of
+    those maps): far fewer system calls and wake-ups per tick, but only peers built
+    on this class can read them; ``steer-sil run`` enables it only on the private
+    port of a run whose nodes are all its own. Receiving accepts both forms always.
+
+    Receiving reads the kernel's receive time stamp (``SO_TIMESTAMPNS``, seconds
+    since the epoch) into ``Message.timestamp``.
 
     Both sockets have multicast TTL / hop limit 0: nothing leaves the host.
 
@@ -293,12 +351,15 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
         UDP port.
     receive_own_messages
         Whether frames sent on this bus are also received by it.
+    batch
+        Whether :meth:`send_batch` packs several frames into one datagram.
     **kwargs
         Passed to :class:`~can.interfaces.udp_multicast.UdpMulticastBus`.
     """
 
     def __init__(
-        self, channel: str, port: int, *, receive_own_messages: bool = False, **kwargs: Any
+        self, channel: str, port: int, *, receive_own_messages: bool = False,
+        batch: bool = False, **kwargs: Any,
     ) -> None:
         try:
             super().__init__(channel=channel, port=port, hop_limit=0, **kwargs)
@@ -311,6 +372,7 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
                 "'ip route add 239.0.0.0/8 dev lo', and multicast enabled on that device)"
             ) from e
         self._receive_own = receive_own_messages
+        self.batch = batch
         rx = self._multicast._socket
         tx = socket.socket(rx.family, socket.SOCK_DGRAM)
         try:
@@ -326,8 +388,19 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
             raise TransportError(f"cannot configure the multicast send socket: {e}") from e
         self._tx = tx
         self._tx_port: int = tx.getsockname()[1]
+        self._filter_code: Any = None
+        if not receive_own_messages and sys.platform == "linux":
+            prog, self._filter_code = _own_port_filter(self._tx_port)
+            try:
+                rx.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER, prog)
+            except OSError:
+                self._filter_code = None  # the Python check below still drops them
         self._destination = (channel, port)
         self._tx_timeout: float | None = None
+        self._pending: collections.deque[can.Message] = collections.deque()
+        self._rx = rx
+        self._ancillary = socket.CMSG_SPACE(_TIMESPEC.size)
+        self._stamped = bool(self._multicast.timestamp_nanosecond)
         self.channel_info = str(BusSpec("udp_multicast", channel, port))
 
     @property
@@ -335,19 +408,11 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
         """The receive socket (bound to the group port) and the send socket."""
         return (self._multicast._socket, self._tx)
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Send a frame to every member of the group on this host.
+    def fileno(self) -> int:
+        """The receive socket's file descriptor (readable when frames wait)."""
+        return self._rx.fileno()
 
-        Parameters
-        ----------
-        msg
-            The frame.
-        timeout
-            Send timeout, s; ``None`` blocks.
-        """
-        if self.protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
-            raise can.CanOperationError("cannot send an FD frame on a bus with CAN FD disabled")
-        data = pack_message(msg)
+    def _sendto(self, data: bytes, timeout: float | None) -> None:
         if timeout != self._tx_timeout:
             self._tx.settimeout(timeout)
             self._tx_timeout = timeout
@@ -360,30 +425,114 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
         if sent < len(data):
             raise can.CanOperationError(f"sent {sent} of {len(data)} bytes")
 
+    def _check_fd(self, msg: can.Message) -> None:
+        if self.protocol is not can.CanProtocol.CAN_FD and msg.is_fd:
+            raise can.CanOperationError("cannot send an FD frame on a bus with CAN FD disabled")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send a frame to every member of the group on this host.
+
+        Parameters
+        ----------
+        msg
+            The frame.
+        timeout
+            Send timeout, s; ``None`` blocks.
+        """
+        self._check_fd(msg)
+        self._sendto(pack_message(msg), timeout)
+
+    def send_batch(self, msgs: Sequence[can.Message], timeout: float | None = None) -> None:
+        """Send several frames, in order; one datagram per 64 frames when ``batch``.
+
+        Without ``batch`` this is :meth:`send` per frame.
+        """
+        if not self.batch or len(msgs) == 1:
+            for m in msgs:
+                self.send(m, timeout)
+            return
+        for i in range(0, len(msgs), _MAX_BATCH):
+            chunk = msgs[i : i + _MAX_BATCH]
+            for m in chunk:
+                self._check_fd(m)
+            blob = msgpack.packb([_as_dict(m) for m in chunk], use_bin_type=True)
+            self._sendto(blob, timeout)
+
+    def _read_datagram(self, block: bool) -> bool:
+        """Read one datagram into the pending queue; False when none was waiting."""
+        flags = 0 if block else socket.MSG_DONTWAIT
+        try:
+            if self._stamped:
+                data, anc, _, sender = self._rx.recvmsg(4096, self._ancillary, flags)
+                stamp = time.time()
+                for level, kind, payload in anc:
+                    if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS:
+                        sec, nsec = _TIMESPEC.unpack(payload[: _TIMESPEC.size])
+                        stamp = sec + nsec * 1e-9
+            else:  # pragma: no cover - platforms without SO_TIMESTAMPNS
+                data, sender = self._rx.recvfrom(4096, flags)
+                stamp = time.time()
+        except BlockingIOError:
+            return False
+        except InterruptedError:
+            return False
+        except OSError as e:
+            if e.errno in (errno.EAGAIN, errno.EWOULDBLOCK):
+                return False
+            raise can.CanOperationError(f"failed to receive from multicast socket: {e}") from e
+        own = sender[1] == self._tx_port
+        if own and not self._receive_own:
+            return True
+        try:
+            obj = msgpack.unpackb(data, raw=False)
+            items = obj if isinstance(obj, list) else [obj]
+            msgs = [_message(d, stamp) for d in items]
+        except Exception as e:
+            raise can.CanOperationError(f"could not unpack received datagram: {e}") from e
+        fd_ok = self.protocol is can.CanProtocol.CAN_FD
+        for msg in msgs:
+            if fd_ok or not msg.is_fd:
+                msg.is_rx = not own
+                msg.channel = self._destination[0]
+                self._pending.append(msg)
+        return True
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        # Skipped datagrams (our own, or FD frames on a classic bus) are skipped here
-        # rather than by returning None: BusABC.recv(0) gives up after one None, so a
-        # non-blocking drain would stall at the first own frame while foreign frames
-        # wait behind it. The overall timeout still holds across skipped datagrams.
+        # Datagrams skipped here (our own, FD frames on a classic bus) do not end the
+        # wait: BusABC.recv(0) gives up after one None, so a non-blocking drain would
+        # stall at the first skipped datagram. The overall timeout still holds.
+        pending = self._pending
+        if pending:
+            return pending.popleft(), False
         deadline = None if timeout is None else time.monotonic() + timeout
-        wait = timeout
         while True:
-            result = self._multicast.recv(wait)
-            if not result:
+            while self._read_datagram(block=False):
+                if pending:
+                    return pending.popleft(), False
+            wait = None if deadline is None else deadline - time.monotonic()
+            if wait is not None and wait <= 0.0:
                 return None, False
-            data, sender, timestamp = result
-            own = sender[1] == self._tx_port
-            if not own or self._receive_own:
-                try:
-                    msg = unpack_message(data, replace={"timestamp": timestamp}, check=True)
-                except Exception as e:
-                    raise can.CanOperationError(f"could not unpack received datagram: {e}") from e
-                if self.protocol is can.CanProtocol.CAN_FD or not msg.is_fd:
-                    msg.is_rx = not own
-                    msg.channel = self._destination[0]
-                    return msg, False
-            if deadline is not None:
-                wait = max(0.0, deadline - time.monotonic())
+            try:
+                ready, _, _ = select.select([self._rx], [], [], wait)
+            except InterruptedError:
+                continue
+            except OSError as e:
+                raise can.CanOperationError(f"failed to wait for the multicast socket: {e}") \
+                    from e
+            if not ready:
+                return None, False
+
+    def drain(self, limit: int) -> list[can.Message]:
+        """Every frame waiting now, at most ``limit`` (non-blocking; no bus filters)."""
+        out: list[can.Message] = []
+        pending = self._pending
+        while len(out) < limit:
+            if pending:
+                out.append(pending.popleft())
+                continue
+            if not self._read_datagram(block=False):
+                break
+        return out
 
     def shutdown(self) -> None:
         """Close both sockets. Never raises."""
@@ -395,8 +544,16 @@ class HostLocalUdpMulticastBus(UdpMulticastBus):
             tx.close()
 
 
-LOCKSTEP_SPIN_S = 1e-3
-"""How long a lockstep peer polls before it blocks in :func:`recv_soon` (s)."""
+def _as_dict(m: can.Message) -> dict[str, Any]:
+    """A frame as python-can's udp_multicast map (see ``pack_message``)."""
+    return {
+        "timestamp": m.timestamp, "arbitration_id": m.arbitration_id,
+        "is_extended_id": m.is_extended_id, "is_remote_frame": m.is_remote_frame,
+        "is_error_frame": m.is_error_frame, "channel": m.channel, "dlc": m.dlc,
+        "data": m.data, "is_fd": m.is_fd, "bitrate_switch": m.bitrate_switch,
+        "error_state_indicator": m.error_state_indicator,
+    }
+
 
 _OPEN: weakref.WeakSet[can.BusABC] = weakref.WeakSet()
 
@@ -470,11 +627,53 @@ def _enlarge_rcvbuf(sock: socket.socket, nbytes: int) -> None:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, nbytes)
 
 
+def check_bus(spec: BusSpec, sysfs_net: Path = _SYSFS_NET) -> None:
+    """Raise :class:`BusUnavailableError` when ``spec``'s bus cannot work here.
+
+    One line each, with the cure: a kernel without SocketCAN, a missing or
+    down interface, a multicast group that cannot be joined (no route). The
+    ``virtual`` bus always works.
+
+    Raises
+    ------
+    BusUnavailableError
+    """
+    if spec.interface == "socketcan":
+        if not _socketcan_usable():
+            raise BusUnavailableError(
+                f"bus {spec}: this kernel has no SocketCAN (no AF_CAN raw sockets); expected "
+                "a Linux kernel with the can, can_raw and vcan modules ('modprobe vcan'), or "
+                "use --bus udp_multicast"
+            )
+        node = sysfs_net / spec.channel
+        if not node.exists():
+            raise BusUnavailableError(
+                f"bus {spec}: no network interface {spec.channel!r}; create it with "
+                f"'ip link add dev {spec.channel} type vcan && ip link set up {spec.channel}'"
+            )
+        try:
+            flags = int((node / "flags").read_text().strip(), 16)
+        except (OSError, ValueError):
+            flags = _IFF_UP
+        if not flags & _IFF_UP:
+            raise BusUnavailableError(
+                f"bus {spec}: interface {spec.channel!r} is down; bring it up with "
+                f"'ip link set up {spec.channel}'"
+            )
+    elif spec.interface == "udp_multicast":
+        try:
+            bus = open_bus(spec)
+        except TransportError as e:
+            raise BusUnavailableError(f"bus {spec}: {e}") from e
+        bus.shutdown()
+
+
 def open_bus(
     spec: BusSpec | str | None,
     *,
     receive_own_messages: bool = False,
-    rcvbuf_bytes: int = 8 << 20,
+    rcvbuf_bytes: int = 32 << 20,
+    batch: bool = False,
 ) -> can.BusABC:
     """Open a python-can bus for a spec; the only place that builds one.
 
@@ -490,6 +689,10 @@ def open_bus(
         Receive buffer requested for udp_multicast and socketcan, bytes. Both drop
         frames when a burst overflows the buffer; the kernel may grant less (read it
         back with :func:`receive_buffer_bytes` for udp_multicast). Ignored by virtual.
+    batch
+        udp_multicast only: let :func:`send_frames` pack several frames into one
+        datagram (readable only by peers opened with :func:`open_bus`; see
+        :class:`HostLocalUdpMulticastBus`). Ignored by the other transports.
 
     Returns
     -------
@@ -518,7 +721,7 @@ def open_bus(
             )
         port = DEFAULT_UDP_PORT if parsed.port is None else parsed.port
         bus = HostLocalUdpMulticastBus(
-            parsed.channel, port, receive_own_messages=receive_own_messages
+            parsed.channel, port, receive_own_messages=receive_own_messages, batch=batch
         )
         try:
             _enlarge_rcvbuf(bus.sockets[0], rcvbuf_bytes)
@@ -587,28 +790,217 @@ def add_bus_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def recv_soon(
-    bus: can.BusABC, timeout: float, spin_s: float = LOCKSTEP_SPIN_S
-) -> can.Message | None:
-    """Receive with a short busy-poll before blocking (lockstep peers).
+def send_frames(bus: can.BusABC, msgs: Sequence[can.Message]) -> None:
+    """Send frames in order: one datagram for all of them where the bus batches."""
+    if isinstance(bus, HostLocalUdpMulticastBus):
+        bus.send_batch(msgs)
+        return
+    for m in msgs:
+        bus.send(m)
 
-    A frame from the lockstep peer is usually due within tens of µs. Blocking in
-    the kernel costs the *sender* a wake-up of this process (≈ 40 µs of IPI and
-    scheduling per frame on this VM, on the critical path of every tick); polling
-    for ``spin_s`` first catches most frames without one. Then it blocks for the
-    rest of ``timeout``. On python-can's in-process ``virtual`` bus (peers are
-    threads under one GIL) it does not spin.
-    """
-    if spin_s <= 0.0 or isinstance(bus, can.interfaces.virtual.VirtualBus):
-        # in-process threads share the GIL: a spinning peer would starve the other
-        return bus.recv(timeout)
-    msg = bus.recv(0.0)
-    if msg is not None:
-        return msg
-    clock = time.perf_counter
-    end = clock() + spin_s
-    while clock() < end:
+
+def recv_ready(bus: can.BusABC, limit: int = 1 << 30) -> list[can.Message]:
+    """Every frame the bus holds right now, at most ``limit`` (never blocks)."""
+    if isinstance(bus, HostLocalUdpMulticastBus):
+        return bus.drain(limit)
+    out: list[can.Message] = []
+    while len(out) < limit:
         msg = bus.recv(0.0)
-        if msg is not None:
-            return msg
-    return bus.recv(max(0.0, timeout - spin_s))
+        if msg is None:
+            break
+        out.append(msg)
+    return out
+
+
+class IdleCores:
+    """How many CPU cores were idle lately (Linux ``/proc/stat``; sampled, cheap).
+
+    :meth:`idle` re-reads ``/proc/stat`` at most every ``interval_s`` and returns
+    the number of cores that were idle over the last interval (0 … number of
+    CPUs). Where ``/proc/stat`` is missing it reports 0 (never spin).
+
+    Parameters
+    ----------
+    interval_s
+        Sampling interval, s.
+    clock
+        Monotonic clock, s.
+    """
+
+    def __init__(self, interval_s: float = 0.05, clock: Any = time.monotonic) -> None:
+        self.interval_s = interval_s
+        self._clock = clock
+        self._last_t = -math.inf
+        self._last: tuple[int, int] | None = None
+        self._idle = 0.0
+        self._ncpu = os.cpu_count() or 1
+
+    @staticmethod
+    def _read() -> tuple[int, int] | None:
+        try:
+            with open("/proc/stat", "rb") as fh:
+                line = fh.readline()
+        except OSError:
+            return None
+        f = [int(x) for x in line.split()[1:]]
+        idle = f[3] + (f[4] if len(f) > 4 else 0)
+        return idle, sum(f[:8])
+
+    def idle(self) -> float:
+        """Idle cores over the last sampling interval (a float, 0 … ncpu)."""
+        now = self._clock()
+        if now - self._last_t >= self.interval_s:
+            cur = self._read()
+            if cur is not None and self._last is not None:
+                d_idle, d_total = cur[0] - self._last[0], cur[1] - self._last[1]
+                if d_total > 0:
+                    self._idle = self._ncpu * d_idle / d_total
+            self._last, self._last_t = cur, now
+        return self._idle
+
+
+class Waiter:
+    """Wait for frames from a lockstep peer without taking a core the peer needs.
+
+    :meth:`wait` returns every frame that is there at once; otherwise, while the
+    machine has an idle core (:class:`IdleCores`), it polls for up to ``spin_s``
+    (a frame from the peer is usually due within tens of µs, and blocking costs
+    the sender a wake-up of this process); then, or at once when no core is idle,
+    it blocks in ``select`` on the bus and the extra file descriptors (e.g. the
+    launcher's lifeline or the peer's pidfd) until ``timeout``. On python-can's
+    in-process ``virtual`` bus (threads under one GIL) it never spins.
+
+    Parameters
+    ----------
+    bus
+        The bus to wait on.
+    spin_s
+        Longest poll before blocking, s (0: never spin).
+    idle_cores
+        Idle-core probe; spinning needs at least ``min_idle`` idle cores.
+    min_idle
+        Idle cores needed to spin.
+    limit
+        Most frames returned per call.
+    """
+
+    def __init__(
+        self, bus: can.BusABC, *, spin_s: float = 300e-6, idle_cores: IdleCores | None = None,
+        min_idle: float = 0.6, limit: int = 1 << 30,
+    ) -> None:
+        self.bus = bus
+        self.limit = limit
+        virtual = isinstance(bus, can.interfaces.virtual.VirtualBus)
+        self.spin_s = 0.0 if virtual else spin_s
+        self.idle_cores = idle_cores or IdleCores()
+        self.min_idle = min_idle
+        self._fd: int | None = None
+        if not virtual:
+            try:
+                self._fd = bus.fileno()
+            except (NotImplementedError, AttributeError, OSError):
+                self._fd = None
+        self.spins = 0
+        self.spin_hits = 0
+        self.blocks = 0
+
+    def wait(self, timeout: float, extra_fds: Iterable[int] = ()) -> list[can.Message]:
+        """Frames available within ``timeout`` s (empty: timed out or an extra fd is ready)."""
+        msgs = recv_ready(self.bus, self.limit)
+        if msgs:
+            return msgs
+        if self.spin_s > 0.0 and self.idle_cores.idle() >= self.min_idle:
+            self.spins += 1
+            clock = time.perf_counter
+            end = clock() + min(self.spin_s, timeout)
+            while clock() < end:
+                msgs = recv_ready(self.bus, self.limit)
+                if msgs:
+                    self.spin_hits += 1
+                    return msgs
+        self.blocks += 1
+        fds = list(extra_fds)
+        if self._fd is None:
+            msg = self.bus.recv(timeout)
+            return [msg] if msg is not None else []
+        try:
+            ready, _, _ = select.select([self._fd, *fds], [], [], max(0.0, timeout))
+        except InterruptedError:
+            return []
+        if self._fd in ready:
+            return recv_ready(self.bus, self.limit)
+        return []
+
+
+class TransportFaults:
+    """Deliberate transport faults of one node, for tests of the lockstep protocol.
+
+    The spec is a comma-separated list of items, each naming the ``n``-th call
+    of :meth:`send` of this node (counted from 0; in lockstep the plant makes one
+    call per segment and the ECU one per answer):
+
+    ``drop@N``
+        the frames of call N are not sent (a lost datagram);
+    ``dropone@N:I``
+        frame I of call N is not sent;
+    ``dup@N``
+        the frames of call N are sent twice (a duplicated datagram);
+    ``delay@N:S``
+        call N waits S seconds first (a slow peer).
+
+    >>> TransportFaults("drop@3,delay@10:0.25").items
+    {3: [('drop', 0.0)], 10: [('delay', 0.25)]}
+    """
+
+    def __init__(self, spec: str = "") -> None:
+        self.items: dict[int, list[tuple[str, float]]] = {}
+        self.calls = 0
+        self.applied = 0
+        for part in filter(None, (p.strip() for p in spec.split(","))):
+            kind, sep, rest = part.partition("@")
+            n_text, _, arg = rest.partition(":")
+            if not sep or kind not in ("drop", "dropone", "dup", "delay") or not n_text.isdigit():
+                raise ValueError(
+                    f"bad transport fault {part!r}; expected drop@N, dropone@N:I, dup@N or "
+                    "delay@N:S"
+                )
+            value = 0.0
+            if kind in ("dropone", "delay"):
+                try:
+                    value = float(arg)
+                except ValueError:
+                    raise ValueError(f"bad transport fault {part!r}: {arg!r} is not a number") \
+                        from None
+            self.items.setdefault(int(n_text), []).append((kind, value))
+
+    def send(self, bus: can.BusABC, msgs: Sequence[can.Message], counted: bool = True) -> None:
+        """Send ``msgs`` (:func:`send_frames`), applying the faults of this call.
+
+        Calls with ``counted=False`` (protocol requests, whose number depends on
+        wall time) are sent as they are and do not advance the call count.
+        """
+        if not counted:
+            send_frames(bus, msgs)
+            return
+        n = self.calls
+        self.calls += 1
+        todo = self.items.get(n)
+        if not todo:
+            send_frames(bus, msgs)
+            return
+        out = list(msgs)
+        copies = 1
+        for kind, value in todo:
+            self.applied += 1
+            if kind == "drop":
+                out = []
+            elif kind == "dropone":
+                i = int(value)
+                out = [m for j, m in enumerate(out) if j != i]
+            elif kind == "dup":
+                copies = 2
+            elif kind == "delay":
+                time.sleep(value)
+        for _ in range(copies):
+            if out:
+                send_frames(bus, out)

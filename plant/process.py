@@ -1,316 +1,241 @@
-"""The plant process: ``receive → decode → step(plant) → encode → send``.
+"""The plant node: ``receive → decode → step(plant) → encode → send``, for any system.
 
-The plant node owns the sensor nodes (TAS, VGW) and the inverter (INV) of
-``eps.dbc``. Each 1 ms tick it publishes the sensor frames of the plant state
-at the tick, advances the plant one tick with the motor command latched at
-the previous tick (zero-order hold: the command computed from tick k's
-samples is realised from tick k+1, in both time modes), and latches the newest
-valid command it received.
+:class:`PlantCore` is the node without a bus: the system's plant adapter
+(:class:`steer_sil.harness.system.PlantAdapter`), the codec, the alive counters
+of the frames it sends, and the E2E supervision of the ECU's command
+(CRC, counter, length, a timeout of three command periods; a failed check is
+counted, reported in the receiver fault bits and acted on: the command is not
+used, and on timeout the actuator goes to its safe state). Which messages are
+due at a tick comes from their DBC cycle times.
 
-Time modes (ARCHITECTURE.md, "Time"):
+:class:`PlantNode` drives the core on a bus in one of the two time modes
+(ARCHITECTURE.md, "Time"):
 
-* **lockstep** — simulated time. Tick k: send ``SIL_Tick(k)`` and the sensor
-  frames, step the plant while the ECU computes (the two processes run in
-  parallel), then wait for the ECU's answer to tick k (``ECU_MotorCmd``,
-  ``ECU_Status`` when due, and ``SIL_Ack(k)``). A frame lost in transit shows up
-  as a missing answer after ``ack_timeout_s`` of wall time; the plant then
-  retransmits tick k unchanged (same counters, ``TickFlags`` bit 0 set) and the
-  ECU answers again from its cache, so the run stays bit-identical. After
-  ``max_retries`` unanswered retransmissions the ECU is declared lost: the
-  plant carries on without waiting, its command monitor times out after three
-  missed cycles and the inverter switches off (manual steering through the
-  mechanical path), and the run ends with the reason.
-* **realtime** — the monotonic clock. Tick k at ``t0 + k·dt`` (sleep, then
-  spin): drain the receive queue, latch the newest valid command, publish,
-  step. The ECU runs its own schedule; overruns are counted.
+* **lockstep** — simulated time, the protocol of :mod:`steer_sil.harness.lockstep`:
+  tick k sends the due frames and ``SIL_Tick(k)``, steps the plant while the
+  ECU computes, then waits for the ECU's answer (``SIL_Ack(k)`` and the frames
+  it counts). A slow ECU is waited for; only frames known to be lost are sent
+  again (on the ECU's request, or when the answer is incomplete). The ECU is
+  declared lost only when its process has ended (``peer_pid``) or it has been
+  silent for ``peer_timeout_s``; then the plant carries on alone, its command
+  monitor times out after three missed periods, the actuator goes to its safe
+  state, and the run ends with the reason.
+* **realtime** — the monotonic clock (``t0 + k·dt/pace``, sleep then spin,
+  ``SCHED_FIFO`` when permitted): take in at most a bounded number of received
+  frames (stamped with their arrival time), latch the newest valid command,
+  send the due frames, step. The ECU runs its own schedule; overruns are counted
+  and split into scheduling (woken late) and work (work took longer than the
+  period).
 
-The command receiver applies the E2E checks of ``ecu.e2e`` (CRC, alive
-counter, timeout of 3 cycles) — a failed check is counted, reported in
-``INV_Status.InverterFault`` and acted on (the command is not used; on timeout
-the bridge is switched off).
+The command computed from tick k's samples is realised from tick k+1 in both
+modes (zero-order hold, one period of transport delay as on a real bus).
 """
 
 from __future__ import annotations
 
-import csv
-import dataclasses
 import math
+import os
+import select
 import time
-from collections.abc import Callable, Mapping
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any, ClassVar, TextIO
+from typing import IO, Any
 
 import can
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 from steer_sil.harness.clock import RealtimeLoop
-from steer_sil.harness.codec import (
-    Codec,
-    Frame,
-    InvRotor,
-    InvStatus,
-    MotorCmd,
-    SilAck,
-    SilControl,
-    SilTick,
-    TasTorque,
-    VgwVehicle,
+from steer_sil.harness.codec import Codec, CodecError
+from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.lockstep import (
+    CROSSING_S,
+    NO_TICK,
+    PEER_TIMEOUT_S,
+    REQUEST_FRAMES_MISSING,
+    TICK_ANSWER,
+    TICK_END,
+    Segment,
 )
-from steer_sil.harness.node import Mode, StopFlag
+from steer_sil.harness.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario import Scenario
-from steer_sil.harness.transport import recv_soon
-from steer_sil.plant import vehicle as _vehicle
-from steer_sil.plant.car import CarParams, MovingCar
-from steer_sil.plant.driver import SineReference
-from steer_sil.plant.eps import EpsCommand, EpsPlant, EpsPlantParams, EpsTruth
-from steer_sil.plant.track import Iso3888Course
+from steer_sil.harness.system import (
+    RECEIVER_FAULT_COUNTER,
+    RECEIVER_FAULT_CRC,
+    RECEIVER_FAULT_LENGTH,
+    RECEIVER_FAULT_TIMEOUT,
+    PlantAdapter,
+    System,
+)
+from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready, send_frames
 
-__all__ = ["VEHICLES", "PlantNode", "PlantResult", "build_car", "build_course", "build_plant"]
-
-VEHICLES: dict[str, _vehicle.VehicleParams] = {"touran": _vehicle.TOURAN}
-"""Vehicle presets by scenario name (``[vehicle] preset``)."""
-
-FOOTPRINT_CENTRE_AHEAD_OF_CG_M: dict[str, float] = {"touran": -0.07}
-"""Where the middle of the bodywork lies ahead of the CG (m), for the cone check.
-
-Touran 1T: overhangs ≈ 0.92 m front / 0.79 m rear (estimate from the 4.391 m length
-and 2.678 m wheelbase), CG 0.45·L behind the front axle ⇒ the body centre is 0.07 m
-behind the CG."""
-
-FAULT_CMD_TIMEOUT = 0x01
-FAULT_CMD_CRC = 0x02
-FAULT_CMD_COUNTER = 0x04
+__all__ = ["PlantCore", "PlantNode", "PlantResult", "Progress"]
 
 SIL_STOP = 2
 SIL_REASON_END = 1
 SIL_REASON_USER = 2
 SIL_REASON_PEER_LOST = 3
 
+COMMAND_TIMEOUT_CYCLES = 3
+"""The plant's command monitor times out after this many missed command periods."""
 
-def build_course(scen: Scenario) -> Iso3888Course | None:
-    """The course of a scenario with a ``[track]`` (None without one)."""
-    if scen.track is None:
-        return None
-    width = VEHICLES[scen.vehicle.preset if scen.vehicle else "touran"].width_m
-    return Iso3888Course(
-        vehicle_width_m=width,
-        entry_length_m=scen.track.entry_m,
-        runout_length_m=scen.track.exit_m,
-    )
+Progress = Callable[[dict[str, Any]], None]
+"""Called about twice a second with the plant's progress figures."""
 
 
-def build_car(scen: Scenario) -> MovingCar | None:
-    """The moving car of a scenario with a ``[vehicle]`` (None: parked)."""
-    if scen.vehicle is None:
-        return None
-    d = scen.driver
-    base = CarParams(vehicle=VEHICLES[scen.vehicle.preset])
-    drv_p = dataclasses.replace(
-        base.driver,
-        **{
-            k: v
-            for k, v in (
-                ("t_theta_s", d.t_theta_s),
-                ("k_psi", d.k_psi),
-                ("k_d", d.k_d_rad_m),
-                ("preview_distance_m", d.preview_distance_m),
-            )
-            if v is not None
-        },
-    )
-    params = dataclasses.replace(
-        base,
-        driver=drv_p,
-        speed_gain_Nm_s_m=(
-            base.speed_gain_Nm_s_m if d.speed_gain_Nm_s_m is None else d.speed_gain_Nm_s_m
-        ),
-    )
-    course = build_course(scen)
-    assert course is not None  # the scenario loader requires a track with a vehicle driver
-    target = (d.target_speed_kph if d.target_speed_kph is not None else 0.0) / 3.6
-    return MovingCar(
-        params, course.trace, target_speed_m_s=target,
-        initial_speed_m_s=scen.vehicle.initial_speed_kph / 3.6,
-    )
+def _sil_messages(codec: Codec) -> set[str]:
+    return {n for n in codec.message_names if n.startswith("SIL_")}
 
 
-def build_plant(scen: Scenario, dt_s: float = 1e-3) -> EpsPlant:
-    """The plant of a scenario (system ``eps``): parked with a sine, or a moving car."""
-    d = scen.driver
-    params = EpsPlantParams()
-    if d.max_hand_torque_Nm is not None:
-        params = dataclasses.replace(
-            params, hand=dataclasses.replace(params.hand, max_torque_Nm=d.max_hand_torque_Nm)
-        )
-    car = build_car(scen)
-    if car is not None:
-        return EpsPlant(params=params, dt_s=dt_s, substeps=scen.plant.substeps, car=car)
-    ref = SineReference(
-        amplitude_deg=d.amplitude_deg,
-        frequency_hz=d.frequency_hz,
-        start_s=d.start_s,
-        fade_in_s=d.fade_in_s,
-    )
-    return EpsPlant(
-        params=params,
-        reference=ref,
-        dt_s=dt_s,
-        substeps=scen.plant.substeps,
-        vehicle_speed_kph=scen.plant.vehicle_speed_kph,
-    )
+def plant_outputs(system: System, codec: Codec) -> list[str]:
+    """Messages the plant process sends: those its DBC nodes transmit, except ``SIL_*``."""
+    sil = _sil_messages(codec)
+    nodes = set(system.plant_nodes)
+    return [
+        n for n in codec.message_names
+        if n not in sil and nodes.intersection(codec.matrix.message(n).senders)
+    ]
 
 
-class EpsPlantSystem:
-    """The EPS plant behind its CAN nodes (TAS, INV, VGW of ``eps.dbc``).
+class PlantCore:
+    """The plant node without a bus (see the module docstring).
 
-    The adapter between :class:`plant.eps.EpsPlant` and the node loop: which
-    frames the plant's nodes send at a tick, and how a received motor command
-    is realised. The node loop (:class:`PlantNode`) is the same for every system.
+    Parameters
+    ----------
+    system : System
+        The system (gives the adapter, the command message, the DBC nodes).
+    scenario : Scenario
+    codec : Codec
+        The system's codec.
+    dt_s : float
+        Base tick, s.
     """
 
-    dbc = "eps"
-    command_frame = "ECU_MotorCmd"
-    status_frame = "ECU_Status"
-    realtime_row_frame = "TAS_Torque"
+    def __init__(self, system: System, scenario: Scenario, codec: Codec, dt_s: float) -> None:
+        self.system = system
+        self.codec = codec
+        self.dt_s = dt_s
+        self.adapter: PlantAdapter = system.plant(scenario, dt_s, codec)
+        self.outputs = plant_outputs(system, codec)
+        self.schedule = Periodic({n: codec.cycle_time_s(n) for n in self.outputs},
+                                 tolerance_s=0.5 * dt_s)
+        self.command_name = system.command_message
+        self.command_id = codec.frame_id(self.command_name)
+        self.command_period_s = codec.cycle_time_s(self.command_name)
+        self.monitor = E2EMonitor(self.command_name, self.command_period_s,
+                                  timeout_cycles=COMMAND_TIMEOUT_CYCLES)
+        self.monitor.start(0.0)
+        self._counters: dict[str, int] = {}
+        self._modulus = {n: (codec.matrix.message(n).e2e.counter_modulus
+                             if codec.protected(n) else 0) for n in self.outputs}
+        self.faults = 0
+        self._latest: object | None = None
+        self._fresh = False
+        self._timed_out = False
+        self._armed = False  # the timeout counts once the ECU has answered once
+        self.command_timeouts = 0
+        self.length_errors = 0
+        self.actuator_off_at_s: float | None = None
+        self.sent_by_message: dict[str, int] = dict.fromkeys(self.outputs, 0)
 
-    # sensor saturation at the frame ranges (eps.dbc), like a real sensor
-    limits: ClassVar[Mapping[str, float]] = MappingProxyType(
-        {"hand": 20.0, "speed": 650.0, "current": 204.7, "wheel": 3000.0}
-    )
-
-    def __init__(self, scen: Scenario, dt_s: float, codec: Codec) -> None:
-        self.plant: Any = self._build(scen, dt_s)
-        self.command_period_ticks = max(1, round(codec.cycle_time_s("ECU_MotorCmd") / dt_s))
-        self.status_period_ticks = max(1, round(codec.cycle_time_s("ECU_Status") / dt_s))
-        self._slow = max(1, round(codec.cycle_time_s("VGW_Vehicle") / dt_s))
-        self.truth_fields: tuple[str, ...] = EpsTruth._fields
-
-    def _build(self, scen: Scenario, dt_s: float) -> Any:
-        return build_plant(scen, dt_s)
-
-    def frames(self, k: int, fault_bits: int) -> list[Frame]:
-        """Sensor frames due at tick ``k`` (the plant state at that tick)."""
-        s = self.plant.sensors()
-        lim = self.limits
-        out: list[Frame] = [
-            TasTorque(hand_torque_Nm=_clip(s.hand_torque_Nm, lim["hand"]), status=0),
-            InvRotor(
-                rotor_speed_rad_s=_clip(s.rotor_speed_rad_s, lim["speed"]),
-                rotor_angle_rad=s.rotor_angle_rad,
-                inverter_state=s.inverter_state,
-            ),
-        ]
-        if k % self._slow == 0:
-            out.append(
-                VgwVehicle(
-                    vehicle_speed_kph=s.vehicle_speed_kph,
-                    steering_wheel_angle_deg=_clip(s.steering_wheel_angle_deg, lim["wheel"]),
-                )
-            )
-            out.append(
-                InvStatus(
-                    ids_A=_clip(s.ids_A, lim["current"]),
-                    iqs_A=_clip(s.iqs_A, lim["current"]),
-                    dc_voltage_V=s.dc_voltage_V,
-                    inverter_state=s.inverter_state,
-                    fault_bits=(s.inverter_fault_bits | fault_bits) & 0xFF,
-                )
-            )
+    # -- frames ----------------------------------------------------------------
+    def frames(self, k: int, due: Sequence[str]) -> list[can.Message]:
+        """Encoded frames of the due messages at tick ``k`` (counters advanced)."""
+        out: list[can.Message] = []
+        enc = self.codec.encode
+        for f in self.adapter.outputs(k, due, self.faults):
+            name = self.codec.message_name(type(f))
+            mod = self._modulus[name]
+            if mod:
+                c = (self._counters.get(name, -1) + 1) % mod
+                self._counters[name] = c
+                out.append(enc(f, counter=c))
+            else:
+                out.append(enc(f))
+            self.sent_by_message[name] += 1
         return out
 
-    def latch(self, cmd: Frame | None, fault_bits: int) -> None:
-        """Realise ``cmd`` from the next tick on; None: command lost → bridge off."""
-        if cmd is None:
-            self.plant.apply_command(None, fault_bits=fault_bits)
-            return
-        assert isinstance(cmd, MotorCmd)
-        self.plant.apply_command(
-            EpsCommand(
-                ids_ref_A=cmd.ids_ref_A,
-                iqs_ref_A=cmd.iqs_ref_A,
-                field_angle_rad=cmd.field_angle_rad,
-                field_speed_rad_s=cmd.field_speed_rad_s,
-                enable=cmd.enable,
-            ),
-            fault_bits=fault_bits,
-        )
+    def due_at_tick(self, k: int) -> list[str]:
+        """Messages due at tick ``k`` in simulated time."""
+        return self.schedule.due_at_tick(k, self.dt_s)
 
-    def hold(self, fault_bits: int) -> None:
-        """No new command this tick: keep the last one, update the fault flags."""
-        self.plant.fault_bits = (self.plant.fault_bits & 0x08) | fault_bits
+    # -- command receiver ------------------------------------------------------
+    def receive(self, msg: can.Message, t: float) -> str | None:
+        """Take in one received frame at time ``t`` (s); its message name, or None if unknown."""
+        try:
+            d = self.codec.decode(msg)
+        except CodecError:
+            name = self.codec.name_of_id(msg.arbitration_id) if not msg.is_extended_id else None
+            if name == self.command_name:
+                self.length_errors += 1
+                self.faults |= RECEIVER_FAULT_LENGTH
+            return name
+        if d.name == self.command_name:
+            assert d.counter is not None and d.crc_ok is not None
+            st = self.monitor.on_frame(t, d.counter, d.crc_ok)
+            if st is E2EStatus.CRC_ERROR:
+                self.faults |= RECEIVER_FAULT_CRC
+            elif st is E2EStatus.WRONG_SEQUENCE:
+                self.faults |= RECEIVER_FAULT_COUNTER
+            if st.usable:
+                self._latest = d.frame
+                self._fresh = True
+                self._armed = True
+                self.faults &= ~(RECEIVER_FAULT_CRC | RECEIVER_FAULT_COUNTER
+                                 | RECEIVER_FAULT_LENGTH)
+        return d.name
+
+    def latch(self, t_next: float) -> None:
+        """Realise the newest valid command from the next tick on (or go to the safe state)."""
+        if self._armed and self.monitor.check_timeout(t_next):
+            if not self._timed_out:
+                self.command_timeouts += 1
+                self.actuator_off_at_s = t_next
+            self._timed_out = True
+            self.faults |= RECEIVER_FAULT_TIMEOUT
+            self.adapter.command(None, self.faults)
+            return
+        if self._fresh and self._latest is not None:
+            if self._timed_out:
+                self._timed_out = False
+                self.faults &= ~RECEIVER_FAULT_TIMEOUT
+            self.adapter.command(self._latest, self.faults)
+        else:
+            self.adapter.hold(self.faults)
+        self._fresh = False
+
+    @property
+    def timed_out(self) -> bool:
+        """Whether the command stream is timed out now."""
+        return self._timed_out
 
     def step(self) -> None:
         """Advance the plant one tick."""
-        self.plant.step()
+        self.adapter.step()
 
-    def truth(self) -> tuple[float, ...]:
-        """Plant truth at the current tick (columns :attr:`truth_fields`)."""
-        return tuple(self.plant.truth())
-
-
-class EbusPlantSystem(EpsPlantSystem):
-    """The electric-bus steering drive behind the same nodes (``ebus.dbc``, paper 001).
-
-    Same frames and command as the EPS (the same ECU software runs it), with the
-    bus plant :class:`plant.ebus.EbusPlant` and the bus matrix's ranges.
-    """
-
-    dbc = "ebus"
-    limits: ClassVar[Mapping[str, float]] = MappingProxyType(
-        {"hand": 100.0, "speed": 400.0, "current": 600.0, "wheel": 3000.0}
-    )
-
-    def __init__(self, scen: Scenario, dt_s: float, codec: Codec) -> None:
-        from steer_sil.plant.ebus import EbusTruth
-
-        super().__init__(scen, dt_s, codec)
-        self.truth_fields = EbusTruth._fields
-
-    def _build(self, scen: Scenario, dt_s: float) -> Any:
-        from steer_sil.plant.ebus import E19101, EbusPlant, TorqueStep
-
-        eb = scen.ebus
-        assert eb is not None
-        return EbusPlant(
-            params=E19101.with_gear(eb.gear),
-            driver=TorqueStep(eb.driver_torque_Nm, start_s=eb.torque_start_s),
-            dt_s=dt_s,
-        )
-
-
-PlantSystem = EpsPlantSystem
-"""The plant systems share this interface (duck-typed; see :func:`plant_system`)."""
-
-
-def plant_system(scen: Scenario, dt_s: float, codec: Codec | None = None) -> Any:
-    """The plant adapter of a scenario's system (``eps`` or ``tractor``)."""
-    if scen.system == "tractor":
-        import importlib
-
-        module = importlib.import_module("steer_sil.plant.tractor_process")
-        return module.TractorPlantSystem(scen, dt_s, codec or Codec("tractor"))
-    if scen.system == "ebus":
-        return EbusPlantSystem(scen, dt_s, codec or Codec("ebus"))
-    return EpsPlantSystem(scen, dt_s, codec or Codec("eps"))
-
-
-def system_dbc(scen: Scenario) -> str:
-    """Name of the CAN matrix of a scenario's system."""
-    return {"tractor": "tractor", "ebus": "ebus"}.get(scen.system, "eps")
+    def truth(self) -> Sequence[float]:
+        """Plant truth at the current tick."""
+        return self.adapter.truth()
 
 
 @dataclass
 class PlantResult:
-    """What the plant node reports when it ends (written to ``plant.json``)."""
+    """What the plant node reports when it ends (written to ``plant.json``).
+
+    ``frames_sent`` counts each frame once (the original transmission);
+    ``frames_resent`` the copies sent again on request.
+    """
 
     ticks: int = 0
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     frames_sent: int = 0
+    frames_sent_by_message: dict[str, int] = field(default_factory=dict)
+    frames_resent: int = 0
     frames_received: int = 0
     retransmissions: int = 0
+    resend_requests: int = 0
     lost_frames_recovered: int = 0
     unrecovered_losses: int = 0
     peer_lost_at_s: float | None = None
@@ -318,14 +243,89 @@ class PlantResult:
     command_crc_errors: int = 0
     command_sequence_errors: int = 0
     command_repeats: int = 0
+    command_length_errors: int = 0
     inverter_off_at_s: float | None = None
     ecu_status_frames: int = 0
+    backlog_cycles: int = 0
     end_reason: str = "end of scenario"
     timing: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
         return dict(self.__dict__)
+
+
+class _Truth:
+    """``plant_truth.csv``: one row per tick, formatted by one ``%`` per row."""
+
+    def __init__(self, path: Path | None, fields: Sequence[str]) -> None:
+        self.fh: IO[str] | None = None
+        if path is None:
+            return
+        self.fh = path.open("w", newline="", encoding="utf-8", buffering=1 << 18)
+        self.fh.write(",".join(["wall_time_s", *fields]) + "\n")
+        self._fmt = ",".join(["%.6f"] + ["%.9g"] * len(fields)) + "\n"
+
+    def write(self, wall: float, values: Sequence[float]) -> None:
+        if self.fh is not None:
+            self.fh.write(self._fmt % (wall, *values))
+
+    def flush(self) -> None:
+        if self.fh is not None:
+            self.fh.flush()
+
+    def close(self) -> None:
+        if self.fh is not None:
+            self.fh.flush()
+            self.fh.close()
+            self.fh = None
+
+
+class _Peer:
+    """Is the ECU still there? Its process (pidfd where the OS has one) and its traffic."""
+
+    def __init__(self, pid: int | None, timeout_s: float, clock: Callable[[], float]) -> None:
+        self.pid = pid
+        self.timeout_s = timeout_s
+        self.clock = clock
+        self.last_heard = clock()
+        self.fd: int | None = None
+        self.heard_any = False
+        if pid is not None and hasattr(os, "pidfd_open"):
+            try:
+                self.fd = os.pidfd_open(pid)
+            except OSError:
+                self.fd = None
+
+    def heard(self) -> None:
+        self.last_heard = self.clock()
+        self.heard_any = True
+
+    def fds(self) -> list[int]:
+        return [] if self.fd is None else [self.fd]
+
+    def gone(self) -> str | None:
+        """Why the peer counts as lost, or None while it is alive."""
+        if self.fd is not None:
+            r, _, _ = select.select([self.fd], [], [], 0.0)
+            if r:
+                return f"ECU process {self.pid} ended"
+        elif self.pid is not None:
+            try:
+                os.kill(self.pid, 0)
+            except ProcessLookupError:
+                return f"ECU process {self.pid} ended"
+            except PermissionError:
+                pass
+        silent = self.clock() - self.last_heard
+        if silent > self.timeout_s:
+            return f"no frame from the ECU for {silent:.1f} s (liveness timeout {self.timeout_s:g} s)"
+        return None
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 class PlantNode:
@@ -344,17 +344,25 @@ class PlantNode:
     stop : StopFlag
         Stop request (signals, launcher).
     dt_s : float
-        Base tick (s).
-    ack_timeout_s : float
-        Lockstep: wall time to wait for the ECU's answer before retransmitting.
-    max_retries : int
-        Lockstep: retransmissions before the ECU is declared lost.
-    clock : callable
-        Wall clock for the realtime factor and realtime scheduling.
+        Base tick, s.
+    system : System, optional
+        Default: the scenario's system from the registry.
     codec : Codec, optional
-        Shared codec (default: a new one for ``eps.dbc``).
+        Default: a codec of the system's DBC and frames.
+    peer_pid : int, optional
+        Lockstep: the ECU's process id; its end is noticed at once.
+    peer_timeout_s : float
+        Lockstep: liveness timeout (wall time without any frame from the ECU), s.
+    clock : callable
+        Wall clock for the realtime factor and the liveness timeout, s.
     rt_priority : int
-        Realtime mode: ``SCHED_FIFO`` priority to ask for (0: do not ask).
+        Realtime: ``SCHED_FIFO`` priority to ask for (0: do not ask).
+    pace : float
+        Realtime: simulated seconds per wall second (0.1: ten times slower).
+    progress : callable, optional
+        Called about every 0.5 s of wall time with the progress figures.
+    faults : TransportFaults, optional
+        Test hook: drop, duplicate or delay this node's transmissions.
     """
 
     def __init__(
@@ -366,176 +374,63 @@ class PlantNode:
         stop: StopFlag,
         *,
         dt_s: float = 1e-3,
-        ack_timeout_s: float = 0.25,
-        max_retries: int = 8,
-        clock: Callable[[], float] = time.perf_counter,
+        system: System | None = None,
         codec: Codec | None = None,
+        peer_pid: int | None = None,
+        peer_timeout_s: float = PEER_TIMEOUT_S,
+        clock: Callable[[], float] = time.perf_counter,
         rt_priority: int = 0,
+        pace: float = 1.0,
+        progress: Progress | None = None,
+        faults: TransportFaults | None = None,
     ) -> None:
+        from steer_sil.harness import systems
+
         self.bus = bus
         self.scenario = scenario
         self.mode = mode
-        self.rt_priority = rt_priority
         self.out_dir = out_dir
         self.stop = stop
         self.dt_s = dt_s
-        self.ack_timeout_s = ack_timeout_s
-        self.max_retries = max_retries
+        self.system = system or systems.get(scenario.system)
+        self.codec = codec or systems.codec_for(self.system)
+        self.core = PlantCore(self.system, scenario, self.codec, dt_s)
+        self.peer_pid = peer_pid
+        self.peer_timeout_s = peer_timeout_s
         self.clock = clock
-        self.codec = codec or Codec(system_dbc(scenario))
-        self.system = plant_system(scenario, dt_s, self.codec)
+        self.rt_priority = rt_priority
+        if not (math.isfinite(pace) and pace > 0.0):
+            raise ValueError(f"pace must be a finite value > 0, got {pace}")
+        self.pace = pace
+        self.progress = progress
+        self.faults = faults or TransportFaults()
         self.result = PlantResult()
         self.n_ticks = round(scenario.duration_s / dt_s)
-        self._counters: dict[str, int] = {}
-        sysm = self.system
-        self._cmd_period = sysm.command_period_ticks
-        self._cmd_monitor = E2EMonitor(
-            sysm.command_frame, self._cmd_period * dt_s, timeout_cycles=3
-        )
-        self._latest_cmd: Frame | None = None
-        self._cmd_fresh = False
-        self._cmd_timed_out = False
-        self._cmd_armed = False  # the timeout counts once the ECU has answered once
-        self._fault_bits = 0
-        self._dropped = False
-        self._pending_drop: list[can.Message] = []
+        self.answer_every = max(1, round(self.core.command_period_s / dt_s))
         self._stop_sent = False
-        self._truth_fh: TextIO | None = None
-        self._truth: Any = None
+        self._t_start = 0.0
+        self._next_progress = 0.0
+        f = scenario.faults
+        self._drop_name = f.drop_frame
+        self._drop_at = f.drop_at_s
+        self._dropped = False
+        self._status_name = self.system.status_message
+        self._sil_ack = self.codec.frame_id("SIL_Ack")
+        self._sil_request = self.codec.frame_id("SIL_Request")
+        self._sil_control = self.codec.frame_id("SIL_Control")
+        self._truth = _Truth(out_dir / "plant_truth.csv" if out_dir is not None else None,
+                             self.core.adapter.truth_fields)
 
-    # -- frames ------------------------------------------------------------------
-    def _next_counter(self, name: str) -> int:
-        c = (self._counters.get(name, -1) + 1) & 0x0F
-        self._counters[name] = c
-        return c
-
-    def _sensor_frames(self, k: int) -> list[can.Message]:
-        enc = self.codec.encode
-        names = self.codec.message_name
-        frames = [
-            enc(f, counter=self._next_counter(names(type(f))))
-            for f in self.system.frames(k, self._fault_bits)
-        ]
-        f = self.scenario.faults
-        if (
-            not self._dropped
-            and f.drop_frame is not None
-            and f.drop_at_s is not None
-            and k * self.dt_s >= f.drop_at_s
-        ):
-            kept = [m for m in frames if self.codec.name_of_id(m.arbitration_id) != f.drop_frame]
-            if len(kept) != len(frames):
-                self._dropped = True
-                self._pending_drop = [m for m in frames if m not in kept]
-                return kept
-        return frames
-
-    def _send(self, msgs: list[can.Message]) -> None:
-        for m in msgs:
-            self.bus.send(m)
-        self.result.frames_sent += len(msgs)
-
-    # -- receive side ------------------------------------------------------------
-    def _handle(self, msg: can.Message, t: float, k: int, answer: dict[str, bool]) -> None:
-        self.result.frames_received += 1
-        try:
-            d = self.codec.decode(msg)
-        except ValueError:
-            return  # not a frame of this matrix (another node's traffic)
-        if d.name == self.system.command_frame:
-            assert d.counter is not None and d.crc_ok is not None
-            st = self._cmd_monitor.on_frame(t, d.counter, d.crc_ok)
-            if st is E2EStatus.CRC_ERROR:
-                self._fault_bits |= FAULT_CMD_CRC
-            elif st is E2EStatus.WRONG_SEQUENCE:
-                self._fault_bits |= FAULT_CMD_COUNTER
-            if st.usable:
-                self._latest_cmd = d.frame
-                self._cmd_fresh = True
-                self._cmd_armed = True
-                self._fault_bits &= ~(FAULT_CMD_CRC | FAULT_CMD_COUNTER)
-            if st is not E2EStatus.REPEATED:
-                answer["cmd"] = True
-        elif d.name == self.system.status_frame:
-            self.result.ecu_status_frames += 1
-            answer["status"] = True
-        elif d.name == "SIL_Ack":
-            assert isinstance(d.frame, SilAck)
-            if d.frame.tick == k:
-                answer["ack"] = True
-        elif d.name == "SIL_Control":
-            assert isinstance(d.frame, SilControl)
-            if d.frame.command in (2, 3):
-                self.stop.set("SIL_Control stop received")
-
-    def _latch(self, t_next: float) -> None:
-        """Apply the newest valid command from the next tick on (or switch off)."""
-        if self._cmd_armed and self._cmd_monitor.check_timeout(t_next):
-            if not self._cmd_timed_out:
-                self.result.command_timeouts += 1
-                self.result.inverter_off_at_s = t_next  # the latest switch-off
-            self._cmd_timed_out = True
-            self._fault_bits |= FAULT_CMD_TIMEOUT
-            self.system.latch(None, self._fault_bits)
-            return
-        if self._cmd_fresh and self._latest_cmd is not None:
-            if self._cmd_timed_out:
-                self._cmd_timed_out = False
-                self._fault_bits &= ~FAULT_CMD_TIMEOUT
-            self.system.latch(self._latest_cmd, self._fault_bits)
+    # -- sending ---------------------------------------------------------------
+    def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
+        self.faults.send(self.bus, msgs, counted=not resend)
+        if resend:
+            self.result.frames_resent += len(msgs)
         else:
-            self.system.hold(self._fault_bits)
-        self._cmd_fresh = False
-
-    # -- truth -------------------------------------------------------------------
-    def _open_truth(self) -> None:
-        if self.out_dir is None:
-            return
-        self._truth_fh = (self.out_dir / "plant_truth.csv").open(
-            "w", newline="", encoding="utf-8", buffering=1 << 16
-        )
-        self._truth = csv.writer(self._truth_fh)
-        self._truth.writerow(["wall_time_s", *self.system.truth_fields])
-
-    def _write_truth(self, wall: float) -> None:
-        if self._truth is not None:
-            tr = self.system.truth()
-            self._truth.writerow([f"{wall:.6f}", *(f"{v:.9g}" for v in tr)])
-
-    def _close_truth(self) -> None:
-        if self._truth_fh is not None:
-            self._truth_fh.flush()
-            self._truth_fh.close()
-            self._truth_fh = None
-
-    # -- loops -------------------------------------------------------------------
-    def run(self) -> PlantResult:
-        """Run the scenario to its end (or a stop request); returns the result."""
-        self._cmd_monitor.start(0.0)
-        self._open_truth()
-        t_start = self.clock()
-        try:
-            if self.mode is Mode.LOCKSTEP:
-                self._run_lockstep()
-            else:
-                self._run_realtime()
-        finally:
-            self.result.wall_time_s = self.clock() - t_start
-            self._send_stop()
-            self.result.sim_time_s = self.result.ticks * self.dt_s
-            self.result.command_crc_errors = self._cmd_monitor.crc_errors
-            self.result.command_sequence_errors = self._cmd_monitor.sequence_errors
-            self.result.command_repeats = self._cmd_monitor.repeats
-            self._close_truth()
-        return self.result
+            self.result.frames_sent += len(msgs)
 
     def _send_stop(self) -> None:
-        """Tell the ECU and the recorder that the run is over (once).
-
-        Sent the moment the last tick is done, before any statistics or file
-        work, so that the ECU does not take the end of the sensor frames for a
-        timeout.
-        """
+        """Tell the ECU and the recorder that the run is over (once)."""
         if self._stop_sent:
             return
         self._stop_sent = True
@@ -543,129 +438,298 @@ class PlantNode:
         if self.result.peer_lost_at_s is not None:
             reason = SIL_REASON_PEER_LOST
         try:
-            self.bus.send(self.codec.encode(SilControl(command=SIL_STOP, reason=reason)))
+            self._send([self.codec.encode(SilControl(command=SIL_STOP, reason=reason))])
         except (can.CanError, OSError):
             pass
 
+    def _report_progress(self, k: int) -> None:
+        if self.progress is None:
+            return
+        now = self.clock()
+        if now < self._next_progress:
+            return
+        self._next_progress = now + 0.5
+        wall = now - self._t_start
+        sim = k * self.dt_s
+        self.progress({
+            "sim_time_s": sim, "duration_s": self.scenario.duration_s, "wall_time_s": wall,
+            "realtime_factor": sim / wall if wall > 0 else None,
+            "retransmissions": self.result.retransmissions,
+            "e2e_errors": self.core.monitor.errors,
+        })
+
+    # -- run -------------------------------------------------------------------
+    def run(self) -> PlantResult:
+        """Run the scenario to its end (or a stop request); returns the result."""
+        self._t_start = self.clock()
+        try:
+            if self.mode is Mode.LOCKSTEP:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            self.result.wall_time_s = self.clock() - self._t_start
+            self._send_stop()
+            r, core = self.result, self.core
+            r.sim_time_s = r.ticks * self.dt_s
+            r.frames_sent_by_message = dict(core.sent_by_message)
+            r.command_crc_errors = core.monitor.crc_errors
+            r.command_sequence_errors = core.monitor.sequence_errors
+            r.command_repeats = core.monitor.repeats
+            r.command_timeouts = core.command_timeouts
+            r.command_length_errors = core.length_errors
+            r.inverter_off_at_s = core.actuator_off_at_s
+            self._truth.close()
+        return self.result
+
+    def _drop(self, k: int, frames: list[can.Message]) -> list[can.Message]:
+        """The scenario's drop fault: this tick's copy of the frame is not sent."""
+        if self._dropped or self._drop_name is None or self._drop_at is None:
+            return frames
+        if k * self.dt_s < self._drop_at:
+            return frames
+        fid = self.codec.frame_id(self._drop_name)
+        kept = [m for m in frames if m.arbitration_id != fid]
+        if len(kept) != len(frames):
+            self._dropped = True
+        return kept
+
+    # -- lockstep ----------------------------------------------------------------
     def _run_lockstep(self) -> None:
         dt = self.dt_s
-        peer_lost = False
-        for k in range(self.n_ticks):
-            if self.stop.is_set():
-                self.result.end_reason = f"stopped: {self.stop.reason}"
-                return
-            t = k * dt
-            ecu_tick = k % self._cmd_period == 0
-            frames = self._sensor_frames(k)
-            self._write_truth(t)
-            if ecu_tick:  # the ECU runs on this tick: open it with SIL_Tick
-                self._send([self.codec.encode(SilTick(tick=k, flags=0)), *frames])
-            else:
-                self._send(frames)
-            self.system.step()
-            self.result.ticks = k + 1
-            due_status = k % self.system.status_period_ticks == 0
-            if ecu_tick and not peer_lost:
-                ok = self._await_answer(k, t, due_status, frames)
-                if not ok:
-                    peer_lost = True
-                    self.result.peer_lost_at_s = t
-                    self.result.end_reason = (
-                        f"ECU lost: no answer to tick {k} (t = {t:.3f} s) after "
-                        f"{self.max_retries} retransmissions"
-                    )
-            else:
-                self._drain(t, k)
-            self._latch(t + dt)
-            if self._truth_fh is not None and k % 1000 == 999:
-                self._truth_fh.flush()
+        core = self.core
+        peer = _Peer(self.peer_pid, self.peer_timeout_s, self.clock)
+        waiter = Waiter(self.bus)
+        history: OrderedDict[int, tuple[list[can.Message], float]] = OrderedDict()
+        prev_tick: int | None = None
+        lost = False
+        try:
+            for k in range(self.n_ticks):
+                if self.stop.is_set():
+                    self.result.end_reason = f"stopped: {self.stop.reason}"
+                    return
+                t = k * dt
+                frames = core.frames(k, core.due_at_tick(k))
+                answer = not lost and k % self.answer_every == 0
+                if frames or answer:
+                    flags = (TICK_ANSWER if answer else 0) | (
+                        TICK_END if k == self.n_ticks - 1 else 0)
+                    gap = 0 if prev_tick is None else k - prev_tick
+                    marker = self.codec.encode(
+                        SilTick(tick=k, flags=flags, count=len(frames), gap=gap))
+                    segment = [*frames, marker]
+                    history[k] = (segment, time.time())
+                    self._send(self._drop(k, frames) + [marker])
+                    prev_tick = k
+                self._truth.write(t, core.truth())
+                core.step()
+                self.result.ticks = k + 1
+                if answer:
+                    reason = self._await_answer(k, t, waiter, peer, history)
+                    if reason is not None:
+                        lost = True
+                        self.result.peer_lost_at_s = t
+                        self.result.unrecovered_losses += 1
+                        self.result.end_reason = f"ECU lost at tick {k} (t = {t:.3f} s): {reason}"
+                        history.clear()
+                else:
+                    for m in recv_ready(self.bus):
+                        self._handle(m, t, k, None, history, peer)
+                core.latch(t + dt)
+                if k % 1000 == 999:
+                    self._truth.flush()
+                    self._report_progress(k + 1)
+        finally:
+            peer.close()
 
-    def _drain(self, t: float, k: int) -> None:
-        answer: dict[str, bool] = {}
+    def _await_answer(
+        self, k: int, t: float, waiter: Waiter, peer: _Peer,
+        history: OrderedDict[int, tuple[list[can.Message], float]],
+    ) -> str | None:
+        """Wait for the ECU's complete answer to tick ``k``; the loss reason, or None."""
+        answer = _Answer(k)
+        resent = False
+        last_probe = self.clock()
         while True:
-            msg = self.bus.recv(0.0)
-            if msg is None:
-                return
-            self._handle(msg, t, k, answer)
-
-    def _await_answer(self, k: int, t: float, due_status: bool, frames: list[can.Message]) -> bool:
-        answer: dict[str, bool] = {}
-        retries = 0
-        deadline = self.clock() + self.ack_timeout_s
-        while True:
-            complete = answer.get("ack", False) and answer.get("cmd", False) and (
-                answer.get("status", False) or not due_status
-            )
-            if complete:
-                if retries:
+            if answer.complete:
+                if resent:
                     self.result.lost_frames_recovered += 1
-                return True
+                # the ECU holds every segment up to k now
+                for j in [j for j in history if j <= k]:
+                    del history[j]
+                return None
             if self.stop.is_set():
-                return True
-            remaining = deadline - self.clock()
-            if remaining <= 0.0:
-                if retries >= self.max_retries:
-                    self.result.unrecovered_losses += 1
-                    return False
-                retries += 1
-                self.result.retransmissions += 1
-                resend = [self.codec.encode(SilTick(tick=k, flags=1)), *frames]
-                if self._pending_drop:
-                    resend.extend(self._pending_drop)
-                    self._pending_drop = []
-                self._send(resend)
-                deadline = self.clock() + self.ack_timeout_s
+                return None
+            msgs = waiter.wait(0.1, peer.fds())
+            if not msgs:
+                why = peer.gone()
+                if why is not None:
+                    return why
+                if self.peer_pid is None and not peer.heard_any \
+                        and self.clock() - last_probe > 1.0:
+                    # discovery: no ECU has spoken yet (an ECU started by hand may
+                    # come up after the plant); send what it has missed once a second
+                    last_probe = self.clock()
+                    for seg, _ in history.values():
+                        self._send(list(seg), resend=True)
                 continue
-            msg = recv_soon(self.bus, min(remaining, 0.05))
-            if msg is not None:
-                self._handle(msg, t, k, answer)
+            for m in msgs:
+                if self._handle(m, t, k, answer, history, peer):
+                    resent = True
+            if answer.ack_seen and not answer.complete and not answer.asked:
+                # frames of the answer were lost: ask for the cached answer again
+                seg, _ = history.get(k, ([], 0.0))
+                if seg:
+                    answer.asked = True
+                    self.result.retransmissions += 1
+                    self._send([seg[-1]], resend=True)
+                    resent = True
 
-    def _warm_up(self) -> None:
-        """Run the per-tick code paths once before the schedule (first calls are slow).
+    def _handle(
+        self, msg: can.Message, t: float, k: int, answer: _Answer | None,
+        history: OrderedDict[int, tuple[list[can.Message], float]], peer: _Peer,
+    ) -> bool:
+        """One received frame in lockstep; True when it made the plant send again."""
+        self.result.frames_received += 1
+        aid = msg.arbitration_id
+        peer.heard()
+        if aid == self._sil_request and not msg.is_extended_id:
+            return self._on_request(msg, k, answer, history)
+        if aid == self._sil_ack and not msg.is_extended_id:
+            d = self.codec.decode(msg)
+            assert isinstance(d.frame, SilAck)
+            if answer is not None and d.frame.tick == answer.tick:
+                answer.on_ack(d.frame.count)
+            return False
+        if aid == self._sil_control and not msg.is_extended_id:
+            d = self.codec.decode(msg)
+            assert isinstance(d.frame, SilControl)
+            if d.frame.command in (2, 3):
+                self.stop.set("SIL_Control stop received")
+            return False
+        name = self.core.receive(msg, t)
+        if answer is not None:
+            answer.on_frame(msg)
+        if name == self._status_name:
+            self.result.ecu_status_frames += 1
+        return False
 
-        Encoding (cantools, CRC tables), the truth formatting and the plant's
-        first evaluation would otherwise make tick 0 overrun in realtime mode.
-        """
-        for f in self.system.frames(0, 0):
-            self.codec.encode(f, counter=0)
-        ",".join(f"{v:.9g}" for v in self.system.truth())
-        # in realtime the ECU starts first: take in its frames queued so far now,
-        # not in tick 0 (hundreds of frames would make tick 0 overrun)
-        self._drain(0.0, 0)
+    def _on_request(
+        self, msg: can.Message, k: int, answer: _Answer | None,
+        history: OrderedDict[int, tuple[list[can.Message], float]],
+    ) -> bool:
+        d = self.codec.decode(msg)
+        assert isinstance(d.frame, SilRequest)
+        after, kind = d.frame.after_tick, d.frame.kind
+        self.result.resend_requests += 1
+        stamp = float(msg.timestamp)
+        missing = [j for j in history if after == NO_TICK or j > after]
+        if kind != REQUEST_FRAMES_MISSING:
+            # WAITING: the ECU's queue was empty when it asked; a segment sent just
+            # before may have crossed the request and is not lost
+            missing = [j for j in missing if history[j][1] < stamp - CROSSING_S]
+        if missing:
+            self.result.retransmissions += 1
+            for j in missing:
+                self._send(list(history[j][0]), resend=True)
+            return True
+        if answer is not None and not answer.complete and after != NO_TICK and after >= k \
+                and k in history and history[k][1] < stamp - CROSSING_S:
+            # the ECU holds tick k, so its answer to us was lost: ask for it again
+            self.result.retransmissions += 1
+            self._send([history[k][0][-1]], resend=True)
+            return True
+        return False
 
+    # -- realtime --------------------------------------------------------------
     def _run_realtime(self) -> None:
         dt = self.dt_s
-        self._warm_up()
-        with RealtimeLoop(dt, self.rt_priority, max(1, self.n_ticks)) as rt:
-            wall0 = time.time()
+        core = self.core
+        period = dt / self.pace
+        limit = 64
+        # warm up the per-tick code paths before the schedule (first calls are slow)
+        core.frames(0, [])
+        for m in recv_ready(self.bus):
+            self._rt_receive(m, 0.0, 0.0)
+        with RealtimeLoop(period, self.rt_priority, max(1, self.n_ticks)) as rt:
+            epoch0 = 0.0
             try:
                 for k in range(self.n_ticks):
                     if self.stop.is_set():
                         self.result.end_reason = f"stopped: {self.stop.reason}"
                         return
                     info = rt.sched.wait_next()
+                    if k == 0:
+                        epoch0 = time.time() - (time.perf_counter() - info.deadline)
                     t = k * dt
-                    self._drain(t, k)
-                    self._latch(t)
-                    self._send(self._sensor_frames(k))
-                    self._write_truth(wall0 + (info.wake - rt.sched.t0))
-                    self.system.step()
+                    msgs = recv_ready(self.bus, limit)
+                    if len(msgs) == limit:
+                        self.result.backlog_cycles += 1
+                    for m in msgs:
+                        self._rt_receive(m, t, epoch0)
+                    core.latch(t)
+                    frames = core.frames(k, core.schedule.due_on_clock(t))
+                    if frames:
+                        self._send(self._drop(k, frames))
+                    wall = epoch0 + (info.wake - rt.sched.t0)
+                    self._truth.write(wall, core.truth())
+                    core.step()
                     self.result.ticks = k + 1
                     rt.work.record(time.perf_counter() - info.wake)
+                    if k % 500 == 499:
+                        self._report_progress(k + 1)
             finally:
                 self._send_stop()
                 self.result.timing = rt.timing()
-                if self._cmd_timed_out and self.result.peer_lost_at_s is None:
-                    self.result.peer_lost_at_s = self.result.inverter_off_at_s
+                if core.timed_out and self.result.peer_lost_at_s is None:
+                    self.result.peer_lost_at_s = core.actuator_off_at_s
                     self.result.end_reason = (
-                        f"ECU lost: {self.system.command_frame} timeout at t = "
-                        f"{self.result.inverter_off_at_s:.3f} s, actuator switched off"
+                        f"ECU lost: {core.command_name} timeout at t = "
+                        f"{core.actuator_off_at_s:.3f} s, actuator switched off"
                     )
 
+    def _rt_receive(self, msg: can.Message, t: float, epoch0: float) -> None:
+        """A received frame in realtime, stamped with its arrival time (simulated seconds)."""
+        self.result.frames_received += 1
+        aid = msg.arbitration_id
+        if aid == self._sil_control and not msg.is_extended_id:
+            try:
+                d = self.codec.decode(msg)
+            except CodecError:
+                return
+            if isinstance(d.frame, SilControl) and d.frame.command in (2, 3):
+                self.stop.set("SIL_Control stop received")
+            return
+        arrival = t
+        if epoch0 and msg.timestamp:
+            arrival = min(t, (float(msg.timestamp) - epoch0) * self.pace)
+        name = self.core.receive(msg, arrival)
+        if name == self._status_name:
+            self.result.ecu_status_frames += 1
 
-def _clip(v: float, lim: float) -> float:
-    """Saturate a sensor value at the frame's range, like a real sensor does."""
-    if math.isnan(v):
-        return 0.0
-    return lim if v > lim else (-lim if v < -lim else v)
 
+class _Answer:
+    """The ECU's answer to one tick: the frames received and the ack's count."""
+
+    __slots__ = ("asked", "expected", "segment", "tick")
+
+    def __init__(self, tick: int) -> None:
+        self.tick = tick
+        self.segment = Segment()
+        self.expected: int | None = None
+        self.asked = False
+
+    @property
+    def ack_seen(self) -> bool:
+        return self.expected is not None
+
+    def on_ack(self, count: int) -> None:
+        self.expected = count
+        self.asked = False
+
+    def on_frame(self, msg: can.Message) -> None:
+        self.segment.add(msg)
+
+    @property
+    def complete(self) -> bool:
+        return self.expected is not None and len(self.segment) >= self.expected
