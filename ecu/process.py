@@ -213,6 +213,7 @@ class EcuResult:
     requests_sent: int = 0
     invalid_frames: int = 0
     backlog_cycles: int = 0
+    waits: dict[str, int] = field(default_factory=dict)
     end_reason: str = ""
     controller: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, Any] = field(default_factory=dict)
@@ -343,14 +344,19 @@ class EcuNode:
         return self.result
 
     def _run_lockstep(self) -> None:
-        core, ids, dt = self.core, self._ids, self.dt_s
         waiter = Waiter(self.bus)
+        try:
+            self._lockstep_loop(waiter, WAITING_FIRST_S)
+        finally:
+            self.result.waits = waiter.stats()
+
+    def _lockstep_loop(self, waiter: Waiter, wait_s: float) -> None:
+        core, ids, dt = self.core, self._ids, self.dt_s
         segment = Segment()
         last_complete: int | None = None
         cache: list[can.Message] = []
         cache_tick: int | None = None
         asked_after: int | None = -1
-        wait_s = WAITING_FIRST_S
         last_rx = self.clock()
         started = False
         while not self.stop.is_set():

@@ -21,6 +21,8 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TypeAlias
 
@@ -52,6 +54,7 @@ __all__ = [
     "ValveCmd",
     "VgwVehicle",
     "WasAngle",
+    "saturating",
 ]
 
 # ------------------------------------------------------------- lockstep constants
@@ -493,6 +496,22 @@ TRACTOR_FRAMES: tuple[FrameSpec, ...] = (
     ),
 )
 """The tractor frames (``tractor.dbc``)."""
+
+def saturating(frames: Iterable[FrameSpec], messages: Iterable[str]) -> tuple[FrameSpec, ...]:
+    """``frames`` with the specs of ``messages`` made saturating (the sender clips at the
+    DBC range, like a real sensor or actuator), the others unchanged.
+
+    >>> [s.saturate for s in saturating(SIL_FRAMES[:2], ["SIL_Ack"])]
+    [False, True]
+    """
+    names = set(messages)
+    out = tuple(dataclasses.replace(s, saturate=True) if s.message in names else s
+                for s in frames)
+    missing = names - {s.message for s in out}
+    if missing:
+        raise ValueError(f"saturating: no frame spec for {sorted(missing)}")
+    return out
+
 
 DEFAULT_FRAMES: dict[str, tuple[FrameSpec, ...]] = {
     "eps": EPS_FRAMES + SIL_FRAMES,

@@ -41,6 +41,14 @@ from collections.abc import Iterable
 
 import can
 
+from steer_sil.harness.frames import (
+    NO_TICK,
+    REQUEST_FRAMES_MISSING,
+    REQUEST_WAITING,
+    TICK_ANSWER,
+    TICK_END,
+)
+
 __all__ = [
     "CROSSING_S",
     "NO_TICK",
@@ -54,17 +62,6 @@ __all__ = [
     "Segment",
     "frame_key",
 ]
-
-TICK_ANSWER = 0x01
-"""``SIL_Tick.TickFlags`` bit 0: the ECU runs a control cycle at this tick and answers."""
-TICK_END = 0x02
-"""``SIL_Tick.TickFlags`` bit 1: the last tick of the run."""
-REQUEST_FRAMES_MISSING = 1
-"""``SIL_Request.RequestKind``: a segment arrived incomplete; send what follows ``after`` again."""
-REQUEST_WAITING = 2
-"""``SIL_Request.RequestKind``: idle with an empty queue; what follows ``after`` has not come."""
-NO_TICK = 0xFFFFFFFF
-"""``SIL_Request.RequestAfterTick`` before the first complete segment."""
 
 WAITING_FIRST_S = 0.020
 """Idle time of the ECU before its first WAITING request, s (it doubles up to the max)."""

@@ -188,15 +188,17 @@ class Lifeline:
     stop : StopFlag
         Set on ``STOP`` (reason ``"stop requested by the launcher"``) and on end
         of file (reason ``"launcher gone"``).
-    stream : binary file, optional
-        The pipe (default: this process's stdin).
+    fd : int, optional
+        File descriptor of the pipe (default: this process's stdin, 0). It is
+        read with ``os.read`` (no buffered file object: a daemon thread blocked
+        in one would hold its lock at interpreter shutdown).
     grace_s : float
         Time the node gets to close its files after the launcher died, s.
     """
 
-    def __init__(self, stop: StopFlag, stream: Any = None, grace_s: float = 0.8) -> None:
+    def __init__(self, stop: StopFlag, fd: int = 0, grace_s: float = 0.8) -> None:
         self.stop = stop
-        self.stream = stream if stream is not None else sys.stdin.buffer
+        self.fd = fd
         self.grace_s = grace_s
         self.thread = threading.Thread(target=self._watch, name="lifeline", daemon=True)
 
@@ -206,16 +208,22 @@ class Lifeline:
         return self
 
     def _watch(self) -> None:
+        buf = b""
         while True:
             try:
-                line = self.stream.readline()
-            except (OSError, ValueError):
-                line = b""
-            if not line:
+                chunk = os.read(self.fd, 256)
+            except InterruptedError:
+                continue
+            except OSError:
+                chunk = b""
+            if not chunk:
                 self.stop.set("launcher gone")
                 timer = threading.Timer(self.grace_s, os._exit, args=(3,))
                 timer.daemon = True
                 timer.start()
                 return
-            if line.strip() == b"STOP":
-                self.stop.set("stop requested by the launcher")
+            buf += chunk
+            while b"\n" in buf:
+                line, _, buf = buf.partition(b"\n")
+                if line.strip() == b"STOP":
+                    self.stop.set("stop requested by the launcher")

@@ -813,11 +813,13 @@ def recv_ready(bus: can.BusABC, limit: int = 1 << 30) -> list[can.Message]:
 
 
 class IdleCores:
-    """How many CPU cores were idle lately (Linux ``/proc/stat``; sampled, cheap).
+    """How many CPU cores this process could spin on without taking one from others.
 
-    :meth:`idle` re-reads ``/proc/stat`` at most every ``interval_s`` and returns
-    the number of cores that were idle over the last interval (0 … number of
-    CPUs). Where ``/proc/stat`` is missing it reports 0 (never spin).
+    :meth:`idle` re-reads ``/proc/stat`` at most every ``interval_s`` and
+    returns the cores that were idle over the last interval **plus** the CPU
+    this process itself used in it: a process that spins keeps its own core
+    busy, and what matters is whether a core would be idle without it. Where
+    ``/proc/stat`` is missing it reports 0 (never spin).
 
     Parameters
     ----------
@@ -832,6 +834,7 @@ class IdleCores:
         self._clock = clock
         self._last_t = -math.inf
         self._last: tuple[int, int] | None = None
+        self._last_cpu = 0.0
         self._idle = 0.0
         self._ncpu = os.cpu_count() or 1
 
@@ -847,15 +850,18 @@ class IdleCores:
         return idle, sum(f[:8])
 
     def idle(self) -> float:
-        """Idle cores over the last sampling interval (a float, 0 … ncpu)."""
+        """Idle cores plus this process's own share, over the last interval (0 … ncpu)."""
         now = self._clock()
         if now - self._last_t >= self.interval_s:
             cur = self._read()
+            cpu = time.process_time()
             if cur is not None and self._last is not None:
                 d_idle, d_total = cur[0] - self._last[0], cur[1] - self._last[1]
-                if d_total > 0:
-                    self._idle = self._ncpu * d_idle / d_total
-            self._last, self._last_t = cur, now
+                d_wall = now - self._last_t
+                if d_total > 0 and d_wall > 0:
+                    own = (cpu - self._last_cpu) / d_wall
+                    self._idle = min(float(self._ncpu), self._ncpu * d_idle / d_total + own)
+            self._last, self._last_t, self._last_cpu = cur, now, cpu
         return self._idle
 
 
@@ -903,6 +909,10 @@ class Waiter:
         self.spins = 0
         self.spin_hits = 0
         self.blocks = 0
+
+    def stats(self) -> dict[str, int]:
+        """How the waits ended: spins tried, spins that got a frame, blocking waits."""
+        return {"spins": self.spins, "spin_hits": self.spin_hits, "blocks": self.blocks}
 
     def wait(self, timeout: float, extra_fds: Iterable[int] = ()) -> list[can.Message]:
         """Frames available within ``timeout`` s (empty: timed out or an extra fd is ready)."""

@@ -68,7 +68,7 @@ from steer_sil.harness.system import (
     PlantAdapter,
     System,
 )
-from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready, send_frames
+from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready
 
 __all__ = ["PlantCore", "PlantNode", "PlantResult", "Progress"]
 
@@ -247,6 +247,7 @@ class PlantResult:
     inverter_off_at_s: float | None = None
     ecu_status_frames: int = 0
     backlog_cycles: int = 0
+    waits: dict[str, int] = field(default_factory=dict)
     end_reason: str = "end of scenario"
     timing: dict[str, Any] = field(default_factory=dict)
 
@@ -319,7 +320,8 @@ class _Peer:
                 pass
         silent = self.clock() - self.last_heard
         if silent > self.timeout_s:
-            return f"no frame from the ECU for {silent:.1f} s (liveness timeout {self.timeout_s:g} s)"
+            return (f"no frame from the ECU for {silent:.1f} s "
+                    f"(liveness timeout {self.timeout_s:g} s)")
         return None
 
     def close(self) -> None:
@@ -519,7 +521,7 @@ class PlantNode:
                         SilTick(tick=k, flags=flags, count=len(frames), gap=gap))
                     segment = [*frames, marker]
                     history[k] = (segment, time.time())
-                    self._send(self._drop(k, frames) + [marker])
+                    self._send([*self._drop(k, frames), marker])
                     prev_tick = k
                 self._truth.write(t, core.truth())
                 core.step()
@@ -541,6 +543,7 @@ class PlantNode:
                     self._report_progress(k + 1)
         finally:
             peer.close()
+            self.result.waits = waiter.stats()
 
     def _await_answer(
         self, k: int, t: float, waiter: Waiter, peer: _Peer,

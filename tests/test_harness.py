@@ -47,11 +47,14 @@ def _scenario(tmp_path: Path, name: str = "t", duration: float = 1.0, extra: str
 
 
 def test_bundled_scenario_loads() -> None:
+    from steer_sil.harness.systems.eps import DriverSpec, PlantSpec
+
     s = load_scenario("eps-standstill-sine")
     assert s.duration_s == 10.0
-    assert abs(s.driver.amplitude_deg) >= 180.0
-    assert 0.2 <= s.driver.frequency_hz <= 0.5
-    assert s.plant.vehicle_speed_kph == 0.0
+    driver = s.section("driver", DriverSpec)
+    assert abs(driver.amplitude_deg) >= 180.0
+    assert 0.2 <= driver.frequency_hz <= 0.5
+    assert s.section("plant", PlantSpec).vehicle_speed_kph == 0.0
 
 
 def test_unknown_key_is_one_line_error(tmp_path: Path) -> None:

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from steer_sil.harness.frames import EPS_FRAMES
+from steer_sil.harness.frames import EPS_FRAMES, saturating
 from steer_sil.harness.report import FnPanel
 from steer_sil.harness.scenario import Scenario, check
 from steer_sil.harness.system import Criterion, EcuAdapter, Evaluation, Panel, Section
@@ -149,7 +149,9 @@ class EpsSystem:
     name = "eps"
     description = "passenger-car EPS, induction servo motor under FOC (paper 000)"
     dbc = "eps"
-    frames = EPS_FRAMES
+    # the sensors, the inverter and the ECU clip what they send at the DBC ranges
+    frames = saturating(EPS_FRAMES, ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status",
+                                     "ECU_MotorCmd", "ECU_Status"))
     plant_nodes = ("TAS", "INV", "VGW", "SIL")
     ecu_nodes = ("EPS_ECU",)
     command_message = "ECU_MotorCmd"

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from steer_sil.harness.frames import TRACTOR_FRAMES
+from steer_sil.harness.frames import TRACTOR_FRAMES, saturating
 from steer_sil.harness.report import FnPanel
 from steer_sil.harness.scenario import Scenario, check
 from steer_sil.harness.system import Criterion, EcuAdapter, Evaluation, Panel, Section
@@ -148,7 +148,9 @@ class TractorSystem:
     name = "tractor"
     description = "electro-hydraulic tractor autosteering, PWM valve control (paper 002)"
     dbc = "tractor"
-    frames = TRACTOR_FRAMES
+    # the sensors, the gateway and the ECU clip what they send at the DBC ranges
+    frames = saturating(TRACTOR_FRAMES, ("WAS_Angle", "TGW_Vehicle", "AS_ValveCmd",
+                                         "AS_Status"))
     plant_nodes = ("WAS", "VLV", "TGW", "SIL")
     ecu_nodes = ("AS_ECU",)
     command_message = "AS_ValveCmd"
