@@ -118,8 +118,9 @@ def make_ecu(
     known = set(codec.message_names)
     for msg in (*ecu.inputs, *ecu.outputs):
         if msg not in known:
+            where = codec.path.name if codec.path is not None else "the system's DBC"
             raise EcuConfigError(f"ecu class {name} names message {msg!r}, which "
-                                 f"{codec.path.name} does not have")
+                                 f"{where} does not have")
     if not (math.isfinite(ecu.period_s) and ecu.period_s > 0):
         raise EcuConfigError(f"ecu class {name}: period_s must be > 0 s, got {ecu.period_s}")
     return ecu
@@ -148,8 +149,7 @@ class EcuCore:
         self.schedule = Periodic({n: _cycle(codec, n) for n in adapter.outputs},
                                  tolerance_s=0.5 * self.period_s)
         self._counters: dict[str, int] = {}
-        self._modulus = {n: (codec.matrix.message(n).e2e.counter_modulus
-                             if codec.protected(n) else 0) for n in adapter.outputs}
+        self._modulus = {n: codec.counter_modulus(n) for n in adapter.outputs}
         self.frames_fed = 0
         self.invalid_frames = 0
         self.sent_by_message: dict[str, int] = dict.fromkeys(adapter.outputs, 0)

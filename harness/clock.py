@@ -171,6 +171,9 @@ class RealtimeScheduler:
         self._next_k = 0
         self.count = 0
         self.overruns = 0
+        self.overruns_work = 0
+        self.overruns_scheduling = 0
+        self._prev_wake: float | None = None
         self.skipped = 0
         #: Calls to ``clock`` made while spinning (diagnostics).
         self.spin_reads = 0
@@ -221,6 +224,11 @@ class RealtimeScheduler:
             k = k_new
             deadline = self.deadline(k)
             self.overruns += 1
+            # the cause: the work itself took longer than a period, or it started late
+            if self._prev_wake is not None and now - self._prev_wake > self.period_s:
+                self.overruns_work += 1
+            else:
+                self.overruns_scheduling += 1
             self.skipped += skipped
         wake_sleep = deadline - self.spin_s
         if now < wake_sleep:
@@ -234,6 +242,7 @@ class RealtimeScheduler:
         self._max_lateness = max(self._max_lateness, lateness)
         self.count += 1
         self._next_k = k + 1
+        self._prev_wake = now
         return TickInfo(k, deadline, now, lateness, overran, skipped)
 
     def stats(self) -> TimingStats:
@@ -390,8 +399,11 @@ class RealtimeLoop:
         return {
             "sched_fifo": self.fifo,
             "spin_us": spin_for(self.fifo) * 1e6,
+            "period_us": self.period_s * 1e6,
             "ticks": st.count,
             "overruns": st.overruns,
+            "overruns_work": self.sched.overruns_work,
+            "overruns_scheduling": self.sched.overruns_scheduling,
             "skipped": st.skipped,
             "lateness_p50_us": st.p50_us,
             "lateness_p99_us": st.p99_us,

@@ -264,8 +264,9 @@ class Decoded:
 
     Attributes
     ----------
-    frame : Frame
-        The typed values (also when the CRC is bad: the receiver decides).
+    frame : object
+        The frame dataclass instance of the message's spec (also when the CRC is
+        bad: the receiver decides); narrow it with ``isinstance``.
     name : str
         DBC message name.
     counter : int or None
@@ -276,7 +277,7 @@ class Decoded:
         Timestamp of the CAN message, s.
     """
 
-    frame: Frame
+    frame: object
     name: str
     counter: int | None
     crc_ok: bool | None
@@ -1633,14 +1634,14 @@ class Codec:
     # ------------------------------------------------------------------ encode
 
     def encode(
-        self, frame: Frame, counter: int | None = None, timestamp: float = 0.0
+        self, frame: object, counter: int | None = None, timestamp: float = 0.0
     ) -> can.Message:
         """Encode a typed frame into a CAN message.
 
         Parameters
         ----------
-        frame : Frame
-            A frame dataclass of this codec's specs.
+        frame : object
+            An instance of a frame dataclass of this codec's specs.
         counter : int or None
             E2E alive counter 0..15 (0..modulus-1); required for protected
             messages, must be None for unprotected ones.
@@ -1821,6 +1822,11 @@ class Codec:
     def data_id(self, name: str) -> int | None:
         """``E2EDataID`` of message ``name``, None when unprotected."""
         return self.matrix.data_id(name)
+
+    def counter_modulus(self, name: str) -> int:
+        """Alive-counter modulus of message ``name`` (16 for a 4-bit counter), 0 if unprotected."""
+        e2e = self.matrix.message(name).e2e
+        return 0 if e2e is None else e2e.counter_modulus
 
     def senders(self, name: str) -> tuple[str, ...]:
         """Sending nodes of message ``name``."""

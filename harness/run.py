@@ -469,7 +469,9 @@ def _run_threads(
     errors: dict[str, BaseException] = {}
     plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
         codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
-    kw = {"peer_timeout_s": lau.peer_timeout_s} if lau.peer_timeout_s is not None else {}
+    from steer_sil.harness.lockstep import PEER_TIMEOUT_S
+
+    peer_timeout = lau.peer_timeout_s if lau.peer_timeout_s is not None else PEER_TIMEOUT_S
     try:
         rec = Recorder(buses["recorder"], lau.run_dir / "bus.log", lau.mode, stops["recorder"],
                        dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
@@ -477,11 +479,11 @@ def _run_threads(
         ecu = None if lau.external_ecu else EcuNode(
             buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system, codec=codec,
             ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
-            faults=TransportFaults(lau.inject.get("ecu", "")), **kw)
+            faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout)
         plant = PlantNode(buses["plant"], scen, lau.mode, lau.run_dir, stops["plant"],
                           dt_s=DT_S, system=system, codec=codec, pace=lau.pace,
                           progress=progress, faults=TransportFaults(lau.inject.get("plant", "")),
-                          **kw)
+                          peer_timeout_s=peer_timeout)
 
         def body(name: str, node: Any) -> None:
             try:

@@ -386,12 +386,11 @@ def _split_keys(
 ) -> list[dict[str, Any]]:
     """Distribute a table's keys over dataclasses by field name (unknown: error)."""
     parts: list[dict[str, Any]] = [{} for _ in classes]
-    allowed: set[str] = set()
-    for cls in classes:
-        allowed |= {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    names = [{f.name for f in dataclasses.fields(cls)} for cls in classes]
+    allowed: set[str] = set().union(*names)
     for key, value in table.items():
-        for i, cls in enumerate(classes):
-            if key in {f.name for f in dataclasses.fields(cls)}:  # type: ignore[arg-type]
+        for i, fields_ in enumerate(names):
+            if key in fields_:
                 parts[i][key] = value
                 break
         else:
@@ -406,9 +405,10 @@ def _system(name: Any, src: str) -> System:
 
     check(isinstance(name, str) and name != "", f"{src}: scenario.system must be a system name")
     try:
-        return systems.get(name)
+        found: System = systems.get(name)
     except systems.SystemNotFoundError as e:
         raise ScenarioError(f"{src}: scenario.system: {e}") from None
+    return found
 
 
 def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") -> Scenario:
@@ -469,7 +469,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
         raise ScenarioError(f"{src}: [criteria] must be a table")
     common_keys, own_keys = _split_keys(crit_table, [Criteria, system.criteria], "criteria", src)
     criteria = build_table(Criteria, common_keys, "criteria", src)
-    system_criteria = build_table(system.criteria, own_keys, "criteria", src)
+    system_criteria: object = build_table(system.criteria, own_keys, "criteria", src)
     for key in ("e2e_errors_max", "overruns_max", "lost_frames_max"):
         value = getattr(criteria, key)
         check(value >= 0, f"{src}: criteria.{key} must be >= 0, got {value!r}")

@@ -87,6 +87,8 @@ def build_eps_plant(
             params, hand=dataclasses.replace(params.hand, max_torque_Nm=max_hand_torque_Nm))
     if car is not None:
         return EpsPlant(params=params, dt_s=dt_s, substeps=substeps, car=car)
+    if sine is None:
+        raise ValueError("build_eps_plant: a parked car needs a sine reference")
     return EpsPlant(params=params, reference=sine, dt_s=dt_s, substeps=substeps,
                     vehicle_speed_kph=vehicle_speed_kph)
 

@@ -127,8 +127,7 @@ class PlantCore:
                                   timeout_cycles=COMMAND_TIMEOUT_CYCLES)
         self.monitor.start(0.0)
         self._counters: dict[str, int] = {}
-        self._modulus = {n: (codec.matrix.message(n).e2e.counter_modulus
-                             if codec.protected(n) else 0) for n in self.outputs}
+        self._modulus = {n: codec.counter_modulus(n) for n in self.outputs}
         self.faults = 0
         self._latest: object | None = None
         self._fresh = False

@@ -73,6 +73,7 @@ class EbusSystem(EpsSystem):
     )
     ecu_options: type | None = EpsEcuOptions
     criteria: type = EbusCriteria
+    bench_scenario = "ebus-turn-in-place-12x4"
     default_calibration = "ebus"
 
     def calibrations(self) -> Mapping[str, str]:

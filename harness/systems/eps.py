@@ -167,6 +167,7 @@ class EpsSystem:
     )
     ecu_options: type | None = EpsEcuOptions
     criteria: type = EpsCriteria
+    bench_scenario = "eps-standstill-sine"
     default_calibration = "eps"
 
     # -- calibrations ----------------------------------------------------------

@@ -164,6 +164,7 @@ class TractorSystem:
     )
     ecu_options: type | None = None
     criteria: type = TractorCriteria
+    bench_scenario = "tractor-track"
     default_calibration = "tractor"
 
     def calibrations(self) -> Mapping[str, str]:
