@@ -40,8 +40,8 @@ class EpsEcu:
         False: the ECU holds the flux and commands no torque (ASSIST_OFF).
     """
 
-    inputs = ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status")
-    outputs = ("ECU_MotorCmd", "ECU_Status")
+    inputs: tuple[str, ...] = ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status")
+    outputs: tuple[str, ...] = ("ECU_MotorCmd", "ECU_Status")
 
     def __init__(self, calibration: EpsCalibration, codec: Codec, assist: bool = True) -> None:
         self.period_s = codec.cycle_time_s("ECU_MotorCmd")

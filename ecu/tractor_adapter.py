@@ -36,8 +36,8 @@ class AutosteerEcu:
         The system's codec (cycle time of ``AS_ValveCmd`` = control period).
     """
 
-    inputs = ("WAS_Angle", "TGW_Vehicle", "GUI_SetPoint")
-    outputs = ("AS_ValveCmd", "AS_Status")
+    inputs: tuple[str, ...] = ("WAS_Angle", "TGW_Vehicle", "GUI_SetPoint")
+    outputs: tuple[str, ...] = ("AS_ValveCmd", "AS_Status")
 
     def __init__(self, calibration: AutosteerCalibration, codec: Codec) -> None:
         self.period_s = codec.cycle_time_s("AS_ValveCmd")

@@ -217,8 +217,8 @@ def node_main(
         Lifeline(stop).start()
     faults = TransportFaults(inject)
     timeout = PEER_TIMEOUT_S if peer_timeout_s is None else peer_timeout_s
-    system = systems.get(scen.system if scen is not None else system_name) \
-        if (scen is not None or system_name) else None
+    name = scen.system if scen is not None else system_name
+    system = systems.get(name) if name is not None else None
     codec = systems.codec_for(system) if system is not None else None
     b = open_bus(spec, batch=batch)
     status = 0

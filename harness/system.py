@@ -78,7 +78,10 @@ class PlantAdapter(Protocol):
         the simulated time ``t_s``).
     """
 
-    truth_fields: tuple[str, ...]
+    @property
+    def truth_fields(self) -> tuple[str, ...]:
+        """Column names of :meth:`truth`."""
+        ...
 
     def outputs(self, k: int, due: Collection[str], receiver_faults: int) -> Sequence[object]:
         """Frames of the messages in ``due`` at tick ``k`` (the plant state at the tick).
@@ -123,9 +126,20 @@ class EcuAdapter(Protocol):
         Control period, s (the cycle time of the command message).
     """
 
-    inputs: tuple[str, ...]
-    outputs: tuple[str, ...]
-    period_s: float
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """DBC messages the ECU consumes."""
+        ...
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """DBC messages the ECU sends."""
+        ...
+
+    @property
+    def period_s(self) -> float:
+        """Control period, s."""
+        ...
 
     def feed(self, decoded: Decoded, t: float) -> None:
         """One decoded input frame received at time ``t`` (s)."""
@@ -265,8 +279,15 @@ class Evaluation:
 class Panel(Protocol):
     """One report panel: a title, a relative height, and how to draw it."""
 
-    title: str
-    height: float
+    @property
+    def title(self) -> str:
+        """Shown above the panel."""
+        ...
+
+    @property
+    def height(self) -> float:
+        """Relative height."""
+        ...
 
     def draw(self, ax: Axes, data: RunData, summary: Mapping[str, Any]) -> None:
         """Draw onto ``ax`` (matplotlib axes)."""
