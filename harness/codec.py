@@ -663,8 +663,9 @@ def _crc_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
         if first:  # the initial state 0xff folds into the constant
             first = False
             const ^= 0xFF
+            # parenthesised: ``a | b << 8`` must take the xor whole (| binds last)
             lines.append(
-                f"    c = {table}[{expr} ^ {const:#x}]" if expr else f"    c = {lut[const]:#x}"
+                f"    c = {table}[({expr}) ^ {const:#x}]" if expr else f"    c = {lut[const]:#x}"
             )
         else:
             inner = f"{expr} | {const:#x}" if expr and const else (expr or f"{const:#x}")

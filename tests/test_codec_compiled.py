@@ -381,6 +381,45 @@ def test_crc_at_other_bytes_matches_the_bitwise_reference(layouts: Matrix) -> No
     assert layouts.message("MotoE2E").e2e == E2ESpec("P02", 7, "Crc", "Cnt", 16)
 
 
+CRC_POSITIONS = [(n, k) for n in (2, 3, 4, 8) for k in range(n)] + [(64, k) for k in (1, 2, 62, 63)]
+
+
+@pytest.mark.parametrize(("length", "crc_byte"), CRC_POSITIONS, ids=lambda c: str(c))
+def test_generated_crc_at_every_byte(tmp_path: Path, length: int, crc_byte: int) -> None:
+    """The generated CRC chain (pairs of bytes around the CRC byte) equals profile2_crc."""
+    counter_byte = (crc_byte + 1) % length
+    fd = (
+        'BA_DEF_ BO_  "VFrameFormat" ENUM  "StandardCAN","ExtendedCAN","reserved","J1939PG",'
+        + ",".join(['"reserved"'] * 10)
+        + ',"StandardCAN_FD","ExtendedCAN_FD";\nBA_DEF_DEF_  "VFrameFormat" "StandardCAN";\n'
+        'BA_ "VFrameFormat" BO_ 300 14;\n'
+        if length > 8
+        else ""
+    )
+    text = (
+        f'VERSION ""\n\nBS_:\n\nBU_: A B\n\nBO_ 300 M: {length} A\n'
+        f' SG_ CRC : {8 * crc_byte}|8@1+ (1,0) [0|255] "-" B\n'
+        f' SG_ Counter : {8 * counter_byte}|4@1+ (1,0) [0|15] "-" B\n\n'
+        + E2E_DEFS
+        + fd
+        + 'BA_DEF_DEF_  "E2EDataID" 0;\nBA_ "E2EDataID" BO_ 300 165;\n'
+    )
+    m = Matrix(write(tmp_path, text, "crc.dbc")).message("M")
+    rng = random.Random(length * 100 + crc_byte)
+    for _ in range(50):
+        payload = bytes(rng.randrange(256) for _ in range(length))
+        signed = m.sign(payload)  # the byte loop of profile2_crc
+        assert signed[crc_byte] == profile2_crc(signed, 165, crc_byte)
+        assert m.check(signed) == (signed[counter_byte] & 0x0F, True)  # the generated chain
+        flipped = bytearray(signed)
+        flipped[rng.randrange(length)] ^= rng.randrange(1, 256)
+        assert m.check(flipped)[1] is False
+        counter = rng.randrange(16)
+        data = m.encode({}, counter=counter)  # the generated encoder's chain
+        assert data[crc_byte] == profile2_crc(data, 165, crc_byte)
+        assert m.check(data) == (counter, True)
+
+
 def test_profile2_crc_check_value() -> None:
     # CRC-8/AUTOSAR check value 0xDF of "123456789": byte 0 skipped, "9" as the data id
     assert profile2_crc(b"\x00" + b"12345678", ord("9")) == 0xDF

@@ -473,12 +473,6 @@ def test_e2e_override_from_the_limits(tmp_path: Path, db: cantools.database.can.
         build_spec(db, limits_from_dict({"message": {"Status": {"e2e": {"data_id": 1}}}}))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="harness.codec MessageCodec.check of a CRC in byte 1 (payload >= 3 bytes): the "
-    "generated first CRC step reads 'lo | hi << 8 ^ 0xff', i.e. the init value is xored "
-    "into the high byte only (operator precedence); profile2_crc and sign are right",
-)
 def test_e2e_crc_in_byte_1(db: cantools.database.can.Database) -> None:
     moved = cantools.database.load_string(
         DBC_TEXT.replace(" SG_ Torque : 8|16@1- ", " SG_ Torque : 16|16@1- ")
