@@ -56,7 +56,7 @@ from steer_sil.harness.lockstep import (
 from steer_sil.harness.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario import Scenario
 from steer_sil.harness.system import EcuAdapter, System
-from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready
+from steer_sil.harness.transport import SendPath, TransportFaults, Waiter, recv_ready
 
 __all__ = ["EcuConfigError", "EcuCore", "EcuNode", "EcuResult", "load_ecu_class", "make_ecu"]
 
@@ -253,8 +253,10 @@ class EcuNode:
         Realtime: ``SCHED_FIFO`` priority to ask for (0: do not ask).
     pace : float
         Realtime: simulated seconds per wall second.
-    faults : TransportFaults, optional
-        Test hook: drop, duplicate or delay this node's transmissions.
+    faults : SendPath, optional
+        The transmit path (default: straight onto the bus); e.g. a
+        :class:`~steer_sil.harness.transport.TransportFaults` test hook, or a
+        fault injector that edits frames in the sender's path.
     """
 
     def __init__(
@@ -273,7 +275,7 @@ class EcuNode:
         allow_self_kill: bool = True,
         rt_priority: int = 0,
         pace: float = 1.0,
-        faults: TransportFaults | None = None,
+        faults: SendPath | None = None,
     ) -> None:
         from steer_sil.harness import systems
 
@@ -293,14 +295,16 @@ class EcuNode:
         if not (math.isfinite(pace) and pace > 0.0):
             raise ValueError(f"pace must be a finite value > 0, got {pace}")
         self.pace = pace
-        self.faults = faults or TransportFaults()
+        self.faults: SendPath = faults or TransportFaults()
+        self.now = 0.0
+        """The node's current time (simulated seconds), for the send path."""
         self.result = EcuResult()
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
     # -- output ------------------------------------------------------------------
     def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
-        self.faults.send(self.bus, msgs, counted=not resend)
+        self.faults.send(self.bus, msgs, counted=not resend, t=self.now)
         if resend:
             self.result.frames_resent += len(msgs)
         else:
@@ -310,7 +314,7 @@ class EcuNode:
         """A lockstep request (protocol traffic: not counted among the frames sent)."""
         self.faults.send(self.bus, [self.codec.encode(
             SilRequest(after_tick=NO_TICK if after is None else after, kind=kind))],
-            counted=False)
+            counted=False, t=self.now)
         self.result.requests_sent += 1
 
     def _maybe_die(self, t: float) -> None:
@@ -412,6 +416,7 @@ class EcuNode:
                         self._request(last_complete, REQUEST_FRAMES_MISSING)
                     continue
                 t = j * dt
+                self.now = t
                 for f in segment.take():
                     core.feed(f, t)
                 last_complete = j
@@ -445,6 +450,7 @@ class EcuNode:
                 epoch0 = time.time() - (time.perf_counter() - info.deadline)
                 first = False
             t = info.k * period
+            self.now = t
             if run_t0 is not None:
                 self._maybe_die(t - run_t0)
             msgs = recv_ready(self.bus, limit)

@@ -44,7 +44,7 @@ import weakref
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import can
 import can.interfaces.virtual
@@ -62,6 +62,7 @@ __all__ = [
     "BusUnavailableError",
     "HostLocalUdpMulticastBus",
     "IdleCores",
+    "SendPath",
     "TransportError",
     "TransportFaults",
     "Waiter",
@@ -942,6 +943,22 @@ class Waiter:
         return []
 
 
+class SendPath(Protocol):
+    """What a node sends its frames through (its transmit path).
+
+    :class:`TransportFaults` is one (deliberate transport faults for tests); a
+    fault injector that edits frames in the sender's path (drop, corrupt,
+    freeze, offset, ...) is another. ``t`` is the node's time of the send
+    (simulated seconds), ``counted`` False for protocol traffic whose number
+    depends on wall time (requests, copies sent again).
+    """
+
+    def send(self, bus: can.BusABC, msgs: Sequence[can.Message], counted: bool = True,
+             t: float = 0.0) -> None:
+        """Send ``msgs`` on ``bus`` (or what the path makes of them)."""
+        ...
+
+
 class TransportFaults:
     """Deliberate transport faults of one node, for tests of the lockstep protocol.
 
@@ -983,7 +1000,8 @@ class TransportFaults:
                         from None
             self.items.setdefault(int(n_text), []).append((kind, value))
 
-    def send(self, bus: can.BusABC, msgs: Sequence[can.Message], counted: bool = True) -> None:
+    def send(self, bus: can.BusABC, msgs: Sequence[can.Message], counted: bool = True,
+             t: float = 0.0) -> None:
         """Send ``msgs`` (:func:`send_frames`), applying the faults of this call.
 
         Calls with ``counted=False`` (protocol requests, whose number depends on

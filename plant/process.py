@@ -68,7 +68,7 @@ from steer_sil.harness.system import (
     PlantAdapter,
     System,
 )
-from steer_sil.harness.transport import TransportFaults, Waiter, recv_ready
+from steer_sil.harness.transport import SendPath, TransportFaults, Waiter, recv_ready
 
 __all__ = ["PlantCore", "PlantNode", "PlantResult", "Progress"]
 
@@ -362,8 +362,10 @@ class PlantNode:
         Realtime: simulated seconds per wall second (0.1: ten times slower).
     progress : callable, optional
         Called about every 0.5 s of wall time with the progress figures.
-    faults : TransportFaults, optional
-        Test hook: drop, duplicate or delay this node's transmissions.
+    faults : SendPath, optional
+        The transmit path (default: straight onto the bus); e.g. a
+        :class:`~steer_sil.harness.transport.TransportFaults` test hook, or a
+        fault injector that edits frames in the sender's path.
     """
 
     def __init__(
@@ -383,7 +385,7 @@ class PlantNode:
         rt_priority: int = 0,
         pace: float = 1.0,
         progress: Progress | None = None,
-        faults: TransportFaults | None = None,
+        faults: SendPath | None = None,
     ) -> None:
         from steer_sil.harness import systems
 
@@ -404,7 +406,9 @@ class PlantNode:
             raise ValueError(f"pace must be a finite value > 0, got {pace}")
         self.pace = pace
         self.progress = progress
-        self.faults = faults or TransportFaults()
+        self.faults: SendPath = faults or TransportFaults()
+        self.now = 0.0
+        """The node's current time (simulated seconds), for the send path."""
         self.result = PlantResult()
         self.n_ticks = round(scenario.duration_s / dt_s)
         self.answer_every = max(1, round(self.core.command_period_s / dt_s))
@@ -424,7 +428,7 @@ class PlantNode:
 
     # -- sending ---------------------------------------------------------------
     def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
-        self.faults.send(self.bus, msgs, counted=not resend)
+        self.faults.send(self.bus, msgs, counted=not resend, t=self.now)
         if resend:
             self.result.frames_resent += len(msgs)
         else:
@@ -510,6 +514,7 @@ class PlantNode:
                     self.result.end_reason = f"stopped: {self.stop.reason}"
                     return
                 t = k * dt
+                self.now = t
                 frames = core.frames(k, core.due_at_tick(k))
                 answer = not lost and k % self.answer_every == 0
                 if frames or answer:
@@ -664,6 +669,7 @@ class PlantNode:
                     if k == 0:
                         epoch0 = time.time() - (time.perf_counter() - info.deadline)
                     t = k * dt
+                    self.now = t
                     msgs = recv_ready(self.bus, limit)
                     if len(msgs) == limit:
                         self.result.backlog_cycles += 1
