@@ -37,18 +37,36 @@ ground speed).
 
 DTCs (bit numbers from the calibration, :class:`ecu.autosteer_calibration.DtcBits`)
 ------------------------------------------------------------------------------------
-WAS_Angle: CRC, counter, timeout (3 cycles, from the first good frame on,
-:class:`ecu.e2e.E2EMonitor`), volts below / above ``valid_band_V``, WasStatus ≠ 0,
-**stuck**: while |u| ≥ ``stuck_command_V`` the angle has not moved by more than
-``stuck_noise_deg`` for ``stuck_time_s``. GUI_SetPoint: CRC, counter, timeout,
-range (mode not 0..2, target or test voltage out of range). TGW_Vehicle: CRC,
-counter, timeout, range. Default bits 0..14 in this order (see tractor.toml).
+The 32-bit word of :class:`ecu.autosteer_calibration.AsDtc` (bundled layout).
+Each input has an :class:`ecu.diagnostics.InputMonitor` (E2E check + state
+machine, raised and cleared as described in :mod:`ecu.diagnostics`): CRC,
+counter jump, repeated counter (3 in a row), wrong length
+(:meth:`AutosteerController.on_invalid_frame`), timeout (3 cycles, from the
+first good frame on). WAS_Angle plausibility: volts below / above
+``valid_band_V``, WasStatus ≠ 0, **rate**: the angle changed by more than
+``safety.max_angle_rate_deg_s`` times the time between two consecutive good
+frames (more than the cylinders can move the wheels: a sensor fault; its value
+is not used), **stuck**: while |u| ≥ ``stuck_command_V`` the angle has not moved
+by more than ``stuck_noise_deg`` for ``stuck_time_s``. GUI_SetPoint: range (mode
+not 0..2, target or test voltage out of range). TGW_Vehicle: range.
+
+Safety limits (:class:`ecu.safety.DutyLimiter`, calibration ``[safety]``)
+------------------------------------------------------------------------
+Behind the wheel-angle loop (which has the same limits built in:
+``u_max_V``, ``rate_limit_V_s``) an independent limiter bounds the signed duty:
+``|duty_B − duty_A| ≤ max_duty_pct`` in every state, and in CLOSED_LOOP its
+change per cycle ``≤ max_duty_step_pct`` (both directions). The open-loop test
+is not rate limited (a step by definition) and switching off (INIT, STANDBY,
+SAFE_STATE: 0 % on both coils, whatever the loop computes) is immediate.
+``duty_limited`` / ``rate_limited`` of the output report when a limit (of the
+loop or of the limiter) acted.
 
 Step cost
 ---------
 Measured with ``timeit`` on the development machine (CPython 3.11, pure floats):
 ``on_wheel_angle`` + ``on_set_point`` + :meth:`AutosteerController.step` in
-CLOSED_LOOP take **≈ 5.5 µs** per 10 ms cycle (best of 5 × 20 000); see
+CLOSED_LOOP take **≈ 11 µs** per 10 ms cycle (best of 5 × 20 000; 6.9 µs before
+the E2E state machines, the rate check and the duty limiter); see
 ``tests/test_autosteer.py::test_step_cost``.
 """
 
@@ -61,17 +79,22 @@ from typing import Any
 
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
 from steer_sil.ecu.controller import InputStats
-from steer_sil.ecu.diagnostics import InputMonitor
-from steer_sil.ecu.e2e import E2EMonitor
+from steer_sil.ecu.diagnostics import INVALID_FRAME_REASONS, InputMonitor
+from steer_sil.ecu.e2e import COUNTER_MODULUS, E2EMonitor, E2EStatus
+from steer_sil.ecu.safety import DutyLimiter
 from steer_sil.ecu.valve_control import ValveController, ValveOutput
 
 __all__ = [
+    "INPUT_NAMES",
     "AutosteerController",
     "AutosteerOutput",
     "AutosteerState",
     "AutosteerStats",
     "GuidanceMode",
 ]
+
+INPUT_NAMES = ("WAS_Angle", "TGW_Vehicle", "GUI_SetPoint")
+"""The supervised inputs (DBC message names)."""
 
 
 class AutosteerState(enum.IntEnum):
@@ -112,13 +135,15 @@ class AutosteerOutput:
         Coil A (right) and coil B (left) duty, %, 0..100.
     state : AutosteerState
     dtc : int
-        16-bit DTC field.
+        The full DTC word, 32 bits (:class:`ecu.autosteer_calibration.AsDtc`).
     angle_deg : float
         Measured Ackermann angle (last good WAS_Angle), deg.
     set_point_deg : float
         Angle set-point in use (clamped), deg.
     input_voltage_V : float
         Equivalent input voltage u commanded, V (> 0 left).
+    duty_limited, rate_limited : bool
+        The duty limit / the duty-rate limit changed the command this cycle.
     """
 
     enable: bool
@@ -129,6 +154,8 @@ class AutosteerOutput:
     angle_deg: float
     set_point_deg: float
     input_voltage_V: float
+    duty_limited: bool = False
+    rate_limited: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,6 +169,8 @@ class AutosteerStats:
     dtc_ever_names: tuple[str, ...]
     safe_state_entries: int
     stuck_faults: int
+    safety: dict[str, int] | None = None
+    """Cycles with a duty / rate limit acting, wheel-angle-rate faults."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -153,6 +182,7 @@ class AutosteerStats:
             "dtc_ever_names": list(self.dtc_ever_names),
             "safe_state_entries": self.safe_state_entries,
             "stuck_faults": self.stuck_faults,
+            "safety": dict(self.safety or {}),
         }
 
 
@@ -187,21 +217,44 @@ class AutosteerController:
         self.dt_s = float(dt_s)
         d = cal.diagnostics
         b = cal.dtc_bits
+        sf = cal.safety
+        step_pct = 100.0 * cal.control.rate_limit_V_s * self.dt_s / cal.control.u_full_V
+        if step_pct > sf.max_duty_step_pct + 1e-9:
+            raise ValueError(
+                f"AutosteerController: control.rate_limit_V_s = {cal.control.rate_limit_V_s:g} V/s "
+                f"is {step_pct:g} % duty per {self.dt_s:g} s cycle, above "
+                f"safety.max_duty_step_pct = {sf.max_duty_step_pct:g} %"
+            )
+        sm = d.sm_config()
 
         def mon(name: str, cycle_s: float, prefix: str, range_name: str) -> InputMonitor:
             e2e = E2EMonitor(name, cycle_s, d.timeout_cycles, d.max_delta_counter)
             return InputMonitor(
                 e2e, b.mask(f"{prefix}_crc"), b.mask(f"{prefix}_counter"),
                 b.mask(f"{prefix}_timeout"), b.mask(range_name), d.recovery_frames,
+                repeated_bit=b.mask(f"{prefix}_repeated"), length_bit=b.mask(f"{prefix}_length"),
+                sm=sm,
             )  # fmt: skip
 
         self._was = mon("WAS_Angle", d.was_cycle_s, "was", "was_volts_low")
         self._sp = mon("GUI_SetPoint", d.set_point_cycle_s, "set_point", "set_point_range")
         self._veh = mon("TGW_Vehicle", d.vehicle_cycle_s, "vehicle", "vehicle_range")
+        self._by_name = {"WAS_Angle": self._was, "TGW_Vehicle": self._veh,
+                         "GUI_SetPoint": self._sp}  # fmt: skip
         self._bit_low = b.mask("was_volts_low")
         self._bit_high = b.mask("was_volts_high")
         self._bit_status = b.mask("was_status")
         self._bit_stuck = b.mask("was_stuck")
+        self._bit_rate = b.mask("was_rate")
+        self._max_step_deg = sf.max_angle_rate_deg_s * d.was_cycle_s
+        self._was_cycle = d.was_cycle_s
+        self._max_delta = d.max_delta_counter
+        self._rate_ref: tuple[float, int, float] | None = None
+        self._rate_faults = 0
+        self._limiter = DutyLimiter(sf)
+        self._ufull = cal.control.u_full_V
+        self._n_duty_limited = 0
+        self._n_rate_limited = 0
         self._vlo, self._vhi = cal.sensor.valid_band_V
         self._angle_of = cal.sensor.angle_deg
         self._tlo, self._thi = d.target_angle_range_deg
@@ -234,6 +287,8 @@ class AutosteerController:
     ) -> None:
         """WAS_Angle: raw potentiometer volts (V) and the sensor status (0 ok)."""
         m = self._was
+        angle = 0.0
+        in_band = False
         if status != 0:
             m.range_bit = self._bit_status
             ok = False
@@ -244,10 +299,29 @@ class AutosteerController:
             m.range_bit = self._bit_high
             ok = False
         else:
-            ok = True
-        if m.on_frame(t, counter, crc_ok, ok):
+            in_band = ok = True
+            angle = self._angle_of(pot_voltage_V)
+            ref = self._rate_ref
+            if ref is not None:
+                # rate against the last good in-band frame, if it is the previous one(s)
+                delta = (counter - ref[1]) % COUNTER_MODULUS
+                dt = delta * self._was_cycle
+                if (
+                    1 <= delta <= self._max_delta
+                    and abs(t - ref[0] - dt) <= 0.5 * self._was_cycle
+                    and abs(angle - ref[2]) > self._max_step_deg * delta
+                ):
+                    m.range_bit = self._bit_rate
+                    ok = False
+        usable = m.on_frame(t, counter, crc_ok, ok)
+        st = m.last_status
+        if in_band and (st is E2EStatus.OK or st is E2EStatus.INITIAL):
+            if not ok:
+                self._rate_faults += 1
+            self._rate_ref = (t, counter, angle)
+        if usable:
             self.pot_voltage_V = pot_voltage_V
-            self.angle_deg = self._angle_of(pot_voltage_V)
+            self.angle_deg = angle
 
     def on_vehicle(self, t: float, counter: int, crc_ok: bool, ground_speed_kph: float) -> None:
         """TGW_Vehicle: ground speed, km/h."""
@@ -276,6 +350,44 @@ class AutosteerController:
             self.test_voltage_V = test_voltage_V
             if mode == 0:
                 self._need_off = False
+
+    def on_invalid_frame(self, input_name: str, t: float, reason: str) -> None:
+        """A frame of a supervised input could not be decoded (node-loop hook).
+
+        Parameters
+        ----------
+        input_name : str
+            DBC message name: ``"WAS_Angle"``, ``"TGW_Vehicle"`` or ``"GUI_SetPoint"``.
+        t : float
+            Reception time, s.
+        reason : str
+            ``"length"``: the frame's length is not the DBC's, its bytes never
+            reached the decoder: sets the input's ``*_length`` DTC bit at once.
+            ``"range"``: a raw value outside the DBC's range: the input's range
+            bit (WAS_Angle: ``was_volts_high``, the only value that can exceed
+            it). WAS_Angle and GUI_SetPoint faults: SAFE_STATE.
+
+        Raises
+        ------
+        ValueError
+            Unknown input name or reason.
+        """
+        mon = self._by_name.get(input_name)
+        if mon is None:
+            raise ValueError(
+                f'expected a supervised input ({", ".join(INPUT_NAMES)}), got "{input_name}"'
+            )
+        if reason not in INVALID_FRAME_REASONS:
+            raise ValueError(
+                f'expected an invalid-frame reason ({", ".join(INVALID_FRAME_REASONS)}), '
+                f'got "{reason}"'
+            )
+        if reason == "length":
+            mon.on_invalid_length(t)
+        else:
+            if mon is self._was:
+                mon.range_bit = self._bit_high
+            mon.on_out_of_range(t)
 
     # -- state ----------------------------------------------------------------
 
@@ -330,7 +442,8 @@ class AutosteerController:
         angle = self.angle_deg
         sp_deg = self.target_angle_deg
         y: ValveOutput
-        if st is _CL:
+        closed = st is _CL
+        if closed:
             lim = self._lim
             sp_deg = lim if sp_deg > lim else (-lim if sp_deg < -lim else sp_deg)
             y = self._vc.step(sp_deg, angle)
@@ -338,15 +451,33 @@ class AutosteerController:
             y = self._vc.hold(angle, self.test_voltage_V)
         else:
             y = self._vc.hold(angle, 0.0)
+        # the independent safety limiter on the signed duty (ecu.safety.DutyLimiter);
+        # outside CLOSED_LOOP / OPEN_LOOP_TEST the valve is off whatever the loop says
+        loop = y.duty_b - y.duty_a
+        limiter = self._limiter
+        d = limiter.limit(loop if closed or st is _OL else 0.0, closed)
+        u = y.input_voltage_V
+        duty_a = 100.0 * y.duty_a
+        duty_b = 100.0 * y.duty_b
+        if d != loop:
+            u = d * self._ufull
+            duty_a = -100.0 * d if d < 0.0 else 0.0
+            duty_b = 100.0 * d if d > 0.0 else 0.0
+        duty_limited = y.duty_limited or limiter.duty_limited
+        rate_limited = y.rate_limited or limiter.rate_limited
+        self._n_duty_limited += duty_limited
+        self._n_rate_limited += rate_limited
         return AutosteerOutput(
-            st is _CL or st is _OL,
-            100.0 * y.duty_a,
-            100.0 * y.duty_b,
+            closed or st is _OL,
+            duty_a,
+            duty_b,
             st,
             was.dtc | sp.dtc | self._veh.dtc,
             angle,
             sp_deg,
-            y.input_voltage_V,
+            u,
+            duty_limited,
+            rate_limited,
         )
 
     def stats(self) -> AutosteerStats:
@@ -363,4 +494,9 @@ class AutosteerController:
             dtc_ever_names=self.cal.dtc_bits.names(ever),
             safe_state_entries=self._safe_entries,
             stuck_faults=self._stuck_faults,
+            safety={
+                "duty_limited": self._n_duty_limited,
+                "rate_limited": self._n_rate_limited,
+                "angle_rate_faults": self._rate_faults,
+            },
         )

@@ -11,6 +11,7 @@ Units: SI unless the key says otherwise (``_deg``, ``_mm``, ``_kph``, ``_V``).
 
 from __future__ import annotations
 
+import enum
 import math
 import sys
 from dataclasses import dataclass, fields
@@ -24,7 +25,10 @@ from steer_sil.ecu.calibration import (
     _read_table,
     _schema_of,
     _type_name,
+    sm_config_of,
 )
+from steer_sil.ecu.e2e import SmConfig
+from steer_sil.ecu.safety import TRACTOR_SAFETY, DutySafetyParams
 from steer_sil.ecu.valve_control import ValveControlParams
 
 if sys.version_info >= (3, 11):
@@ -33,6 +37,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 __all__ = [
+    "AsDtc",
     "AutosteerCalibration",
     "AutosteerDiagnosticParams",
     "DtcBits",
@@ -110,7 +115,12 @@ class AutosteerDiagnosticParams:
     ground_speed_range_kph         km/h    plausible ground speed (lo, hi)
     target_angle_range_deg         deg     plausible set-point (lo, hi)
     test_voltage_range_V           V       plausible open-loop test voltage (lo, hi)
+    e2e_window_init ...            –       E2E state machine thresholds, as
+    e2e_max_error_invalid                  :class:`ecu.calibration.DiagnosticParams`
     =============================  ======  ============================================
+
+    ``recovery_frames`` is also the state machine's WindowSizeInvalid and
+    MinOkStateInvalid (:meth:`sm_config`).
     """
 
     timeout_cycles: int = 3
@@ -125,6 +135,21 @@ class AutosteerDiagnosticParams:
     ground_speed_range_kph: tuple[float, float] = (0.0, 60.0)
     target_angle_range_deg: tuple[float, float] = (-45.0, 45.0)
     test_voltage_range_V: tuple[float, float] = (-10.0, 10.0)
+    e2e_window_init: int = 1
+    e2e_min_ok_init: int = 1
+    e2e_max_error_init: int = 0
+    e2e_window_valid: int = 3
+    e2e_min_ok_valid: int = 1
+    e2e_max_error_valid: int = 0
+    e2e_max_error_invalid: int = 0
+
+    def sm_config(self) -> SmConfig:
+        """The E2E state machine thresholds of every input.
+
+        >>> AutosteerDiagnosticParams().sm_config().min_ok_state_invalid
+        20
+        """
+        return sm_config_of(self)
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -157,15 +182,73 @@ class AutosteerDiagnosticParams:
                     self.target_angle_range_deg, "deg")  # fmt: skip
         _check_pair("AutosteerDiagnosticParams", "test_voltage_range_V",
                     self.test_voltage_range_V, "V")  # fmt: skip
+        try:
+            self.sm_config()
+        except ValueError as e:
+            raise ValueError(f"AutosteerDiagnosticParams: {e}") from None
+
+
+class AsDtc(enum.IntFlag):
+    """DTC word of the autosteer ECU (``AsDtc``, 32 bit): the bundled bit layout.
+
+    Bits 0..14 keep their 16-bit meaning; new bits are appended. The bit numbers
+    are the defaults of :class:`DtcBits` (the calibration's ``[dtc_bits]``).
+
+    =====  ==================  =====================================================
+    bit    name                set when
+    =====  ==================  =====================================================
+    0      WAS_CRC             a WAS_Angle frame fails its CRC
+    1      WAS_COUNTER         its alive counter jumps (> max_delta_counter)
+    2      WAS_TIMEOUT         no usable frame for 3 cycles / 3 cycles without any
+    3      WAS_VOLTS_LOW       pot volts below the valid band (also NaN)
+    4      WAS_VOLTS_HIGH      pot volts above the valid band
+    5      WAS_STUCK           hard command, angle does not move for T_stuck
+    6      WAS_STATUS          WasStatus != 0
+    7-10   SET_POINT_*         GUI_SetPoint CRC, counter, timeout, range
+    11-14  VEHICLE_*           TGW_Vehicle CRC, counter, timeout, range
+    15     WAS_REPEATED        3 WAS_Angle frames in a row repeat the counter
+    16     WAS_LENGTH          a WAS_Angle frame of the wrong length
+    17     SET_POINT_REPEATED  the same for GUI_SetPoint
+    18     SET_POINT_LENGTH
+    19     VEHICLE_REPEATED    the same for TGW_Vehicle
+    20     VEHICLE_LENGTH
+    21     WAS_RATE            the angle changed faster than the cylinders can
+                               move it (``safety.max_angle_rate_deg_s``)
+    22-31  –                   reserved (0)
+    =====  ==================  =====================================================
+    """
+
+    WAS_CRC = 1 << 0
+    WAS_COUNTER = 1 << 1
+    WAS_TIMEOUT = 1 << 2
+    WAS_VOLTS_LOW = 1 << 3
+    WAS_VOLTS_HIGH = 1 << 4
+    WAS_STUCK = 1 << 5
+    WAS_STATUS = 1 << 6
+    SET_POINT_CRC = 1 << 7
+    SET_POINT_COUNTER = 1 << 8
+    SET_POINT_TIMEOUT = 1 << 9
+    SET_POINT_RANGE = 1 << 10
+    VEHICLE_CRC = 1 << 11
+    VEHICLE_COUNTER = 1 << 12
+    VEHICLE_TIMEOUT = 1 << 13
+    VEHICLE_RANGE = 1 << 14
+    WAS_REPEATED = 1 << 15
+    WAS_LENGTH = 1 << 16
+    SET_POINT_REPEATED = 1 << 17
+    SET_POINT_LENGTH = 1 << 18
+    VEHICLE_REPEATED = 1 << 19
+    VEHICLE_LENGTH = 1 << 20
+    WAS_RATE = 1 << 21
 
 
 @dataclass(frozen=True, slots=True)
 class DtcBits:
-    """Bit number (0..15) of each DTC in the 16-bit ``AsDtc``; all distinct.
+    """Bit number (0..31) of each DTC in the 32-bit ``AsDtc``; all distinct.
 
     WAS_Angle faults and the GUI_SetPoint faults put the ECU into SAFE_STATE;
     TGW_Vehicle faults are reported only (the ground speed is not used by the
-    wheel-angle loop).
+    wheel-angle loop). The defaults are :class:`AsDtc`.
     """
 
     was_crc: int = 0
@@ -183,13 +266,20 @@ class DtcBits:
     vehicle_counter: int = 12
     vehicle_timeout: int = 13
     vehicle_range: int = 14
+    was_repeated: int = 15
+    was_length: int = 16
+    set_point_repeated: int = 17
+    set_point_length: int = 18
+    vehicle_repeated: int = 19
+    vehicle_length: int = 20
+    was_rate: int = 21
 
     def __post_init__(self) -> None:
         seen: dict[int, str] = {}
         for f in fields(self):
             b = getattr(self, f.name)
-            if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b <= 15:
-                raise ValueError(f"DtcBits.{f.name} must be an integer within [0, 15], got {b!r}")
+            if isinstance(b, bool) or not isinstance(b, int) or not 0 <= b <= 31:
+                raise ValueError(f"DtcBits.{f.name} must be an integer within [0, 31], got {b!r}")
             if b in seen:
                 raise ValueError(f"DtcBits.{f.name} uses bit {b}, already used by {seen[b]}")
             seen[b] = f.name
@@ -224,6 +314,9 @@ class AutosteerCalibration:
     sensor : SensorCalibration
     diagnostics : AutosteerDiagnosticParams
     dtc_bits : DtcBits
+    safety : DutySafetyParams
+        Duty, duty-step and wheel-angle-rate limits (:mod:`ecu.safety`); the
+        control's own limits must lie within them.
     """
 
     name: str
@@ -231,6 +324,16 @@ class AutosteerCalibration:
     sensor: SensorCalibration
     diagnostics: AutosteerDiagnosticParams
     dtc_bits: DtcBits
+    safety: DutySafetyParams = TRACTOR_SAFETY
+
+    def __post_init__(self) -> None:
+        c, s = self.control, self.safety
+        duty = 100.0 * c.u_max_V / c.u_full_V
+        if duty > s.max_duty_pct + 1e-9:
+            raise ValueError(
+                f"AutosteerCalibration: control.u_max_V = {c.u_max_V:g} V is {duty:g} % duty, "
+                f"above safety.max_duty_pct = {s.max_duty_pct:g} %"
+            )
 
 
 _SECTIONS: dict[str, type[Any]] = {
@@ -238,6 +341,7 @@ _SECTIONS: dict[str, type[Any]] = {
     "sensor": SensorCalibration,
     "diagnostics": AutosteerDiagnosticParams,
     "dtc_bits": DtcBits,
+    "safety": DutySafetyParams,
 }
 
 
@@ -269,7 +373,10 @@ def _parse(where: str, text: str) -> AutosteerCalibration:
             parts[section] = cls(**values)
         except ValueError as e:
             raise CalibrationError(f"{where}: [{section}] {e}") from e
-    return AutosteerCalibration(name=top["name"], **parts)
+    try:
+        return AutosteerCalibration(name=top["name"], **parts)
+    except ValueError as e:
+        raise CalibrationError(f"{where}: {e}") from e
 
 
 def load_tractor_calibration(name_or_path: str | Path = "tractor") -> AutosteerCalibration:

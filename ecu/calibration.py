@@ -1,4 +1,4 @@
-"""ECU calibration: motor, field-oriented control, diagnostics, gear and support map.
+"""ECU calibration: motor, field-oriented control, diagnostics, gear, safety limits, support map.
 
 A calibration is one :class:`EpsCalibration` built from a strict TOML file (the
 bundled ones live in the package ``ecu.calibrations``, e.g. ``eps.toml``).
@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from steer_sil.ecu.compensation import CompensationParams
+from steer_sil.ecu.e2e import SmConfig
+from steer_sil.ecu.safety import EPS_SAFETY, EpsSafetyParams
 from steer_sil.ecu.support_map import SupportMap
 
 if sys.version_info >= (3, 11):
@@ -64,6 +66,25 @@ def _check_pair(cls: str, name: str, pair: tuple[float, float], unit: str) -> No
             f"{cls}.{name} must be a finite range (lo, hi) with lo < hi in {unit}, "
             f"got ({lo:g}, {hi:g})"
         )
+
+
+def sm_config_of(p: Any) -> SmConfig:
+    """:class:`ecu.e2e.SmConfig` of a diagnostics parameter set with the ``e2e_*`` fields.
+
+    WindowSizeInvalid and MinOkStateInvalid are ``recovery_frames``.
+    """
+    n = p.recovery_frames
+    return SmConfig(
+        window_size_init=p.e2e_window_init,
+        window_size_valid=p.e2e_window_valid,
+        window_size_invalid=n,
+        min_ok_state_init=p.e2e_min_ok_init,
+        max_error_state_init=p.e2e_max_error_init,
+        min_ok_state_valid=p.e2e_min_ok_valid,
+        max_error_state_valid=p.e2e_max_error_valid,
+        min_ok_state_invalid=n,
+        max_error_state_invalid=p.e2e_max_error_invalid,
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,7 +214,21 @@ class DiagnosticParams:
     rotor_cycle_s                   s       INV_Rotor cycle time (DBC)
     vehicle_cycle_s                 s       VGW_Vehicle cycle time (DBC)
     inverter_status_cycle_s         s       INV_Status cycle time (DBC)
+    e2e_window_init                 –       E2E state machine: WindowSizeInit
+    e2e_min_ok_init                 –       MinOkStateInit
+    e2e_max_error_init              –       MaxErrorStateInit
+    e2e_window_valid                –       WindowSizeValid
+    e2e_min_ok_valid                –       MinOkStateValid
+    e2e_max_error_valid             –       MaxErrorStateValid
+    e2e_max_error_invalid           –       MaxErrorStateInvalid
     ==============================  ======  ==========================================
+
+    The E2E state machine (:class:`ecu.e2e.E2EStateMachine`) of each input uses
+    ``recovery_frames`` as WindowSizeInvalid and MinOkStateInvalid: a faulty
+    input is VALID again after that many consecutive OK frames
+    (:meth:`sm_config`). With the defaults a VALID input tolerates two
+    consecutive repeated or missing frames (window 3, one OK) and no CRC,
+    length or sequence error; the third repetition in a row raises its DTC.
     """
 
     timeout_cycles: int = 3
@@ -208,6 +243,13 @@ class DiagnosticParams:
     rotor_cycle_s: float = 1e-3
     vehicle_cycle_s: float = 10e-3
     inverter_status_cycle_s: float = 10e-3
+    e2e_window_init: int = 1
+    e2e_min_ok_init: int = 1
+    e2e_max_error_init: int = 0
+    e2e_window_valid: int = 3
+    e2e_min_ok_valid: int = 1
+    e2e_max_error_valid: int = 0
+    e2e_max_error_invalid: int = 0
 
     def __post_init__(self) -> None:
         for name, lo, hi in (
@@ -220,6 +262,10 @@ class DiagnosticParams:
                 raise ValueError(
                     f"DiagnosticParams.{name} must be an integer within [{lo}, {hi}], got {value!r}"
                 )
+        try:
+            self.sm_config()
+        except ValueError as e:
+            raise ValueError(f"DiagnosticParams: {e}") from None
         for name in (
             "ramp_down_s",
             "ramp_up_s",
@@ -236,6 +282,14 @@ class DiagnosticParams:
         _check_pair(
             "DiagnosticParams", "vehicle_speed_range_kph", self.vehicle_speed_range_kph, "km/h"
         )
+
+    def sm_config(self) -> SmConfig:
+        """The E2E state machine thresholds of every input.
+
+        >>> DiagnosticParams().sm_config().window_size_invalid
+        50
+        """
+        return sm_config_of(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,6 +347,9 @@ class EpsCalibration:
     intended_hand_torque_Nm : tuple of float
         (lo, hi): the peak hand-torque range the map is designed for when
         parking, N·m; 0 < lo < hi <= the plausible hand-torque limit.
+    safety : EpsSafetyParams
+        Torque, rate and driver-override limits and the rotor plausibility
+        check (:mod:`ecu.safety`); default: the ``eps`` values.
     """
 
     name: str
@@ -303,6 +360,7 @@ class EpsCalibration:
     compensation: CompensationParams
     support_map: SupportMap
     intended_hand_torque_Nm: tuple[float, float]
+    safety: EpsSafetyParams = EPS_SAFETY
 
     def __post_init__(self) -> None:
         lo, hi = self.intended_hand_torque_Nm
@@ -311,6 +369,12 @@ class EpsCalibration:
             raise ValueError(
                 f"EpsCalibration.intended_hand_torque_Nm must satisfy 0 < lo < hi <= "
                 f"{hi_max:g} N·m, got ({lo:g}, {hi:g})"
+            )
+        over = self.safety.driver_override_Nm
+        if over > hi_max:
+            raise ValueError(
+                f"EpsCalibration.safety.driver_override_Nm must be <= {hi_max:g} N·m "
+                f"(the plausible hand-torque limit), got {over:g}"
             )
 
     @property
@@ -340,6 +404,7 @@ _SECTIONS: dict[str, type[Any]] = {
     "diagnostics": DiagnosticParams,
     "gear": GearParams,
     "compensation": CompensationParams,
+    "safety": EpsSafetyParams,
 }
 _TOP_SCALARS: dict[str, Any] = {
     "name": str,

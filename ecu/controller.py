@@ -7,9 +7,12 @@ ECU without any I/O: ``ecu/process.py`` decodes the CAN frames, calls the
 
 Per cycle (paper 000, Fig. 9): M*_E = SupportMap(M_H, v) (N·m at the pinion);
 m*_E = i·M*_E·(assist factor) at the rotor (i = 1/20, servo gear efficiency not
-compensated); :func:`ecu.foc.step` turns m*_E and ω_rm into i*_ds, i*_qs, θ*_e,
-ω*_e (eqs. 24–26). Signs: a positive hand torque gives a positive M*_E and m*_E
-(same direction of rotation as the driver's torque through the gear).
+compensated); the safety limits of :class:`ecu.safety.TorqueLimiter` bound m*_E
+(magnitude, no torque against a driver who steers beyond the override
+threshold, rate up/down per cycle); :func:`ecu.foc.step` turns m*_E and ω_rm
+into i*_ds, i*_qs, θ*_e, ω*_e (eqs. 24–26). Signs: a positive hand torque gives
+a positive M*_E and m*_E (same direction of rotation as the driver's torque
+through the gear).
 
 States (:class:`EcuState`)
 --------------------------
@@ -29,8 +32,9 @@ RAMP_DOWN
     TAS_Torque fault that is the map of the last valid hand torque); then FAULT.
 FAULT
     Zero torque. The inverter stays enabled and holds the flux, so that assist
-    resumes without a new flux build, **except** when an INV_Rotor bit (4..7) or
-    the inverter-fault bit (12) is set: without a valid rotor speed the slip
+    resumes without a new flux build, **except** when an INV_Rotor bit (4..7,
+    16, 17), ROTOR_PLAUSIBILITY (24) or the inverter-fault bit (12) is set:
+    without a valid rotor speed the slip
     frequency of eq. (26) cannot orient the field (an error of a few rad/s in
     ω_r is of the order of the rated slip), and a faulty inverter cannot realise
     a command, so these faults skip the ramp (immediate zero torque) and
@@ -41,15 +45,26 @@ consecutive good frames) the state returns to ASSIST (via FLUX_BUILD when the
 flux is not established) and the assist factor ramps back up.
 
 Every value used is the last one from a good frame: frames with a bad CRC, a
-wrong or repeated counter, or implausible values never update the inputs.
+wrong length, a wrong or repeated counter, or implausible values never update
+the inputs (:mod:`ecu.diagnostics` gives the DTC word and when each bit is set).
+
+Node-loop interface
+-------------------
+``on_hand_torque``, ``on_rotor``, ``on_vehicle``, ``on_inverter_status`` for each
+decoded frame (alive counter and CRC result included); :meth:`EpsController.on_invalid_frame`
+for a frame of a supervised input (:data:`ecu.diagnostics.INPUT_NAMES`) that
+could not be decoded because of its length; :meth:`EpsController.step` once per
+cycle; :meth:`EpsController.stats` at the end.
 
 Step cost
 ---------
 Measured with ``timeit`` on the development machine (CPython 3.11): receiving
-TAS_Torque + INV_Rotor + VGW_Vehicle and one :meth:`EpsController.step` in
-ASSIST takes **≈ 6.2 µs** per 1 ms cycle (best of 7 × 20 000 cycles, also
-above the base speed; INV_Status every 10th cycle; pure Python floats, no numpy in the
-hot path); see ``tests/test_controller.py::test_step_cost``.
+TAS_Torque + INV_Rotor every cycle, VGW_Vehicle + INV_Status every 10th, and
+one :meth:`EpsController.step` in ASSIST at 50 rad/s take **≈ 11 µs** per 1 ms
+cycle (best of 7 × 20 000 cycles; pure Python floats, no numpy in the hot
+path). The E2E state machines, the safety limiter and the rotor plausibility
+check added ≈ 4 µs (the same loop took 7.2 µs without them); see
+``tests/test_controller.py::test_step_cost``.
 """
 
 from __future__ import annotations
@@ -63,6 +78,7 @@ from steer_sil.ecu import foc
 from steer_sil.ecu.calibration import EpsCalibration
 from steer_sil.ecu.compensation import TorqueLead
 from steer_sil.ecu.diagnostics import ROTOR_BITS, Diagnostics, Dtc, InputMonitor, dtc_names
+from steer_sil.ecu.safety import RotorPlausibility, TorqueLimiter
 
 __all__ = ["ControllerStats", "EcuOutput", "EcuState", "EpsController", "InputStats"]
 
@@ -104,12 +120,21 @@ class EcuOutput:
         ω*_e, rad/s electrical.
     state : EcuState
     dtc : int
-        DTC bitfield (see :class:`ecu.diagnostics.Dtc`).
+        The full DTC word, 32 bits (see :class:`ecu.diagnostics.Dtc`).
     support_torque_ref_Nm : float
-        M*_E at the steering pinion after the assist factor, N·m.
+        M*_E at the steering pinion after the assist factor (the request), N·m.
     motor_torque_ref_Nm : float
-        m*_E at the rotor as commanded after the FOC torque/current limits, N·m
-        (= i·M*_E within the limits).
+        m*_E at the rotor as commanded after the safety limits and the FOC
+        torque/current limits, N·m (= i·M*_E within the limits).
+    torque_limited, rate_limited : bool
+        The magnitude / the rate limit of :class:`ecu.safety.TorqueLimiter`
+        changed m*_E this cycle.
+    driver_override : bool
+        |M_H| >= ``safety.driver_override_Nm``: no torque against the driver.
+    driver_limited : bool
+        The driver-override bound changed m*_E this cycle.
+    motor_torque_request_Nm : float
+        i·M*_E before the safety limits, N·m.
     """
 
     enable: bool
@@ -121,6 +146,11 @@ class EcuOutput:
     dtc: int
     support_torque_ref_Nm: float
     motor_torque_ref_Nm: float
+    torque_limited: bool = False
+    rate_limited: bool = False
+    driver_override: bool = False
+    driver_limited: bool = False
+    motor_torque_request_Nm: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +164,9 @@ class InputStats:
     sequence_errors: int
     timeouts: int
     range_errors: int
+    length_errors: int = 0
+    no_new_data: int = 0
+    e2e_state: str = "NODATA"
 
     def counts(self) -> dict[str, int]:
         """The counts by name (for ``summary.json``)."""
@@ -144,6 +177,8 @@ class InputStats:
             "sequence_errors": self.sequence_errors,
             "timeouts": self.timeouts,
             "range_errors": self.range_errors,
+            "length_errors": self.length_errors,
+            "no_new_data": self.no_new_data,
         }
 
     @classmethod
@@ -152,7 +187,7 @@ class InputStats:
         e = m.e2e
         return cls(
             e.name, e.ok_frames, e.repeats, e.crc_errors, e.sequence_errors, e.timeouts,
-            m.range_errors,
+            m.range_errors, e.length_errors, e.no_new_data_cycles, m.sm.state.name,
         )  # fmt: skip
 
 
@@ -167,6 +202,8 @@ class ControllerStats:
     dtc_ever_names: tuple[str, ...]
     fault_entries: int
     """How often RAMP_DOWN or FAULT was entered from a fault-free state."""
+    safety: dict[str, int] | None = None
+    """Cycles with each safety flag set, plausibility checks and violations."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -177,6 +214,7 @@ class ControllerStats:
             "dtc_ever": self.dtc_ever,
             "dtc_ever_names": list(self.dtc_ever_names),
             "fault_entries": self.fault_entries,
+            "safety": dict(self.safety or {}),
         }
 
 
@@ -216,7 +254,12 @@ class EpsController:
         self._map = cal.support_map.evaluate
         self._lead = TorqueLead(cal.compensation, self.dt_s)
         self._i = cal.gear_ratio
-        self._diag = Diagnostics(cal.diagnostics)
+        d = cal.diagnostics
+        self._plausibility = RotorPlausibility(
+            cal.safety, cal.gear_ratio, d.rotor_cycle_s, d.vehicle_cycle_s
+        )
+        self._diag = Diagnostics(d, self._plausibility)
+        self._limiter = TorqueLimiter(cal.safety)
         self._up = self.dt_s / cal.diagnostics.ramp_up_s
         self._down = self.dt_s / cal.diagnostics.ramp_down_s
         self._foc_state = foc.initial_state()
@@ -296,6 +339,30 @@ class EpsController:
             self.inverter_state = inverter_state
             self.inverter_fault_bits = fault_bits
 
+    def on_invalid_frame(self, input_name: str, t: float, reason: str) -> None:
+        """A frame of a supervised input could not be decoded (node-loop hook).
+
+        Parameters
+        ----------
+        input_name : str
+            DBC message name: ``"TAS_Torque"``, ``"INV_Rotor"``, ``"VGW_Vehicle"``
+            or ``"INV_Status"``.
+        t : float
+            Reception time, s.
+        reason : str
+            ``"length"``: the frame's length is not the DBC's, so its bytes never
+            reached the decoder: sets the input's LENGTH DTC bit at once.
+            ``"range"``: a raw value lies outside the DBC's range: sets the
+            input's RANGE bit (INV_Status: INVERTER_FAULT). The input's values
+            are not touched.
+
+        Raises
+        ------
+        ValueError
+            Unknown input name or reason (message names the accepted ones).
+        """
+        self._diag.on_invalid_frame(input_name, t, reason)
+
     # -- cycle ----------------------------------------------------------------
 
     @property
@@ -373,10 +440,18 @@ class EpsController:
             self._lead.reset(self.hand_torque_Nm)
         self._state = st
 
+        lim = self._limiter
+        request = self._i * support
+        m = lim.limit(request, self.hand_torque_Nm) if enable else 0.0
         self._foc_state, y = foc.step(
-            fs, foc.FocInput(enable, self._i * support, self.rotor_speed_rad_s), self.dt_s, c
+            fs, foc.FocInput(enable, m, self.rotor_speed_rad_s), self.dt_s, c
         )
+        lim.commit(y.torque_Nm)
         self._cycles += 1
+        if not enable:
+            return EcuOutput(enable, y.ids_ref_A, y.iqs_ref_A, y.field_angle_rad,
+                             y.field_speed_rad_s, st, dtc, support, y.torque_Nm,
+                             motor_torque_request_Nm=request)  # fmt: skip
         return EcuOutput(
             enable,
             y.ids_ref_A,
@@ -387,12 +462,23 @@ class EpsController:
             dtc,
             support,
             y.torque_Nm,
+            lim.torque_limited,
+            lim.rate_limited,
+            lim.driver_override,
+            lim.driver_limited,
+            request,
         )
 
     def stats(self) -> ControllerStats:
         """E2E counts per input and the DTC history."""
         d = self._diag
         ever = d.dtc_ever
+        pl = self._plausibility
+        safety = {
+            **self._limiter.counts,
+            "plausibility_checks": pl.checks,
+            "plausibility_violations": pl.violations,
+        }
         return ControllerStats(
             cycles=self._cycles,
             inputs=tuple(InputStats.of(m) for m in d.monitors),
@@ -400,4 +486,5 @@ class EpsController:
             dtc_ever=ever,
             dtc_ever_names=dtc_names(ever),
             fault_entries=self._fault_entries,
+            safety=safety,
         )

@@ -223,6 +223,8 @@ class ValveOutput:
         Integrator state I, V.
     limited : bool
         True when a limit (u_max, rate, end stop) changed the command this cycle.
+    duty_limited, rate_limited : bool
+        The |u| ≤ u_max limit, the rate limit changed the command this cycle.
     """
 
     input_voltage_V: float
@@ -231,6 +233,8 @@ class ValveOutput:
     predicted_angle_deg: float
     integral_V: float
     limited: bool
+    duty_limited: bool = False
+    rate_limited: bool = False
 
 
 def _model_matrices(
@@ -411,16 +415,18 @@ class ValveController:
             A[3][0] * x0 + A[3][1] * x1 + A[3][2] * x2 + x3 + B[3] * w,
         ]
 
-    def _output(self, u: float, th_p: float, limited: bool) -> ValveOutput:
+    def _output(
+        self, u: float, th_p: float, limited: bool, duty_limited: bool, rate_limited: bool
+    ) -> ValveOutput:
         self._u = u
         d = abs(u) / self._ufull
         if d > 1.0:
             d = 1.0
         if u > 0.0:
-            return ValveOutput(u, 0.0, d, th_p, self._i, limited)
+            return ValveOutput(u, 0.0, d, th_p, self._i, limited, duty_limited, rate_limited)
         if u < 0.0:
-            return ValveOutput(u, d, 0.0, th_p, self._i, limited)
-        return ValveOutput(0.0, 0.0, 0.0, th_p, self._i, limited)
+            return ValveOutput(u, d, 0.0, th_p, self._i, limited, duty_limited, rate_limited)
+        return ValveOutput(0.0, 0.0, 0.0, th_p, self._i, limited, duty_limited, rate_limited)
 
     def step(self, set_point_deg: float, angle_deg: float) -> ValveOutput:
         """One closed-loop cycle.
@@ -455,16 +461,21 @@ class ValveController:
         if (angle_deg >= lim and u > 0.0) or (angle_deg <= -lim and u < 0.0):
             u = 0.0
         umax = self._umax
+        duty_limited = rate_limited = False
         if u > umax:
             u = umax
+            duty_limited = True
         elif u < -umax:
             u = -umax
+            duty_limited = True
         du = self._du
         up = self._u
         if u > up + du:
             u = up + du
+            rate_limited = True
         elif u < up - du:
             u = up - du
+            rate_limited = True
         limited = u != u2
         # integrator: conditional integration + back-calculation (in the v domain)
         i = self._i
@@ -485,7 +496,7 @@ class ValveController:
             i = -ilim
         self._i = i
         self._advance(u)
-        return self._output(u, th_p, limited)
+        return self._output(u, th_p, limited, duty_limited, rate_limited)
 
     def hold(self, angle_deg: float, u_V: float = 0.0) -> ValveOutput:
         """A cycle outside closed loop: apply ``u_V`` (|u| ≤ u_max and the soft end stop only).
@@ -510,4 +521,4 @@ class ValveController:
             u = 0.0
         self._i = 0.0
         self._advance(u)
-        return self._output(u, th_p, u != u_V)
+        return self._output(u, th_p, u != u_V, u_V > umax or u_V < -umax, False)

@@ -19,6 +19,7 @@ from steer_sil.ecu.calibration import (
     bundled_calibrations,
     load_calibration,
 )
+from steer_sil.ecu.safety import EpsSafetyParams
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +46,7 @@ def test_bundled_eps_loads(eps: EpsCalibration) -> None:
     assert eps.motor.rotor_time_constant_s == pytest.approx(0.0583, abs=1e-4)
     assert eps.foc == FocParams()
     assert eps.diagnostics == DiagnosticParams()
+    assert eps.safety == EpsSafetyParams()
     assert eps.gear_ratio == pytest.approx(1.0 / 20.0)
     assert eps.intended_hand_torque_Nm == (1.0, 4.5)
     assert eps.foc.rated_flux_Wb / eps.motor.magnetizing_H == pytest.approx(40.0)
@@ -89,7 +91,7 @@ def test_unknown_top_level_key(tmp_path: Path, eps_text: str) -> None:
         load_calibration(p)
     assert str(e.value) == (
         f'{p}: unknown key "colour" (expected one of: name, intended_hand_torque_Nm, '
-        "motor, foc, diagnostics, gear, compensation, support_map)"
+        "motor, foc, diagnostics, gear, compensation, safety, support_map)"
     )
 
 
@@ -176,7 +178,7 @@ def test_section_not_a_table(tmp_path: Path, eps_text: str) -> None:
         load_calibration(p)
     assert str(e.value) == (
         f'{p}: unknown key "gear_unused" (expected one of: name, intended_hand_torque_Nm, '
-        "motor, foc, diagnostics, gear, compensation, support_map)"
+        "motor, foc, diagnostics, gear, compensation, safety, support_map)"
     )
 
 
@@ -261,3 +263,44 @@ def test_parameter_validation(factory: object, message: str) -> None:
     with pytest.raises(ValueError) as e:
         factory()  # type: ignore[operator]
     assert str(e.value) == message
+
+
+EPS_FAMILY = [n for n in bundled_calibrations() if n != "tractor"]
+
+
+@pytest.mark.parametrize("name", EPS_FAMILY)
+def test_bundled_safety_limits_leave_the_map_untouched(name: str) -> None:
+    """The torque limit never cuts a map value; the override lies in the plausible range."""
+    cal = load_calibration(name)
+    sf = cal.safety
+    top = max(max(row) for row in cal.support_map.support_Nm)
+    assert cal.gear_ratio * top <= sf.max_motor_torque_Nm <= cal.foc.torque_limit_Nm
+    assert sf.max_torque_rate_down_Nm_per_cycle > sf.max_torque_rate_up_Nm_per_cycle
+    dz = cal.support_map.evaluate(sf.driver_allowance_Nm, 0.0)
+    assert dz == 0.0  # the allowance lies in the map's dead zone: no deliberate input
+    assert sf.driver_override_Nm == cal.intended_hand_torque_Nm[0]
+    assert cal.diagnostics.sm_config().min_ok_state_invalid == cal.diagnostics.recovery_frames
+
+
+def test_override_threshold_within_the_hand_torque_range(tmp_path: Path, eps_text: str) -> None:
+    p = _write(tmp_path, eps_text.replace("driver_override_Nm = 1.0", "driver_override_Nm = 16.0"))
+    with pytest.raises(CalibrationError) as e:
+        load_calibration(p)
+    assert str(e.value) == (
+        f"{p}: EpsCalibration.safety.driver_override_Nm must be <= 15 N·m "
+        "(the plausible hand-torque limit), got 16"
+    )
+    p = _write(tmp_path, eps_text.replace("rotor_plausibility_checks = 3", "rotor_plausibility_checks = 0"))
+    with pytest.raises(CalibrationError) as e:
+        load_calibration(p)
+    assert str(e.value) == (
+        f"{p}: [safety] EpsSafetyParams.rotor_plausibility_checks must be an integer within "
+        "[1, 100], got 0"
+    )
+    p = _write(tmp_path, eps_text.replace("e2e_window_valid = 3", "e2e_window_valid = 0"))
+    with pytest.raises(CalibrationError) as e:
+        load_calibration(p)
+    assert str(e.value) == (
+        f"{p}: [diagnostics] DiagnosticParams: SmConfig.window_size_valid must be within "
+        "[1, 10000], got 0"
+    )

@@ -7,6 +7,7 @@ import itertools
 import math
 import timeit
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import pytest
 
@@ -28,22 +29,56 @@ def cal() -> EpsCalibration:
 
 @dataclass
 class Plant:
-    """Sends the ECU's input frames like the plant would: 1 ms and 10 ms schedules."""
+    """Sends the ECU's input frames like the plant would: 1 ms and 10 ms schedules.
+
+    The steering wheel turns with the rotor (θ_sw += i·ω_rm·dt, i = 1/20) and the
+    torsion bar twists by M_H/k_tb on top, so that the rotor plausibility check
+    sees a consistent drive. ``faults`` injects an E2E fault per input ("tas",
+    "rot", "veh", "inv"): "length", "frozen" (counter stops), "jump" (one frame
+    lost), "crc" or "timeout" (nothing sent); ``rotor_sign`` scales the rotor
+    speed the ECU receives (−1: a sensor of the wrong sign).
+    """
 
     ecu: EpsController
     hand_torque: float = 3.0
     rotor_speed: float = 0.0
     vehicle_speed: float = 0.0
     k: int = 0
+    wheel_deg: float = 0.0
+    rotor_sign: float = 1.0
     counters: dict[str, int] = field(
         default_factory=lambda: {"tas": 0, "rot": 0, "veh": 0, "inv": 0}
     )
     outputs: list[EcuOutput] = field(default_factory=list)
+    faults: dict[str, str] = field(default_factory=dict)
 
     def _next(self, name: str) -> int:
         c = self.counters[name]
         self.counters[name] = (c + 1) % 16
         return c
+
+    _NAMES: ClassVar[dict[str, str]] = {
+        "tas": "TAS_Torque", "rot": "INV_Rotor", "veh": "VGW_Vehicle", "inv": "INV_Status"
+    }
+
+    def _send(self, key: str, t: float, send: object, crc_ok: bool = True) -> None:
+        """Send one frame of input ``key`` through ``send(t, counter, crc_ok)`` or a fault."""
+        fault = self.faults.get(key)
+        if fault == "timeout":
+            self._next(key)
+            return
+        if fault == "length":
+            self._next(key)
+            self.ecu.on_invalid_frame(self._NAMES[key], t, "length")
+            return
+        if fault == "frozen":
+            c = (self.counters[key] - 1) % 16
+        else:
+            if fault == "jump":
+                self._next(key)  # one frame lost
+                del self.faults[key]
+            c = self._next(key)
+        send(t, c, crc_ok and fault != "crc")  # type: ignore[operator]
 
     def cycle(
         self,
@@ -54,16 +89,23 @@ class Plant:
         inverter_state: int = 1,
     ) -> EcuOutput:
         t = self.k * DT
+        ecu = self.ecu
+        mh = self.hand_torque if hand_torque is None else hand_torque
         if tas:
-            mh = self.hand_torque if hand_torque is None else hand_torque
-            self.ecu.on_hand_torque(t, self._next("tas"), tas_crc, mh, 0)
-        self.ecu.on_rotor(t, self._next("rot"), rotor_crc, self.rotor_speed, 0.0, inverter_state)
+            self._send("tas", t, lambda t, c, ok: ecu.on_hand_torque(t, c, ok, mh, 0), tas_crc)
+        w = self.rotor_sign * self.rotor_speed
+        self._send("rot", t, lambda t, c, ok: ecu.on_rotor(t, c, ok, w, 0.0, inverter_state),
+                   rotor_crc)  # fmt: skip
         if self.k % 10 == 0:
-            self.ecu.on_vehicle(t, self._next("veh"), True, self.vehicle_speed, 0.0)
-            self.ecu.on_inverter_status(t, self._next("inv"), True, 0.0, 0.0, 12.0, 1, 0)
-        y = self.ecu.step(t)
+            sw = self.wheel_deg + math.degrees(self.hand_torque / K_TB)
+            v = self.vehicle_speed
+            self._send("veh", t, lambda t, c, ok: ecu.on_vehicle(t, c, ok, v, sw))
+            self._send("inv", t, lambda t, c, ok: ecu.on_inverter_status(t, c, ok, 0.0, 0.0,
+                                                                          12.0, 1, 0))  # fmt: skip
+        y = ecu.step(t)
         self.outputs.append(y)
         self.k += 1
+        self.wheel_deg += math.degrees(0.05 * self.rotor_speed * DT)
         return y
 
     def run(self, n: int, **kw: object) -> EcuOutput:
@@ -72,6 +114,9 @@ class Plant:
             y = self.cycle(**kw)  # type: ignore[arg-type]
         assert y is not None
         return y
+
+
+K_TB = 2.0 * 180.0 / math.pi  # the eps calibration's torsion-bar stiffness, N·m/rad
 
 
 def states(outputs: list[EcuOutput]) -> list[EcuState]:
@@ -274,3 +319,138 @@ def test_step_cost(cal: EpsCalibration) -> None:
     per_cycle = min(timeit.repeat(cycle, number=n, repeat=5)) / n
     assert ecu.state is EcuState.ASSIST and ecu.stats().dtc_ever == 0
     assert per_cycle < 100e-6, f"{per_cycle * 1e6:.1f} µs per cycle"
+
+
+# -- E2E faults of every input at the controller: DTC, reaction, recovery ----------------------
+
+INPUT_KEYS = {"tas": "TAS", "rot": "ROTOR", "veh": "VEHICLE", "inv": "INV_STATUS"}
+FAULT_BIT = {"length": "LENGTH", "frozen": "REPEATED", "jump": "COUNTER", "crc": "CRC",
+             "timeout": "TIMEOUT"}  # fmt: skip
+
+
+@pytest.mark.parametrize("fault", list(FAULT_BIT))
+@pytest.mark.parametrize("key", list(INPUT_KEYS))
+def test_input_fault_dtc_reaction_and_recovery(cal: EpsCalibration, key: str, fault: str) -> None:
+    p = assisted_plant(cal)
+    cycle_ms = 1 if key in ("tas", "rot") else 10
+    bit = int(Dtc[f"{INPUT_KEYS[key]}_{FAULT_BIT[fault]}"])
+    while p.k % 10:  # start the fault where a 10 ms frame is due
+        p.cycle()
+    p.faults[key] = fault
+    ys = [p.cycle() for _ in range(3 * cycle_ms + 1)]  # 3 cycles of the input, and its check
+    first = next(i for i, y in enumerate(ys) if y.dtc)
+    assert ys[first].dtc & bit, ys[first].dtc
+    assert first <= 3 * cycle_ms
+    hard = key == "rot"
+    y = ys[-1]
+    assert y.dtc & bit
+    assert y.state is (EcuState.FAULT if hard else EcuState.RAMP_DOWN)
+    assert y.enable is not hard
+    # fault over: assist again after the calibrated 50 good frames of that input
+    p.faults.pop(key, None)
+    n_recover = RECOVERY * cycle_ms + (N_FLUX if hard else 0) + 5
+    p.run(n_recover)
+    assert p.outputs[-1].state is EcuState.ASSIST and p.outputs[-1].dtc == 0
+    assert p.ecu.stats().dtc_ever & bit
+
+
+def test_invalid_frame_hook(cal: EpsCalibration) -> None:
+    p = assisted_plant(cal)
+    p.ecu.on_invalid_frame("TAS_Torque", p.k * DT, "length")
+    y = p.cycle()
+    assert y.dtc == Dtc.TAS_LENGTH and y.state is EcuState.RAMP_DOWN
+    assert p.ecu.stats().inputs[0].length_errors == 1
+    assert p.ecu.stats().to_dict()["inputs"]["TAS_Torque"]["length_errors"] == 1
+    with pytest.raises(ValueError) as e:
+        p.ecu.on_invalid_frame("ECU_MotorCmd", 0.0, "length")
+    assert str(e.value) == (
+        'expected a supervised input (TAS_Torque, INV_Rotor, VGW_Vehicle, INV_Status), '
+        'got "ECU_MotorCmd"'
+    )
+
+
+# -- safety limits -------------------------------------------------------------------------------
+
+
+def with_safety(cal: EpsCalibration, **kw: float) -> EpsCalibration:
+    return dataclasses.replace(cal, safety=dataclasses.replace(cal.safety, **kw))
+
+
+def test_torque_limit(cal: EpsCalibration) -> None:
+    p = assisted_plant(with_safety(cal, max_motor_torque_Nm=1.0))
+    y = p.outputs[-1]
+    assert y.motor_torque_request_Nm == pytest.approx(3.5)  # i·M*_E of the map
+    assert y.motor_torque_ref_Nm == pytest.approx(1.0) and y.torque_limited
+    assert y.iqs_ref_A == pytest.approx(0.35 * 1.0 / 0.02)  # eq. 25 at the limited torque
+    assert max(abs(o.motor_torque_ref_Nm) for o in p.outputs) <= 1.0 + 1e-12
+    free = assisted_plant(cal).outputs[-1]  # anti test: the bundled limit does not act
+    assert not free.torque_limited and free.motor_torque_ref_Nm == pytest.approx(3.5)
+
+
+def test_rate_limits_on_hand_torque_steps(cal: EpsCalibration) -> None:
+    p = assisted_plant(cal, hand_torque=0.0)
+    assert p.outputs[-1].motor_torque_ref_Nm == 0.0
+    p.hand_torque = 4.5  # a step (e.g. a sensor jump): the map asks for 4.0 N·m at once
+    up = [p.cycle() for _ in range(30)]
+    m = [0.0] + [y.motor_torque_ref_Nm for y in up]
+    assert max(b - a for a, b in itertools.pairwise(m)) == pytest.approx(0.2)
+    assert up[0].rate_limited and up[0].motor_torque_request_Nm > 3.9
+    assert m[20] == pytest.approx(4.0) and not up[-1].rate_limited
+    p.hand_torque = 0.0
+    down = [p.cycle() for _ in range(30)]
+    m = [up[-1].motor_torque_ref_Nm] + [y.motor_torque_ref_Nm for y in down]
+    assert min(b - a for a, b in itertools.pairwise(m)) == pytest.approx(-0.4)
+    assert down[0].rate_limited
+    assert p.ecu.stats().safety is not None and p.ecu.stats().safety["rate_limited"] > 20
+
+
+def test_no_motor_torque_against_a_counter_steering_driver(cal: EpsCalibration) -> None:
+    """VGW_Vehicle lost: ramp-down of the frozen support; the driver counter-steers."""
+    p = assisted_plant(cal)
+    p.faults["veh"] = "timeout"
+    ys = p.run(40)  # VGW_Vehicle timed out after 3.5 of its 10 ms cycles
+    assert ys.state is EcuState.RAMP_DOWN and ys.motor_torque_ref_Nm > 3.0
+    p.hand_torque = -3.0  # beyond the 1 N·m override threshold, against the support
+    out = [p.cycle() for _ in range(30)]
+    m = [ys.motor_torque_ref_Nm] + [y.motor_torque_ref_Nm for y in out]
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(m))  # never grows
+    assert all(x >= 0.0 for x in m)  # and never pushes further
+    assert m[1] == pytest.approx(m[0] - 0.4)  # released at the rate-down limit
+    assert all(x == 0.0 for x in m[10:])
+    assert out[0].driver_override and out[0].driver_limited
+    # anti test: without the driver's counter-torque the frozen support keeps ramping down slowly
+    q = assisted_plant(cal)
+    q.faults["veh"] = "timeout"
+    q.run(40)
+    assert q.run(30).motor_torque_ref_Nm > 2.5
+
+
+def test_rotor_speed_of_the_wrong_sign_is_implausible(cal: EpsCalibration) -> None:
+    p = assisted_plant(cal, rotor_speed=30.0)  # the wheel turns at 1.5 rad/s
+    assert p.outputs[-1].state is EcuState.ASSIST and p.ecu.stats().safety["plausibility_checks"] > 50  # type: ignore[index]
+    while p.k % 10:
+        p.cycle()
+    p.rotor_sign = -1.0
+    ys = [p.cycle() for _ in range(50)]
+    first = next(i for i, y in enumerate(ys) if y.dtc)
+    assert ys[first].dtc == Dtc.ROTOR_PLAUSIBILITY and first <= 30  # 3 VGW checks
+    assert ys[first].state is EcuState.FAULT and not ys[first].enable
+    p.rotor_sign = 1.0  # consistent again: the DTC stays latched (hard, this drive cycle)
+    y = p.run(1000)
+    assert y.dtc == Dtc.ROTOR_PLAUSIBILITY and y.state is EcuState.FAULT and not y.enable
+
+
+def test_no_plausibility_verdict_without_a_valid_hand_torque(cal: EpsCalibration) -> None:
+    """TAS_Torque lost while the driver twists the torsion bar hard: the twist is unknown."""
+    p = assisted_plant(cal)
+    ys = []
+    for j in range(100):
+        p.hand_torque = 3.0 + 0.15 * j  # 150 N·m/s: the wheel turns 1.3 rad/s on the bar alone
+        ys.append(p.cycle(tas=False))
+    assert ys[-1].dtc == Dtc.TAS_TIMEOUT
+    # with the hand torque received, the same twist is compensated
+    q = assisted_plant(cal)
+    for j in range(70):
+        q.hand_torque = min(3.0 + 0.15 * j, 12.0)
+        q.cycle()
+    assert q.ecu.stats().dtc_ever == 0

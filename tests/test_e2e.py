@@ -7,7 +7,15 @@ import doctest
 import pytest
 
 import steer_sil.ecu.e2e
-from steer_sil.ecu.e2e import E2EMonitor, E2EStatus, counter_next
+from steer_sil.ecu.e2e import (
+    E2EMonitor,
+    E2EStateMachine,
+    E2EStatus,
+    ProfileStatus,
+    SmConfig,
+    SmState,
+    counter_next,
+)
 
 S = E2EStatus
 CYCLE = 0.001
@@ -155,3 +163,123 @@ def test_invalid_counter_rejected() -> None:
 
 def test_doctests() -> None:
     assert doctest.testmod(steer_sil.ecu.e2e).failed == 0
+
+
+# -- Profile 2 check: length, no new data, profile status -------------------------------------
+
+
+def test_profile_status_of_every_result() -> None:
+    P = ProfileStatus
+    assert {s: s.profile for s in S} == {
+        S.OK: P.OK, S.INITIAL: P.OK, S.REPEATED: P.REPEATED, S.WRONG_SEQUENCE: P.WRONGSEQUENCE,
+        S.CRC_ERROR: P.ERROR, S.LENGTH_ERROR: P.ERROR, S.NO_NEW_DATA: P.NONEWDATA,
+        S.TIMEOUT: P.NONEWDATA,
+    }  # fmt: skip
+    assert [int(p) for p in P] == [0x00, 0x01, 0x02, 0x03, 0x05]  # E2E_PCheckStatusType
+
+
+def test_wrong_length_is_an_error_that_keeps_the_counter_reference() -> None:
+    mon = E2EMonitor("TAS_Torque", CYCLE)
+    assert feed(mon, [3, 4]) == [S.INITIAL, S.OK]
+    assert mon.on_invalid_length(0.003) is S.LENGTH_ERROR
+    assert (mon.length_errors, mon.errors, mon.last_valid_t) == (1, 1, 0.002)
+    assert mon.on_frame(0.004, 6, True) is S.WRONG_SEQUENCE  # 5 was the broken frame
+    assert mon.on_frame(0.005, 7, True) is S.OK
+
+
+def test_no_new_data_once_per_missed_cycle_with_half_a_cycle_tolerance() -> None:
+    mon = E2EMonitor("VGW_Vehicle", 0.010)
+    mon.on_frame(1.000, 0, True)
+    ts = [1.010, 1.015, 1.0151, 1.020, 1.025, 1.0251, 1.0351]
+    assert [mon.no_new_data(t) for t in ts] == [0, 0, 1, 0, 0, 1, 1]
+    assert mon.no_new_data_cycles == 3
+    assert mon.no_new_data(1.100) == 6  # a long gap at once: each cycle once
+    mon.on_frame(1.101, 1, False)  # any frame, even a corrupted one, is data arriving
+    assert mon.no_new_data(1.111) == 0 and mon.no_new_data(1.1161) == 1
+    mon.on_invalid_length(1.120)
+    assert mon.no_new_data(1.135) == 0
+
+
+def test_last_delta_counts_accepted_lost_frames() -> None:
+    mon = E2EMonitor("VGW_Vehicle", 0.010, max_delta_counter=3)
+    assert feed(mon, [0, 1, 4]) == [S.INITIAL, S.OK, S.OK]
+    assert mon.last_delta == 3
+    mon.on_frame(0.004, 9, True)
+    assert mon.last_delta == 3  # a wrong sequence does not change it
+
+
+# -- state machine -----------------------------------------------------------------------------
+
+
+P_ = ProfileStatus
+
+
+def test_state_machine_starts_in_nodata_and_ignores_no_new_data_there() -> None:
+    sm = E2EStateMachine(SmConfig())
+    assert sm.state is SmState.NODATA
+    assert sm.check(P_.NONEWDATA) is SmState.NODATA
+    assert sm.check(P_.OK) is SmState.VALID  # MinOkStateInit = 1: first good frame usable
+    sm.reset()
+    assert sm.state is SmState.NODATA and sm.ok_count() == 0
+
+
+def test_state_machine_init_needs_min_ok_and_fails_on_errors() -> None:
+    cfg = SmConfig(window_size_init=3, min_ok_state_init=2, max_error_state_init=0,
+                   min_ok_state_invalid=50)  # fmt: skip
+    sm = E2EStateMachine(cfg)
+    assert [sm.check(s) for s in (P_.OK, P_.REPEATED, P_.OK)] == [
+        SmState.INIT, SmState.INIT, SmState.VALID]  # fmt: skip
+    sm.reset()
+    assert [sm.check(s) for s in (P_.OK, P_.ERROR)] == [SmState.INIT, SmState.INVALID]
+    sm.reset()
+    assert sm.check(P_.ERROR) is SmState.INVALID  # a corrupted first frame is not swallowed
+
+
+def test_state_machine_valid_window_tolerance_and_recovery() -> None:
+    sm = E2EStateMachine(SmConfig(window_size_invalid=4, min_ok_state_invalid=4))
+    seq = [P_.OK, P_.REPEATED, P_.NONEWDATA, P_.OK, P_.NONEWDATA, P_.REPEATED]
+    assert all(sm.check(s) is SmState.VALID for s in seq)  # never 3 non-OK in a row
+    assert sm.check(P_.NONEWDATA) is SmState.INVALID
+    assert (sm.ok_count(SmState.VALID), sm.error_count()) == (0, 0)
+    out = [sm.check(P_.OK) for _ in range(4)]
+    assert out == [SmState.INVALID] * 3 + [SmState.VALID]
+    assert sm.check(P_.WRONGSEQUENCE) is SmState.INVALID  # counts as an error (deviation)
+    assert sm.error_count() == 1 and not sm.valid_holds
+
+
+def test_state_machine_with_tolerated_errors_anti_test() -> None:
+    """max_error_state_valid = 1 keeps one error in the window VALID; the default does not."""
+    lenient = E2EStateMachine(SmConfig(window_size_valid=5, min_ok_state_valid=3,
+                                       max_error_state_valid=1, min_ok_state_init=3,
+                                       window_size_init=5, max_error_state_init=1))  # fmt: skip
+    strict = E2EStateMachine(SmConfig())
+    seq = [P_.OK] * 5 + [P_.ERROR] + [P_.OK] * 4 + [P_.ERROR, P_.ERROR]
+    a = [lenient.check(s) for s in seq]
+    b = [strict.check(s) for s in seq]
+    assert a[5] is SmState.VALID and b[5] is SmState.INVALID
+    assert a[-1] is SmState.INVALID  # two errors in the window
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "text"),
+    [
+        ({"window_size_valid": 0}, "SmConfig.window_size_valid must be within [1, 10000], got 0"),
+        ({"min_ok_state_valid": 4},
+         "SmConfig.min_ok_state_valid must be within [1, 3] (window_size_valid), got 4"),
+        ({"max_error_state_invalid": 50},
+         "SmConfig.max_error_state_invalid must be within [0, 49], got 50"),
+        ({"min_ok_state_init": 2, "window_size_init": 2, "min_ok_state_invalid": 1,
+          "window_size_invalid": 1},
+         "SmConfig: expected min_ok_state_valid <= min_ok_state_init <= min_ok_state_invalid, "
+         "got 1, 2, 1"),
+        ({"max_error_state_init": 1, "window_size_init": 2},
+         "SmConfig: expected max_error_state_valid >= max_error_state_init >= "
+         "max_error_state_invalid, got 0, 1, 0"),
+        ({"window_size_init": 1.0}, "SmConfig.window_size_init must be an integer, got 1.0"),
+    ],
+    ids=["window", "min-ok", "max-error", "min-ok-order", "max-error-order", "type"],
+)  # fmt: skip
+def test_state_machine_config_validation(kwargs: dict[str, int], text: str) -> None:
+    with pytest.raises(ValueError) as info:
+        SmConfig(**kwargs)
+    assert str(info.value) == text

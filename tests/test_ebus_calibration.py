@@ -109,7 +109,11 @@ def test_diagnostic_ranges_inside_the_dbc(variant: tuple[str, EpsCalibration]) -
 
 
 def _run(cal: EpsCalibration, hand_torque_Nm: float, rotor_speed_rad_s: float) -> EcuOutput:
-    """Feed constant, good inputs at 1 kHz until flux and assist ramps are done."""
+    """Feed constant, good inputs at 1 kHz until flux and assist ramps are done.
+
+    The steering wheel turns with the rotor (θ_sw = i·ω_rm·t), as the rotor
+    plausibility check requires of a real drive.
+    """
     ecu = EpsController(cal)
     cycles = round((cal.foc.flux_ramp_time_s + cal.diagnostics.ramp_up_s + 0.2) / 1e-3)
     y = ecu.step(0.0)
@@ -120,7 +124,8 @@ def _run(cal: EpsCalibration, hand_torque_Nm: float, rotor_speed_rad_s: float) -
         ecu.on_rotor(t, n_fast % 16, True, rotor_speed_rad_s, 0.0, 1)
         n_fast += 1
         if k % 10 == 0:
-            ecu.on_vehicle(t, n_slow % 16, True, 0.0, 0.0)
+            wheel_deg = math.degrees(cal.gear_ratio * rotor_speed_rad_s * t)
+            ecu.on_vehicle(t, n_slow % 16, True, 0.0, wheel_deg)
             ecu.on_inverter_status(t, n_slow % 16, True, 0.0, 0.0, 750.0, 1, 0)
             n_slow += 1
         y = ecu.step(t)
