@@ -643,6 +643,7 @@ class EbusTruth(NamedTuple):
     iqs_ref_A: float
     field_speed_rad_s: float
     inverter_state: int
+    inverter_fault_bits: int = 0
 
 
 class _Const(NamedTuple):
@@ -842,6 +843,7 @@ class EbusPlant:
             raise ValueError(f"EbusPlant.x must have {N_STATES} states, got {len(self.x)}")
         self._c = _constants(self.params)
         self._f = _make_fast_rhs(self._c, self.driver)
+        self.drive.trip_reset_s = self.params.inverter.trip_reset_s
         self._aux = self._evaluate()[1]
 
     # -- inputs ---------------------------------------------------------------
@@ -850,7 +852,8 @@ class EbusPlant:
 
         As :meth:`plant.eps.EpsPlant.apply_command`: ``None`` or ``enable=False``
         switches the bridge off; a new field angle re-expresses the electrical
-        state in the new frame; after an overcurrent trip the inverter stays off.
+        state in the new frame; an overcurrent trip is latched as described in
+        :class:`plant.inverter.CommandLatch`.
         """
         self.drive.apply(
             self.x, IDX.psi_qs, self.params.machine,
@@ -988,4 +991,5 @@ class EbusPlant:
             iqs_ref_A=h.iqs,
             field_speed_rad_s=h.omega,
             inverter_state=self.inverter_state,
+            inverter_fault_bits=self.fault_bits,
         )

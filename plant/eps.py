@@ -193,6 +193,7 @@ class EpsTruth(NamedTuple):
     driver_offset_m: float = 0.0
     driver_theta_s_rad: float = 0.0
     drive_torque_Nm: float = 0.0
+    inverter_fault_bits: int = 0
 
 
 class _Const(NamedTuple):
@@ -486,6 +487,7 @@ class EpsPlant:
             self.w_bore, self.f_road_N = self.car.road_load(0.0)
         self._c = _constants(self.params)
         self._f = _make_fast_rhs(self._c, self.reference)
+        self.drive.trip_reset_s = self.params.inverter.trip_reset_s
         self._aux = self._evaluate()[1]
 
     # -- inputs ---------------------------------------------------------------
@@ -494,7 +496,9 @@ class EpsPlant:
 
         ``None`` (command timeout or invalid frames) switches the bridge off;
         ``fault_bits`` are the inverter's receive-side fault flags
-        (``INV_Status.InverterFault``) to report.
+        (``INV_Status.InverterFault``) to report. An overcurrent trip
+        (|i_s| > ``overcurrent_A``) opens the bridge and is latched
+        (:class:`plant.inverter.CommandLatch`).
         """
         self.drive.apply(
             self.x, IDX.psi_qs, self.params.machine,
@@ -645,6 +649,7 @@ class EpsPlant:
             bore_weight=self.w_bore,
             road_force_N=self.f_road_N,
             **self._car_truth(),
+            inverter_fault_bits=self.fault_bits,
         )
 
     def _car_truth(self) -> dict[str, float]:

@@ -69,9 +69,12 @@ from typing import NamedTuple
 
 __all__ = [
     "MAGNUM_8920_HYDRAULICS",
+    "MAGNUM_8920_PWM_DRIVER",
     "CylinderParams",
     "HydraulicParams",
     "HydraulicState",
+    "PwmDriver",
+    "PwmDriverParams",
     "SpoolValveParams",
     "TransportDelay",
     "hydraulic_rhs",
@@ -212,6 +215,123 @@ class CylinderParams:
 
 
 @dataclass(frozen=True, slots=True)
+class PwmDriverParams:
+    """Limits of the dual-coil PWM driver card (the VLV node).
+
+    Parameters
+    ----------
+    max_duty : float
+        Largest duty the card applies (–, 0..1]; a higher command is saturated.
+    over_duty_trip_s : float
+        A command above ``max_duty`` for this long (s) trips the card: both coils
+        off, latched until a command with the valve disabled (see :class:`PwmDriver`).
+    """
+
+    max_duty: float = 0.9
+    over_duty_trip_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_duty) and 0.0 < self.max_duty <= 1.0):
+            raise ValueError(f"PwmDriverParams.max_duty must be in (0, 1], got {self.max_duty!r}")
+        if not (math.isfinite(self.over_duty_trip_s) and 0.0 <= self.over_duty_trip_s <= 60.0):
+            raise ValueError(
+                f"PwmDriverParams.over_duty_trip_s must be in [0, 60] s, "
+                f"got {self.over_duty_trip_s!r}"
+            )
+
+
+class PwmDriver:
+    """The PWM driver card: duty saturation and the over-duty trip.
+
+    The card applies ``min(duty, max_duty)`` to each coil. While the commanded
+    duty of a coil (with the valve enabled) stays above ``max_duty`` the time is
+    accumulated per tick; once it reaches ``over_duty_trip_s`` the card trips:
+    both coils off at once (:meth:`tick` returns True), :attr:`tripped` set
+    (the fault flag of the plant's sensors and truth). Only a command with the
+    valve disabled (ValveEnable 0, or the command stream lost) resets the trip.
+    A command at or below ``max_duty`` restarts the accumulation.
+
+    Examples
+    --------
+    >>> drv = PwmDriver(PwmDriverParams(max_duty=0.9, over_duty_trip_s=0.003))
+    >>> drv.command(0.0, 0.95, True); drv.output
+    (0.0, 0.9)
+    >>> [drv.tick(0.001) for _ in range(4)], drv.output, drv.tripped
+    ([False, False, True, False], (0.0, 0.0), True)
+    >>> drv.command(0.0, 0.5, True); drv.output  # latched
+    (0.0, 0.0)
+    >>> drv.command(0.0, 0.0, False); drv.command(0.0, 0.5, True); drv.output
+    (0.0, 0.5)
+    """
+
+    __slots__ = ("_cmd", "_enable", "_max", "_over_s", "_trip_s", "output", "tripped", "trips")
+
+    def __init__(self, p: PwmDriverParams) -> None:
+        self._max = p.max_duty
+        self._trip_s = p.over_duty_trip_s
+        self._cmd = (0.0, 0.0)
+        self._enable = False
+        self._over_s = 0.0
+        self.tripped = False
+        self.trips = 0
+        self.output: tuple[float, float] = (0.0, 0.0)
+        """Duties (coil A, coil B) the card applies now, 0..max_duty."""
+
+    def _update(self) -> None:
+        if self.tripped or not self._enable:
+            self.output = (0.0, 0.0)
+            return
+        m = self._max
+        a, b = self._cmd
+        self.output = (a if a < m else m, b if b < m else m)
+
+    def command(self, duty_a: float, duty_b: float, enable: bool) -> None:
+        """A received command: duties 0..1 of coil A and coil B, valve enable."""
+        self._cmd = (duty_a, duty_b)
+        self._enable = bool(enable)
+        if not enable and self.tripped:
+            self.tripped = False
+            self._over_s = 0.0
+        self._update()
+
+    def tick(self, dt_s: float) -> bool:
+        """Advance the over-duty timer by one tick of ``dt_s`` (s); True when it trips now."""
+        if self.tripped or not self._enable:
+            self._over_s = 0.0
+            return False
+        a, b = self._cmd
+        if a > self._max or b > self._max:
+            self._over_s += dt_s
+            if self._over_s >= self._trip_s - 1e-12:
+                self.tripped = True
+                self.trips += 1
+                self._update()
+                return True
+        else:
+            self._over_s = 0.0
+        return False
+
+    def reset(self) -> None:
+        """Coils off, trip and timer cleared."""
+        self._cmd = (0.0, 0.0)
+        self._enable = False
+        self._over_s = 0.0
+        self.tripped = False
+        self.output = (0.0, 0.0)
+
+
+MAGNUM_8920_PWM_DRIVER = PwmDriverParams(
+    # estimate: a current-sensing PWM stage needs an off-time in every period to sample the
+    # coil current; 90 % leaves 10 % of it; the autosteer ECU commands <= 80 %
+    max_duty=0.9,
+    # estimate: 0.1 s = 10 command periods of AS_ValveCmd: no transient; a command source
+    # that keeps asking for more than the card can give is faulty
+    over_duty_trip_s=0.1,
+)
+"""The PWM driver card of the Magnum 8920 valve (estimates, cited per value)."""
+
+
+@dataclass(frozen=True, slots=True)
 class HydraulicParams:
     """Valve, cylinders, supply and oil of the E/H steering circuit (SI units).
 
@@ -237,6 +357,8 @@ class HydraulicParams:
     K_valve_m3_s_Pa : float
         Flow conductance of the shock valves above ``p_shock`` and of the
         anti-cavitation make-up checks from tank below ``p_T`` (m³/(s·Pa)).
+    driver : PwmDriverParams
+        Duty limit and over-duty trip of the PWM driver card.
     """
 
     valve: SpoolValveParams
@@ -249,6 +371,7 @@ class HydraulicParams:
     dead_time_s: float
     p_shock_Pa: float = 190.0 * BAR  # estimate: steering-circuit shock valves, > p_s
     K_valve_m3_s_Pa: float = 5e-10  # estimate: ≈ 3 L/min per bar of a check/relief cartridge
+    driver: PwmDriverParams = MAGNUM_8920_PWM_DRIVER
 
     def __post_init__(self) -> None:
         _check_positive(
@@ -311,6 +434,7 @@ MAGNUM_8920_HYDRAULICS = HydraulicParams(
     # 0.1 L of steel lines and passages; stiff enough that the oil mode (≈ 45 rad/s,
     # lightly damped by the orifices) stays above the 12 rad/s lag
     dead_time_s=0.088,  # tuned: 0.1 s of Fig. 7 minus the coil and spool lags
+    driver=MAGNUM_8920_PWM_DRIVER,  # estimate: see MAGNUM_8920_PWM_DRIVER
 )
 """Magnum 8920 E/H steering circuit: sources per value; "tuned" values reproduce
 the linear model of paper 002 Fig. 7 (see :mod:`plant.tractor`)."""

@@ -50,13 +50,19 @@ class InverterParams:
     modulation_limit : float
         Usable fraction of the SVPWM linear range V_dc/√3 (–), ≤ 1.
     overcurrent_A : float
-        Peak current vector magnitude at which the inverter trips (A).
+        Peak current vector magnitude |i_s| (= the phase current amplitude in
+        the amplitude-invariant transform) at which the inverter trips (A).
+    trip_reset_s : float
+        Shortest time an overcurrent trip stays latched (s); after it, the next
+        command that switches the bridge off (``enable`` 0, or the command
+        stream lost) clears the trip (see :class:`CommandLatch`).
     """
 
     dc_voltage_V: float
     bandwidth_rad_s: float
     modulation_limit: float = 0.98
     overcurrent_A: float = 160.0
+    trip_reset_s: float = 0.1
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dc_voltage_V) and 0.0 < self.dc_voltage_V <= 1000.0):
@@ -76,6 +82,10 @@ class InverterParams:
             raise ValueError(
                 f"InverterParams.overcurrent_A must be > 0 A, got {self.overcurrent_A!r}"
             )
+        if not (math.isfinite(self.trip_reset_s) and 0.0 <= self.trip_reset_s <= 60.0):
+            raise ValueError(
+                f"InverterParams.trip_reset_s must be in [0, 60] s, got {self.trip_reset_s!r}"
+            )
 
     @property
     def u_max_V(self) -> float:
@@ -88,6 +98,10 @@ EPS_12V_INVERTER = InverterParams(
     bandwidth_rad_s=2.0 * math.pi * 800.0,  # estimate: ~1 kHz current loops of EPS inverters
     modulation_limit=0.98,  # estimate: dead-time and minimum-pulse margin
     overcurrent_A=160.0,  # estimate: MOSFET stage rating ≈ 1.6 × the 100 A ECU limit
+    # estimate: 100 ms = 100 command periods; the ECU sees the trip in INV_Rotor (1 ms) and
+    # INV_Status (10 ms) and must have switched the bridge off before a restart, and a shorted
+    # output is not retried faster than 10 Hz
+    trip_reset_s=0.1,
 )
 """Inverter of the 12 V EPS servo (nominal battery, 800 Hz current loops)."""
 
@@ -107,6 +121,7 @@ BUS_575V_INVERTER = InverterParams(
     # estimate: trip at ≈ 2.3 × the rated 123 A peak (87 A rms) of BUS_100HP_575V,
     # the usual 200–250 % short-time rating of industrial drives
     overcurrent_A=280.0,
+    trip_reset_s=0.1,  # estimate: as EPS_12V_INVERTER (100 command periods)
 )
 """Inverter of the 100 HP, 575 V bus steering motor (813 V DC link, 250 Hz loops)."""
 
@@ -214,11 +229,45 @@ class CommandLatch:
     Ψ_dr) and ``x[i0+4:i0+6]`` the two PI integrators, all in the field frame.
     Shared by the plants that drive an induction machine through this inverter
     (:mod:`plant.eps`, :mod:`plant.ebus`).
+
+    **Overcurrent trip**: when the current magnitude at the end of a tick
+    exceeds ``overcurrent_A`` the bridge opens (no torque), the state becomes
+    ``FAULT_OFF`` (2, sent in INV_Rotor and INV_Status) and InverterFault bit 3
+    is set. The trip is latched: commands are ignored until at least
+    ``trip_reset_s`` has passed **and** a command switches the bridge off
+    (``enable`` 0, or the command stream is lost). That command clears bit 3
+    and the state becomes ``OFF``; the next enabled command restarts the
+    bridge (the command stream "restarts"). An ECU that never drops its enable
+    never gets the bridge back.
+
+    Parameters
+    ----------
+    trip_reset_s : float
+        Shortest latch time of a trip (s); the plants set it from
+        :attr:`InverterParams.trip_reset_s`.
+
+    Attributes
+    ----------
+    trips : int
+        Overcurrent trips so far.
+    trip_age_s : float
+        Time since the last trip (s).
     """
 
-    __slots__ = ("enable", "fault_bits", "field_angle_rad", "ids", "iqs", "omega", "state")
+    __slots__ = (
+        "enable",
+        "fault_bits",
+        "field_angle_rad",
+        "ids",
+        "iqs",
+        "omega",
+        "state",
+        "trip_age_s",
+        "trip_reset_s",
+        "trips",
+    )
 
-    def __init__(self) -> None:
+    def __init__(self, trip_reset_s: float = 0.1) -> None:
         self.ids = 0.0
         self.iqs = 0.0
         self.omega = 0.0
@@ -226,6 +275,9 @@ class CommandLatch:
         self.field_angle_rad = 0.0
         self.state = InverterState.OFF
         self.fault_bits = 0
+        self.trip_reset_s = float(trip_reset_s)
+        self.trip_age_s = 0.0
+        self.trips = 0
 
     def apply(
         self,
@@ -242,12 +294,16 @@ class CommandLatch:
         electrical state in the new frame
         (:func:`plant.induction_machine.rotate_frame`), so the stationary
         quantities stay continuous. After an overcurrent trip the bridge stays
-        off. ``fault_bits``: the receive-side flags to report (the overcurrent
-        bit is kept).
+        off until the trip is cleared (class docstring). ``fault_bits``: the
+        receive-side flags to report (the overcurrent bit is kept).
         """
         self.fault_bits = (self.fault_bits & FAULT_OVERCURRENT) | (fault_bits & ~FAULT_OVERCURRENT)
         if self.state == InverterState.FAULT_OFF:
-            return
+            off = command is None or not command[4]
+            if not (off and self.trip_age_s >= self.trip_reset_s - 1e-12):
+                return
+            self.fault_bits &= ~FAULT_OVERCURRENT
+            self.state = InverterState.OFF
         if command is None or not command[4]:
             if self.enable:
                 self.switch_off(x, i0, m)
@@ -285,11 +341,15 @@ class CommandLatch:
     ) -> None:
         """Advance the field angle by ω*_e·dt (exactly) and trip on overcurrent."""
         self.field_angle_rad = (self.field_angle_rad + self.omega * dt_s) % _TWO_PI
-        if self.enable and i_mag_A > overcurrent_A:
+        if self.state == InverterState.FAULT_OFF:
+            self.trip_age_s += dt_s
+        elif self.enable and i_mag_A > overcurrent_A:
             self.fault_bits |= FAULT_OVERCURRENT
             self.switch_off(x, i0, m)
             self.enable = False
             self.state = InverterState.FAULT_OFF
+            self.trip_age_s = 0.0
+            self.trips += 1
 
 
 DriveRhs = Callable[

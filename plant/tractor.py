@@ -17,6 +17,11 @@ arms are ≈ 0.172 m/rad at θ = 0; their sum varies only to second order in θ
 The potentiometer gives the right actuator's L through eq. 10
 (:func:`plant.linkage.mm_to_pot`), clipped to the sensor's 0..5 V.
 
+The PWM driver card (:class:`plant.hydraulics.PwmDriver`) saturates each duty at
+its maximum (90 %) and trips on over-duty: a command above the maximum for
+0.1 s switches both coils off at once (the dead-time line is emptied) and sets
+``valve_fault`` in the sensors and the truth, until a command disables the valve.
+
 Wheel–ground load :class:`WheelLoadSpec` (``kind="field"``)::
 
     M_L = scale · [ M_bore(v) tanh(θ̇/ω_s) + K_sa(v) θ + M_0 + M_1 sin(2π f t) ]
@@ -257,6 +262,8 @@ class TractorSensors:
 
     pot_voltage_V: float
     ground_speed_kph: float
+    valve_fault: bool = False
+    """The PWM driver card tripped on over-duty (coils off)."""
 
 
 class TractorTruth(NamedTuple):
@@ -279,6 +286,7 @@ class TractorTruth(NamedTuple):
     load_moment_Nm: float
     hydraulic_moment_Nm: float
     enable: int
+    valve_fault: int = 0
 
 
 def _kin(th_deg: float) -> tuple[float, float, float, float]:
@@ -463,6 +471,7 @@ class TractorPlant:
         self.x: list[float] = rest_state(params)
         self._f = _make_rhs(params, self.load)
         self._delay = hy.TransportDelay(round(params.hydraulics.dead_time_s / dt_s))
+        self._driver = hy.PwmDriver(params.hydraulics.driver)
         self._linear = LinearEhModel(params.linear, dt_s) if model == "linear" else None
         self._cmd = (0.0, 0.0)
         self._enable = False
@@ -473,19 +482,24 @@ class TractorPlant:
     def apply_command(self, duty_a: float, duty_b: float, enable: bool) -> None:
         """Latch the coil duties (0..1, clipped) for the following ticks (zero-order hold).
 
-        ``enable = False`` switches both coils off (the valve driver's safe state).
+        ``enable = False`` switches both coils off (the valve driver's safe state)
+        and resets an over-duty trip; the driver card applies at most its
+        ``max_duty`` (:class:`plant.hydraulics.PwmDriver`).
         """
         if not (math.isfinite(duty_a) and math.isfinite(duty_b)):
             raise ValueError(f"TractorPlant duties must be finite, got {duty_a!r}, {duty_b!r}")
         da = min(max(duty_a, 0.0), 1.0) if enable else 0.0
         db = min(max(duty_b, 0.0), 1.0) if enable else 0.0
-        self._cmd = (da, db)
+        drv = self._driver
+        drv.command(da, db, enable)
+        self._cmd = drv.output
         self._enable = bool(enable)
 
     def reset(self, angle_deg: float = 0.0) -> None:
         """Rest state at ``angle_deg`` (deg): coils off, empty dead-time line, t kept."""
         self.x = rest_state(self.params, angle_deg)
         self._delay.clear()
+        self._driver.reset()
         self._cmd = (0.0, 0.0)
         if self._linear is not None:
             self._linear.reset(angle_deg)
@@ -500,8 +514,16 @@ class TractorPlant:
         return float(v(t)) if callable(v) else float(v)
 
     # -- integration ----------------------------------------------------------
+    @property
+    def valve_fault(self) -> bool:
+        """True while the PWM driver card is tripped on over-duty (coils off)."""
+        return self._driver.tripped
+
     def step(self) -> None:
         """Advance one tick (RK4, ``substeps`` steps; linear model: one exact step)."""
+        if self._driver.tick(self.dt_s):
+            self._delay.clear()  # the card switches the coils off at once
+            self._cmd = self._driver.output
         lin = self._linear
         if lin is not None:
             lin.step(self.input_voltage_V)
@@ -544,7 +566,8 @@ class TractorPlant:
     def sensors(self) -> TractorSensors:
         """Sensor values at the current tick."""
         return TractorSensors(
-            pot_voltage_V=self.pot_voltage_V(), ground_speed_kph=self._speed(self.t_s)
+            pot_voltage_V=self.pot_voltage_V(), ground_speed_kph=self._speed(self.t_s),
+            valve_fault=self._driver.tripped,
         )
 
     def truth(self) -> TractorTruth:
@@ -560,6 +583,7 @@ class TractorPlant:
                 duty_a=da, duty_b=db, input_voltage_V=self.input_voltage_V,
                 pot_voltage_V=self.pot_voltage_V(), ground_speed_kph=v_kph,
                 load_moment_Nm=0.0, hydraulic_moment_Nm=nan, enable=int(self._enable),
+                valve_fault=int(self._driver.tripped),
             )
         x = self.x
         th, om = x[IDX.th], x[IDX.w]
@@ -584,4 +608,5 @@ class TractorPlant:
             load_moment_Nm=self.load.moment_Nm(self.t_s, th, om, v_kph),
             hydraulic_moment_Nm=m_h,
             enable=int(self._enable),
+            valve_fault=int(self._driver.tripped),
         )
