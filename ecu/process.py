@@ -30,12 +30,16 @@ outputs are due in a cycle comes from their DBC cycle times.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import math
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import can
@@ -58,26 +62,79 @@ from steer_sil.harness.scenario import Scenario
 from steer_sil.harness.system import EcuAdapter, System
 from steer_sil.harness.transport import SendPath, TransportFaults, Waiter, recv_ready
 
-__all__ = ["EcuConfigError", "EcuCore", "EcuNode", "EcuResult", "load_ecu_class", "make_ecu"]
+__all__ = [
+    "EcuConfigError",
+    "EcuCore",
+    "EcuNode",
+    "EcuResult",
+    "ecu_class_spec",
+    "load_ecu_class",
+    "make_ecu",
+]
 
 
 class EcuConfigError(ValueError):
     """``[ecu] class`` names nothing importable, or not an ECU adapter."""
 
 
+_FILE_MODULES: dict[str, str] = {}
+"""Modules :func:`load_ecu_class` loaded from a file: module name → absolute path."""
+
+
+def _is_file_spec(module_part: str) -> bool:
+    return module_part.endswith(".py") or "/" in module_part or os.sep in module_part
+
+
+def _load_file_module(file: str, spec_text: str) -> ModuleType:
+    """Import a Python file as a module (once per file and process)."""
+    path = Path(file).resolve()
+    if not path.is_file():
+        raise EcuConfigError(f"ecu class {spec_text!r}: file {file!r} not found")
+    for name, known in _FILE_MODULES.items():
+        if known == str(path) and name in sys.modules:
+            return sys.modules[name]
+    base = "".join(c if c.isalnum() or c == "_" else "_" for c in path.stem) or "ecu"
+    name, n = f"steer_sil_user_ecu_{base}", 1
+    while name in sys.modules:
+        n += 1
+        name = f"steer_sil_user_ecu_{base}_{n}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise EcuConfigError(f"ecu class {spec_text!r}: {file!r} is not a Python file")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses and pickling look the module up by name
+    try:
+        spec.loader.exec_module(module)
+    except Exception as e:
+        del sys.modules[name]
+        raise EcuConfigError(f"ecu class {spec_text!r}: importing {file!r} failed: "
+                             f"{type(e).__name__}: {e}") from e
+    _FILE_MODULES[name] = str(path)
+    return module
+
+
 def load_ecu_class(path: str) -> type:
-    """Import ``"package.module:ClassName"``.
+    """Import ``"package.module:ClassName"`` or ``"path/to/file.py:ClassName"``.
+
+    The module form imports through ``sys.path`` (``PYTHONPATH``); the file
+    form loads the file itself (a relative path is taken from the working
+    directory), so an ECU needs no installation. ``ClassName`` may be dotted
+    (a class nested in a class).
 
     Raises
     ------
     EcuConfigError
-        The module or the class cannot be found (one line with the cause).
+        The module, the file or the class cannot be found (one line with the cause).
     """
-    module_name, sep, attr = path.partition(":")
+    module_name, sep, attr = path.rpartition(":")
     if not sep or not module_name or not attr:
-        raise EcuConfigError(f"ecu class {path!r}: expected 'package.module:ClassName'")
+        raise EcuConfigError(f"ecu class {path!r}: expected 'package.module:ClassName' or "
+                             "'path/to/file.py:ClassName'")
     try:
-        obj: Any = importlib.import_module(module_name)
+        if _is_file_spec(module_name):
+            obj: Any = _load_file_module(module_name, path)
+        else:
+            obj = importlib.import_module(module_name)
         for part in attr.split("."):
             obj = getattr(obj, part)
     except ImportError as e:
@@ -87,6 +144,49 @@ def load_ecu_class(path: str) -> type:
     if not isinstance(obj, type):
         raise EcuConfigError(f"ecu class {path!r} is a {type(obj).__name__}, expected a class")
     return obj
+
+
+def ecu_class_spec(cls: type) -> str:
+    """How another process loads ``cls``: ``"module:Class"`` or ``"/abs/file.py:Class"``.
+
+    The module form when the module is importable by its name from ``sys.path``
+    (the launcher passes its ``sys.path`` to the node processes as
+    ``PYTHONPATH``) and is the same file; the file form otherwise: a script run
+    as ``__main__``, a file loaded by :func:`load_ecu_class`, a test module
+    imported by pytest under a name that is not importable.
+
+    Raises
+    ------
+    EcuConfigError
+        The class is defined inside a function (no other process can reach it),
+        or its module has no file.
+    """
+    qual = cls.__qualname__
+    where = f"{cls.__module__}:{qual}"
+    if "<locals>" in qual:
+        raise EcuConfigError(f"ecu class {where} is defined inside a function; the ECU "
+                             "process cannot import it: define it at module level")
+    module = sys.modules.get(cls.__module__)
+    file = getattr(module, "__file__", None)
+    if cls.__module__ != "__main__" and cls.__module__ not in _FILE_MODULES:
+        try:
+            spec = importlib.util.find_spec(cls.__module__)
+        except (ImportError, ValueError):
+            spec = None
+        origin = spec.origin if spec is not None else None
+        if origin is not None and (file is None or _same_file(origin, file)):
+            return where
+    if file is None:
+        raise EcuConfigError(f"ecu class {where}: its module has no file; the ECU process "
+                             "cannot import it")
+    return f"{Path(file).resolve()}:{qual}"
+
+
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def make_ecu(
@@ -177,7 +277,11 @@ class EcuCore:
         enc = self.codec.encode
         for f in self.adapter.cycle(t, due):
             name = self.codec.message_name(type(f))
-            mod = self._modulus.get(name, 0)
+            mod = self._modulus.get(name)
+            if mod is None:
+                raise EcuConfigError(
+                    f"ECU {type(self.adapter).__name__} returned a {type(f).__name__} frame "
+                    f"({name}), which is not among its outputs {list(self._modulus)}")
             if mod:
                 c = (self._counters.get(name, -1) + 1) % mod
                 self._counters[name] = c

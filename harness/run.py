@@ -420,8 +420,9 @@ def _run_processes(
         if not lau.external_ecu:
             ecu_argv = [*base, "ecu", *scen, *common, *rt, *inject("ecu")]
             if lau.ecu_class is not None:
-                ecu_argv += ["--ecu-class",
-                             f"{lau.ecu_class.__module__}:{lau.ecu_class.__qualname__}"]
+                from steer_sil.ecu.process import ecu_class_spec
+
+                ecu_argv += ["--ecu-class", ecu_class_spec(lau.ecu_class)]
             ecu = _Child("ecu", ecu_argv, lau.run_dir)
             children.append(ecu)
             ecu.wait_ready(lau.start_timeout_s)
@@ -568,6 +569,7 @@ def build_summary(
     launcher_wall_s: float | None = None,
     external_ecu: bool = False,
     pace: float | None = None,
+    ecu_class: str | None = None,
 ) -> tuple[dict[str, Any], RunData]:
     """Analyse a run folder: the summary (strict JSON-ready) and the decoded data.
 
@@ -613,7 +615,7 @@ def build_summary(
         "mode": mode.value,
         "bus": bus,
         "pace": pace,
-        "ecu": "external" if external_ecu else (scen.ecu.class_path or "system"),
+        "ecu": "external" if external_ecu else (ecu_class or scen.ecu.class_path or "system"),
         "passed": passed,
         "reason": reason,
         "launcher_wall_time_s": launcher_wall_s,
@@ -639,6 +641,16 @@ def write_outputs(
         from steer_sil.harness.report import write_report
 
         write_report(run_dir / "report.png", data, summary, systems.get(scen.system).panels(scen))
+
+
+def _ecu_label(cls: type) -> str:
+    """``module:Class`` or ``/path/file.py:Class`` of a user ECU class (for the summary)."""
+    from steer_sil.ecu.process import EcuConfigError, ecu_class_spec
+
+    try:
+        return ecu_class_spec(cls)
+    except EcuConfigError:
+        return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def run_scenario(
@@ -712,6 +724,10 @@ def run_scenario(
 
         system = systems.get(scen.system)
         make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
+        if spec.interface != "virtual":
+            from steer_sil.ecu.process import ecu_class_spec
+
+            ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
     launch = _Launch(
         spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
@@ -742,6 +758,7 @@ def run_scenario(
         run_dir, scen, mode=mode, bus=str(spec), codes=codes,
         interrupted=interrupted.reason if interrupted.is_set() else None,
         launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
+        ecu_class=None if ecu_class is None else _ecu_label(ecu_class),
     )
     if scen.compare is not None and not interrupted.is_set():
         other = run_scenario(

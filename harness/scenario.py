@@ -309,7 +309,25 @@ def load_scenario(scenario: str | Path | Mapping[str, Any] | Scenario) -> Scenar
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{src}: not valid TOML: {exc}") from exc
+    if not src.startswith("<"):
+        _anchor_ecu_file(data, Path(src).parent)
     return scenario_from_dict(data, source=src)
+
+
+def _anchor_ecu_file(data: dict[str, Any], folder: Path) -> None:
+    """``[ecu] class = "file.py:Class"`` with a relative path: relative to the scenario file.
+
+    Made absolute here, so that the copy in the run folder (which the node
+    processes load) names the same file.
+    """
+    ecu = data.get("ecu")
+    value = ecu.get("class") if isinstance(ecu, dict) else None
+    if not isinstance(value, str):
+        return
+    file, sep, cls = value.rpartition(":")
+    if sep and (file.endswith(".py") or "/" in file) and not Path(file).is_absolute():
+        assert isinstance(ecu, dict)
+        ecu["class"] = f"{(folder / file).resolve()}:{cls}"
 
 
 def _field_types(cls: type) -> dict[str, Any]:
