@@ -22,10 +22,11 @@ The lead term is what keeps the loop stable: with K_a ≈ 14 the steering wheel
 would otherwise ring against the torsion bar at some 30 Hz (the same reason the
 bundled ECU shapes its sensor signal before the map).
 
-Indirect rotor-flux-oriented control with a constant flux reference (no flux
-weakening: at standstill steering the rotor never reaches its base speed)::
+Indirect rotor-flux-oriented control, with the flux weakened above the base
+speed (the 12 V supply cannot drive the rated flux faster)::
 
-    i*_ds  = Ψ* / L_m                                  (field current, from enable)
+    Ψ*     = Ψ_rated · min(1, ω_base / |ω_rm|_filtered)
+    i*_ds  = Ψ*/L_m + (τ_r/L_m) · dΨ*/dt                (field current, from enable)
     Ψ̂_r    ← Ψ̂_r + (L_m i*_ds − Ψ̂_r)(1 − e^(−dt/τ_r))  (rotor-flux current model)
     i*_qs  = (2/3)(1/p)(L'_r/L_m) · m*_E / Ψ̂_r          (torque current)
     ω*_e   = p ω_rm + (r'_r L_m / L'_r) · i*_qs / Ψ̂_r   (rotor speed + slip)
@@ -44,7 +45,8 @@ then the flux is built again. The counts appear in ``ecu.json`` under
 Limits (stated honestly)
 ------------------------
 * No speed-dependent assist, no driver-override or rate limits, no rotor
-  plausibility check, no flux weakening: fine at standstill, not a product.
+  plausibility check, no flux floor, a step in i*_ds at enable (no soft flux
+  build-up): fine for steering a parked car, not a product.
 * The motor parameters are those of the ``eps`` plant (below); a different
   motor needs its own numbers, and a wrong rotor time constant shows up as a
   torque-tracking error.
@@ -127,7 +129,11 @@ class AssistParams:
     derivative_filter_s           s      τ of the lead filter's derivative
     gear_ratio                    -      motor : pinion (eps calibration: 20)
     max_motor_torque_Nm           N·m    |m*_E| limit (the motor's ≈ 4 N·m peak)
-    rated_flux_Wb                 Wb     Ψ* (eps calibration: 0.02 Wb, i_ds = 40 A)
+    rated_flux_Wb                 Wb     Ψ_rated (eps calibration: 0.02 Wb, i_ds = 40 A)
+    base_speed_rad_s              rad/s  mechanical speed above which the flux is
+                                         weakened (eps calibration: 110 rad/s, the
+                                         12 V battery's limit)
+    speed_filter_s                s      low-pass on |ω_rm| for the flux weakening
     current_limit_A               A      |i_s| peak, priority to i_ds (eps: 100 A)
     flux_ready_ratio              -      assist starts when Ψ̂_r ≥ this · Ψ*
     timeout_cycles                -      an input silent this many of its cycles
@@ -142,6 +148,8 @@ class AssistParams:
     gear_ratio: float = 20.0
     max_motor_torque_Nm: float = 4.0
     rated_flux_Wb: float = 0.02
+    base_speed_rad_s: float = 110.0
+    speed_filter_s: float = 0.005
     current_limit_A: float = 100.0
     flux_ready_ratio: float = 0.95
     timeout_cycles: int = 3
@@ -149,7 +157,7 @@ class AssistParams:
 
     def __post_init__(self) -> None:
         positive = ("assist_gain", "derivative_filter_s", "gear_ratio", "max_motor_torque_Nm",
-                    "rated_flux_Wb", "current_limit_A")
+                    "rated_flux_Wb", "base_speed_rad_s", "speed_filter_s", "current_limit_A")
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -275,13 +283,14 @@ class PLeadAssistEcu(EcuBase):
         self._flux_gain = 1.0 - math.exp(-dt / m.rotor_time_constant_s)
         self._k_iqs = (2.0 / 3.0) / m.pole_pairs * m.rotor_inductance_H / m.magnetizing_H
         self._k_slip = m.rotor_resistance_ohm * m.magnetizing_H / m.rotor_inductance_H
-        self._ids_ref = p.rated_flux_Wb / m.magnetizing_H
         self._lead_a = dt / (p.derivative_filter_s + dt)
+        self._speed_a = 1.0 - math.exp(-dt / p.speed_filter_s)
         # inputs (last good values) and states
         self.hand_torque_Nm = 0.0
         self.rotor_speed_rad_s = 0.0
         self.state = INIT
         self.flux_Wb = 0.0
+        self.speed_filt_rad_s = 0.0
         self.theta_e_rad = 0.0
         self._prev_mh: float | None = None
         self._deriv = 0.0
@@ -312,6 +321,11 @@ class PLeadAssistEcu(EcuBase):
         self._deriv += self._lead_a * ((m_h - prev) / self.period_s - self._deriv)
         return m_h + self.p.lead_time_s * self._deriv
 
+    def _flux_ref(self, speed_rad_s: float) -> float:
+        """Ψ* at the (filtered, absolute) mechanical rotor speed, Wb."""
+        p = self.p
+        return p.rated_flux_Wb * min(1.0, p.base_speed_rad_s / max(speed_rad_s, 1e-9))
+
     def step(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One control cycle at ``t`` (s); the frames of the ``due`` outputs."""
         p = self.p
@@ -323,8 +337,18 @@ class PLeadAssistEcu(EcuBase):
         elif self.state in (INIT, FAULT):
             self.state = FLUX_BUILD
         enable = self.state in (FLUX_BUILD, ASSIST)
-        ids = self._ids_ref if enable else 0.0
-        if self.state == FLUX_BUILD and self.flux_Wb >= p.flux_ready_ratio * p.rated_flux_Wb:
+        # flux weakening: Ψ* = Ψ_rated·min(1, ω_base/|ω_f|); i*_ds of the current model
+        # with the rate of Ψ* over the coming period, so that Ψ̂_r follows Ψ* closely
+        wf = self.speed_filt_rad_s
+        wf_next = wf + (abs(self.rotor_speed_rad_s) - wf) * self._speed_a
+        self.speed_filt_rad_s = wf_next
+        psi_ref, psi_next = self._flux_ref(wf), self._flux_ref(wf_next)
+        ids = 0.0
+        if enable:
+            tau_r, lm = self.motor.rotor_time_constant_s, self.motor.magnetizing_H
+            ids = psi_ref / lm + tau_r / lm * (psi_next - psi_ref) / self.period_s
+            ids = min(max(ids, -p.current_limit_A), p.current_limit_A)
+        if self.state == FLUX_BUILD and self.flux_Wb >= p.flux_ready_ratio * psi_ref:
             self.state = ASSIST
         support = self.p.assist_gain * self._lead(self.hand_torque_Nm)
         if self.state != ASSIST:
