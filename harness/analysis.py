@@ -209,9 +209,14 @@ def _count(d: dict[str, Any], *keys: str) -> int:
 
 
 def recorder_completeness(
-    plant: dict[str, Any], ecu: dict[str, Any], rec: dict[str, Any], log_counts: dict[str, int]
+    plant: dict[str, Any], ecu: dict[str, Any], rec: dict[str, Any], log_counts: dict[str, int],
+    *, who: str = "the plant and the ECU",
 ) -> Criterion:
-    """Frames the nodes report sending, per message, against the frames in the log."""
+    """Frames the nodes report sending, per message, against the frames in the log.
+
+    ``who`` names the reporting nodes in the description (an external ECU
+    writes no report: then only the plant's frames are checked).
+    """
     sent: Counter[str] = Counter()
     for node in (plant, ecu):
         for name, n in (node.get("frames_sent_by_message") or {}).items():
@@ -224,7 +229,8 @@ def recorder_completeness(
     worst = ", ".join(f"{n} {c}" for n, c in sorted(missing.items())[:6])
     return Criterion(
         "recorder_complete",
-        "frames the plant and the ECU report sending that are missing from bus.log"
+        f"frames {who} report{'s' if who == 'the plant' else ''} sending that are missing "
+        "from bus.log"
         + (f" ({worst})" if worst else ""),
         total_missing, 0, total_missing == 0 and not int(rec.get("missing_in_segments", 0)),
     )
@@ -276,6 +282,9 @@ def analyse(
                               ticks, expected_ticks, ticks == expected_ticks))
     if has_ecu_report:
         criteria.append(recorder_completeness(plant, ecu, rec, data.frame_counts))
+    else:  # an external ECU reports nothing: the plant's frames at least
+        criteria.append(recorder_completeness(plant, {}, rec, data.frame_counts,
+                                              who="the plant"))
 
     sim_t = float(plant.get("sim_time_s", 0.0))
     wall_t = float(plant.get("wall_time_s", 0.0))
