@@ -1,0 +1,308 @@
+"""Plant replay: the recorded commands drive the plant open loop; its frames and truth are compared.
+
+``steer-sil replay-plant RUN_DIR`` (:mod:`~steer_sil.harness.commands.replay_plant`).
+A fresh :class:`~steer_sil.plant.process.PlantCore` of the recorded scenario runs
+tick by tick without a bus; instead of a live ECU, the ECU's recorded frames are
+given to its command receiver exactly where the plant received them, and the
+plant's sensor frames (``bus.log``) and its truth (``plant_truth.csv``) are
+compared with the recorded ones (:mod:`~steer_sil.harness.compare`; the plant's
+frames are paired with the recorded frames of the same tick and message).
+
+Lockstep recordings
+-------------------
+As :class:`~steer_sil.plant.process.PlantNode` in lockstep: at tick k the due
+frames (:meth:`PlantCore.due_at_tick`) and the truth row, one step, then the ECU's
+answer to tick k (the frames before ``SIL_Ack(k)``) received at ``t = k·dt`` and
+latched for tick k+1 (:meth:`PlantCore.latch`): a command of the segment of tick k
+is realised from tick k+1, the zero-order hold of the bus. Deterministic: an
+unchanged plant replays **bit-exact**.
+
+Realtime recordings
+-------------------
+As the realtime node: each recorded ECU frame is received at the first tick whose
+wake-up time (``plant_truth.csv``'s ``wall_time_s``) is at or after its receive
+stamp, stamped ``min(t, (stamp - wake₀)·pace)``, then latched, then the due
+frames (:meth:`Periodic.due_on_clock`), the truth row and one step. The plant's
+frames are paired with the recorded ones of the same message in order. A command
+that arrived within microseconds of a tick's wake-up may have been read one tick
+later than its stamp says: that is wall timing, and the verdict notes it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict, deque
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from steer_sil.harness.compare import (
+    Comparator,
+    Comparison,
+    Tolerances,
+    pair_by_message,
+    plot_divergence,
+)
+from steer_sil.harness.logtools import write_strict_json
+from steer_sil.harness.node import Mode
+from steer_sil.harness.recording import Recording, RecordingError, load_recording, lockstep_ticks
+from steer_sil.harness.scenario import Scenario
+from steer_sil.plant.process import PlantCore
+
+__all__ = ["PlantReplayResult", "replay_plant", "write_plant_verdict"]
+
+SKIP_COLUMNS = ("wall_time_s",)
+"""Truth columns never compared (the wall clock of the run)."""
+
+
+@dataclass
+class PlantReplayResult:
+    """The outcome of :func:`replay_plant`.
+
+    Attributes
+    ----------
+    comparison : Comparison
+    recording : Recording
+    ticks : int
+        Ticks replayed.
+    commands : int
+        ECU frames given to the plant's command receiver.
+    truth_compared : bool
+        Whether ``plant_truth.csv`` was there to compare.
+    wall_time_s : float
+    tolerances : Tolerances
+    note : str
+    """
+
+    comparison: Comparison
+    recording: Recording
+    ticks: int
+    commands: int
+    truth_compared: bool
+    wall_time_s: float
+    tolerances: Tolerances
+    note: str = ""
+
+    @property
+    def status(self) -> int:
+        """Exit status: 0 same within tolerance, 1 different."""
+        return 0 if self.comparison.same else 1
+
+    @property
+    def ecu(self) -> dict[str, Any]:
+        """No ECU is replayed (for :func:`~steer_sil.harness.replay_ecu.default_out_dir`)."""
+        return {}
+
+    def verdict(self, plot: str | None = None) -> dict[str, Any]:
+        """The strict-JSON verdict."""
+        c = self.comparison
+        return {
+            "tool": "replay-plant",
+            "verdict": "same" if c.same else "different",
+            "exit_status": self.status,
+            **c.to_dict(),
+            "recording": self.recording.describe(),
+            "replay": {"ticks": self.ticks, "commands": self.commands,
+                       "truth_compared": self.truth_compared,
+                       "wall_time_s": self.wall_time_s,
+                       "tolerances": {"source": self.tolerances.source,
+                                      "lsb": self.tolerances.lsb}},
+            "note": self.note,
+            "plot": plot,
+        }
+
+    def summary_line(self) -> str:
+        """One line for the terminal."""
+        c = self.comparison
+        truth = "frames and truth" if self.truth_compared else "frames (no plant_truth.csv)"
+        if c.same:
+            exact = "bit-exact" if c.bit_exact else f"{c.differences} difference(s) within " \
+                "tolerance"
+            return (f"same: {truth} over {self.ticks} ticks "
+                    f"({self.recording.mode.value}), {exact}")
+        assert c.first is not None
+        return (f"different: {len(c.diverging())} signal(s)/column(s) out of tolerance; "
+                f"first divergence {c.first.describe()}")
+
+
+def _tick_count(rec: Recording, last_tick: int) -> int:
+    n_scen = round(rec.scenario.duration_s / rec.dt_s)
+    truth_rows = len(rec.truth.get("t_s", ())) if rec.truth else 0
+    n = max(last_tick + 1, truth_rows)
+    return min(n, n_scen) if n else n_scen
+
+
+def _replay_lockstep(rec: Recording, core: PlantCore, comp: Comparator
+                     ) -> tuple[int, int, list[Sequence[float]]]:
+    dt = rec.dt_s
+    ticks = {t.k: t for t in lockstep_ticks(rec)}
+    n = _tick_count(rec, max(ticks) if ticks else -1)
+    t0 = rec.t0
+    rows: list[Sequence[float]] = []
+    commands = 0
+    for k in range(n):
+        t = k * dt
+        out = core.frames(k, core.due_at_tick(k))
+        tick = ticks.get(k)
+        recorded = [m for _, m in tick.plant] if tick is not None else []
+        index = {id(m): i for i, m in tick.plant} if tick is not None else {}
+        base = tick.tick_index if tick is not None else -1
+        for name, r, p in pair_by_message(recorded, out, rec.name_of):
+            i = index.get(id(r), base) if r is not None else base
+            comp.frame(t, name, r, p, {"tick": k, "log_index": i,
+                                       "log_time_s": _log_time(rec, i, t0)})
+        rows.append(tuple(core.truth()))
+        core.step()
+        if tick is not None and tick.ecu:
+            for _, m in tick.ecu:
+                core.receive(m, t)
+                commands += 1
+        core.latch(t + dt)
+    return n, commands, rows
+
+
+def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
+                     ) -> tuple[int, int, list[Sequence[float]]]:
+    wall = rec.truth.get("wall_time_s")
+    if wall is None or not len(wall):
+        raise RecordingError(
+            f"{str(rec.log)!r} is a realtime recording: the plant replay needs the plant's "
+            "wake-up times (plant_truth.csv's wall_time_s) to know when each command was "
+            "read; expected a run folder with plant_truth.csv")
+    dt, pace = rec.dt_s, rec.pace
+    n = len(wall)
+    epoch0 = float(wall[0])
+    sil = {rec.codec.frame_id(x) for x in rec.codec.message_names if x.startswith("SIL_")}
+    plant_ids = rec.plant_ids
+    commands_at: dict[int, list[can.Message]] = defaultdict(list)
+    recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
+    wall_arr = np.asarray(wall, float)
+    for i, m in enumerate(rec.frames):
+        aid = -1 if m.is_extended_id else m.arbitration_id
+        if aid in sil:
+            continue
+        if aid in plant_ids:
+            recorded[rec.name_of(m)].append((i, m))
+        else:
+            k = int(np.searchsorted(wall_arr, float(m.timestamp), side="left"))
+            if k < n:
+                commands_at[k].append(m)
+    t0 = rec.t0
+    rows: list[Sequence[float]] = []
+    commands = 0
+    for k in range(n):
+        t = k * dt
+        for m in commands_at.get(k, ()):
+            core.receive(m, min(t, (float(m.timestamp) - epoch0) * pace))
+            commands += 1
+        core.latch(t)
+        out = core.frames(k, core.schedule.due_on_clock(t))
+        for p in out:
+            name = rec.name_of(p)
+            q = recorded.get(name)
+            r = q.popleft() if q else None
+            i = r[0] if r is not None else -1
+            comp.frame(t, name, r[1] if r is not None else None, p,
+                       {"tick": k, "log_index": i, "log_time_s": _log_time(rec, i, t0)})
+        rows.append(tuple(core.truth()))
+        core.step()
+    t_end = (n - 1) * dt
+    for name, q in recorded.items():
+        for i, m in q:
+            comp.frame(t_end, name, m, None, {"log_index": i,
+                                              "log_time_s": _log_time(rec, i, t0)})
+    return n, commands, rows
+
+
+def _log_time(rec: Recording, i: int, t0: float) -> float | None:
+    if 0 <= i < len(rec.frames):
+        return float(rec.frames[i].timestamp) - t0
+    return None
+
+
+def replay_plant(
+    source: str | Path | Recording,
+    *,
+    scenario: str | Path | Scenario | None = None,
+    tolerances: Tolerances | None = None,
+    dt_s: float | None = None,
+) -> PlantReplayResult:
+    """Replay the recorded commands into a fresh plant and compare its frames and truth.
+
+    Parameters
+    ----------
+    source
+        A run folder, a log (lockstep; the truth is compared when the log lies in a
+        run folder), or a loaded :class:`Recording`.
+    scenario
+        The scenario that ran (needed for a bare log; replaces a run folder's).
+    tolerances
+        Per-signal and per-column tolerances (default: one LSB of the DBC scale,
+        one unit of the 9th significant digit of the truth).
+    dt_s
+        Base tick, s (default: the recording's).
+
+    Raises
+    ------
+    RecordingError, ToleranceError, ScenarioError, FileNotFoundError
+        One line each (the CLI exits with status 2).
+    """
+    started = time.perf_counter()
+    rec = source if isinstance(source, Recording) else load_recording(
+        source, scenario=scenario, dt_s=dt_s)
+    tol = tolerances or Tolerances()
+    comp = Comparator(rec.codec.matrix, tol, rec.wrapped())
+    core = PlantCore(rec.system, rec.scenario, rec.codec, rec.dt_s)
+    fields = list(core.adapter.truth_fields)
+    tol.check_names(signals=comp.signal_names(), columns=fields,
+                    what=rec.codec.matrix.source)
+    if rec.mode is Mode.LOCKSTEP:
+        n, commands, rows = _replay_lockstep(rec, core, comp)
+        note = "lockstep: commands of tick k's answer latched for tick k+1"
+    else:
+        n, commands, rows = _replay_realtime(rec, core, comp)
+        note = ("realtime: each command read at the first tick woken at or after its "
+                "receive stamp; a command within microseconds of a wake-up may have been "
+                "read one tick later (wall timing)")
+    truth_compared = bool(rec.truth)
+    if truth_compared:
+        replayed = np.asarray(rows, float).reshape(len(rows), len(fields))
+        rep = {f: replayed[:, j] for j, f in enumerate(fields)}
+        recorded: Mapping[str, Any] = {f: v for f, v in rec.truth.items() if f in rep}
+        missing = [f for f in fields if f not in rec.truth]
+        if missing:
+            note += f"; truth columns not in plant_truth.csv: {', '.join(missing[:5])}"
+        m = min(len(rows), len(next(iter(rec.truth.values()))))
+        if m != len(rows):
+            note += f"; plant_truth.csv has {len(next(iter(rec.truth.values())))} rows, the " \
+                f"replay {len(rows)}"
+        t = np.arange(m, dtype=float) * rec.dt_s
+        comp.columns(t, {f: np.asarray(v, float)[:m] for f, v in recorded.items()},
+                     {f: v[:m] for f, v in rep.items()}, skip=SKIP_COLUMNS)
+    return PlantReplayResult(
+        comparison=comp.result(), recording=rec, ticks=n, commands=commands,
+        truth_compared=truth_compared, wall_time_s=time.perf_counter() - started,
+        tolerances=tol, note=note)
+
+
+def write_plant_verdict(result: PlantReplayResult, out_dir: Path) -> dict[str, Path]:
+    """Write ``verdict.json`` and, when something diverges, ``divergence.png``; their paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    png = out_dir / "divergence.png"
+    rec = result.recording
+    drawn = plot_divergence(
+        png, result.comparison,
+        f"replay-plant {rec.scenario.name} ({rec.mode.value}): "
+        f"{'same' if result.comparison.same else 'different'}")
+    if drawn:
+        paths["plot"] = png
+    elif png.exists():
+        png.unlink()
+    write_strict_json(out_dir / "verdict.json", result.verdict(png.name if drawn else None))
+    paths["verdict"] = out_dir / "verdict.json"
+    return paths
