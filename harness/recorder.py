@@ -42,7 +42,7 @@ import can
 
 from steer_sil.harness.codec import Codec, CodecError
 from steer_sil.harness.frames import SilAck, SilTick
-from steer_sil.harness.lockstep import Segment
+from steer_sil.harness.lockstep import Segment, frame_key
 from steer_sil.harness.node import Mode, StopFlag
 from steer_sil.harness.transport import recv_ready
 
@@ -148,6 +148,8 @@ class Recorder:
         self._last_ack = -1
         self._plant_seg = Segment()
         self._ecu_seg = Segment()
+        self._pending_plant: _Held | None = None
+        self._pending_ecu: _Held | None = None
 
     # -- writing -----------------------------------------------------------------
     def _write(self, msg: can.Message, t: float | None = None) -> None:
@@ -187,6 +189,7 @@ class Recorder:
             self._write_copy(msg, protocol=True)
             return
         if aid == self._ctrl:
+            self._flush_pending()
             self._write(msg, self._sim_t)
             return
         if aid in (self._tick, self._ack):
@@ -194,31 +197,82 @@ class Recorder:
             if mark is None:
                 self._write(msg, self._sim_t)
                 return
-            is_tick = isinstance(mark, SilTick)
-            seg = self._plant_seg if is_tick else self._ecu_seg
-            last = self._last_tick if is_tick else self._last_ack
-            if mark.tick <= last:  # a copy of a segment that is logged already
-                for m in seg.take():
-                    self._write_copy(m)
-                self._write_copy(msg)
-                return
-            frames = seg.take()
-            if len(frames) < mark.count:
-                self.result.missing_in_segments += mark.count - len(frames)
-            t = mark.tick * self.dt_s
-            if is_tick:
-                self._last_tick = mark.tick
-                self._sim_t = t
+            if isinstance(mark, SilTick):
+                self._close(msg, mark.tick, mark.count, plant=True)
             else:
-                self._last_ack = mark.tick
-            for m in frames:
-                self._write(m, t)
-            self._write(msg, t)
+                self._close(msg, mark.tick, mark.count, plant=False)
             return
         assert self.plant_ids is not None
         seg = self._plant_seg if aid in self.plant_ids else self._ecu_seg
         if not seg.add(msg):
             self._write_copy(msg)
+
+    def _close(self, marker: can.Message, tick: int, count: int, *, plant: bool) -> None:
+        """A segment's closing marker: log it, hold it for a resend, or take it as a copy.
+
+        A segment that arrived incomplete is held until its resend completes it, or
+        until the run has moved on (the other side's marker of that tick, or a later
+        tick): the peer got it whole then, and what this recorder missed is counted.
+        """
+        seg = self._plant_seg if plant else self._ecu_seg
+        frames = seg.take()
+        pending = self._pending_plant if plant else self._pending_ecu
+        last = self._last_tick if plant else self._last_ack
+        if pending is not None and pending.tick == tick:  # the resend of a held segment
+            # the resend carries the whole segment in its original order: log that order
+            held = {frame_key(m) for m in pending.segment.frames}
+            merged = Segment()
+            for m in frames:
+                merged.add(m)
+                if frame_key(m) in held:
+                    self._write_copy(m)
+            merged.extend(pending.segment.frames)
+            pending.segment = merged
+            self._write_copy(marker)
+            if pending.complete:
+                self._flush(plant)
+            return
+        if tick <= last:  # a copy of a logged segment (or the plant asking for an answer)
+            for m in frames:
+                self._write_copy(m)
+            self._write_copy(marker)
+            return
+        if plant:
+            self._flush_pending()
+        else:
+            self._flush(True)  # the ECU answered tick k: the plant's segment k is over
+            self._flush(False)
+        held = _Held(tick, count, marker)
+        held.segment.extend(frames)
+        if plant:
+            self._pending_plant = held
+        else:
+            self._pending_ecu = held
+        if held.complete:
+            self._flush(plant)
+
+    def _flush(self, plant: bool) -> None:
+        held = self._pending_plant if plant else self._pending_ecu
+        if held is None:
+            return
+        frames = held.segment.take()
+        if len(frames) < held.count:
+            self.result.missing_in_segments += held.count - len(frames)
+        t = held.tick * self.dt_s
+        if plant:
+            self._last_tick = held.tick
+            self._sim_t = t
+            self._pending_plant = None
+        else:
+            self._last_ack = held.tick
+            self._pending_ecu = None
+        for m in frames:
+            self._write(m, t)
+        self._write(held.marker, t)
+
+    def _flush_pending(self) -> None:
+        self._flush(True)
+        self._flush(False)
 
     def _realtime(self, msg: can.Message) -> None:
         self._write(msg)
@@ -261,6 +315,8 @@ class Recorder:
                     break
                 time.sleep(self.poll_s)
         finally:
+            if canonical:
+                self._flush_pending()
             # segments never closed (an interrupted run): the frames were on the bus
             for seg in (self._plant_seg, self._ecu_seg):
                 for m in seg.take():
@@ -278,6 +334,22 @@ class Recorder:
             if isinstance(mark, SilTick):
                 self._sim_t = mark.tick * self.dt_s
         self._write(msg, self._sim_t)
+
+
+class _Held:
+    """A closed segment waiting to be logged: its frames, marker and expected count."""
+
+    __slots__ = ("count", "marker", "segment", "tick")
+
+    def __init__(self, tick: int, count: int, marker: can.Message) -> None:
+        self.tick = tick
+        self.count = count
+        self.marker = marker
+        self.segment = Segment()
+
+    @property
+    def complete(self) -> bool:
+        return len(self.segment) >= self.count
 
 
 def channel_name(bus: can.BusABC, interface: str, channel: str) -> str:

@@ -74,6 +74,7 @@ __all__ = [
     "RunOutDirError",
     "RunOutcome",
     "build_summary",
+    "summary_schema",
     "default_run_dir",
     "node_main",
     "prepare_out_dir",
@@ -542,6 +543,15 @@ def _run_threads(
             raise e
         raise RunError(f"{name} failed: {type(e).__name__}: {e}") from e
     return codes
+
+
+def summary_schema() -> dict[str, Any]:
+    """The JSON Schema of ``summary.json`` shipped in the package."""
+    from importlib import resources
+
+    text = (resources.files("steer_sil.harness") / "summary.schema.json").read_text("utf-8")
+    schema: dict[str, Any] = json.loads(text)
+    return schema
 
 
 def _strict(obj: Any) -> Any:

@@ -524,8 +524,8 @@ class PlantNode:
                     marker = self.codec.encode(
                         SilTick(tick=k, flags=flags, count=len(frames), gap=gap))
                     segment = [*frames, marker]
-                    history[k] = (segment, time.time())
                     self._send([*self._drop(k, frames), marker])
+                    history[k] = (segment, time.time())  # when it really went out
                     prev_tick = k
                 self._truth.write(t, core.truth())
                 core.step()

@@ -125,3 +125,47 @@ def udp_bus_spec() -> transport.BusSpec:
         sock.bind(("", 0))
         port = int(sock.getsockname()[1])
     return transport.BusSpec("udp_multicast", transport.DEFAULT_UDP_GROUP, port)
+
+
+def _raise_on_constant(name: str) -> None:
+    raise ValueError(f"summary.json holds the non-JSON constant {name}")
+
+
+def _check_summaries(root: Path) -> list[str]:
+    """summary.json files under ``root`` that are not strict JSON or not valid (messages)."""
+    import json
+
+    import jsonschema
+
+    from steer_sil.harness.run import summary_schema
+
+    schema = summary_schema()
+    problems = []
+    for path in sorted(root.rglob("summary.json")):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_raise_on_constant)
+            jsonschema.validate(data, schema)
+        except (ValueError, jsonschema.ValidationError) as e:
+            msg = e.message if isinstance(e, jsonschema.ValidationError) else str(e)
+            problems.append(f"{path}: {msg}")
+    return problems
+
+
+@pytest.fixture(autouse=True)
+def _summaries_are_strict_and_valid(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Every summary.json a test writes under its tmp_path is strict JSON and valid."""
+    yield
+    tmp = request.node.funcargs.get("tmp_path")
+    if isinstance(tmp, Path):
+        problems = _check_summaries(tmp)
+        if problems:
+            pytest.fail("invalid summary.json: " + "; ".join(problems), pytrace=False)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _all_summaries_are_strict_and_valid(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """At the end of the session: every summary.json under the session's temporary folder."""
+    yield
+    problems = _check_summaries(tmp_path_factory.getbasetemp())
+    if problems:
+        pytest.fail("invalid summary.json: " + "; ".join(problems[:5]), pytrace=False)

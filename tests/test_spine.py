@@ -1,0 +1,383 @@
+"""The lockstep spine on a busy machine: determinism under losses, duplicates and delays,
+environment errors, no orphans, a rebuildable run folder, progress output."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from steer_sil.harness.cli import main
+from steer_sil.harness.commands.bench import hogs
+from steer_sil.harness.commands.run import ProgressLine
+from steer_sil.harness.node import Mode
+from steer_sil.harness.run import RunOutDirError, prepare_out_dir, run_scenario
+from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus
+
+SCENARIO = """
+[scenario]
+name = "{name}"
+system = "eps"
+description = "spine test"
+duration_s = {duration}
+
+[driver]
+kind = "sine"
+amplitude_deg = 180.0
+frequency_hz = 0.5
+start_s = 0.1
+fade_in_s = 0.1
+
+[criteria]
+hand_torque_in_calibration_range = false
+torque_tracking_rms_max = 1.0
+"""
+
+RESULTS = ("bus.log", "decoded_signals.csv", "plant_truth.csv")
+
+
+def _scenario(tmp_path: Path, duration: float = 0.4, extra: str = "") -> Path:
+    path = tmp_path / "spine.toml"
+    path.write_text(SCENARIO.format(name="spine", duration=duration) + extra, encoding="utf-8")
+    return path
+
+
+def _metrics(run_dir: Path) -> str:
+    s = json.loads((run_dir / "summary.json").read_text())
+    return json.dumps([s["metrics"], [(c["name"], c["value"]) for c in s["criteria"]]],
+                      sort_keys=True)
+
+
+def _same(a: Path, b: Path) -> None:
+    for name in RESULTS:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert _metrics(a) == _metrics(b)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A clean lockstep run on the in-process bus."""
+    tmp = tmp_path_factory.mktemp("reference")
+    out = run_scenario(_scenario(tmp), bus="virtual", out_dir=tmp / "run", report=False)
+    assert out.status == 0, out.summary["reason"]
+    return out.run_dir
+
+
+# ------------------------------------------------------------------ determinism
+
+
+@pytest.mark.parametrize(
+    "inject",
+    [
+        {"plant": "drop@5"},                       # a whole segment lost (SIL_Tick too)
+        {"plant": "dropone@7:0"},                  # one sensor frame of a segment lost
+        {"plant": "dup@9,dup@10"},                 # duplicated datagrams
+        {"ecu": "drop@4"},                         # the ECU's whole answer lost
+        {"ecu": "dropone@6:0"},                    # the ECU's command lost, its ack arrives
+        {"ecu": "dup@8"},                          # the ECU's answer duplicated
+        {"ecu": "delay@12:0.3", "plant": "delay@30:0.2"},  # slow peers: waited for
+    ],
+    ids=["plant-drop", "plant-dropone", "plant-dup", "ecu-drop", "ecu-dropone", "ecu-dup",
+         "delays"],
+)
+def test_faults_in_transit_leave_the_results_identical_virtual(
+    tmp_path: Path, reference: Path, inject: dict[str, str]
+) -> None:
+    out = run_scenario(_scenario(tmp_path), bus="virtual", out_dir=tmp_path / "run",
+                       report=False, inject=inject)
+    assert out.status == 0, out.summary["reason"]
+    _same(out.run_dir, reference)
+    rows = (out.run_dir / "decoded_signals.csv").read_text().count("\n") - 1
+    assert rows == 400  # exactly one row per cycle
+    frames = out.summary["frames"]
+    if any(k.startswith(("drop", "dropone")) for spec in inject.values()
+           for k in spec.split(",")):
+        assert frames["retransmissions"] >= 1
+        assert frames["losses_recovered"] >= 1
+    if "delays" not in str(inject) and all("delay" in v for v in inject.values()):
+        assert frames["retransmissions"] == 0
+
+
+def test_a_slow_peer_is_waited_for_not_retransmitted_to(tmp_path: Path, reference: Path) -> None:
+    out = run_scenario(_scenario(tmp_path), bus="virtual", out_dir=tmp_path / "run",
+                       report=False, inject={"ecu": "delay@12:0.4,delay@200:0.3"})
+    assert out.status == 0
+    _same(out.run_dir, reference)
+    assert out.summary["frames"]["retransmissions"] == 0
+    assert out.summary["frames"]["resent"] == 0
+
+
+@pytest.mark.multiprocess
+@pytest.mark.parametrize(
+    "inject",
+    [{"plant": "drop@5,dup@20"}, {"ecu": "drop@4,dup@9,delay@30:0.3"}],
+    ids=["plant", "ecu"],
+)
+def test_faults_in_transit_leave_the_results_identical_processes(
+    tmp_path: Path, reference: Path, inject: dict[str, str]
+) -> None:
+    out = run_scenario(_scenario(tmp_path), bus="udp_multicast", out_dir=tmp_path / "run",
+                       report=False, inject=inject)
+    assert out.status == 0, out.summary["reason"]
+    _same(out.run_dir, reference)
+    assert out.summary["frames"]["retransmissions"] >= 1
+
+
+@pytest.mark.multiprocess
+def test_lockstep_identical_with_two_hogs(tmp_path: Path, reference: Path) -> None:
+    with hogs(2):
+        out = run_scenario(_scenario(tmp_path), bus="udp_multicast", out_dir=tmp_path / "run",
+                           report=False)
+    assert out.status == 0, out.summary["reason"]
+    _same(out.run_dir, reference)
+
+
+# ------------------------------------------------------------------ environment errors
+
+
+def test_socketcan_without_kernel_support_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    from steer_sil.harness import transport
+
+    monkeypatch.setattr(transport, "_socketcan_usable", lambda: False)
+    with pytest.raises(BusUnavailableError) as e:
+        check_bus(BusSpec("socketcan", "vcan0"))
+    msg = str(e.value)
+    assert "no SocketCAN" in msg and "modprobe vcan" in msg and "\n" not in msg
+
+
+def test_socketcan_interface_missing_or_down(tmp_path: Path,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    from steer_sil.harness import transport
+
+    monkeypatch.setattr(transport, "_socketcan_usable", lambda: True)
+    with pytest.raises(BusUnavailableError, match=r"no network interface 'vcan7'.*"
+                       r"ip link add dev vcan7 type vcan"):
+        check_bus(BusSpec("socketcan", "vcan7"), sysfs_net=tmp_path)
+    (tmp_path / "vcan7").mkdir()
+    (tmp_path / "vcan7" / "flags").write_text("0x80\n")
+    with pytest.raises(BusUnavailableError, match=r"'vcan7' is down.*ip link set up vcan7"):
+        check_bus(BusSpec("socketcan", "vcan7"), sysfs_net=tmp_path)
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    status = main(argv)
+    err = capsys.readouterr().err
+    return status, err
+
+
+def test_cli_socketcan_on_this_kernel_exit_2(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    from steer_sil.harness.transport import _socketcan_usable
+
+    if _socketcan_usable():  # a kernel with CAN: the interface is what is missing
+        expected = "no network interface"
+    else:
+        expected = "no SocketCAN"
+    status, err = _cli(["run", str(_scenario(tmp_path)), "--bus", "socketcan:vcan9",
+                        "--out", str(tmp_path / "o")], capsys)
+    assert status == 2
+    assert err.startswith("error: ") and expected in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.multiprocess
+def test_no_multicast_route_is_one_line_with_the_cure(tmp_path: Path) -> None:
+    unshare = shutil.which("unshare")
+    if unshare is None or os.geteuid() != 0:
+        pytest.fail("this test needs root and unshare(1) for a network namespace without "
+                    "routes", pytrace=False)
+    proc = subprocess.run(
+        [unshare, "--net", sys.executable, "-m", "steer_sil.harness.cli", "run",
+         str(_scenario(tmp_path)), "--bus", "udp_multicast", "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1
+    assert "ip route add 239.0.0.0/8 dev lo" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_out_dir_problems_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scen = str(_scenario(tmp_path))
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    status, err = _cli(["run", scen, "--bus", "virtual", "--out", str(afile)], capsys)
+    assert status == 2 and "is a file" in err and err.count("\n") == 1
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "report.png").write_text("stale")
+    status, err = _cli(["run", scen, "--bus", "virtual", "--out", str(full)], capsys)
+    assert status == 2 and "not empty" in err and "--overwrite" in err
+    assert (full / "report.png").read_text() == "stale"  # nothing mixed, nothing lost
+    status, err = _cli(["run", scen, "--bus", "virtual", "--out", "/proc/steer-sil-run"], capsys)
+    assert status == 2 and "cannot be written" in err and err.count("\n") == 1
+    status, _ = _cli(["run", scen, "--bus", "virtual", "--out", str(full), "--overwrite",
+                      "--no-report", "--quiet"], capsys)
+    assert status == 0
+    assert not (full / "report.png").exists()
+    assert (full / "summary.json").is_file()
+
+
+def test_prepare_out_dir_under_a_file(tmp_path: Path) -> None:
+    (tmp_path / "f").write_text("")
+    with pytest.raises(RunOutDirError, match="cannot be written"):
+        prepare_out_dir(tmp_path / "f" / "run")
+
+
+@pytest.mark.multiprocess
+def test_a_child_that_fails_to_start_shows_its_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen = _scenario(tmp_path, extra='\n[ecu]\nclass = "no_such_module_xyz:Ecu"\n')
+    status, err = _cli(["run", str(scen), "--bus", "udp_multicast", "--out",
+                        str(tmp_path / "o"), "--quiet"], capsys)
+    assert status == 2
+    assert err.startswith("error: ecu did not start") and err.count("\n") == 1
+    assert "no_such_module_xyz" in err  # the child's own error line, inline
+
+
+# ------------------------------------------------------------------ no orphans, report
+
+
+def _children_of(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        try:
+            out |= {int(p) for p in task.read_text().split()}
+        except OSError:
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.multiprocess
+def test_sigkilled_launcher_leaves_no_process_and_report_rebuilds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scen = _scenario(tmp_path, duration=60.0)
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "steer_sil.harness.cli", "run", str(scen), "--bus",
+         "udp_multicast", "--out", str(out), "--no-report", "--quiet"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    try:
+        truth = out / "plant_truth.csv"
+        deadline = time.monotonic() + 120.0
+        kids: set[int] = set()
+        while time.monotonic() < deadline:  # wait for the event: the plant is stepping
+            kids |= _children_of(proc.pid)
+            if truth.is_file() and truth.stat().st_size > 100_000 and len(kids) >= 3:
+                break
+            assert proc.poll() is None, "the run ended early"
+            time.sleep(0.05)
+        assert len(kids) == 3, kids
+        proc.kill()
+        proc.wait(10)
+        t0 = time.monotonic()
+        while any(_alive(k) for k in kids) and time.monotonic() - t0 < 5.0:
+            time.sleep(0.02)
+        gone_after = time.monotonic() - t0
+        assert not any(_alive(k) for k in kids), "children outlived the launcher"
+        assert gone_after < 1.0, f"children took {gone_after:.2f} s to stop"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    # the nodes closed their logs: the folder can be judged afterwards
+    assert (out / "plant.json").is_file() and (out / "recorder.json").is_file()
+    status = main(["report", str(out)])
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert status == 1 and not summary["passed"]  # it did not complete
+    assert any(c["name"] == "completed" and not c["passed"] for c in summary["criteria"])
+    assert summary["frames"]["in_log"] > 0
+
+
+def test_report_rebuilds_a_folder_made_by_hand(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    out = run_scenario(_scenario(tmp_path), bus="virtual", out_dir=tmp_path / "run",
+                       report=False)
+    first = json.loads((out.run_dir / "summary.json").read_text())
+    (out.run_dir / "summary.json").unlink()
+    assert main(["report", str(out.run_dir)]) == 0
+    capsys.readouterr()
+    again = json.loads((out.run_dir / "summary.json").read_text())
+    assert again["criteria"] == first["criteria"]
+    assert (out.run_dir / "report.png").is_file()
+
+
+def test_report_of_a_folder_without_scenario(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    status, err = _cli(["report", str(tmp_path)], capsys)
+    assert status == 2 and "no scenario.toml" in err
+
+
+# ------------------------------------------------------------------ never silent
+
+
+class _Stream:
+    def __init__(self, tty: bool) -> None:
+        self.tty = tty
+        self.text = ""
+
+    def isatty(self) -> bool:
+        return self.tty
+
+    def write(self, s: str) -> None:
+        self.text += s
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_line_refreshes_on_a_terminal_and_prints_every_few_seconds_otherwise() -> None:
+    p = {"sim_time_s": 1.0, "duration_s": 10.0, "realtime_factor": 3.0, "retransmissions": 2,
+         "e2e_errors": 0}
+    tty = _Stream(True)
+    line = ProgressLine(tty)
+    line(p)
+    line(p)
+    line.close()
+    assert tty.text.count("\r") == 2 and tty.text.endswith("\n")
+    assert "retransmissions 2" in tty.text and "realtime factor 3.00" in tty.text
+    plain = _Stream(False)
+    line = ProgressLine(plain, every_s=3600.0)
+    line(p)
+    line(p)  # within the interval: not printed again
+    assert plain.text.count("\n") == 1 and "\r" not in plain.text
+
+
+def test_run_prints_its_folder_first(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(_scenario(tmp_path)), "--bus", "virtual", "--out",
+                 str(tmp_path / "o"), "--no-report"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0] == f"run folder: {tmp_path / 'o'}"
+
+
+# ------------------------------------------------------------------ realtime
+
+
+@pytest.mark.multiprocess
+def test_realtime_with_two_hogs_logs_every_frame_sent(tmp_path: Path) -> None:
+    with hogs(2):
+        out = run_scenario(_scenario(tmp_path, duration=2.0), bus="udp_multicast",
+                           mode=Mode.REALTIME, out_dir=tmp_path / "rt", report=False)
+    s = out.summary
+    crit = {c["name"]: c for c in s["criteria"]}
+    assert crit["recorder_complete"]["passed"], crit["recorder_complete"]
+    sent = s["nodes"]["plant"]["frames_sent"] + s["nodes"]["ecu"]["frames_sent"]
+    assert s["frames"]["in_log"] == sent
