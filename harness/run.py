@@ -74,11 +74,11 @@ __all__ = [
     "RunOutDirError",
     "RunOutcome",
     "build_summary",
-    "summary_schema",
     "default_run_dir",
     "node_main",
     "prepare_out_dir",
     "run_scenario",
+    "summary_schema",
     "write_outputs",
 ]
 

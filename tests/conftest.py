@@ -132,7 +132,8 @@ def _raise_on_constant(name: str) -> None:
 
 
 def _check_summaries(root: Path) -> list[str]:
-    """summary.json files under ``root`` that are not strict JSON or not valid (messages)."""
+    """summary.json files under ``root`` that are not strict JSON, or, in a run folder, do
+    not validate against the run summary's schema (messages)."""
     import json
 
     import jsonschema
@@ -144,7 +145,8 @@ def _check_summaries(root: Path) -> list[str]:
     for path in sorted(root.rglob("summary.json")):
         try:
             data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_raise_on_constant)
-            jsonschema.validate(data, schema)
+            if path.with_name("scenario.toml").is_file():  # a run folder: the run summary
+                jsonschema.validate(data, schema)
         except (ValueError, jsonschema.ValidationError) as e:
             msg = e.message if isinstance(e, jsonschema.ValidationError) else str(e)
             problems.append(f"{path}: {msg}")
