@@ -197,7 +197,7 @@ class AutosteerController:
 
     Examples
     --------
-    >>> from ecu.autosteer_calibration import load_tractor_calibration
+    >>> from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
     >>> ecu = AutosteerController(load_tractor_calibration())
     >>> ecu.step(0.0).state.name
     'INIT'

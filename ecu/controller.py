@@ -231,7 +231,7 @@ class EpsController:
 
     Examples
     --------
-    >>> from ecu.calibration import load_calibration
+    >>> from steer_sil.ecu.calibration import load_calibration
     >>> ecu = EpsController(load_calibration("eps"))
     >>> ecu.step(0.0).state.name
     'INIT'

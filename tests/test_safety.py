@@ -209,3 +209,16 @@ def test_duty_limit_in_every_mode_and_step_limit_in_closed_loop() -> None:
 
 def test_doctests() -> None:
     assert doctest.testmod(steer_sil.ecu.safety).failed == 0
+
+
+@pytest.mark.parametrize(
+    "module",
+    ["steer_sil.ecu.calibration", "steer_sil.ecu.autosteer_calibration",
+     "steer_sil.ecu.controller", "steer_sil.ecu.autosteer", "steer_sil.ecu.valve_control",
+     "steer_sil.plant.hydraulics"],
+)  # fmt: skip
+def test_doctests_of_the_modules_around_the_limits(module: str) -> None:
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module))
+    assert result.attempted > 0 and result.failed == 0
