@@ -11,10 +11,16 @@ the repository's top-level folders (``setuptools`` ``package-dir`` maps them):
     Control software and the ECU node.
 ``steer_sil.harness``
     Transports, clocks, launch, recording, analysis, scenarios, the CLI.
+
+The Python API (:mod:`steer_sil.harness.api`): :func:`run` runs a scenario and
+returns a :class:`RunResult`; :func:`scenario` builds a scenario in code.
 """
 
 from __future__ import annotations
 
-__all__ = ["__version__"]
+__all__ = ["RunResult", "__version__", "run", "scenario"]
 
 __version__ = "0.2.0"
+
+# light at import time: the API loads the harness when a run starts
+from steer_sil.harness.api import RunResult, run, scenario
