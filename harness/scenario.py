@@ -79,6 +79,7 @@ __all__ = [
     "check",
     "load_scenario",
     "scenario_from_dict",
+    "system_scenarios",
     "to_toml",
 ]
 
@@ -285,11 +286,39 @@ def _resolve(name_or_path: str | Path) -> tuple[str, str]:
         return str(path), path.read_text(encoding="utf-8")
     entry = resources.files("steer_sil.harness.scenarios") / f"{text_name}.toml"
     if not entry.is_file():
+        extra = system_scenarios()
+        if text_name in extra:
+            found = Path(extra[text_name])
+            return str(found), found.read_text(encoding="utf-8")
         raise ScenarioError(
             f"unknown scenario {text_name!r}; expected a bundled name "
-            f"({', '.join(_bundled_names())}) or a path to a .toml file"
+            f"({', '.join([*_bundled_names(), *sorted(extra)])}) or a path to a .toml file"
         )
     return f"<bundled>/{text_name}.toml", entry.read_text(encoding="utf-8")
+
+
+def system_scenarios() -> dict[str, str]:
+    """Scenarios the registered systems bring: name → file.
+
+    A system may have a method ``scenarios()`` returning scenario names mapped to
+    ``.toml`` paths (a third-party system ships its scenarios that way);
+    :func:`load_scenario` looks a name up there when steer-sil bundles no
+    scenario of that name. Systems that fail to load are skipped here (asking
+    for them by name reports why).
+    """
+    from steer_sil.harness import systems
+
+    out: dict[str, str] = {}
+    for name in systems.available():
+        try:
+            system = systems.get(name)
+        except systems.SystemNotFoundError:
+            continue
+        method = getattr(system, "scenarios", None)
+        if callable(method):
+            for scen_name, path in dict(method()).items():
+                out.setdefault(str(scen_name), str(path))
+    return out
 
 
 def load_scenario(scenario: str | Path | Mapping[str, Any] | Scenario) -> Scenario:
