@@ -276,6 +276,11 @@ def analyse(
             (ecu.get("timing") or {}).get("overruns", 0))
         criteria.append(Criterion("overruns", "scheduler overruns, plant + ECU", overruns,
                                   c.overruns_max, overruns <= c.overruns_max))
+    bus_timing: dict[str, Any] | None = None
+    if scen.timing is not None:
+        bus_timing, crit = judge_bus_timing(run_dir, scen, codec, ctx, data)
+        if crit is not None:
+            criteria.append(crit)
     ticks = int(plant.get("ticks", 0))
     expected_ticks = round(scen.duration_s / ctx.dt_s)
     criteria.append(Criterion("completed", "the plant ran every tick of the scenario",
@@ -316,7 +321,63 @@ def analyse(
         "criteria": [cr.to_dict() for cr in criteria],
         "nodes": {"plant": plant, "ecu": ecu, "recorder": rec},
     }
+    if bus_timing is not None:
+        part["bus_timing"] = bus_timing
     return part, data
+
+
+def judge_bus_timing(
+    run_dir: Path, scen: Scenario, codec: Codec, ctx: RunContext, data: RunData
+) -> tuple[dict[str, Any], Criterion | None]:
+    """The scenario's ``[timing]`` limits judged on the run's bus log (realtime runs).
+
+    The window is the plant's run (its first tick to its last, from the plant
+    truth's wall times), expected times are scaled by the pace; ``timing.json``
+    and ``timing.png`` are written into the run folder. In lockstep the frames
+    carry simulated time, so there is nothing to judge: the part says so and no
+    criterion is added.
+    """
+    from steer_sil.harness.logtools import read_log
+    from steer_sil.harness.timing import analyse as analyse_timing
+    from steer_sil.harness.timing import build_spec
+    from steer_sil.harness.timing_limits import limits_from_dict
+    from steer_sil.harness.timing_report import write_outputs
+
+    assert scen.timing is not None
+    if ctx.mode is Mode.LOCKSTEP:
+        return {"evaluated": False,
+                "reason": "lockstep: the frames carry simulated time; bus timing is judged "
+                          "in realtime runs"}, None
+    log = run_dir / "bus.log"
+    wall = data.truth.get("wall_time_s")
+    if not log.is_file() or wall is None or not wall.size:
+        return {"evaluated": False, "reason": "no bus log or no plant truth"}, Criterion(
+            "bus_timing", "the scenario's [timing] limits on the bus log", None, 0, False,
+            note="no bus log or no plant truth to judge")
+    limits = limits_from_dict(scen.timing, f"{scen.source}: [timing]")
+    period = ctx.dt_s / ctx.pace
+    spec = build_spec(codec.db, limits, time_scale=ctx.pace,
+                      dbc_name=codec.path.name if codec.path is not None else "",
+                      start_s=float(wall[0]), end_s=float(wall[-1]) + period)
+    result = analyse_timing(read_log(log), spec)
+    write_outputs(result, run_dir)
+    failed = list(result.failed)
+    checks = len(result.checks)
+    names = ", ".join(f"{c.subject} {c.quantity}" for c in failed[:6])
+    part = {
+        "evaluated": True,
+        "passed": result.passed,
+        "limits_checked": checks,
+        "failed": [{"subject": c.subject, "quantity": c.quantity, "value": c.value,
+                    "limit": c.limit, "unit": c.unit} for c in failed],
+        "report": "timing.json",
+    }
+    crit = Criterion(
+        "bus_timing",
+        f"limits of [timing] broken on the bus log (of {checks})" + (f": {names}" if names
+                                                                      else ""),
+        len(failed), 0, not failed)
+    return part, crit
 
 
 def finite_or_none(x: float) -> float | None:

@@ -496,8 +496,15 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
     compare = build_table(CompareSpec, data["compare"], "compare", src) if "compare" in data \
         else None
     timing = data.get("timing")
-    if timing is not None and not isinstance(timing, Mapping):
-        raise ScenarioError(f"{src}: [timing] must be a table")
+    if timing is not None:
+        if not isinstance(timing, Mapping):
+            raise ScenarioError(f"{src}: [timing] must be a table")
+        from steer_sil.harness.timing_limits import TimingLimitsError, limits_from_dict
+
+        try:
+            limits_from_dict(timing, f"{src}: [timing]")
+        except TimingLimitsError as e:
+            raise ScenarioError(str(e)) from None
 
     sections: dict[str, object] = {}
     for sec in system.sections:
@@ -548,21 +555,58 @@ def _toml_value(v: Any) -> str:
     raise ScenarioError(f"cannot write a {type(v).__name__} to TOML")
 
 
+def _toml_key(key: str) -> str:
+    import json
+    import re
+
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else json.dumps(key)
+
+
+def _is_table_array(v: Any) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, Mapping) for x in v)
+
+
+def _emit(path: list[str], table: Mapping[str, Any], out: list[str], *, array: bool) -> None:
+    scalars = [(k, v) for k, v in table.items()
+               if not isinstance(v, Mapping) and not _is_table_array(v)]
+    subtables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
+    arrays = [(k, v) for k, v in table.items() if _is_table_array(v)]
+    header = ".".join(_toml_key(p) for p in path)
+    if array or scalars or not (subtables or arrays):
+        if out:
+            out.append("")
+        out.append(f"[[{header}]]" if array else f"[{header}]")
+    for key, value in scalars:
+        out.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    for key, value in subtables:
+        _emit([*path, key], value, out, array=False)
+    for key, items in arrays:
+        for item in items:
+            _emit([*path, key], item, out, array=True)
+
+
 def to_toml(data: Mapping[str, Any]) -> str:
-    """Scenario tables (a mapping of tables of plain values) as TOML text.
+    """Scenario tables (nested tables and arrays of tables of plain values) as TOML text.
 
     >>> print(to_toml({"scenario": {"name": "x", "duration_s": 1.5}}), end="")
     [scenario]
     name = "x"
     duration_s = 1.5
+    >>> print(to_toml({"timing": {"bus": {"load_max": 0.7}, "latency": [{"request": "A"}]}}))
+    [timing.bus]
+    load_max = 0.7
+    <BLANKLINE>
+    [[timing.latency]]
+    request = "A"
+    <BLANKLINE>
     """
     out: list[str] = []
     for table, values in data.items():
-        if not isinstance(values, Mapping):
+        if _is_table_array(values):
+            for item in values:
+                _emit([table], item, out, array=True)
+        elif isinstance(values, Mapping):
+            _emit([table], values, out, array=False)
+        else:
             raise ScenarioError(f"cannot write [{table}]: not a table")
-        if out:
-            out.append("")
-        out.append(f"[{table}]")
-        for key, value in values.items():
-            out.append(f"{key} = {_toml_value(value)}")
     return "\n".join(out) + "\n"

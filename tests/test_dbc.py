@@ -28,7 +28,7 @@ EXPECTED = {
     "ECU_Status": (0x098, "EPS_ECU", 8, 10, True),
     "SIL_Tick": (0x7F0, "SIL", 8, 1, False),
     "SIL_Ack": (0x7F1, "EPS_ECU", 6, 1, False),
-    "SIL_Control": (0x7F2, "SIL", 2, 100, False),
+    "SIL_Control": (0x7F2, "SIL", 2, None, False),  # spontaneous
     "SIL_Request": (0x7F3, "EPS_ECU", 5, None, False),  # spontaneous
 }
 

@@ -146,11 +146,11 @@ def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 1_000_000
-    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135,
-    # 100 ms 75 (worst-case stuffing, Davis et al. 2007); SIL_Request is spontaneous
-    assert report.total == pytest.approx((595 + 38.5 + 0.75) / 1000)
-    assert report.total == pytest.approx(0.63425)
-    assert report.sporadic == ("SIL_Request",)
+    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135
+    # (worst-case stuffing, Davis et al. 2007); SIL_Control and SIL_Request are spontaneous
+    assert report.total == pytest.approx((595 + 38.5) / 1000)
+    assert report.total == pytest.approx(0.6335)
+    assert report.sporadic == ("SIL_Control", "SIL_Request")
     assert report.total <= 0.70
 
 

@@ -43,7 +43,7 @@ EXPECTED = {
     "AS_Status": (0x108, "AS_ECU", {"SIL"}, 8, 10, True),
     "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 8, 10, False),
     "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 6, 10, False),
-    "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, 100, False),
+    "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, None, False),
     "SIL_Request": (0x7F3, "AS_ECU", {"SIL"}, 5, None, False),  # spontaneous
 }
 
@@ -220,11 +220,11 @@ def test_value_tables(db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 250_000
-    assert len(report.frames) == 8
-    assert report.sporadic == ("SIL_Request",)  # spontaneous: not in the total
-    # 10 ms: 95 + 115 + 105 + 135 + 135 + 115 bits, 100 ms: 95 + 75 bits (worst-case stuffing)
-    assert report.total == pytest.approx((700 / 10e-3 + 170 / 100e-3) / 250_000)
-    assert report.total == pytest.approx(0.2868)
+    assert len(report.frames) == 7
+    assert report.sporadic == ("SIL_Control", "SIL_Request")  # spontaneous: not in the total
+    # 10 ms: 95 + 115 + 105 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
+    assert report.total == pytest.approx((700 / 10e-3 + 95 / 100e-3) / 250_000)
+    assert report.total == pytest.approx(0.2838)
     assert report.total <= 0.70
 
 
@@ -234,7 +234,7 @@ def test_busload_cli_prints_the_total(capsys: pytest.CaptureFixture[str]) -> Non
     args = parser.parse_args(["busload", "tractor"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "total 28.68 % of 250000 bit/s" in out
+    assert "total 28.38 % of 250000 bit/s" in out
     assert "AS_ValveCmd" in out and "SIL_Tick" in out
 
 
