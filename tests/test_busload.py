@@ -122,7 +122,7 @@ def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert run_cli(["busload"]) == 0
     out = capsys.readouterr().out
     assert "total 63.35 % of 1000000 bit/s" in out
-    assert "sporadic, not in the total: SIL_Request" in out
+    assert "sporadic, not in the total: SIL_Control, SIL_Request" in out
     assert "ECU_MotorCmd" in out
 
 

@@ -297,7 +297,7 @@ def test_decode_signals(codec: Codec) -> None:
 def test_helpers(codec: Codec) -> None:
     assert codec.cycle_time_s("TAS_Torque") == 0.001
     assert codec.cycle_time_s("VGW_Vehicle") == 0.010
-    with pytest.raises(CodecError, match="SIL_Control.*no GenMsgCycleTime"):
+    with pytest.raises(CodecError, match=r"SIL_Control.*no GenMsgCycleTime"):
         codec.cycle_time_s("SIL_Control")  # spontaneous
     assert codec.protected("ECU_MotorCmd") and not codec.protected("SIL_Tick")
     assert codec.data_id("SIL_Tick") is None

@@ -201,12 +201,19 @@ def test_rk4_plant_agrees_with_radau_over_the_whole_scenario() -> None:
     """
     from steer_sil.ecu.calibration import load_calibration
     from steer_sil.ecu.controller import EpsController
+    from steer_sil.harness import systems
     from steer_sil.harness.scenario import load_scenario
-    from steer_sil.plant.process import build_plant
 
     scen = load_scenario("eps-standstill-sine")
+    eps = systems.get("eps")
+
+    def build_plant(scen: object) -> EpsPlant:
+        plant = eps.plant(scen, 1e-3, systems.codec_for(eps)).plant  # type: ignore[attr-defined]
+        assert isinstance(plant, EpsPlant)
+        return plant
+
     fixed = build_plant(scen)
-    ecu = EpsController(load_calibration(scen.ecu.calibration))
+    ecu = EpsController(load_calibration(scen.ecu.calibration or "eps"))
     n = round(scen.duration_s / fixed.dt_s)
     cmds: list[EpsCommand] = []
     a = np.empty((n, 2))
