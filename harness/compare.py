@@ -513,8 +513,12 @@ class Comparator:
                       if m.e2e is not None}
 
     def signal_names(self) -> list[str]:
-        """Every ``MESSAGE.SIGNAL`` of the DBC (for :meth:`Tolerances.check_names`)."""
-        return list(self._units)
+        """Every compared ``MESSAGE.SIGNAL`` of the DBC (E2E CRCs excluded)."""
+        return [n for n in self._units if n not in self._skip]
+
+    def tolerance_of(self, name: str) -> float:
+        """The tolerance of CAN signal ``MESSAGE.SIGNAL`` (override or default)."""
+        return self.tol.for_signal(name, self._lsb.get(name, 0.0))
 
     def _count(self, message: str, key: str) -> None:
         per = self.frames.by_message.setdefault(

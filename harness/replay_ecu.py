@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -92,7 +93,14 @@ REASON_STAMPS = "arrival stamps"
 REASON_CYCLE = "cycle vs input arrival"
 
 _GROUP_GAP = 0.5  # frames of one cycle lie within this many periods (wall, pace included)
-_DEADLINE_SLACK = 0.05  # inputs this many periods before a cycle's deadline may be late
+_DEADLINE_SLACK_S = 50e-6
+"""Inputs logged up to this long (wall) before a cycle's estimated read time may have come
+too late for it (the estimate includes the ECU's shortest wake-to-send lag)."""
+_LOOKAHEAD = 8
+"""Cycles an ambiguous cut is followed to tell apart cuts that give the same frames."""
+_READ_DELAY_S = 10e-6
+"""The ECU reads its queue this soon after waking (inputs logged later go to the next cycle
+unless the recorded frames say otherwise)."""
 
 
 @dataclass
@@ -106,11 +114,13 @@ class TimingReport:
     cycles : int
         ECU cycles replayed.
     ambiguous_cycles : int
-        Cycles with inputs logged between their deadline and their frames.
+        Cycles with inputs logged near their read time (or between it and their frames).
     resolved_cycles : int
-        Of those, cycles whose recorded frames needed an input deferred to the next cycle.
+        Of those, cycles whose recorded frames needed another cut than the likeliest.
     unresolved_cycles : int
-        Ambiguous cycles whose recorded frames no assignment reproduced.
+        Ambiguous cycles whose recorded frames no cut reproduced.
+    skipped_deadlines : int
+        Deadlines the ECU's scheduler skipped after overruns (from the frames' times).
     clock_origin_lag_s : float or None
         First cycle's frames after the estimated clock origin, s (wall).
     note : str
@@ -121,6 +131,7 @@ class TimingReport:
     ambiguous_cycles: int = 0
     resolved_cycles: int = 0
     unresolved_cycles: int = 0
+    skipped_deadlines: int = 0
     clock_origin_lag_s: float | None = None
     note: str = ""
 
@@ -130,6 +141,7 @@ class TimingReport:
                 "cycles": self.cycles, "ambiguous_cycles": self.ambiguous_cycles,
                 "resolved_cycles": self.resolved_cycles,
                 "unresolved_cycles": self.unresolved_cycles,
+                "skipped_deadlines": self.skipped_deadlines,
                 "clock_origin_lag_s": self.clock_origin_lag_s, "note": self.note}
 
 
@@ -267,20 +279,29 @@ def _log_time(rec: Recording, i: int, t0: float) -> float | None:
 
 @dataclass
 class _Cycle:
-    n: int
+    n: int  # the ECU's tick index (its time is n·T)
     t: float
-    deadline: float  # estimated wall time of the cycle's deadline
+    read: float  # estimated wall time the ECU read its receive queue (its deadline), s
     outputs: list[tuple[int, can.Message]]
-    inputs: list[tuple[int, can.Message]]
+    logged: list[tuple[int, can.Message]]  # inputs logged after the previous cycle's frames
+
+
+Inputs = list[tuple[int, can.Message]]
 
 
 def _realtime_cycles(rec: Recording, period: float) -> tuple[list[_Cycle], float]:
-    """The ECU's cycles as the log shows them, and the estimated clock origin (wall s)."""
+    """The ECU's cycles as the log shows them, and the estimated clock origin (wall s).
+
+    The cycle indices follow the ECU's scheduler
+    (:class:`~steer_sil.harness.clock.RealtimeScheduler`): after a cycle that ended
+    before the next deadline the ECU wakes at that deadline; after one that ended
+    later (an overrun) it skips every passed deadline and wakes at the next one.
+    """
     sil = {rec.codec.frame_id(n) for n in rec.codec.message_names if n.startswith("SIL_")}
     wall_period = period / rec.pace
-    groups: list[tuple[list[tuple[int, can.Message]], list[tuple[int, can.Message]]]] = []
-    pending: list[tuple[int, can.Message]] = []
-    cur: list[tuple[int, can.Message]] | None = None
+    groups: list[tuple[Inputs, Inputs]] = []
+    pending: Inputs = []
+    cur: Inputs | None = None
     for i, m in enumerate(rec.frames):
         aid = -1 if m.is_extended_id else m.arbitration_id
         if aid in sil:
@@ -303,35 +324,62 @@ def _realtime_cycles(rec: Recording, period: float) -> tuple[list[_Cycle], float
                                  for a in rec.ecu_ids))
         raise RecordingError(f"{str(rec.log)!r} has no frame the ECU sent ({names}): "
                              "nothing to compare the replay with")
-    ns = [0]
-    for (a, _), (b, _) in itertools.pairwise(groups):
-        step = (float(b[0][1].timestamp) - float(a[0][1].timestamp)) / wall_period
-        ns.append(ns[-1] + max(1, round(step)))
-    origin = min(float(g[0][1].timestamp) - n * wall_period for (g, _), n in zip(groups, ns))
-    cycles = [_Cycle(n, n * period, origin + n * wall_period, outs, ins)
-              for (outs, ins), n in zip(groups, ns)]
     if pending:
         rec.notes.append(f"{len(pending)} input frame(s) after the ECU's last cycle not "
                          "replayed")
+    first = [float(g[0][1].timestamp) for g, _ in groups]
+    last = [float(g[-1][1].timestamp) for g, _ in groups]
+    ns = [0]
+    for a, b in itertools.pairwise(first):
+        ns.append(ns[-1] + max(1, round((b - a) / wall_period)))
+    origin = min(f - n * wall_period for f, n in zip(first, ns))
+    for _ in range(3):
+        model = [0]
+        for i in range(1, len(groups)):
+            k = model[-1] + 1
+            if last[i - 1] > origin + k * wall_period:  # overrun: passed deadlines skipped
+                k = max(k + 1, math.floor((last[i - 1] - origin) / wall_period) + 1)
+                while origin + k * wall_period <= last[i - 1]:
+                    k += 1
+            model.append(k)
+        new_origin = min(f - n * wall_period for f, n in zip(first, model))
+        ns = model
+        if new_origin == origin:
+            break
+        origin = new_origin
+    cycles = [_Cycle(n, n * period, origin + n * wall_period, outs, ins)
+              for (outs, ins), n in zip(groups, ns)]
     return cycles, origin
 
 
-def _batches(frames: list[tuple[int, can.Message]]) -> list[int]:
-    """Sizes of the trailing datagram batches (frames with one time stamp), last first."""
-    sizes: list[int] = []
-    j = len(frames)
-    while j > 0:
-        stamp = frames[j - 1][1].timestamp
-        i = j
-        while i > 0 and frames[i - 1][1].timestamp == stamp:
-            i -= 1
-        sizes.append(j - i)
-        j = i
-    return sizes
+def _batch_cuts(frames: Inputs, lo: int) -> list[int]:
+    """Cut positions between datagram batches (frames of one stamp) from index ``lo`` on."""
+    cuts = [len(frames)]
+    for i in range(len(frames) - 1, lo - 1, -1):
+        if i == 0 or frames[i - 1][1].timestamp != frames[i][1].timestamp or i == lo:
+            cuts.append(i)
+    return sorted(set(cuts))
 
 
-Stamp = Callable[[float, float, float], float]
-"""``stamp(wall_stamp, t_cycle, period)`` → the arrival time fed with a frame."""
+def _candidates(pending: Inputs, read: float, slack: float) -> list[int]:
+    """Where the ECU's read can have cut the pending inputs, the likeliest first.
+
+    ``pending[:c]`` is fed to the cycle, ``pending[c:]`` to the next one. The
+    likeliest cut is at the estimated read time; the others lie between the read
+    time minus ``slack`` and the cycle's frames (a late wake-up reads more).
+    """
+    nominal = len(pending)
+    for i, (_, m) in enumerate(pending):
+        if float(m.timestamp) >= read + _READ_DELAY_S:
+            nominal = i
+            break
+    lo = nominal
+    while lo > 0 and float(pending[lo - 1][1].timestamp) >= read - slack:
+        lo -= 1
+    cuts = _batch_cuts(pending, lo) if lo < len(pending) else [len(pending)]
+    if nominal not in cuts:
+        cuts.append(nominal)
+    return sorted(set(cuts), key=lambda c: (abs(c - nominal), c))
 
 
 def _due(core: EcuCore, t: float, recorded: Sequence[str], recorded_ever: set[str]) -> list[str]:
@@ -341,89 +389,140 @@ def _due(core: EcuCore, t: float, recorded: Sequence[str], recorded_ever: set[st
             if (n in recorded if n in recorded_ever else n in own)]
 
 
-def _run_realtime(
-    rec: Recording, make: Callable[[], EcuCore], cycles: list[_Cycle], stamp: Stamp,
-    *, resolve: bool = False, timing: TimingReport | None = None,
-) -> tuple[list[list[can.Message]], list[list[tuple[int, can.Message]]], EcuCore, set[str]]:
-    """One pass over the cycles: outputs per cycle, inputs fed per cycle, the core.
+Stamp = Callable[[float, float, float], float]
+"""``stamp(wall_stamp, t_cycle, period)`` → the arrival time fed with a frame."""
 
-    With ``resolve``, ambiguous cycles try the later assignments (see the module
-    docstring); returns also the signals that differed at a resolved cycle.
-    """
-    core = make()
-    period = core.period_s
-    recorded_ever = {rec.name_of(m) for c in cycles for _, m in c.outputs}
-    outputs: list[list[can.Message]] = []
-    fed: list[list[tuple[int, can.Message]]] = []
-    carry: list[tuple[int, can.Message]] = []
-    changed: set[str] = set()
-    slack = _DEADLINE_SLACK * period / rec.pace
 
-    def run(c: EcuCore, cyc: _Cycle, inputs: list[tuple[int, can.Message]]) -> list[can.Message]:
+class _Pass:
+    """One pass of a fresh ECU over the cycles."""
+
+    def __init__(self, rec: Recording, make: Callable[[], EcuCore], cycles: list[_Cycle],
+                 stamp: Stamp) -> None:
+        self.rec = rec
+        self.core = make()
+        self.cycles = cycles
+        self.stamp = stamp
+        self.recorded_ever = {rec.name_of(m) for c in cycles for _, m in c.outputs}
+
+    def run(self, core: EcuCore, cyc: _Cycle, inputs: Inputs) -> list[can.Message]:
+        period = core.period_s
         for _, m in inputs:
-            c.feed(m, stamp(float(m.timestamp), cyc.t, period))
-        rec_names = [rec.name_of(m) for _, m in cyc.outputs]
-        return c.cycle(cyc.t, _due(c, cyc.t, rec_names, recorded_ever))
+            core.feed(m, self.stamp(float(m.timestamp), cyc.t, period))
+        names = [self.rec.name_of(m) for _, m in cyc.outputs]
+        return core.cycle(cyc.t, _due(core, cyc.t, names, self.recorded_ever))
 
-    for cyc in cycles:
-        inputs = carry + cyc.inputs
-        carry = []
-        recorded = [m for _, m in cyc.outputs]
-        n_amb = _late_suffix(cyc.inputs, cyc.deadline - slack)
-        if not resolve or n_amb == 0:
-            out = run(core, cyc, inputs)
-            outputs.append(out)
-            fed.append(inputs)
+    def planned(self, plan: list[Inputs]) -> list[list[can.Message]]:
+        """Outputs per cycle with the inputs of ``plan``."""
+        return [self.run(self.core, c, p) for c, p in zip(self.cycles, plan)]
+
+
+def _fixed_plan(cycles: list[_Cycle], rule: str, slack: float) -> list[Inputs]:
+    """Inputs per cycle by one rule: ``"read"`` (cut at the estimated read time),
+    ``"log"`` (everything logged before the cycle's frames) or ``"window"`` (everything
+    logged from the read time minus ``slack`` on goes to the next cycle)."""
+    plan: list[Inputs] = []
+    carry: Inputs = []
+    for c in cycles:
+        pending = carry + c.logged
+        cuts = _candidates(pending, c.read, slack)
+        cut = {"read": cuts[0], "log": len(pending), "window": min(cuts)}[rule]
+        plan.append(pending[:cut])
+        carry = pending[cut:]
+    return plan
+
+
+def _resolve(
+    rec: Recording, make: Callable[[], EcuCore], cycles: list[_Cycle], stamp: Stamp,
+    timing: TimingReport, slack: float,
+) -> tuple[list[Inputs], set[str]]:
+    """The inputs per cycle that reproduce the recorded frames (see the module docstring),
+    and the signals that differed where the likeliest assignment did not.
+
+    At an ambiguous cycle every cut is tried; of those that reproduce the cycle's
+    recorded frames, the one whose state goes on reproducing the next
+    :data:`_LOOKAHEAD` cycles (with their likeliest cuts) longest is kept (two cuts
+    may give the same frames but another internal state).
+    """
+    p = _Pass(rec, make, cycles, stamp)
+    core = p.core
+    plan: list[Inputs] = []
+    carry: Inputs = []
+    changed: set[str] = set()
+    recorded_of = [[m for _, m in c.outputs] for c in cycles]
+
+    def ahead(c: EcuCore, i: int, carry: Inputs) -> int:
+        """Cycles after ``i`` reproduced with the likeliest cuts."""
+        n = 0
+        for j in range(i + 1, min(len(cycles), i + 1 + _LOOKAHEAD)):
+            cyc = cycles[j]
+            pending = carry + cyc.logged
+            cut = _candidates(pending, cyc.read, slack)[0]
+            if not _same_bytes(recorded_of[j], p.run(c, cyc, pending[:cut]), rec.name_of):
+                break
+            carry = pending[cut:]
+            n += 1
+        return n
+
+    for i, cyc in enumerate(cycles):
+        pending = carry + cyc.logged
+        cuts = _candidates(pending, cyc.read, slack)
+        recorded = recorded_of[i]
+        if len(cuts) == 1:
+            p.run(core, cyc, pending[:cuts[0]])
+            plan.append(pending[:cuts[0]])
+            carry = pending[cuts[0]:]
             continue
-        assert timing is not None
         timing.ambiguous_cycles += 1
         before = _snapshot(core)
-        out = run(core, cyc, inputs)
-        if _same_bytes(recorded, out, rec.name_of):
-            outputs.append(out)
-            fed.append(inputs)
-            continue
-        chosen: tuple[EcuCore, list[can.Message], int] | None = None
-        deferred = 0
-        for size in _batches(inputs[len(inputs) - n_amb:]):
-            deferred += size
+        best: tuple[int, int, EcuCore, list[can.Message]] | None = None
+        first: list[can.Message] | None = None
+        for cut in cuts:
             trial = _snapshot(before)
-            out2 = run(trial, cyc, inputs[:len(inputs) - deferred])
-            if _same_bytes(recorded, out2, rec.name_of):
-                chosen = (trial, out2, deferred)
+            out = p.run(trial, cyc, pending[:cut])
+            if first is None:
+                first = out
+            if not _same_bytes(recorded, out, rec.name_of):
+                continue
+            score = ahead(_snapshot(trial), i, pending[cut:])
+            if best is None or score > best[1]:
+                best = (cut, score, trial, out)
+            if score >= _LOOKAHEAD:
                 break
-        if chosen is None:
+        if best is None:
             timing.unresolved_cycles += 1
-            outputs.append(out)
-            fed.append(inputs)
-            continue
-        timing.resolved_cycles += 1
-        for name, a, b in pair_by_message(out, chosen[1], rec.name_of):
-            if a is None or b is None:
-                continue
-            mc = rec.codec.matrix.lookup(a)
-            if mc is None:
-                continue
-            va, vb = mc.decode(bytes(a.data)), mc.decode(bytes(b.data))
-            crc = mc.e2e.crc_signal if mc.e2e is not None else None
-            changed.update(f"{name}.{s}" for s in va if s != crc and va[s] != vb.get(s))
-        core = chosen[0]
-        outputs.append(chosen[1])
-        fed.append(inputs[:len(inputs) - chosen[2]])
-        carry = inputs[len(inputs) - chosen[2]:]
-    return outputs, fed, core, changed
+            chosen = cuts[0]
+            core = before
+            p.run(core, cyc, pending[:chosen])
+        else:
+            chosen, _, core, out = best
+            if chosen != cuts[0]:
+                timing.resolved_cycles += 1
+                assert first is not None
+                changed |= _differing(rec, first, out)
+        plan.append(pending[:chosen])
+        carry = pending[chosen:]
+    return plan, changed
+
+
+def _differing(rec: Recording, a: Sequence[can.Message], b: Sequence[can.Message]) -> set[str]:
+    out: set[str] = set()
+    for _, x, y in pair_by_message(a, b, rec.name_of):
+        if x is not None and y is not None:
+            out |= _changed_signals(rec, x, [y])
+    return out
 
 
 def _replay_realtime(
     rec: Recording, make_recorded: Callable[[], EcuCore], make_replayed: Callable[[], EcuCore],
-    what_if: bool, comp: Comparator, timing: TimingReport, *, resolve: bool = True,
+    comp: Comparator, timing: TimingReport, *, resolve: bool = True,
 ) -> tuple[int, int]:
-    probe = make_replayed()
-    period = probe.period_s
+    period = make_replayed().period_s
     cycles, origin = _realtime_cycles(rec, period)
     pace = rec.pace
+    slack = _slack(period, pace)
     timing.cycles = len(cycles)
-    timing.clock_origin_lag_s = float(cycles[0].outputs[0][1].timestamp) - cycles[0].deadline
+    timing.clock_origin_lag_s = float(cycles[0].outputs[0][1].timestamp) - cycles[0].read
+    timing.skipped_deadlines = sum(b.n - a.n - 1 for a, b in itertools.pairwise(cycles))
 
     def nominal(ts: float, t: float, period: float) -> float:
         return min(t, (ts - origin) * pace)
@@ -434,27 +533,29 @@ def _replay_realtime(
     def early(ts: float, t: float, period: float) -> float:
         return t - period
 
-    outs, fed, core, changed = _run_realtime(rec, make_recorded, cycles, nominal,
-                                             resolve=resolve, timing=timing)
-    plan = [_Cycle(c.n, c.t, c.deadline, c.outputs, f) for c, f in zip(cycles, fed)]
-    if what_if:
-        outs, _, core, _ = _run_realtime(rec, make_replayed, plan, nominal)
-    variants = [_run_realtime(rec, make_replayed, plan, s)[0] for s in (late, early)]
-    deferred = _run_realtime(rec, make_replayed, _deferred_plan(plan, rec, period), nominal)[0]
+    if resolve:
+        plan, changed = _resolve(rec, make_recorded, cycles, nominal, timing, slack)
+    else:
+        plan, changed = _fixed_plan(cycles, "read", slack), set()
+    main = _Pass(rec, make_replayed, cycles, nominal)
+    outs = main.planned(plan)
+    variants = [_Pass(rec, make_replayed, cycles, s).planned(plan) for s in (late, early)]
+    variants += [_Pass(rec, make_replayed, cycles, nominal).planned(_fixed_plan(cycles, r, slack))
+                 for r in ("log", "window")]
     t0 = rec.t0
     stamp_dep: set[str] = set()
     cycle_dep: set[str] = set(changed)
-    for ci, cyc in enumerate(plan):
+    for ci, cyc in enumerate(cycles):
         recorded = [m for _, m in cyc.outputs]
         index = {id(m): i for i, m in cyc.outputs}
-        alts = [pair_by_message(recorded, v[ci], rec.name_of) for v in (*variants, deferred)]
+        alts = [pair_by_message(recorded, v[ci], rec.name_of) for v in variants]
         for j, (name, r, p) in enumerate(pair_by_message(recorded, outs[ci], rec.name_of)):
             i = index.get(id(r), -1) if r is not None else (
                 cyc.outputs[0][0] if cyc.outputs else -1)
             alternatives = [a[j][2] if j < len(a) and a[j][0] == name else None for a in alts]
             if p is not None:
-                stamp_dep.update(_changed_signals(rec, p, alternatives[:2]))
-                cycle_dep.update(_changed_signals(rec, p, alternatives[2:]))
+                stamp_dep |= _changed_signals(rec, p, alternatives[:2])
+                cycle_dep |= _changed_signals(rec, p, alternatives[2:])
             comp.frame(cyc.t, name, r, p,
                        {"cycle": cyc.n, "log_index": i, "log_time_s": _log_time(rec, i, t0)},
                        alternatives=alternatives)
@@ -463,33 +564,16 @@ def _replay_realtime(
     for name in sorted(stamp_dep):
         timing.dependent.setdefault(name, []).append(REASON_STAMPS)
     timing.note = (
-        "realtime: inputs fed in log order to the cycle whose frames follow them; "
-        f"{timing.ambiguous_cycles} cycle(s) had inputs between their deadline and their "
-        f"frames, {timing.resolved_cycles} needed one deferred to the next cycle, "
-        f"{timing.unresolved_cycles} matched no assignment")
-    return len(cycles), core.frames_fed
+        "realtime: cycles at the ECU's frames, their deadlines from its scheduler "
+        f"({timing.skipped_deadlines} deadline(s) skipped after overruns); inputs cut at "
+        f"each cycle's read time; {timing.ambiguous_cycles} cycle(s) had inputs near it, "
+        f"{timing.resolved_cycles} needed another cut to reproduce the recorded frames, "
+        f"{timing.unresolved_cycles} matched no cut")
+    return len(cycles), main.core.frames_fed
 
 
-def _deferred_plan(plan: list[_Cycle], rec: Recording, period: float) -> list[_Cycle]:
-    """The plan with every input logged after its cycle's deadline read one cycle later."""
-    slack = _DEADLINE_SLACK * period / rec.pace
-    out: list[_Cycle] = []
-    carry: list[tuple[int, can.Message]] = []
-    for c in plan:
-        cut = len(c.inputs) - _late_suffix(c.inputs, c.deadline - slack)
-        out.append(_Cycle(c.n, c.t, c.deadline, c.outputs, carry + c.inputs[:cut]))
-        carry = c.inputs[cut:]
-    return out
-
-
-def _late_suffix(inputs: Sequence[tuple[int, can.Message]], after: float) -> int:
-    """How many of the last inputs were logged at or after ``after`` (wall s)."""
-    n = 0
-    for _, m in reversed(inputs):
-        if float(m.timestamp) < after:
-            break
-        n += 1
-    return n
+def _slack(period: float, pace: float) -> float:
+    return min(_DEADLINE_SLACK_S, 0.25 * period / pace)
 
 
 def _changed_signals(
@@ -561,7 +645,6 @@ def replay_ecu(
     if calibration is not None:
         scen = recorded_scen.with_values({"ecu.calibration": calibration})
     cls = load_ecu_class(ecu_class) if isinstance(ecu_class, str) else ecu_class
-    what_if = calibration is not None or cls is not None
     tag = Path(calibration).stem if calibration is not None else (
         cls.__name__ if cls is not None else None)
     dt = rec.dt_s
@@ -578,8 +661,8 @@ def replay_ecu(
         timing.note = "lockstep: simulated time; nothing depends on wall timing"
         cycles, fed = _replay_lockstep(rec, probe, comp)
     else:
-        cycles, fed = _replay_realtime(rec, make_recorded, make_replayed, what_if, comp,
-                                       timing, resolve=resolve)
+        cycles, fed = _replay_realtime(rec, make_recorded, make_replayed, comp, timing,
+                                       resolve=resolve)
     comparison = comp.result()
     for name in timing.dependent:
         if name in comparison.signals:

@@ -30,6 +30,7 @@ later than its stamp says: that is wall timing, and the verdict notes it.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections import defaultdict, deque
 from collections.abc import Mapping, Sequence
@@ -57,6 +58,12 @@ __all__ = ["PlantReplayResult", "replay_plant", "write_plant_verdict"]
 
 SKIP_COLUMNS = ("wall_time_s",)
 """Truth columns never compared (the wall clock of the run)."""
+READ_DELAY_S = 10e-6
+"""Realtime: the plant reads its queue this soon after waking up (a command stamped later
+is taken for the next tick unless the recorded truth says otherwise)."""
+_AMBIGUOUS_S = 50e-6
+"""Realtime: a command stamped after a wake-up but before the plant's frames of that tick
+(or this soon after a wake-up without frames) may have been read at it."""
 
 
 @dataclass
@@ -165,8 +172,14 @@ def _replay_lockstep(rec: Recording, core: PlantCore, comp: Comparator
     return n, commands, rows
 
 
+def _snapshot(core: PlantCore) -> PlantCore:
+    """A deep copy of the plant's state (system and codec shared, not copied)."""
+    memo: dict[int, Any] = {id(core.codec): core.codec, id(core.system): core.system}
+    return copy.deepcopy(core, memo)
+
+
 def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
-                     ) -> tuple[int, int, list[Sequence[float]]]:
+                     ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
     wall = rec.truth.get("wall_time_s")
     if wall is None or not len(wall):
         raise RecordingError(
@@ -174,33 +187,108 @@ def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
             "wake-up times (plant_truth.csv's wall_time_s) to know when each command was "
             "read; expected a run folder with plant_truth.csv")
     dt, pace = rec.dt_s, rec.pace
-    n = len(wall)
-    epoch0 = float(wall[0])
-    sil = {rec.codec.frame_id(x) for x in rec.codec.message_names if x.startswith("SIL_")}
-    plant_ids = rec.plant_ids
-    commands_at: dict[int, list[can.Message]] = defaultdict(list)
-    recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
     wall_arr = np.asarray(wall, float)
+    n = len(wall_arr)
+    epoch0 = float(wall_arr[0])
+    fields = list(core.adapter.truth_fields)
+    truth_rec = np.column_stack([np.asarray(rec.truth[f], float) if f in rec.truth
+                                 else np.full(n, np.nan) for f in fields])
+    compared = [j for j, f in enumerate(fields) if f in rec.truth and f not in SKIP_COLUMNS]
+    sil = {rec.codec.frame_id(x) for x in rec.codec.message_names if x.startswith("SIL_")}
+    sure: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick
+    maybe: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick or the next
+    recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
+    commands_in: list[can.Message] = []
+    plant_stamps: list[float] = []
     for i, m in enumerate(rec.frames):
         aid = -1 if m.is_extended_id else m.arbitration_id
         if aid in sil:
             continue
-        if aid in plant_ids:
+        if aid in rec.plant_ids:
             recorded[rec.name_of(m)].append((i, m))
+            plant_stamps.append(float(m.timestamp))
         else:
-            k = int(np.searchsorted(wall_arr, float(m.timestamp), side="left"))
-            if k < n:
-                commands_at[k].append(m)
+            commands_in.append(m)
+    # the plant read its queue between its wake-up and its first frame of the tick
+    stamps = np.sort(np.asarray(plant_stamps, float))
+    j = np.searchsorted(stamps, wall_arr, side="left")
+    nxt = np.append(wall_arr[1:], np.inf)
+    first_sent = np.where(j < len(stamps), stamps[np.minimum(j, len(stamps) - 1)], np.inf)
+    read_by = np.where(first_sent < nxt, first_sent, wall_arr + _AMBIGUOUS_S)
+    for m in commands_in:
+        ts = float(m.timestamp)
+        k = int(np.searchsorted(wall_arr, ts, side="left"))  # first wake-up at or after it
+        if k > 0 and ts < read_by[k - 1]:
+            maybe[k - 1].append(m)  # arrived after a wake-up, before that tick's frames
+        elif k < n:
+            sure[k].append(m)
+    stats = {"ambiguous_ticks": 0, "resolved_ticks": 0, "unresolved_ticks": 0}
     t0 = rec.t0
     rows: list[Sequence[float]] = []
     commands = 0
-    for k in range(n):
+    late: list[can.Message] = []
+
+    def tick(c: PlantCore, k: int, msgs: list[can.Message]
+             ) -> tuple[list[can.Message], tuple[float, ...]]:
         t = k * dt
-        for m in commands_at.get(k, ()):
-            core.receive(m, min(t, (float(m.timestamp) - epoch0) * pace))
-            commands += 1
-        core.latch(t)
-        out = core.frames(k, core.schedule.due_on_clock(t))
+        for m in msgs:
+            c.receive(m, min(t, (float(m.timestamp) - epoch0) * pace))
+        c.latch(t)
+        out = c.frames(k, c.schedule.due_on_clock(t))
+        return out, tuple(c.truth())
+
+    def matches(k: int, out: list[can.Message], row: tuple[float, ...]) -> bool:
+        if k >= len(truth_rec):
+            return True
+        got = np.array([float(f"{row[j]:.9g}") for j in compared])
+        want = truth_rec[k, compared]
+        if not np.array_equal(got, want, equal_nan=True):
+            return False
+        seen: dict[str, int] = defaultdict(int)
+        for p in out:
+            name = rec.name_of(p)
+            q = recorded.get(name)
+            j = seen[name]
+            seen[name] += 1
+            if q is None or j >= len(q) or bytes(q[j][1].data) != bytes(p.data):
+                return False
+        return True
+
+    for k in range(n):
+        fixed = late + sure.get(k, [])
+        amb = maybe.get(k, [])
+        if amb:
+            stats["ambiguous_ticks"] += 1
+            nominal_now = [m for m in amb
+                           if float(m.timestamp) - wall_arr[k] <= READ_DELAY_S]
+            options = [nominal_now, amb if len(nominal_now) < len(amb) else []]
+            if options[1] == options[0]:
+                options = options[:1]
+            before = _snapshot(core)
+            chosen = None
+            for opt in options:
+                trial = _snapshot(before)
+                now = sorted(fixed + opt, key=lambda m: float(m.timestamp))
+                out, row = tick(trial, k, now)
+                if matches(k, out, row):
+                    chosen = (trial, out, row, opt)
+                    break
+            if chosen is None:
+                stats["unresolved_ticks"] += 1
+                trial = _snapshot(before)
+                opt = options[0]
+                out, row = tick(trial, k, sorted(fixed + opt, key=lambda m: float(m.timestamp)))
+                chosen = (trial, out, row, opt)
+            elif chosen[3] is not options[0]:
+                stats["resolved_ticks"] += 1
+            core, out, row, opt = chosen
+            late = [m for m in amb if m not in opt]
+            commands += len(fixed) + len(opt)
+        else:
+            out, row = tick(core, k, fixed)
+            late = []
+            commands += len(fixed)
+        t = k * dt
         for p in out:
             name = rec.name_of(p)
             q = recorded.get(name)
@@ -208,14 +296,14 @@ def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
             i = r[0] if r is not None else -1
             comp.frame(t, name, r[1] if r is not None else None, p,
                        {"tick": k, "log_index": i, "log_time_s": _log_time(rec, i, t0)})
-        rows.append(tuple(core.truth()))
+        rows.append(row)
         core.step()
     t_end = (n - 1) * dt
     for name, q in recorded.items():
         for i, m in q:
             comp.frame(t_end, name, m, None, {"log_index": i,
                                               "log_time_s": _log_time(rec, i, t0)})
-    return n, commands, rows
+    return n, commands, rows, stats
 
 
 def _log_time(rec: Recording, i: int, t0: float) -> float | None:
@@ -264,10 +352,12 @@ def replay_plant(
         n, commands, rows = _replay_lockstep(rec, core, comp)
         note = "lockstep: commands of tick k's answer latched for tick k+1"
     else:
-        n, commands, rows = _replay_realtime(rec, core, comp)
-        note = ("realtime: each command read at the first tick woken at or after its "
-                "receive stamp; a command within microseconds of a wake-up may have been "
-                "read one tick later (wall timing)")
+        n, commands, rows, st = _replay_realtime(rec, core, comp)
+        note = ("realtime: each command read at the first tick woken up after its receive "
+                f"stamp; at {st['ambiguous_ticks']} tick(s) a command came between the "
+                "wake-up and the plant's frames (read then or a tick later: wall timing), "
+                f"{st['resolved_ticks']} needed the other tick to reproduce the recorded "
+                f"truth, {st['unresolved_ticks']} matched neither")
     truth_compared = bool(rec.truth)
     if truth_compared:
         replayed = np.asarray(rows, float).reshape(len(rows), len(fields))
