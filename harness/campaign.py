@@ -386,31 +386,29 @@ def _is_dist(v: Any) -> bool:
 
 
 def _flatten(table: Any, where: str, src: str, *, leaf: Callable[[Any], bool]) -> dict[str, Any]:
-    """``{driver = {amplitude_deg = ...}}`` and ``{"driver.amplitude_deg" = ...}`` → dotted keys."""
+    """``{driver = {amplitude_deg = ...}}`` and ``{"driver.amplitude_deg" = ...}`` → dotted keys.
+
+    Whether a key names a scenario value is :meth:`Scenario.with_values`' to judge
+    (at :func:`expand`), so a deeper key works as soon as the scenario takes it.
+    """
     if not isinstance(table, Mapping):
         raise CampaignError(f"{src}: {where} must be a table, got {table!r}")
     out: dict[str, Any] = {}
 
-    def put(key: str, value: Any) -> None:
-        head, dot, rest = key.partition(".")
-        if not head or (dot and (not rest or "." in rest)):
-            raise CampaignError(f"{src}: {where}: bad key {key!r}; expected a scenario key "
-                                "'table.key' or a [scenario] key")
-        if key in out:
-            raise CampaignError(f"{src}: {where}: key {key!r} given twice")
-        out[key] = value
+    def walk(sub: Mapping[str, Any], prefix: str) -> None:
+        for key, value in sub.items():
+            full = f"{prefix}{key}"
+            if not key or any(not part for part in full.split(".")):
+                raise CampaignError(f"{src}: {where}: bad key {full!r}; expected a scenario "
+                                    "key 'table.key' or a [scenario] key")
+            if isinstance(value, Mapping) and not leaf(value):
+                walk(value, f"{full}.")
+            elif full in out:
+                raise CampaignError(f"{src}: {where}: key {full!r} given twice")
+            else:
+                out[full] = value
 
-    for key, value in table.items():
-        if isinstance(value, Mapping) and not leaf(value):
-            if "." in key:
-                raise CampaignError(f"{src}: {where}.{key} must be a value, got a table")
-            for sub, v in value.items():
-                if isinstance(v, Mapping) and not leaf(v):
-                    raise CampaignError(f"{src}: {where}.{key}.{sub}: too deep; expected "
-                                        "'table.key' (scenario tables hold no sub-tables)")
-                put(f"{key}.{sub}", v)
-        else:
-            put(key, value)
+    walk(table, "")
     return out
 
 
@@ -503,7 +501,9 @@ def _sweep(i: int, table: Any, src: str, default_scenarios: tuple[str, ...] | No
         if len({_canonical(x) for x in values}) != len(values):
             raise CampaignError(f"{src}: {where} grid.{key} lists a value twice: {values!r}")
         grid[key] = tuple(values)
-    random_raw = _flatten(table.get("random", {}), f"{where} random", src, leaf=_is_dist)
+    # a table of distributions is a scenario table; anything else a (maybe bad) distribution
+    random_raw = _flatten(table.get("random", {}), f"{where} random", src, leaf=lambda v: (
+        _is_dist(v) or not all(isinstance(x, Mapping) for x in v.values())))
     rand = {k: _distribution(v, f"{where} random.{k}", src) for k, v in random_raw.items()}
     for a, b, an, bn in ((fixed, grid, "set", "grid"), (fixed, rand, "set", "random"),
                          (grid, rand, "grid", "random")):
