@@ -114,12 +114,21 @@ class EcuSpec:
 class FaultSpec:
     """``[faults]``: fault injection.
 
-    ``ecu_kill_at_s``: the ECU process kills itself with SIGKILL when the run
-    time reaches this value, like a crashed ECU (lockstep: simulated time;
-    realtime: time since the plant's first frame reached the ECU).
-    ``drop_frame``/``drop_at_s``: the plant omits one transmission of that
-    frame at that time (lockstep: detected and recovered by retransmission;
-    realtime: seen by the ECU as a counter jump).
+    Attributes
+    ----------
+    ecu_kill_at_s : float or None
+        The ECU process kills itself with SIGKILL when the run time reaches
+        this value, s, like a crashed ECU (lockstep: simulated time; realtime:
+        time since the plant's first frame reached the ECU); inside the run
+        (0, duration_s). Not honoured on the ``virtual`` bus, where the ECU is
+        a thread of the launcher.
+    drop_frame : str or None
+        A DBC message the plant sends: one transmission of it is omitted at
+        ``drop_at_s`` (lockstep: detected and recovered by retransmission;
+        realtime: seen by the ECU as a counter jump). Given together with
+        ``drop_at_s``.
+    drop_at_s : float or None
+        Time of that omission, s (the first transmission at or after it).
     """
 
     ecu_kill_at_s: float | None = None
@@ -149,7 +158,14 @@ class Criteria:
 
 @dataclass(frozen=True, slots=True)
 class CompareSpec:
-    """``[compare]``: a second scenario run after this one, for side-by-side figures."""
+    """``[compare]``: a second scenario run after this one, for side-by-side figures.
+
+    Attributes
+    ----------
+    scenario : str
+        Bundled name or path of the scenario run after this one (into
+        ``compare/`` of the run folder); required when the table is given.
+    """
 
     scenario: str = ""
 
@@ -166,8 +182,19 @@ class Scenario:
 
     Attributes
     ----------
-    name, system, duration_s, description, source
-        The ``[scenario]`` table and where it came from.
+    name : str
+        ``[scenario] name``: names the run (run folder, summary); required.
+    system : str
+        ``[scenario] system``: a name of the System registry
+        (:func:`steer_sil.harness.systems.available`); required.
+    duration_s : float
+        ``[scenario] duration_s``: simulated time of the run, s, in (0, 3600];
+        required.
+    description : str
+        ``[scenario] description``: one line (``steer-sil scenarios`` shows it).
+    source : str
+        Where the scenario came from (a path, ``<bundled>/NAME.toml``,
+        ``<mapping>``); not a key.
     ecu, faults, criteria, compare
         The harness tables.
     system_criteria : object
