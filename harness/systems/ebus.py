@@ -32,11 +32,18 @@ __all__ = ["EBUS", "EbusCriteria", "EbusSpec", "EbusSystem"]
 
 @dataclass(frozen=True, slots=True)
 class EbusSpec:
-    """``[ebus]``: the electric-bus steering drive (paper 001).
+    """``[ebus]``: the electric-bus steering drive (paper 001); required.
 
-    ``gear``: the split of i_s into reducer × steering gear, ``"12x4"``, ``"8x6"``
-    or ``"8x5"``; ``driver_torque_Nm`` (T_k) is applied to the steering wheel from
-    ``torque_start_s`` on (the paper's turn in place: 20 N·m).
+    Attributes
+    ----------
+    gear : str
+        The split of i_s into reducer × steering gear: ``"12x4"``, ``"8x6"`` or
+        ``"8x5"``.
+    driver_torque_Nm : float
+        T_k applied to the steering wheel, N·m, 0 < |T_k| ≤ 100 (the paper's
+        turn in place: 20 N·m).
+    torque_start_s : float
+        Time from which T_k is applied, s, inside the run [0, duration_s).
     """
 
     gear: str = "12x4"
@@ -69,7 +76,7 @@ class EbusSystem(EpsSystem):
     dbc = "ebus"
     sections: Sequence[Section] = (
         Section("ebus", EbusSpec, optional=True,
-                description="the drive: gear split, driver torque, its start"),
+                description="required: the drive: gear split, driver torque, its start"),
     )
     ecu_options: type | None = EpsEcuOptions
     criteria: type = EbusCriteria

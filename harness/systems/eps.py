@@ -58,11 +58,40 @@ class DriverSpec:
     ``kind = "preview"``: paper 000's driver model, eqs 3–6: a preview trace
     controller follows the track's target trace and sets the steering-wheel
     angle the hand tracks; a P speed controller (k_A, N·m per m/s) holds
-    ``target_speed_kph``. Gains left out take the defaults of
-    :class:`steer_sil.plant.driver.PreviewDriverParams`.
+    ``target_speed_kph``. Gains left out take the values of
+    :data:`steer_sil.plant.driver.COMPACT_CAR_PREVIEW` (and k_A that of
+    :class:`steer_sil.plant.car.CarParams`). Needs a ``[vehicle]`` and a
+    ``[track]`` table.
 
-    ``max_hand_torque_Nm`` (both kinds): the most torque the driver's hand puts
-    on the rim (default 15 N·m).
+    Attributes
+    ----------
+    kind : str
+        ``"sine"`` or ``"preview"``.
+    amplitude_deg : float
+        Sine: amplitude of the steering-wheel angle reference, deg, within ±1080.
+    frequency_hz : float
+        Sine: frequency, Hz, in (0, 10].
+    start_s : float
+        Sine: time the sine starts, s, ≥ 0.
+    fade_in_s : float
+        Sine: length of the raised-cosine fade-in, s, ≥ 0 (0: none).
+    target_speed_kph : float or None
+        Preview: desired speed v_soll of the speed controller (eq. 6), km/h,
+        in [0, 250]; required with ``kind = "preview"``.
+    speed_gain_Nm_s_m : float or None
+        Preview: k_A of eq. 6, drive torque per m/s of speed error, N·m·s/m
+        (not set: 600).
+    t_theta_s : float or None
+        Preview: time constant t_Θ of eq. 5, s (not set: 0.1).
+    k_psi : float or None
+        Preview: k_ψ of eq. 5, rad per rad of direction deviation (not set: 10).
+    k_d_rad_m : float or None
+        Preview: k_d of eq. 5, rad per m of lateral deviation (not set: 0.1).
+    preview_distance_m : float or None
+        Preview: preview distance s_V along the trace, m (not set: 12).
+    max_hand_torque_Nm : float or None
+        Both kinds: the most torque the driver's hand puts on the rim, N·m, in
+        (0, 100] (not set: 15).
     """
 
     kind: str = "sine"
@@ -83,8 +112,12 @@ class DriverSpec:
 class VehicleSpec:
     """``[vehicle]`` (absent: the car is parked and only steers).
 
-    ``preset``: a vehicle of :mod:`steer_sil.plant.vehicle` (``"touran"``);
-    ``initial_speed_kph``: speed at t = 0 (the run starts on the move).
+    Attributes
+    ----------
+    preset : str
+        A vehicle of :mod:`steer_sil.plant.vehicle` by name: ``"touran"``.
+    initial_speed_kph : float
+        Speed at t = 0, km/h, in [0, 250] (the run starts on the move).
     """
 
     preset: str = "touran"
@@ -95,7 +128,15 @@ class VehicleSpec:
 class TrackSpec:
     """``[track]``: the course, ``kind = "iso3888-1"`` (double lane change).
 
-    ``entry_m``: straight before lane A; ``exit_m``: run-out after lane C.
+    Attributes
+    ----------
+    kind : str
+        ``"iso3888-1"``: the ISO 3888-1 double lane change, lanes from the
+        vehicle's width.
+    entry_m : float
+        Straight before lane A, m, ≥ 10.
+    exit_m : float
+        Run-out after lane C, m, ≥ 15.
     """
 
     kind: str = "iso3888-1"
@@ -105,7 +146,16 @@ class TrackSpec:
 
 @dataclass(frozen=True, slots=True)
 class PlantSpec:
-    """``[plant]``: vehicle speed (km/h, constant, parked car) and integrator substeps."""
+    """``[plant]``: vehicle speed (km/h, constant, parked car) and integrator substeps.
+
+    Attributes
+    ----------
+    vehicle_speed_kph : float
+        Speed the gateway reports for a parked car (no ``[vehicle]``), km/h, in
+        [0, 250]; the load stays the parking torque. Ignored with a ``[vehicle]``.
+    substeps : int
+        RK4 steps per 1 ms tick, 1..100.
+    """
 
     vehicle_speed_kph: float = 0.0
     substeps: int = 4
@@ -113,7 +163,13 @@ class PlantSpec:
 
 @dataclass(frozen=True, slots=True)
 class EpsEcuOptions:
-    """The EPS ECU's own ``[ecu]`` keys: ``assist`` (False: flux held, no torque)."""
+    """The EPS ECU's own ``[ecu]`` keys.
+
+    Attributes
+    ----------
+    assist : bool
+        False: the ECU holds the flux and commands no torque (ASSIST_OFF).
+    """
 
     assist: bool = True
 

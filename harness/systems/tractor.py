@@ -1,6 +1,6 @@
 """System ``tractor``: electro-hydraulic autosteering of a tractor (paper 002).
 
-Qiu, Zhang, Dickson & Pierce (ASAE 1999): a dual-coil PWM proportional valve,
+Qiu, Zhang, Reid & Wu (ASAE paper 993076, 1999): a dual-coil PWM proportional valve,
 its spool and orifices, two single-rod cylinders and the spatial steering
 linkage, read back by a wheel-angle potentiometer; the autosteer ECU closes the
 Ackermann-angle loop with PWM duties (PI on a filtered Smith predictor with
@@ -57,12 +57,20 @@ __all__ = [
 
 @dataclass(frozen=True, slots=True)
 class TractorSpec:
-    """``[tractor]``: the tractor plant.
+    """``[tractor]``: the tractor plant; required.
 
-    ``model``: ``"nonlinear"`` (PWM, coil, spool, orifices, cylinders, linkage)
-    or ``"linear"`` (the paper's Fig. 7 model). ``ground_speed_kph``: field speed.
-    ``load``: the wheel–ground load law of :mod:`steer_sil.plant.tractor`
-    (``"none"`` or ``"field"``); ``load_scale``: a factor on it.
+    Attributes
+    ----------
+    model : str
+        ``"nonlinear"`` (PWM, coil, spool, orifices, cylinders, linkage) or
+        ``"linear"`` (the paper's Fig. 7 model).
+    ground_speed_kph : float
+        Field speed, km/h, in [0, 60].
+    load : str
+        The wheel–ground load law of :mod:`steer_sil.plant.tractor`: ``"none"``
+        or ``"field"``.
+    load_scale : float
+        A factor on that load, in [0, 10].
     """
 
     model: str = "nonlinear"
@@ -73,7 +81,7 @@ class TractorSpec:
 
 @dataclass(frozen=True, slots=True)
 class GuidanceSpec:
-    """``[guidance]``: what the SIL/guidance node sends to the ECU (``GUI_SetPoint``).
+    """``[guidance]``: what the SIL/guidance node sends to the ECU (``GUI_SetPoint``); required.
 
     ``kind = "open-loop-step"``: until ``start_s`` closed loop to
     ``preposition_deg`` (the wheels are brought to the start angle), then
@@ -84,6 +92,28 @@ class GuidanceSpec:
     ``[t_s, angle_deg]`` steps (held until the next), and an optional
     sine ``sine_amplitude_deg``·sin(2π·``sine_frequency_hz``·(t − ``sine_start_s``))
     from ``sine_start_s`` on (added to the last step's value).
+
+    Attributes
+    ----------
+    kind : str
+        ``"open-loop-step"`` or ``"set-points"``.
+    voltage_V : float
+        Open-loop step: the test input voltage u, V, in [−10, 10] (u > 0 steers left).
+    start_s : float
+        Open-loop step: time of the step, s, inside the run [0, duration_s).
+    preposition_deg : float
+        Open-loop step: angle the wheels are brought to before the step, deg,
+        within ±19.
+    set_points : list of [float, float]
+        Set-points: ``[t_s, angle_deg]`` pairs, times increasing inside the run,
+        angles within ±19 deg (the field tests' range); with ``kind =
+        "set-points"`` this or a sine is needed.
+    sine_start_s : float or None
+        Set-points: start of the added sine, s (not set: no sine).
+    sine_amplitude_deg : float
+        Set-points: amplitude of the sine, deg, within ±19.
+    sine_frequency_hz : float
+        Set-points: frequency of the sine, Hz, in (0, 2].
     """
 
     kind: str = "open-loop-step"
@@ -158,9 +188,10 @@ class TractorSystem:
     row_message = "WAS_Angle"
     sections: Sequence[Section] = (
         Section("tractor", TractorSpec, optional=True,
-                description="the plant: model, ground speed, wheel load"),
+                description="required: the plant: model, ground speed, wheel load"),
         Section("guidance", GuidanceSpec, optional=True,
-                description="what the guidance node sends: open-loop steps or set-points"),
+                description="required: what the guidance node sends: open-loop steps or "
+                "set-points"),
     )
     ecu_options: type | None = None
     criteria: type = TractorCriteria
