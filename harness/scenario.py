@@ -200,7 +200,10 @@ class Scenario:
     system_criteria : object
         The system's ``[criteria]`` keys (its ``criteria`` dataclass).
     timing : mapping or None
-        The ``[timing]`` table as given (checked by the timing analyser).
+        The ``[timing]`` table as given: bus timing limits with the keys of a
+        ``steer-sil timing --limits`` file (:mod:`steer_sil.harness.timing_limits`)
+        under ``timing.``, validated at load and judged on the run's bus log in
+        realtime runs (a lockstep log carries simulated time: nothing to judge).
     sections : mapping
         The system's tables by name (optional ones absent: None).
     data : mapping
