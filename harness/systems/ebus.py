@@ -76,7 +76,7 @@ class EbusSystem(EpsSystem):
     dbc = "ebus"
     sections: Sequence[Section] = (
         Section("ebus", EbusSpec, optional=True,
-                description="required: the drive: gear split, driver torque, its start"),
+                description="the drive: gear split, driver torque, its start"),
     )
     ecu_options: type | None = EpsEcuOptions
     criteria: type = EbusCriteria

@@ -188,10 +188,9 @@ class TractorSystem:
     row_message = "WAS_Angle"
     sections: Sequence[Section] = (
         Section("tractor", TractorSpec, optional=True,
-                description="required: the plant: model, ground speed, wheel load"),
+                description="the plant: model, ground speed, wheel load"),
         Section("guidance", GuidanceSpec, optional=True,
-                description="required: what the guidance node sends: open-loop steps or "
-                "set-points"),
+                description="what the guidance node sends: open-loop steps or set-points"),
     )
     ecu_options: type | None = None
     criteria: type = TractorCriteria
