@@ -59,6 +59,7 @@ from dataclasses import dataclass, fields
 
 __all__ = [
     "COUNTER_MODULUS",
+    "PROFILE_OF",
     "E2EMonitor",
     "E2EStateMachine",
     "E2EStatus",

@@ -216,7 +216,9 @@ class TorqueLimiter:
         request_Nm : float
             m*_E asked by the control law, N·m.
         hand_torque_Nm : float
-            Last valid hand torque M_H, N·m (positive = to the left).
+            Last valid hand torque M_H, N·m (positive = to the left). During a
+            TAS_Torque fault it is the value frozen at the fault, the same one
+            the frozen ramp-down support was computed from, so the two agree.
         """
         t_max = self._max
         m = request_Nm
