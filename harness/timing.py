@@ -29,7 +29,8 @@ violation
     violation; gaps are compared with a tolerance of :data:`TOLERANCE_S`
     (0.5 µs: candump and ASC logs store 1 µs, and float64 epoch stamps of
     ~1.7e9 s resolve 0.24 µs), i.e. late iff ``g > U + tol``, early iff
-    ``g < L - tol``. A mid-log timeout is also a late violation.
+    ``g < L - tol``. A mid-log timeout is also a late violation whenever
+    ``U <= T`` (always with the defaults; a ``max_gap_ms`` above ``T`` breaks that).
 burst
     A maximal run of consecutive early gaps; its size is the number of frames
     in it (early gaps + 1). A single frame sent twice in half a cycle is a
