@@ -96,8 +96,12 @@ _GROUP_GAP = 0.5  # frames of one cycle lie within this many periods (wall, pace
 _DEADLINE_SLACK_S = 50e-6
 """Inputs logged up to this long (wall) before a cycle's estimated read time may have come
 too late for it (the estimate includes the ECU's shortest wake-to-send lag)."""
-_LOOKAHEAD = 8
-"""Cycles an ambiguous cut is followed to tell apart cuts that give the same frames."""
+_BACKTRACK_CYCLES = 40
+"""How far back (in cycles) the resolution may revisit an ambiguous cycle."""
+_BACKTRACK_BUDGET = 2000
+"""Returns to an earlier cycle in one replay at most (the search then keeps what it has)."""
+_BACKTRACK_PER_CYCLE = 32
+"""Returns at most for one cycle that no cut reproduces."""
 _READ_DELAY_S = 10e-6
 """The ECU reads its queue this soon after waking (inputs logged later go to the next cycle
 unless the recorded frames say otherwise)."""
@@ -431,6 +435,18 @@ def _fixed_plan(cycles: list[_Cycle], rule: str, slack: float) -> list[Inputs]:
     return plan
 
 
+@dataclass
+class _Decision:
+    """An ambiguous cycle on the resolution path: where to come back to."""
+
+    i: int
+    before: EcuCore
+    carry: Inputs
+    cuts: list[int]
+    next: int  # the next cut to try on coming back
+    first: list[can.Message] | None  # the frames of the likeliest cut
+
+
 def _resolve(
     rec: Recording, make: Callable[[], EcuCore], cycles: list[_Cycle], stamp: Stamp,
     timing: TimingReport, slack: float,
@@ -438,69 +454,94 @@ def _resolve(
     """The inputs per cycle that reproduce the recorded frames (see the module docstring),
     and the signals that differed where the likeliest assignment did not.
 
-    At an ambiguous cycle every cut is tried; of those that reproduce the cycle's
-    recorded frames, the one whose state goes on reproducing the next
-    :data:`_LOOKAHEAD` cycles (with their likeliest cuts) longest is kept (two cuts
-    may give the same frames but another internal state).
+    A depth-first search over the ambiguous cycles: each takes the likeliest cut that
+    reproduces its recorded frames; when a later cycle can be reproduced by no cut
+    (two cuts may give the same frames but another internal state), the search goes
+    back to the latest ambiguous cycle (at most :data:`_BACKTRACK_CYCLES` back) with a
+    cut not yet tried. Where no path reproduces a cycle, its likeliest cut is kept and
+    the cycle counts as unresolved.
     """
     p = _Pass(rec, make, cycles, stamp)
     core = p.core
-    plan: list[Inputs] = []
+    plan: list[Inputs] = [[] for _ in cycles]
+    chosen: list[int] = [0] * len(cycles)
+    firsts: dict[int, list[can.Message]] = {}
+    outs: dict[int, list[can.Message]] = {}
     carry: Inputs = []
-    changed: set[str] = set()
-    recorded_of = [[m for _, m in c.outputs] for c in cycles]
+    stack: list[_Decision] = []
+    budget = _BACKTRACK_BUDGET
+    unresolved: set[int] = set()
+    i = 0
+    resume: _Decision | None = None
 
-    def ahead(c: EcuCore, i: int, carry: Inputs) -> int:
-        """Cycles after ``i`` reproduced with the likeliest cuts."""
-        n = 0
-        for j in range(i + 1, min(len(cycles), i + 1 + _LOOKAHEAD)):
-            cyc = cycles[j]
-            pending = carry + cyc.logged
-            cut = _candidates(pending, cyc.read, slack)[0]
-            if not _same_bytes(recorded_of[j], p.run(c, cyc, pending[:cut]), rec.name_of):
-                break
-            carry = pending[cut:]
-            n += 1
-        return n
+    def back(at: int) -> _Decision | None:
+        nonlocal budget
+        while stack and budget > 0:
+            d = stack[-1]
+            if at - d.i > _BACKTRACK_CYCLES:
+                stack.clear()
+                return None
+            if d.next < len(d.cuts):
+                budget -= 1
+                return stack.pop()
+            stack.pop()
+        return None
 
-    for i, cyc in enumerate(cycles):
-        pending = carry + cyc.logged
-        cuts = _candidates(pending, cyc.read, slack)
-        recorded = recorded_of[i]
-        if len(cuts) == 1:
-            p.run(core, cyc, pending[:cuts[0]])
-            plan.append(pending[:cuts[0]])
-            carry = pending[cuts[0]:]
-            continue
-        timing.ambiguous_cycles += 1
-        before = _snapshot(core)
-        best: tuple[int, int, EcuCore, list[can.Message]] | None = None
-        first: list[can.Message] | None = None
-        for cut in cuts:
-            trial = _snapshot(before)
-            out = p.run(trial, cyc, pending[:cut])
-            if first is None:
-                first = out
-            if not _same_bytes(recorded, out, rec.name_of):
-                continue
-            score = ahead(_snapshot(trial), i, pending[cut:])
-            if best is None or score > best[1]:
-                best = (cut, score, trial, out)
-            if score >= _LOOKAHEAD:
-                break
-        if best is None:
-            timing.unresolved_cycles += 1
-            chosen = cuts[0]
-            core = before
-            p.run(core, cyc, pending[:chosen])
+    tries: dict[int, int] = {}
+    while i < len(cycles):
+        cyc = cycles[i]
+        recorded = [m for _, m in cyc.outputs]
+        if resume is not None:
+            d, resume = resume, None
+            carry_in = d.carry
+            pending = carry_in + cyc.logged
+            cuts, start, before, first = d.cuts, d.next, d.before, d.first
         else:
-            chosen, _, core, out = best
-            if chosen != cuts[0]:
-                timing.resolved_cycles += 1
-                assert first is not None
-                changed |= _differing(rec, first, out)
-        plan.append(pending[:chosen])
-        carry = pending[chosen:]
+            carry_in = carry
+            pending = carry_in + cyc.logged
+            cuts = _candidates(pending, cyc.read, slack)
+            start, first = 0, None
+            before = _snapshot(core) if len(cuts) > 1 else core
+        taken: tuple[int, EcuCore, list[can.Message]] | None = None
+        for ci in range(start, len(cuts)):
+            trial = _snapshot(before) if len(cuts) > 1 else before
+            out = p.run(trial, cyc, pending[:cuts[ci]])
+            if ci == 0:
+                first = out
+            if _same_bytes(recorded, out, rec.name_of):
+                taken = (ci, trial, out)
+                break
+        if taken is None and i not in unresolved \
+                and tries.get(i, 0) < _BACKTRACK_PER_CYCLE:
+            tries[i] = tries.get(i, 0) + 1
+            d2 = back(i)
+            if d2 is not None:
+                i, resume = d2.i, d2
+                continue
+            unresolved.add(i)
+        if taken is None:  # keep the likeliest cut
+            trial = _snapshot(before) if len(cuts) > 1 else before
+            taken = (0, trial, p.run(trial, cyc, pending[:cuts[0]]))
+            stack.clear()
+        ci, core, out = taken
+        if len(cuts) > 1:
+            if ci + 1 < len(cuts):
+                stack.append(_Decision(i, before, carry_in, cuts, ci + 1, first))
+            if first is not None:
+                firsts[i] = first
+        chosen[i] = ci
+        outs[i] = out
+        plan[i] = pending[:cuts[ci]]
+        carry = pending[cuts[ci]:]
+        i += 1
+    changed: set[str] = set()
+    for i, ci in enumerate(chosen):
+        if ci and i in firsts:
+            timing.resolved_cycles += 1
+            changed |= _differing(rec, firsts[i], outs[i])
+    timing.unresolved_cycles = len(unresolved)
+    timing.ambiguous_cycles = len(firsts) + sum(
+        1 for i in unresolved if i not in firsts)
     return plan, changed
 
 

@@ -61,6 +61,8 @@ SKIP_COLUMNS = ("wall_time_s",)
 READ_DELAY_S = 10e-6
 """Realtime: the plant reads its queue this soon after waking up (a command stamped later
 is taken for the next tick unless the recorded truth says otherwise)."""
+_LOOKAHEAD = 3
+"""Realtime: ticks an assignment is followed to tell apart those with the same truth row."""
 _AMBIGUOUS_S = 50e-6
 """Realtime: a command stamped after a wake-up but before the plant's frames of that tick
 (or this soon after a wake-up without frames) may have been read at it."""
@@ -178,6 +180,10 @@ def _snapshot(core: PlantCore) -> PlantCore:
     return copy.deepcopy(core, memo)
 
 
+def _by_stamp(msgs: list[can.Message]) -> list[can.Message]:
+    return sorted(msgs, key=lambda m: float(m.timestamp))
+
+
 def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
                      ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
     wall = rec.truth.get("wall_time_s")
@@ -237,13 +243,13 @@ def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
         out = c.frames(k, c.schedule.due_on_clock(t))
         return out, tuple(c.truth())
 
-    def matches(k: int, out: list[can.Message], row: tuple[float, ...]) -> bool:
+    def row_matches(k: int, row: tuple[float, ...]) -> bool:
         if k >= len(truth_rec):
             return True
         got = np.array([float(f"{row[j]:.9g}") for j in compared])
-        want = truth_rec[k, compared]
-        if not np.array_equal(got, want, equal_nan=True):
-            return False
+        return bool(np.array_equal(got, truth_rec[k, compared], equal_nan=True))
+
+    def frames_match(out: list[can.Message]) -> bool:
         seen: dict[str, int] = defaultdict(int)
         for p in out:
             name = rec.name_of(p)
@@ -254,34 +260,59 @@ def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
                 return False
         return True
 
+    def split(k: int, carried: list[can.Message]) -> tuple[list[list[can.Message]], list[
+            can.Message]]:
+        """The assignments to try at tick k (the likeliest first), and its fixed commands."""
+        fixed = carried + sure.get(k, [])
+        amb = maybe.get(k, [])
+        nominal_now = [m for m in amb if float(m.timestamp) - wall_arr[k] <= READ_DELAY_S]
+        options = [nominal_now]
+        if len(nominal_now) < len(amb):
+            options.append(amb)
+        elif amb:
+            options.append([])
+        return options, fixed
+
+    def score(c: PlantCore, k: int, fixed: list[can.Message], opt: list[can.Message]
+              ) -> tuple[int, list[can.Message], tuple[float, ...]]:
+        """Ticks from k on whose truth the option reproduces (likeliest choices after it)."""
+        out, row = tick(c, k, _by_stamp(fixed + opt))
+        if not (row_matches(k, row) and frames_match(out)):
+            return 0, out, row
+        good = 1
+        carried = [m for m in maybe.get(k, []) if m not in opt]
+        for j in range(k + 1, min(n, k + 1 + _LOOKAHEAD)):
+            c.step()
+            options, fx = split(j, carried)
+            _, r2 = tick(c, j, _by_stamp(fx + options[0]))
+            if not row_matches(j, r2):
+                break
+            carried = [m for m in maybe.get(j, []) if m not in options[0]]
+            good += 1
+        return good, out, row
+
     for k in range(n):
-        fixed = late + sure.get(k, [])
+        options, fixed = split(k, late)
         amb = maybe.get(k, [])
         if amb:
             stats["ambiguous_ticks"] += 1
-            nominal_now = [m for m in amb
-                           if float(m.timestamp) - wall_arr[k] <= READ_DELAY_S]
-            options = [nominal_now, amb if len(nominal_now) < len(amb) else []]
-            if options[1] == options[0]:
-                options = options[:1]
             before = _snapshot(core)
-            chosen = None
+            best: tuple[int, list[can.Message]] | None = None
             for opt in options:
-                trial = _snapshot(before)
-                now = sorted(fixed + opt, key=lambda m: float(m.timestamp))
-                out, row = tick(trial, k, now)
-                if matches(k, out, row):
-                    chosen = (trial, out, row, opt)
+                good, _, _ = score(_snapshot(before), k, fixed, opt)
+                if best is None or good > best[0]:
+                    best = (good, opt)
+                if good >= min(_LOOKAHEAD + 1, n - k):
                     break
-            if chosen is None:
+            assert best is not None
+            opt = best[1]
+            if best[0] == 0:
                 stats["unresolved_ticks"] += 1
-                trial = _snapshot(before)
                 opt = options[0]
-                out, row = tick(trial, k, sorted(fixed + opt, key=lambda m: float(m.timestamp)))
-                chosen = (trial, out, row, opt)
-            elif chosen[3] is not options[0]:
+            elif opt is not options[0]:
                 stats["resolved_ticks"] += 1
-            core, out, row, opt = chosen
+            core = before
+            out, row = tick(core, k, _by_stamp(fixed + opt))
             late = [m for m in amb if m not in opt]
             commands += len(fixed) + len(opt)
         else:
