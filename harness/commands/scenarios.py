@@ -20,9 +20,20 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``scenarios``."""
-    from steer_sil.harness.scenario import bundled_scenarios
+    from steer_sil.harness.scenario import (
+        ScenarioError,
+        bundled_scenarios,
+        load_scenario,
+        system_scenarios,
+    )
 
     items = bundled_scenarios()
+    for name, path in system_scenarios().items():  # brought by installed systems
+        if name not in items:
+            try:
+                items[name] = load_scenario(path).description
+            except ScenarioError as exc:
+                items[name] = f"(broken: {exc})"
     width = max((len(n) for n in items), default=0)
     for name, desc in items.items():
         print(f"{name:<{width}}  {desc}")
