@@ -1599,6 +1599,19 @@ class CampaignOutcome:
     notes: list[str] = field(default_factory=list)
 
 
+class _NoBar:
+    """The progress bar when none is shown."""
+
+    def update(self, n: int = 1) -> None:
+        """Nothing."""
+
+    def set_postfix(self, **kw: Any) -> None:
+        """Nothing."""
+
+    def close(self) -> None:
+        """Nothing."""
+
+
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
@@ -1747,12 +1760,19 @@ def run_campaign(
     _atomic_write(manifest_path, json.dumps(
         _manifest(spec, variants, results, old, session, run_bus), indent=1) + "\n")
 
-    from tqdm import tqdm
-
     show = progress if progress is not None else bool(getattr(sys.stderr, "isatty",
                                                               lambda: False)())
-    bar = tqdm(total=len(tasks), desc=spec.name, unit="variant", disable=not show,
-               file=sys.stderr, dynamic_ncols=True)
+    bar: Any = _NoBar()
+    if show:
+        from tqdm import tqdm
+
+        class Bar(tqdm):  # type: ignore[misc]
+            # no monitor thread (tqdm starts one per process, even for a disabled bar, and
+            # never ends it): variants finish seconds apart, nothing for it to adjust
+            monitor_interval = 0
+
+        bar = Bar(total=len(tasks), desc=spec.name, unit="variant", file=sys.stderr,
+                  dynamic_ncols=True)
     counts = {"passed": 0, "failed": 0, "error": 0}
     last_write = [time.monotonic()]
 

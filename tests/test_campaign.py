@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -516,7 +517,7 @@ from steer_sil.harness.cli import main
 
 if __name__ == "__main__":
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+                      dashboard_address=None, local_directory=sys.argv[3]) as cluster:
         rc = main(["campaign", sys.argv[1], "--out", sys.argv[2], "--scheduler",
                    cluster.scheduler_address, "--quiet"])
     sys.exit(rc)
@@ -529,9 +530,11 @@ def test_dask_local_cluster_gives_the_same_table(serial: cp.CampaignOutcome, tmp
     script = tmp_path / "dask_campaign.py"
     script.write_text(DASK_SCRIPT, encoding="utf-8")
     out = tmp_path / "dask"
-    proc = subprocess.run([sys.executable, str(script), str(serial.out_dir.parent /
-                                                            "tiny-campaign.toml"), str(out)],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    spec = serial.out_dir.parent / "tiny-campaign.toml"
+    scratch = tmp_path / "dask-scratch"  # the workers' files, not in the system's temp folder
+    proc = subprocess.run([sys.executable, str(script), str(spec), str(out), str(scratch)],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                          env={**os.environ, "DASK_TEMPORARY_DIRECTORY": str(scratch)})
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "worker thread(s) of tcp://127.0.0.1:" in proc.stdout
     assert (out / "results.csv").read_bytes() == (serial.out_dir / "results.csv").read_bytes()
@@ -759,3 +762,13 @@ def test_docs_spec_example_is_valid(tmp_path: Path) -> None:
     spec.write_text(textwrap.dedent(block), encoding="utf-8")
     variants = expand(load_campaign(spec))
     assert len(variants) > 1
+
+
+def test_progress_bar_on_request_leaves_no_thread(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    spec = load_campaign(_write_spec(tmp_path))
+    fake = Recording(fake=lambda t: VariantResult(t.variant_id, "passed", {
+        "passed": True, "reason": "ok", "criteria": [], "metrics": {}}))
+    run_campaign(spec, out_dir=tmp_path / "out", executor=fake, progress=True)
+    err = capsys.readouterr().err
+    assert "tiny: 100%" in err and "4/4" in err and "passed=4" in err
