@@ -39,8 +39,9 @@ Magnum's closed-centre pressure/flow-compensated system; flow not limited);
 tank line at ``p_T``. With meter-in and meter-out orifices of equal width in
 series and no load, the steady cylinder velocity is
 ``v ∝ √(A_in / (A_in³ + A_out³))``, so the left/right rate ratio is
-``√(A_head/A_rod)``: the preset's 50/26.9 mm cylinder gives A_head/A_rod = 1.39
-and ≈ 1.18 (the mechanical damping shifts it slightly; tuned by simulation).
+``√(A_head/A_rod)``: the preset's 50/26.9 mm cylinder gives A_head/A_rod = 1.41,
+√ = 1.19, and ≈ 1.18 in the plant (the mechanical damping shifts it slightly;
+tuned by simulation).
 
 Orifice regularisation: √ΔP has an infinite slope at ΔP = 0, which makes the
 pressure equations infinitely stiff there. The flow law used is
@@ -410,7 +411,7 @@ MAGNUM_8920_HYDRAULICS = HydraulicParams(
         c_Ns_m=280.0,  # tuned: 2 ζ ω_n m, ζ = 0.7 (paper 002 Fig. 7)
         k_N_m=1.0e4,  # estimate: 10 N/mm centring spring → 4 mm at 2 A
         F_f_N=0.5,  # estimate: spool friction with PWM dither, ≈ 1 % of the solenoid force
-        v_f_m_s=5e-3,  # estimate: tanh smoothing velocity (stable at 0.25 ms RK4)
+        v_f_m_s=5e-3,  # estimate: tanh smoothing velocity (stable at the plant's 0.5 ms RK4)
         x_overlap_m=0.2e-3,  # tuned: = steady spool travel at 0.5 V (the linear
         # model's 0.5 V dead zone, plant.tractor_linear); 0.2 mm is a typical overlap
         x_full_m=4.0e-3,  # tuned: full opening at 10 V = U_FULL (the linear saturation)

@@ -28,9 +28,10 @@ Wheel–ground load :class:`WheelLoadSpec` (``kind="field"``)::
     M_bore(v) = M_bore0 / (1 + v/v_half)          (scrub of the two front tyres)
     K_sa(v)   = K_sa,max · v/(v + v_sa)            (self-aligning, grows with speed)
 
-``M_bore0 = 2 · (2/3) μ W R`` with ``R = √(W/(π p))`` (REFERENCE.md, bore
-torque per wheel; W = 20 kN per front wheel, p = 160 kPa, μ = 0.8 → 3.9 kN·m for
-both). The fall with speed (rolling tyres need a fraction of the bore torque
+``M_bore0 = 2 · (2/3) μ W R`` with ``R = √(W/(π p))`` (the bore torque per
+wheel of docs/model-reference.md; W = 20 kN per front wheel, μ = 0.8: the preset's
+3.9 kN·m for both is that formula at p ≈ 190 kPa; p = 160 kPa would give
+4.26 kN·m). The fall with speed (rolling tyres need a fraction of the bore torque
 once they roll; halves at ≈ 1 km/h) and the aligning stiffness are estimates
 of the kind described by Pacejka, *Tire and Vehicle Dynamics*, 2012, §9.3
 (turn slip) and §4.3 (pneumatic trail).
@@ -142,7 +143,7 @@ class WheelLoadSpec:
 
     kind: str = "field"
     scale: float = 1.0
-    bore_Nm: float = 3900.0  # derived: REFERENCE.md bore torque, W 20 kN, 160 kPa, μ 0.8, ×2
+    bore_Nm: float = 3900.0  # estimate: 2·(2/3)μWR, W 20 kN, μ 0.8, p ≈ 190 kPa (module doc)
     bore_half_kph: float = 1.0  # estimate
     bore_smooth_rad_s: float = 0.02  # estimate: ≈ 1 deg/s
     aligning_Nm_per_rad: float = 3000.0  # estimate: pneumatic trail × cornering stiffness
