@@ -25,27 +25,32 @@ on its clock, and sends the outputs due. The log shows its cycles as its output
 frames, so the replay:
 
 * finds the cycles: consecutive ECU frames (no input between them, no message
-  twice, within half a period) are one cycle; its index ``n`` counts the periods
-  between them (pace included), and the outputs due are the messages the recorded
-  cycle sent (outputs the recording never has follow the ECU's own schedule);
+  twice, within half a period) are one cycle; its index ``n`` follows the ECU's
+  scheduler (:class:`~steer_sil.harness.clock.RealtimeScheduler`: after a cycle
+  that ended past the next deadline, the passed deadlines are skipped), and the
+  outputs due are the messages the recorded cycle sent (outputs the recording
+  never has follow the ECU's own schedule);
 * estimates the ECU's clock origin as the earliest ``stamp - n·T/pace`` of its
-  cycles, and stamps each input ``min(t, (stamp - origin)·pace)`` as the ECU does;
-* feeds the inputs logged before a cycle's frames to that cycle, in log order.
+  cycles (a cycle's deadline is its read time), and stamps each input
+  ``min(t, (stamp - origin)·pace)`` as the ECU does;
+* feeds each input, in log order, to the first cycle whose read time comes after it.
 
 Where the inputs decide the outputs, this is bit-exact. What is not in the log is
-the instant the ECU read its queue: an input logged after the cycle's deadline but
-before its frames may have been read in this cycle or the next one. For such
-*ambiguous* cycles the replay (with the recording's own ECU) tries the assignments
-that are physically possible (the last datagrams deferred to the next cycle) and
-keeps the one that reproduces the recorded frames; the count of cycles so resolved
-is reported, and a what-if replay uses the assignment so found. The arrival stamps
-themselves are known only to about the transport latency: two more passes stamp
-every input at its cycle's time and one period earlier (the bounds of what the ECU
-can have seen); every output signal that changes between these passes **depends on
-wall timing** and is named in the verdict (reason ``"arrival stamps"``), as are the
-signals that differ at a resolved cycle (reason ``"cycle vs input arrival"``). A
+the instant the ECU read its queue: an input logged near it (or after it but before
+the cycle's frames: a late wake-up reads more) may have been read in this cycle or
+the next one. For such *ambiguous* cycles the replay with the recording's own ECU
+tries the possible cuts, the likeliest first, keeps the first that reproduces the
+cycle's recorded frames and, when a later cycle can be reproduced by no cut, goes
+back to the latest ambiguous cycle with a cut not yet tried (:func:`_resolve`). The
+counts are reported; a what-if replay uses the assignment so found.
+
+Which output signals **depend on wall timing** is measured: four more passes of the
+replayed ECU stamp every input at its cycle's time and one period earlier (the
+bounds of what the ECU can have seen: reason ``"arrival stamps"``), and read every
+ambiguous input in its cycle and in the next one (reason ``"cycle vs input
+arrival"``, as are the signals that differed where a cut had to be resolved). A
 recorded value of such a signal is within tolerance when it lies within the
-envelope of the passes (widened by the tolerance).
+envelope of the passes, widened by the tolerance.
 
 Inputs from other tools
 -----------------------
@@ -102,6 +107,10 @@ _BACKTRACK_BUDGET = 2000
 """Returns to an earlier cycle in one replay at most (the search then keeps what it has)."""
 _BACKTRACK_PER_CYCLE = 32
 """Returns at most for one cycle that no cut reproduces."""
+_CHECKPOINT_CYCLES = 50
+"""The resolution keeps the ECU's state every this many cycles (to rebuild states)."""
+_WIDE_WINDOW = 0.5
+"""When no cut near the read time fits: cuts this many periods around it are tried."""
 _READ_DELAY_S = 10e-6
 """The ECU reads its queue this soon after waking (inputs logged later go to the next cycle
 unless the recorded frames say otherwise)."""
@@ -440,8 +449,6 @@ class _Decision:
     """An ambiguous cycle on the resolution path: where to come back to."""
 
     i: int
-    before: EcuCore
-    carry: Inputs
     cuts: list[int]
     next: int  # the next cut to try on coming back
     first: list[can.Message] | None  # the frames of the likeliest cut
@@ -449,30 +456,46 @@ class _Decision:
 
 def _resolve(
     rec: Recording, make: Callable[[], EcuCore], cycles: list[_Cycle], stamp: Stamp,
-    timing: TimingReport, slack: float,
+    timing: TimingReport, slack: float, wide: float,
 ) -> tuple[list[Inputs], set[str]]:
     """The inputs per cycle that reproduce the recorded frames (see the module docstring),
     and the signals that differed where the likeliest assignment did not.
 
-    A depth-first search over the ambiguous cycles: each takes the likeliest cut that
-    reproduces its recorded frames; when a later cycle can be reproduced by no cut
-    (two cuts may give the same frames but another internal state), the search goes
-    back to the latest ambiguous cycle (at most :data:`_BACKTRACK_CYCLES` back) with a
-    cut not yet tried. Where no path reproduces a cycle, its likeliest cut is kept and
-    the cycle counts as unresolved.
+    A depth-first search over the ambiguous cycles. Each cycle takes the likeliest of
+    its cuts (read time ± ``slack``) that reproduces its recorded frames; when none
+    does, the cuts of a ``wide`` window (a late wake-up, a socket served late, a
+    receive clock slewed against the ECU's) are tried; when none of those does
+    either (two cuts of an earlier cycle may give the same frames but another
+    internal state), the search goes back to the latest ambiguous cycle (at most
+    :data:`_BACKTRACK_CYCLES` back) with a cut not yet tried. Where no path
+    reproduces a cycle, its likeliest cut is kept and the cycle counts as unresolved.
+    States are kept at the ambiguous cycles and every :data:`_CHECKPOINT_CYCLES`
+    cycles; a state between them is rebuilt by running the cycles again.
     """
     p = _Pass(rec, make, cycles, stamp)
-    core = p.core
+    n = len(cycles)
     plan: list[Inputs] = [[] for _ in cycles]
-    chosen: list[int] = [0] * len(cycles)
+    carries: list[Inputs] = [[] for _ in cycles]  # inputs carried into each cycle
+    chosen = [0] * n
     firsts: dict[int, list[can.Message]] = {}
     outs: dict[int, list[can.Message]] = {}
-    carry: Inputs = []
+    saved: dict[int, EcuCore] = {}  # state before cycle i (never run on: copied)
+    widened: set[int] = set()
+    unresolved: set[int] = set()
+    tries: dict[int, int] = {}
     stack: list[_Decision] = []
     budget = _BACKTRACK_BUDGET
-    unresolved: set[int] = set()
-    i = 0
+    core = p.core
+    carry: Inputs = []
     resume: _Decision | None = None
+    i = 0
+
+    def state_before(i: int) -> EcuCore:
+        c = max(j for j in saved if j <= i)
+        st = _snapshot(saved[c])
+        for j in range(c, i):
+            p.run(st, cycles[j], plan[j])
+        return st
 
     def back(at: int) -> _Decision | None:
         nonlocal budget
@@ -481,54 +504,86 @@ def _resolve(
             if at - d.i > _BACKTRACK_CYCLES:
                 stack.clear()
                 return None
+            stack.pop()
             if d.next < len(d.cuts):
                 budget -= 1
-                return stack.pop()
-            stack.pop()
+                return d
         return None
 
-    tries: dict[int, int] = {}
-    while i < len(cycles):
-        cyc = cycles[i]
-        recorded = [m for _, m in cyc.outputs]
-        if resume is not None:
-            d, resume = resume, None
-            carry_in = d.carry
-            pending = carry_in + cyc.logged
-            cuts, start, before, first = d.cuts, d.next, d.before, d.first
-        else:
-            carry_in = carry
-            pending = carry_in + cyc.logged
-            cuts = _candidates(pending, cyc.read, slack)
-            start, first = 0, None
-            before = _snapshot(core) if len(cuts) > 1 else core
-        taken: tuple[int, EcuCore, list[can.Message]] | None = None
+    def attempt(before: EcuCore, cyc: _Cycle, pending: Inputs, cuts: list[int], start: int,
+                recorded: list[can.Message]
+                ) -> tuple[int, EcuCore, list[can.Message]] | None:
+        nonlocal first
         for ci in range(start, len(cuts)):
-            trial = _snapshot(before) if len(cuts) > 1 else before
+            trial = _snapshot(before)
             out = p.run(trial, cyc, pending[:cuts[ci]])
             if ci == 0:
                 first = out
             if _same_bytes(recorded, out, rec.name_of):
-                taken = (ci, trial, out)
-                break
-        if taken is None and i not in unresolved \
-                and tries.get(i, 0) < _BACKTRACK_PER_CYCLE:
+                return ci, trial, out
+        return None
+
+    first: list[can.Message] | None = None
+    while i < n:
+        cyc = cycles[i]
+        recorded = [m for _, m in cyc.outputs]
+        if resume is not None:
+            d, resume = resume, None
+            carry = carries[i]
+            pending = carry + cyc.logged
+            cuts, start, first = d.cuts, d.next, d.first
+        else:
+            carries[i] = carry
+            pending = carry + cyc.logged
+            cuts = _candidates(pending, cyc.read, slack)
+            start, first = 0, None
+        if i % _CHECKPOINT_CYCLES == 0 and i not in saved:
+            saved[i] = _snapshot(core)
+        taken: tuple[int, EcuCore, list[can.Message]] | None = None
+        if len(cuts) == 1 and start == 0:
+            trial = core if i not in saved else _snapshot(saved[i])
+            out = p.run(trial, cyc, pending[:cuts[0]])
+            first = out
+            if _same_bytes(recorded, out, rec.name_of):
+                taken = (0, trial, out)
+        else:
+            if i not in saved:
+                saved[i] = _snapshot(core) if start == 0 else state_before(i)
+            taken = attempt(saved[i], cyc, pending, cuts, start, recorded)
+        if taken is None and i not in widened:
+            widened.add(i)
+            more = [c for c in _candidates(pending, cyc.read, wide) if c not in cuts]
+            if more:
+                if i not in saved:
+                    saved[i] = state_before(i)
+                got = attempt(saved[i], cyc, pending, cuts + more, len(cuts), recorded)
+                cuts = cuts + more
+                taken = got
+        if taken is None and i not in unresolved and tries.get(i, 0) < _BACKTRACK_PER_CYCLE:
             tries[i] = tries.get(i, 0) + 1
             d2 = back(i)
             if d2 is not None:
+                for dct in (saved, firsts, outs):
+                    for j in [j for j in dct if j > d2.i]:
+                        del dct[j]
+                widened = {j for j in widened if j <= d2.i}
                 i, resume = d2.i, d2
+                core = _snapshot(saved[i])
                 continue
-            unresolved.add(i)
         if taken is None:  # keep the likeliest cut
-            trial = _snapshot(before) if len(cuts) > 1 else before
-            taken = (0, trial, p.run(trial, cyc, pending[:cuts[0]]))
+            unresolved.add(i)
             stack.clear()
+            base = saved[i] if i in saved else state_before(i)
+            trial = _snapshot(base)
+            taken = (0, trial, p.run(trial, cyc, pending[:cuts[0]]))
         ci, core, out = taken
         if len(cuts) > 1:
             if ci + 1 < len(cuts):
-                stack.append(_Decision(i, before, carry_in, cuts, ci + 1, first))
+                stack.append(_Decision(i, cuts, ci + 1, first))
             if first is not None:
                 firsts[i] = first
+        for j in [j for j in saved if j < i - 2 * _BACKTRACK_CYCLES - _CHECKPOINT_CYCLES]:
+            del saved[j]  # too far back to be needed again
         chosen[i] = ci
         outs[i] = out
         plan[i] = pending[:cuts[ci]]
@@ -536,12 +591,11 @@ def _resolve(
         i += 1
     changed: set[str] = set()
     for i, ci in enumerate(chosen):
-        if ci and i in firsts:
+        if ci and i in firsts and i not in unresolved:
             timing.resolved_cycles += 1
             changed |= _differing(rec, firsts[i], outs[i])
     timing.unresolved_cycles = len(unresolved)
-    timing.ambiguous_cycles = len(firsts) + sum(
-        1 for i in unresolved if i not in firsts)
+    timing.ambiguous_cycles = len(firsts | {i: [] for i in unresolved})
     return plan, changed
 
 
@@ -575,7 +629,8 @@ def _replay_realtime(
         return t - period
 
     if resolve:
-        plan, changed = _resolve(rec, make_recorded, cycles, nominal, timing, slack)
+        plan, changed = _resolve(rec, make_recorded, cycles, nominal, timing, slack,
+                                 _WIDE_WINDOW * period / pace)
     else:
         plan, changed = _fixed_plan(cycles, "read", slack), set()
     main = _Pass(rec, make_replayed, cycles, nominal)
