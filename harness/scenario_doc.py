@@ -411,6 +411,13 @@ def _builtin_systems() -> list[Any]:
     return [systems.get(n) for n in systems.BUILTIN if names.get(n) == "builtin"]
 
 
+def _besides(intro: str, others: str) -> str:
+    """``The X's own keys.`` -> ``The X's own keys (besides OTHERS).``"""
+    text = intro.rstrip()
+    text = text[:-1] if text.endswith(".") else text
+    return f"{text} (besides {others})."
+
+
 def _raw_intro(name: str, scenario_type: type) -> str:
     """A raw table's intro: the ``Scenario`` field's own description."""
     return _parse_docstring(scenario_type.__doc__).entries.get(name, "")
@@ -496,14 +503,14 @@ def scenario_keys_markdown(
         if s.ecu_options is not None:
             rows, _ = _key_rows(s.ecu_options)
             intro = _parse_docstring(s.ecu_options.__doc__).intro
-            out += _table_md(TableDoc("[ecu]", intro, tuple(rows)),
-                             lead=["Besides `calibration` and `class`:"])
+            out += _table_md(TableDoc("[ecu]", _besides(intro, "`calibration` and `class`"),
+                                      tuple(rows)))
         else:
             out += ["### `[ecu]`", "", "No keys besides `calibration` and `class`.", ""]
         rows, _ = _key_rows(s.criteria)
         intro = _parse_docstring(s.criteria.__doc__).intro
-        out += _table_md(TableDoc("[criteria]", intro, tuple(rows)),
-                         lead=["Besides the harness's `[criteria]` keys:"])
+        out += _table_md(TableDoc("[criteria]", _besides(intro, "the harness's"),
+                                  tuple(rows)))
     while out and out[-1] == "":
         out.pop()
     return "\n".join(out) + "\n"
