@@ -92,7 +92,9 @@ Array = npt.NDArray[np.float64]
 TRUTH_DIGITS = 9
 """Significant digits of ``plant_truth.csv`` (its ``%.9g`` format)."""
 
-_EPS = 1e-9  # relative slack on a tolerance: a difference of exactly one LSB is within it
+_EPS = 1e-6
+"""Relative slack on a tolerance: a difference of exactly one LSB is within it (the
+difference of two 9-digit decimals carries a relative rounding error of about 1e-8)."""
 
 
 class ToleranceError(ValueError):

@@ -99,6 +99,8 @@ class Recording:
         What reading the log met (malformed lines).
     notes : list of str
         What the reader assumed or noticed (shown in the verdict).
+    plant_report : dict
+        ``plant.json`` ({} when absent).
     """
 
     log: Path
@@ -116,6 +118,7 @@ class Recording:
     ecu_ids: frozenset[int] = frozenset()
     read: ReadStats = field(default_factory=ReadStats)
     notes: list[str] = field(default_factory=list)
+    plant_report: dict[str, Any] = field(default_factory=dict)
 
     @property
     def t0(self) -> float:
@@ -254,7 +257,8 @@ def load_recording(
         log=log, run_dir=run_dir, scenario=scen, system=system, codec=codec, mode=mode,
         dt_s=dt_s, pace=pace, frames=frames, copies=copies, truth=truth,
         plant_ids=_node_ids(system, codec, system.plant_nodes),
-        ecu_ids=_node_ids(system, codec, system.ecu_nodes), read=stats, notes=notes)
+        ecu_ids=_node_ids(system, codec, system.ecu_nodes), read=stats, notes=notes,
+        plant_report=plant)
 
 
 def _dt_from_stamps(frames: Sequence[can.Message], codec: Codec, tick_id: int) -> float | None:

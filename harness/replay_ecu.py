@@ -488,6 +488,7 @@ def _resolve(
     core = p.core
     carry: Inputs = []
     resume: _Decision | None = None
+    first: list[can.Message] | None = None
     i = 0
 
     def state_before(i: int) -> EcuCore:
@@ -523,7 +524,6 @@ def _resolve(
                 return ci, trial, out
         return None
 
-    first: list[can.Message] | None = None
     while i < n:
         cyc = cycles[i]
         recorded = [m for _, m in cyc.outputs]

@@ -61,6 +61,8 @@ SKIP_COLUMNS = ("wall_time_s",)
 READ_DELAY_S = 10e-6
 """Realtime: the plant reads its queue this soon after waking up (a command stamped later
 is taken for the next tick unless the recorded truth says otherwise)."""
+_QUEUE_LIMIT = 64
+"""Realtime: frames the plant node takes in per tick at most (``PlantNode``'s loop)."""
 _LOOKAHEAD = 3
 """Realtime: ticks an assignment is followed to tell apart those with the same truth row."""
 _AMBIGUOUS_S = 50e-6
@@ -184,157 +186,213 @@ def _by_stamp(msgs: list[can.Message]) -> list[can.Message]:
     return sorted(msgs, key=lambda m: float(m.timestamp))
 
 
-def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
-                     ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
-    wall = rec.truth.get("wall_time_s")
-    if wall is None or not len(wall):
-        raise RecordingError(
-            f"{str(rec.log)!r} is a realtime recording: the plant replay needs the plant's "
-            "wake-up times (plant_truth.csv's wall_time_s) to know when each command was "
-            "read; expected a run folder with plant_truth.csv")
-    dt, pace = rec.dt_s, rec.pace
-    wall_arr = np.asarray(wall, float)
-    n = len(wall_arr)
-    epoch0 = float(wall_arr[0])
-    fields = list(core.adapter.truth_fields)
-    truth_rec = np.column_stack([np.asarray(rec.truth[f], float) if f in rec.truth
-                                 else np.full(n, np.nan) for f in fields])
-    compared = [j for j, f in enumerate(fields) if f in rec.truth and f not in SKIP_COLUMNS]
-    sil = {rec.codec.frame_id(x) for x in rec.codec.message_names if x.startswith("SIL_")}
-    sure: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick
-    maybe: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick or the next
-    recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
-    commands_in: list[can.Message] = []
-    plant_stamps: list[float] = []
-    for i, m in enumerate(rec.frames):
-        aid = -1 if m.is_extended_id else m.arbitration_id
-        if aid in sil:
-            continue
-        if aid in rec.plant_ids:
-            recorded[rec.name_of(m)].append((i, m))
-            plant_stamps.append(float(m.timestamp))
-        else:
-            commands_in.append(m)
-    # the plant read its queue between its wake-up and its first frame of the tick
-    stamps = np.sort(np.asarray(plant_stamps, float))
-    j = np.searchsorted(stamps, wall_arr, side="left")
-    nxt = np.append(wall_arr[1:], np.inf)
-    first_sent = np.where(j < len(stamps), stamps[np.minimum(j, len(stamps) - 1)], np.inf)
-    read_by = np.where(first_sent < nxt, first_sent, wall_arr + _AMBIGUOUS_S)
-    for m in commands_in:
-        ts = float(m.timestamp)
-        k = int(np.searchsorted(wall_arr, ts, side="left"))  # first wake-up at or after it
-        if k > 0 and ts < read_by[k - 1]:
-            maybe[k - 1].append(m)  # arrived after a wake-up, before that tick's frames
-        elif k < n:
-            sure[k].append(m)
-    stats = {"ambiguous_ticks": 0, "resolved_ticks": 0, "unresolved_ticks": 0}
-    t0 = rec.t0
-    rows: list[Sequence[float]] = []
-    commands = 0
-    late: list[can.Message] = []
+class _Realtime:
+    """The realtime plant replay (see the module docstring): the commands by tick, the
+    plant's bounded receive queue, the truth to match ambiguous reads against."""
 
-    def tick(c: PlantCore, k: int, msgs: list[can.Message]
-             ) -> tuple[list[can.Message], tuple[float, ...]]:
-        t = k * dt
-        for m in msgs:
-            c.receive(m, min(t, (float(m.timestamp) - epoch0) * pace))
-        c.latch(t)
-        out = c.frames(k, c.schedule.due_on_clock(t))
-        return out, tuple(c.truth())
+    def __init__(self, rec: Recording, fields: Sequence[str]) -> None:
+        wall = rec.truth.get("wall_time_s")
+        if wall is None or not len(wall):
+            raise RecordingError(
+                f"{str(rec.log)!r} is a realtime recording: the plant replay needs the "
+                "plant's wake-up times (plant_truth.csv's wall_time_s) to know when each "
+                "command was read; expected a run folder with plant_truth.csv")
+        self.rec = rec
+        self.wall = np.asarray(wall, float)
+        self.n = n = len(self.wall)
+        self.epoch0 = float(self.wall[0])
+        self.truth = np.column_stack([np.asarray(rec.truth[f], float) if f in rec.truth
+                                      else np.full(n, np.nan) for f in fields])
+        self.compared = [j for j, f in enumerate(fields)
+                         if f in rec.truth and f not in SKIP_COLUMNS]
+        sil = {rec.codec.frame_id(x) for x in rec.codec.message_names if x.startswith("SIL_")}
+        self.sure: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick
+        self.maybe: dict[int, list[can.Message]] = defaultdict(list)  # here or the next
+        self.before: list[can.Message] = []  # came before the first wake-up
+        self.recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
+        commands: list[can.Message] = []
+        plant_stamps: list[float] = []
+        for i, m in enumerate(rec.frames):
+            aid = -1 if m.is_extended_id else m.arbitration_id
+            if aid in sil:
+                continue
+            if aid in rec.plant_ids:
+                self.recorded[rec.name_of(m)].append((i, m))
+                plant_stamps.append(float(m.timestamp))
+            else:
+                commands.append(m)
+        # the plant reads its queue between its wake-up and its first frame of the tick
+        stamps = np.sort(np.asarray(plant_stamps, float))
+        j = np.searchsorted(stamps, self.wall, side="left")
+        nxt = np.append(self.wall[1:], np.inf)
+        sent = np.where(j < len(stamps), stamps[np.minimum(j, len(stamps) - 1)], np.inf)
+        read_by = np.where(sent < nxt, sent, self.wall + _AMBIGUOUS_S)
+        for m in commands:
+            ts = float(m.timestamp)
+            k = int(np.searchsorted(self.wall, ts, side="left"))  # first wake-up at/after it
+            if k == 0:
+                self.before.append(m)
+            elif ts < read_by[k - 1]:
+                self.maybe[k - 1].append(m)  # after a wake-up, before that tick's frames
+            elif k < n:
+                self.sure[k].append(m)
+        self.backlog = int(rec.plant_report.get("backlog_cycles", 0) or 0)
 
-    def row_matches(k: int, row: tuple[float, ...]) -> bool:
-        if k >= len(truth_rec):
+    def startup_options(self) -> list[int]:
+        """How many of the frames that came before the first tick may still have been
+        queued then (the others taken in by the node's warm-up), the likeliest first."""
+        q = [0]
+        if self.backlog:
+            q += [x for x in range(_QUEUE_LIMIT * self.backlog,
+                                   _QUEUE_LIMIT * (self.backlog + 1))
+                  if x <= len(self.before)]
+        return q
+
+    def row_matches(self, k: int, row: Sequence[float]) -> bool:
+        if k >= len(self.truth):
             return True
-        got = np.array([float(f"{row[j]:.9g}") for j in compared])
-        return bool(np.array_equal(got, truth_rec[k, compared], equal_nan=True))
+        got = np.array([float(f"{row[j]:.9g}") for j in self.compared])
+        return bool(np.array_equal(got, self.truth[k, self.compared], equal_nan=True))
 
-    def frames_match(out: list[can.Message]) -> bool:
+    def frames_match(self, out: list[can.Message]) -> bool:
         seen: dict[str, int] = defaultdict(int)
         for p in out:
-            name = rec.name_of(p)
-            q = recorded.get(name)
+            name = self.rec.name_of(p)
+            q = self.recorded.get(name)
             j = seen[name]
             seen[name] += 1
             if q is None or j >= len(q) or bytes(q[j][1].data) != bytes(p.data):
                 return False
         return True
 
-    def split(k: int, carried: list[can.Message]) -> tuple[list[list[can.Message]], list[
-            can.Message]]:
-        """The assignments to try at tick k (the likeliest first), and its fixed commands."""
-        fixed = carried + sure.get(k, [])
-        amb = maybe.get(k, [])
-        nominal_now = [m for m in amb if float(m.timestamp) - wall_arr[k] <= READ_DELAY_S]
-        options = [nominal_now]
-        if len(nominal_now) < len(amb):
+    def split(self, k: int, carried: list[can.Message]
+              ) -> tuple[list[list[can.Message]], list[can.Message]]:
+        """The reads to try at tick k (the likeliest first), and its sure commands."""
+        fixed = carried + self.sure.get(k, [])
+        amb = self.maybe.get(k, [])
+        now = [m for m in amb if float(m.timestamp) - self.wall[k] <= READ_DELAY_S]
+        options = [now]
+        if len(now) < len(amb):
             options.append(amb)
         elif amb:
             options.append([])
         return options, fixed
 
-    def score(c: PlantCore, k: int, fixed: list[can.Message], opt: list[can.Message]
-              ) -> tuple[int, list[can.Message], tuple[float, ...]]:
-        """Ticks from k on whose truth the option reproduces (likeliest choices after it)."""
-        out, row = tick(c, k, _by_stamp(fixed + opt))
-        if not (row_matches(k, row) and frames_match(out)):
-            return 0, out, row
-        good = 1
-        carried = [m for m in maybe.get(k, []) if m not in opt]
-        for j in range(k + 1, min(n, k + 1 + _LOOKAHEAD)):
-            c.step()
-            options, fx = split(j, carried)
-            _, r2 = tick(c, j, _by_stamp(fx + options[0]))
-            if not row_matches(j, r2):
-                break
-            carried = [m for m in maybe.get(j, []) if m not in options[0]]
-            good += 1
-        return good, out, row
+    def tick(self, c: PlantCore, k: int, queue: list[can.Message], msgs: list[can.Message]
+             ) -> tuple[list[can.Message], tuple[float, ...], list[can.Message], int]:
+        """One realtime tick: at most the node's limit of queued frames taken in, latch,
+        frames, truth. Returns the frames, the truth row, what stays queued, frames read."""
+        t = k * self.rec.dt_s
+        pending = _by_stamp(queue + msgs)
+        take, rest = pending[:_QUEUE_LIMIT], pending[_QUEUE_LIMIT:]
+        for m in take:
+            c.receive(m, min(t, (float(m.timestamp) - self.epoch0) * self.rec.pace))
+        c.latch(t)
+        out = c.frames(k, c.schedule.due_on_clock(t))
+        return out, tuple(c.truth()), rest, len(take)
 
-    for k in range(n):
-        options, fixed = split(k, late)
-        amb = maybe.get(k, [])
-        if amb:
-            stats["ambiguous_ticks"] += 1
-            before = _snapshot(core)
-            best: tuple[int, list[can.Message]] | None = None
-            for opt in options:
-                good, _, _ = score(_snapshot(before), k, fixed, opt)
-                if best is None or good > best[0]:
-                    best = (good, opt)
-                if good >= min(_LOOKAHEAD + 1, n - k):
-                    break
-            assert best is not None
-            opt = best[1]
-            if best[0] == 0:
-                stats["unresolved_ticks"] += 1
-                opt = options[0]
-            elif opt is not options[0]:
-                stats["resolved_ticks"] += 1
-            core = before
-            out, row = tick(core, k, _by_stamp(fixed + opt))
-            late = [m for m in amb if m not in opt]
-            commands += len(fixed) + len(opt)
+    def score(self, c: PlantCore, k: int, queue: list[can.Message], fixed: list[can.Message],
+              opt: list[can.Message], *, frames: bool = True) -> int:
+        """Ticks from k on whose truth the read reproduces (likeliest reads after it)."""
+        out, row, queue, _ = self.tick(c, k, queue, fixed + opt)
+        if not self.row_matches(k, row) or (frames and not self.frames_match(out)):
+            return 0
+        good = 1
+        carried = [m for m in self.maybe.get(k, []) if m not in opt]
+        for j in range(k + 1, min(self.n, k + 1 + _LOOKAHEAD)):
+            c.step()
+            options, fx = self.split(j, carried)
+            _, r2, queue, _ = self.tick(c, j, queue, fx + options[0])
+            if not self.row_matches(j, r2):
+                break
+            carried = [m for m in self.maybe.get(j, []) if m not in options[0]]
+            good += 1
+        return good
+
+    def start(self, core: PlantCore, q: int) -> list[can.Message]:
+        """The node's warm-up: the frames that came before the first tick but the last
+        ``q`` taken in at time 0; returns those still queued."""
+        cut = len(self.before) - q
+        for m in self.before[:cut]:
+            core.receive(m, 0.0)
+        return list(self.before[cut:])
+
+    def run(self, core: PlantCore, comp: Comparator
+            ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
+        rec, n = self.rec, self.n
+        stats = {"ambiguous_ticks": 0, "resolved_ticks": 0, "unresolved_ticks": 0,
+                 "startup_queued": 0}
+        qs = self.startup_options()
+        if len(qs) > 1:
+            best = max(qs, key=lambda q: (self._start_score(core, q), -qs.index(q)))
+            stats["startup_queued"] = best
         else:
-            out, row = tick(core, k, fixed)
-            late = []
-            commands += len(fixed)
-        t = k * dt
-        for p in out:
-            name = rec.name_of(p)
-            q = recorded.get(name)
-            r = q.popleft() if q else None
-            i = r[0] if r is not None else -1
-            comp.frame(t, name, r[1] if r is not None else None, p,
-                       {"tick": k, "log_index": i, "log_time_s": _log_time(rec, i, t0)})
-        rows.append(row)
-        core.step()
-    t_end = (n - 1) * dt
-    for name, q in recorded.items():
-        for i, m in q:
-            comp.frame(t_end, name, m, None, {"log_index": i,
-                                              "log_time_s": _log_time(rec, i, t0)})
-    return n, commands, rows, stats
+            best = qs[0]
+        queue = self.start(core, best)
+        t0 = rec.t0
+        rows: list[Sequence[float]] = []
+        commands = len(self.before) - len(queue)
+        late: list[can.Message] = []
+        for k in range(n):
+            options, fixed = self.split(k, late)
+            amb = self.maybe.get(k, [])
+            opt = options[0]
+            if amb:
+                stats["ambiguous_ticks"] += 1
+                before = _snapshot(core)
+                scores = []
+                for o in options:
+                    good = self.score(_snapshot(before), k, queue, fixed, o)
+                    scores.append(good)
+                    if good >= min(_LOOKAHEAD + 1, n - k):
+                        break
+                top = max(scores)
+                if top == 0:
+                    stats["unresolved_ticks"] += 1
+                else:
+                    opt = options[scores.index(top)]
+                    if opt is not options[0]:
+                        stats["resolved_ticks"] += 1
+                core = before
+            out, row, queue, took = self.tick(core, k, queue, fixed + opt)
+            late = [m for m in amb if m not in opt]
+            commands += took
+            t = k * rec.dt_s
+            for p in out:
+                name = rec.name_of(p)
+                dq = self.recorded.get(name)
+                r = dq.popleft() if dq else None
+                i = r[0] if r is not None else -1
+                comp.frame(t, name, r[1] if r is not None else None, p,
+                           {"tick": k, "log_index": i, "log_time_s": _log_time(rec, i, t0)})
+            rows.append(row)
+            core.step()
+        t_end = (n - 1) * rec.dt_s
+        for name, dq in self.recorded.items():
+            for i, m in dq:
+                comp.frame(t_end, name, m, None, {"log_index": i,
+                                                  "log_time_s": _log_time(rec, i, t0)})
+        return n, commands, rows, stats
+
+    def _start_score(self, core: PlantCore, q: int) -> int:
+        c = _snapshot(core)
+        queue = self.start(c, q)
+        good = 0
+        late: list[can.Message] = []
+        for k in range(min(self.n, self.backlog + 2 + _LOOKAHEAD)):
+            options, fixed = self.split(k, late)
+            _, row, queue, _ = self.tick(c, k, queue, fixed + options[0])
+            if not self.row_matches(k, row):
+                break
+            late = [m for m in self.maybe.get(k, []) if m not in options[0]]
+            c.step()
+            good += 1
+        return good
+
+
+def _replay_realtime(rec: Recording, core: PlantCore, comp: Comparator
+                     ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
+    return _Realtime(rec, list(core.adapter.truth_fields)).run(core, comp)
 
 
 def _log_time(rec: Recording, i: int, t0: float) -> float | None:
@@ -385,10 +443,14 @@ def replay_plant(
     else:
         n, commands, rows, st = _replay_realtime(rec, core, comp)
         note = ("realtime: each command read at the first tick woken up after its receive "
-                f"stamp; at {st['ambiguous_ticks']} tick(s) a command came between the "
-                "wake-up and the plant's frames (read then or a tick later: wall timing), "
-                f"{st['resolved_ticks']} needed the other tick to reproduce the recorded "
-                f"truth, {st['unresolved_ticks']} matched neither")
+                f"stamp, at most {_QUEUE_LIMIT} frames a tick; at {st['ambiguous_ticks']} "
+                "tick(s) a command came between the wake-up and the plant's frames (read "
+                f"then or a tick later: wall timing), {st['resolved_ticks']} needed the "
+                f"other tick to reproduce the recorded truth, {st['unresolved_ticks']} "
+                "matched neither")
+        if st["startup_queued"]:
+            note += (f"; {st['startup_queued']} command(s) of before the first tick were "
+                     "still queued then (the plant took them in over its first ticks)")
     truth_compared = bool(rec.truth)
     if truth_compared:
         replayed = np.asarray(rows, float).reshape(len(rows), len(fields))

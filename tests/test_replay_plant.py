@@ -133,8 +133,9 @@ def test_realtime_run_plant_replay(tmp_path: Path) -> None:
                bus="udp_multicast", mode=Mode.REALTIME)
     r = replay_plant(run)
     assert r.recording.mode is Mode.REALTIME
-    assert r.status == 0, r.comparison.first.describe() if r.comparison.first else ""
-    assert r.comparison.bit_exact
+    why = (r.comparison.first.describe() if r.comparison.first else "") + "; " + r.note
+    assert r.status == 0, why
+    assert r.comparison.bit_exact, why
     assert r.ticks == json.loads((run / "plant.json").read_text())["ticks"]
     (run / "plant_truth.csv").unlink()
     with pytest.raises(RecordingError, match="wall_time_s"):
