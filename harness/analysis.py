@@ -19,6 +19,7 @@ the recorder complete, overruns in realtime, bus timing when the scenario has a
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from collections import Counter
@@ -238,9 +239,12 @@ def recorder_completeness(
 
 def analyse(
     run_dir: Path, scen: Scenario, system: System, ctx: RunContext, codec: Codec,
-    *, has_ecu_report: bool = True,
+    *, has_ecu_report: bool = True, plots: bool = True,
 ) -> tuple[dict[str, Any], RunData]:
-    """Decode the log, compute metrics and criteria; returns (summary part, data)."""
+    """Decode the log, compute metrics and criteria; returns (summary part, data).
+
+    ``plots=False`` leaves out the figures of the analysis (``timing.png``).
+    """
     mode = ctx.mode
     data = decode_log(run_dir / "bus.log", run_dir / "decoded_signals.csv", mode, codec,
                       row_message=system.row_message)
@@ -278,9 +282,12 @@ def analyse(
                                   c.overruns_max, overruns <= c.overruns_max))
     bus_timing: dict[str, Any] | None = None
     if scen.timing is not None:
-        bus_timing, crit = judge_bus_timing(run_dir, scen, codec, ctx, data)
+        bus_timing, crit = judge_bus_timing(run_dir, scen, codec, ctx, data, plots=plots,
+                                            system=system)
         if crit is not None:
             criteria.append(crit)
+    elif mode is Mode.REALTIME:
+        bus_timing = measure_bus_latency(run_dir, system, codec, ctx, data)
     ticks = int(plant.get("ticks", 0))
     expected_ticks = round(scen.duration_s / ctx.dt_s)
     criteria.append(Criterion("completed", "the plant ran every tick of the scenario",
@@ -326,22 +333,127 @@ def analyse(
     return part, data
 
 
+def timestamp_source(bus: str) -> dict[str, str]:
+    """Where the time stamps of a run's bus log come from (the recorder's bus).
+
+    >>> timestamp_source("socketcan:vcan0")["source"]
+    'kernel'
+    """
+    kind = bus.partition(":")[0]
+    if kind == "socketcan":
+        return {"source": "kernel", "detail": "SO_TIMESTAMPNS receive time stamps of the "
+                "recorder's SocketCAN socket (software stamps taken by the kernel at receive; "
+                "python-can asks for no hardware stamps)"}
+    if kind == "udp_multicast":
+        return {"source": "kernel", "detail": "SO_TIMESTAMPNS receive time stamps of the "
+                "recorder's UDP socket (taken by the kernel at receive)"}
+    if kind == "virtual":
+        return {"source": "sender", "detail": "python-can's virtual bus stamps a frame with "
+                "time.time() when it is sent"}
+    return {"source": "unknown", "detail": f"bus {bus!r}"}
+
+
+def _latency_parts(result: Any, pace: float) -> list[dict[str, Any]]:
+    """The request -> response latencies of a timing result (ms of log time, limits paced)."""
+    out = []
+    for ls in result.latency:
+        p = ls.pair
+
+        def ms(x: float | None) -> float | None:
+            return None if x is None else x * 1e3
+
+        out.append({
+            "request": p.request_name, "response": p.response_name,
+            "requests": ls.requests, "answered": ls.answered, "unanswered": ls.unanswered,
+            "pending_at_end": ls.pending,
+            "p50_ms": ms(ls.p50_s), "p99_ms": ms(ls.p99_s), "max_ms": ms(ls.max_s),
+            "p99_limit_ms": ms(p.p99_max_s / pace if p.p99_max_s is not None else None),
+            "max_limit_ms": ms(p.max_s / pace if p.max_s is not None else None),
+            "reason": ls.reason,
+        })
+    return out
+
+
+def _frame_parts(result: Any) -> dict[str, dict[str, Any]]:
+    """Per cyclic DBC message: count, violations (late, early), timeouts, jitter p99, max gap."""
+    out: dict[str, dict[str, Any]] = {}
+    for f in result.frames:
+        if f.spec.name is None or f.cycle_s is None:
+            continue
+        out[f.spec.name] = {
+            "count": f.count, "violations": f.violations, "late": f.late, "early": f.early,
+            "timeouts": None if f.timeouts is None else len(f.timeouts),
+            "jitter_p99_ms": None if f.jitter_p99_s is None else f.jitter_p99_s * 1e3,
+            "max_gap_ms": None if f.max_s is None else f.max_s * 1e3,
+            "cycle_ms": f.cycle_s * 1e3,
+        }
+    return out
+
+
+def _run_window(data: RunData, ctx: RunContext) -> tuple[float, float] | None:
+    wall = data.truth.get("wall_time_s")
+    if wall is None or not wall.size:
+        return None
+    return float(wall[0]), float(wall[-1]) + ctx.dt_s / ctx.pace
+
+
+def measure_bus_latency(
+    run_dir: Path, system: System, codec: Codec, ctx: RunContext, data: RunData
+) -> dict[str, Any]:
+    """A realtime run without ``[timing]``: the sensor -> command latency at the bus, unjudged.
+
+    The pair is the system's row message (the sensor frame that opens a row)
+    and its command message, measured on the run's bus log over the plant's
+    run window (the recorder's receive stamps, see :func:`timestamp_source`).
+    """
+    from steer_sil.harness.logtools import read_log
+    from steer_sil.harness.timing import analyse as analyse_timing
+    from steer_sil.harness.timing import build_spec
+    from steer_sil.harness.timing_limits import LatencyLimits, TimingLimits
+
+    part: dict[str, Any] = {
+        "evaluated": False,
+        "reason": "no [timing] table: the latency is measured, no limit is judged",
+        "timestamps": timestamp_source(ctx.bus), "pace": ctx.pace,
+    }
+    log = run_dir / "bus.log"
+    window = _run_window(data, ctx)
+    if not log.is_file() or window is None:
+        part["latency"] = []
+        return part
+    limits = TimingLimits(latency=(LatencyLimits(request=system.row_message,
+                                                 response=system.command_message),))
+    spec = build_spec(codec.db, limits, time_scale=ctx.pace, start_s=window[0],
+                      end_s=window[1])
+    frames = read_log(log)
+    try:
+        result = analyse_timing(frames, spec)
+    finally:
+        frames.close()
+    part["latency"] = _latency_parts(result, ctx.pace)
+    return part
+
+
 def judge_bus_timing(
-    run_dir: Path, scen: Scenario, codec: Codec, ctx: RunContext, data: RunData
+    run_dir: Path, scen: Scenario, codec: Codec, ctx: RunContext, data: RunData,
+    *, plots: bool = True, system: System | None = None,
 ) -> tuple[dict[str, Any], Criterion | None]:
     """The scenario's ``[timing]`` limits judged on the run's bus log (realtime runs).
 
     The window is the plant's run (its first tick to its last, from the plant
     truth's wall times), expected times are scaled by the pace; ``timing.json``
-    and ``timing.png`` are written into the run folder. In lockstep the frames
-    carry simulated time, so there is nothing to judge: the part says so and no
-    criterion is added.
+    and (with ``plots``) ``timing.png`` are written into the run folder. The part
+    names the source of the time stamps and carries the request -> response
+    latencies (the ``[[timing.latency]]`` pairs, else the system's row message
+    -> command message) and the figures per cyclic message. In lockstep the
+    frames carry simulated time, so there is nothing to judge: the part says so
+    and no criterion is added.
     """
     from steer_sil.harness.logtools import read_log
     from steer_sil.harness.timing import analyse as analyse_timing
     from steer_sil.harness.timing import build_spec
-    from steer_sil.harness.timing_limits import limits_from_dict
-    from steer_sil.harness.timing_report import write_outputs
+    from steer_sil.harness.timing_limits import LatencyLimits, limits_from_dict
+    from steer_sil.harness.timing_report import write_json, write_outputs
 
     assert scen.timing is not None
     if ctx.mode is Mode.LOCKSTEP:
@@ -355,12 +467,22 @@ def judge_bus_timing(
             "bus_timing", "the scenario's [timing] limits on the bus log", None, 0, False,
             note="no bus log or no plant truth to judge")
     limits = limits_from_dict(scen.timing, f"{scen.source}: [timing]")
+    if not limits.latency and system is not None:
+        limits = dataclasses.replace(limits, latency=(
+            LatencyLimits(request=system.row_message, response=system.command_message),))
     period = ctx.dt_s / ctx.pace
     spec = build_spec(codec.db, limits, time_scale=ctx.pace,
                       dbc_name=codec.path.name if codec.path is not None else "",
                       start_s=float(wall[0]), end_s=float(wall[-1]) + period)
-    result = analyse_timing(read_log(log), spec)
-    write_outputs(result, run_dir)
+    frames = read_log(log)
+    try:
+        result = analyse_timing(frames, spec)
+    finally:
+        frames.close()
+    if plots:
+        write_outputs(result, run_dir)
+    else:
+        write_json(result, run_dir / "timing.json")
     failed = list(result.failed)
     checks = len(result.checks)
     names = ", ".join(f"{c.subject} {c.quantity}" for c in failed[:6])
@@ -371,6 +493,13 @@ def judge_bus_timing(
         "failed": [{"subject": c.subject, "quantity": c.quantity, "value": c.value,
                     "limit": c.limit, "unit": c.unit} for c in failed],
         "report": "timing.json",
+        "timestamps": timestamp_source(ctx.bus),
+        "pace": ctx.pace,
+        "latency": _latency_parts(result, ctx.pace),
+        "frames": _frame_parts(result),
+        "bus_load": {"max": result.bus.max_load, "mean": result.bus.mean_load,
+                     "limit": (spec.load_max * ctx.pace if spec.load_max is not None
+                               else None)},
     }
     crit = Criterion(
         "bus_timing",

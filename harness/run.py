@@ -580,12 +580,14 @@ def build_summary(
     external_ecu: bool = False,
     pace: float | None = None,
     ecu_class: str | None = None,
+    plots: bool = True,
 ) -> tuple[dict[str, Any], RunData]:
     """Analyse a run folder: the summary (strict JSON-ready) and the decoded data.
 
     Works on any run folder, also one made by starting ``plant``, ``ecu`` and
     ``record`` by hand: what the launcher knows (mode, bus, pace) comes from
-    ``plant.json`` when not given. :func:`write_outputs` writes the files.
+    ``plant.json`` when not given. :func:`write_outputs` writes the files;
+    ``plots=False`` leaves out the analysis' own figures (``timing.png``).
     """
     from steer_sil.harness import systems
     from steer_sil.harness.analysis import RunContext, analyse, read_json
@@ -598,7 +600,7 @@ def build_summary(
     pace = pace if pace is not None else float(plant.get("pace", 1.0))
     ctx = RunContext(mode=mode, dt_s=float(plant.get("dt_s", DT_S)), pace=pace, bus=bus)
     part, data = analyse(run_dir, scen, system, ctx, codec,
-                         has_ecu_report=not external_ecu)
+                         has_ecu_report=not external_ecu, plots=plots)
     criteria = part["criteria"]
     passed = all(c["passed"] for c in criteria) and interrupted is None and bool(plant)
     failed = [c["name"] for c in criteria if not c["passed"]]
@@ -695,6 +697,9 @@ def run_scenario(
     ----------
     scenario
         Bundled name, path, mapping (tables built in code) or Scenario.
+    report
+        Write the figures: ``report.png`` and, in realtime with ``[timing]``,
+        ``timing.png`` (``timing.json`` is written either way).
     external_ecu
         Start no ECU: the plant waits for any ECU on the bus (docs/protocol.md).
     ecu_class
@@ -768,7 +773,7 @@ def run_scenario(
         run_dir, scen, mode=mode, bus=str(spec), codes=codes,
         interrupted=interrupted.reason if interrupted.is_set() else None,
         launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
-        ecu_class=None if ecu_class is None else _ecu_label(ecu_class),
+        ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
     )
     if scen.compare is not None and not interrupted.is_set():
         other = run_scenario(

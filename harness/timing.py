@@ -79,7 +79,10 @@ latency
 time scale (pace)
     A run at pace ``R`` has wall gaps ``C / R``: every expected period, gap
     limit, jitter and latency limit (given in simulated time) is multiplied by
-    ``1/R``; measured values are in log time.
+    ``1/R``; measured values are in log time. The bus of such a run carries its
+    bitrate in simulated time, ``R`` times the bits per wall second: the load
+    limit (a fraction of the bitrate) is multiplied by ``R``, as the expected
+    load is.
 
 All times in a result are seconds of log time; times of events are relative to
 the log start (``origin``).
@@ -1331,10 +1334,11 @@ def _with_checks(result: TimingResult) -> TimingResult:
                          p.max_unanswered, True, ls.reason)
     if spec.load_max is not None:
         b = result.bus
+        load_limit = spec.load_max * spec.time_scale  # the bitrate in simulated time
         if b.max_load is None:
-            out.append(LimitCheck("bus", "load_max", None, spec.load_max, "",
+            out.append(LimitCheck("bus", "load_max", None, load_limit, "",
                                   False if spec.load_max_explicit else None, b.reason))
         else:
-            out.append(LimitCheck("bus", "load_max", b.max_load, spec.load_max, "",
-                                  b.max_load <= spec.load_max))
+            out.append(LimitCheck("bus", "load_max", b.max_load, load_limit, "",
+                                  b.max_load <= load_limit))
     return dataclasses.replace(result, checks=tuple(out))

@@ -386,7 +386,8 @@ def plot_timing(result: TimingResult, path: str | os.PathLike[str]) -> Path:
         if b.expected_load is not None:
             ax.axhline(100.0 * b.expected_load, color="tab:green", label="DBC schedule x pace")
         if spec.load_max is not None:
-            ax.axhline(100.0 * spec.load_max, color="red", ls="--", label="load_max")
+            ax.axhline(100.0 * spec.load_max * spec.time_scale, color="red", ls="--",
+                       label="load_max x pace")
         ax.legend(fontsize=7)
     else:
         ax.text(0.5, 0.5, f"no bus load: {b.reason}", ha="center", va="center",

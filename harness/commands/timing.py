@@ -23,7 +23,7 @@ from steer_sil.harness.timing_limits import (
 )
 from steer_sil.harness.timing_report import format_report, write_outputs
 
-__all__ = ["add_subparser", "load_dbc", "run"]
+__all__ = ["add_subparser", "load_dbc", "run", "run_window", "scenario_limits"]
 
 
 def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
@@ -41,9 +41,16 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     )
     parser.add_argument("log", metavar="LOG", help="CAN log in any python-can format")
     parser.add_argument(
-        "--dbc", required=True, help="bundled matrix name (eps, ebus, tractor) or a DBC path"
+        "--dbc", default=None,
+        help="bundled matrix name (eps, ebus, tractor) or a DBC path (default with --scenario: "
+        "its system's DBC)",
     )
-    parser.add_argument("--limits", type=Path, default=None, help="limits TOML file")
+    limits = parser.add_mutually_exclusive_group()
+    limits.add_argument("--limits", type=Path, default=None, help="limits TOML file")
+    limits.add_argument(
+        "--scenario", default=None, metavar="S",
+        help="take the limits from the [timing] table of scenario S (bundled name or file)",
+    )
     parser.add_argument(
         "--out", type=Path, default=None,
         help="output folder for timing.json and timing.png (default: the log's folder)",
@@ -51,6 +58,12 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument(
         "--pace", type=float, default=1.0, metavar="R",
         help="pace of the run (wall gaps = cycle / R); expected times x 1/R (default 1)",
+    )
+    parser.add_argument(
+        "--window", type=Path, default=None, metavar="RUN_DIR",
+        help="judge the log over the plant's run window of a realtime run folder (its first "
+        "tick to one period after its last, from plant_truth.csv), as the run judges its own "
+        "bus.log; for a capture of the run made by another tool (candump -l)",
     )
     parser.add_argument("--upper-factor", type=float, default=None, metavar="F",
                         help="late if gap > F x cycle (default 1.5, or the limits')")
@@ -102,8 +115,40 @@ def load_dbc(text: str) -> tuple[Any, list[str]]:
     return db, notes
 
 
+def scenario_limits(scenario: str) -> tuple[TimingLimits, str]:
+    """The ``[timing]`` limits of a scenario and the path of its system's DBC.
+
+    Raises
+    ------
+    ConfigError
+        The scenario has no ``[timing]`` table.
+    TimingLimitsError
+        The table does not load.
+    """
+    from steer_sil.harness import systems
+    from steer_sil.harness.scenario import load_scenario
+    from steer_sil.harness.timing_limits import limits_from_dict
+
+    scen = load_scenario(scenario)
+    if scen.timing is None:
+        raise ConfigError(
+            f"scenario {scen.name!r} ({scen.source}) has no [timing] table; expected one for "
+            "--scenario, or give --limits"
+        )
+    codec = systems.codec_for(systems.get(scen.system))
+    dbc = str(codec.path) if codec.path is not None else scen.system
+    return limits_from_dict(scen.timing, f"{scen.source}: [timing]"), dbc
+
+
 def _limits(args: argparse.Namespace) -> TimingLimits:
-    limits = load_limits(args.limits) if args.limits is not None else TimingLimits()
+    if getattr(args, "scenario", None) is not None:
+        limits, dbc = scenario_limits(args.scenario)
+        if args.dbc is None:
+            args.dbc = dbc
+    else:
+        limits = load_limits(args.limits) if args.limits is not None else TimingLimits()
+    if args.dbc is None:
+        raise ConfigError("expected --dbc NAME|PATH (or --scenario S, whose system's DBC is taken)")
     overrides = {
         name: value
         for name, value in (
@@ -130,6 +175,30 @@ def _limits(args: argparse.Namespace) -> TimingLimits:
     return dataclasses.replace(limits, defaults=defaults, latency=limits.latency + tuple(pairs))
 
 
+def run_window(run_dir: Path) -> tuple[float, float]:
+    """The plant's run window of a realtime run folder, log timestamps (s).
+
+    From the plant's first tick to one period after its last (``plant_truth.csv``
+    wall times, ``plant.json`` base tick and pace), as
+    :func:`~steer_sil.harness.analysis.judge_bus_timing` judges the run's bus.log.
+
+    Raises
+    ------
+    ConfigError
+        No plant truth with wall times in the folder.
+    """
+    from steer_sil.harness.analysis import load_truth, read_json
+
+    wall = load_truth(run_dir / "plant_truth.csv").get("wall_time_s")
+    if wall is None or not wall.size:
+        raise ConfigError(
+            f"--window {str(run_dir)!r}: no plant_truth.csv with wall times; expected a run folder"
+        )
+    plant = read_json(run_dir / "plant.json")
+    period = float(plant.get("dt_s", 1e-3)) / float(plant.get("pace", 1.0) or 1.0)
+    return float(wall[0]), float(wall[-1]) + period
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse the log; print the report; 0 within the limits, 1 broken, 2 usage error."""
     if not (math.isfinite(args.pace) and args.pace > 0):
@@ -138,7 +207,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         limits = _limits(args)
         db, notes = load_dbc(args.dbc)
-        spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes)
+        start, end = run_window(args.window) if args.window is not None else (None, None)
+        spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes,
+                          start_s=start, end_s=end)
         stats = ReadStats()
         frames = read_log(log, stats)  # checks the file and its format here
         try:
