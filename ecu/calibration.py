@@ -103,7 +103,7 @@ class MotorParams:
     ============================  ====  =============================================
 
     The EPS preset (:data:`EPS_MOTOR`) is **derived**, not published: a 12 V
-    EPS-class set (REFERENCE.md: no published 12 V induction set was found)
+    EPS-class set (docs/model-reference.md: no published 12 V induction set was found)
     whose peak torque is ≈ 4 N·m at the rotor, matching the plant's motor.
     """
 
@@ -299,7 +299,7 @@ class GearParams:
     ==============================  ====  =============================================
     field                           unit  meaning
     ==============================  ====  =============================================
-    servo_gear_ratio                –     i_g, motor : servo pinion (≈ 20, REFERENCE.md)
+    servo_gear_ratio                –     i_g, motor : servo pinion (≈ 20, docs/model-reference.md)
     steering_pinion_radius_m        m     steering pinion pitch radius (≈ 7.1 mm)
     servo_pinion_radius_m           m     servo pinion pitch radius (same rack)
     ==============================  ====  =============================================

@@ -4,7 +4,8 @@ The adapter between :class:`steer_sil.ecu.controller.EpsController` and the
 generic ECU node (:mod:`steer_sil.ecu.process`): decoded ``TAS_Torque``,
 ``INV_Rotor``, ``VGW_Vehicle`` and ``INV_Status`` frames go to the controller
 (which checks CRC, counter, timeout and plausibility itself); its output becomes
-``ECU_MotorCmd`` and ``ECU_Status`` whenever they are due. Command and status
+``ECU_MotorCmd``, ``ECU_Status`` (the low 16 DTC bits) and ``ECU_Diag`` (all 32
+DTC bits and the flags of the safety limits) whenever they are due. Command and status
 values saturate at the DBC ranges in the codec.
 """
 
@@ -17,6 +18,7 @@ from steer_sil.ecu.calibration import EpsCalibration
 from steer_sil.ecu.controller import EpsController
 from steer_sil.harness.codec import Codec, Decoded
 from steer_sil.harness.frames import (
+    EcuDiag,
     EcuStatus,
     InvRotor,
     InvStatus,
@@ -41,7 +43,7 @@ class EpsEcu:
     """
 
     inputs: tuple[str, ...] = ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status")
-    outputs: tuple[str, ...] = ("ECU_MotorCmd", "ECU_Status")
+    outputs: tuple[str, ...] = ("ECU_MotorCmd", "ECU_Status", "ECU_Diag")
 
     def __init__(self, calibration: EpsCalibration, codec: Codec, assist: bool = True) -> None:
         self.period_s = codec.cycle_time_s("ECU_MotorCmd")
@@ -81,9 +83,14 @@ class EpsEcu:
                                 field_angle_rad=y.field_angle_rad,
                                 field_speed_rad_s=y.field_speed_rad_s, enable=y.enable))
         if "ECU_Status" in due:
-            out.append(EcuStatus(state=int(y.state), dtc=y.dtc,
+            out.append(EcuStatus(state=int(y.state), dtc=y.dtc & 0xFFFF,
                                  support_torque_ref_Nm=y.support_torque_ref_Nm,
                                  motor_torque_ref_Nm=y.motor_torque_ref_Nm))
+        if "ECU_Diag" in due:
+            out.append(EcuDiag(dtc=y.dtc, torque_limited=y.torque_limited,
+                               rate_limited=y.rate_limited, driver_override=y.driver_override,
+                               driver_limited=y.driver_limited,
+                               motor_torque_request_Nm=y.motor_torque_request_Nm))
         return out
 
     def stats(self) -> Mapping[str, Any]:

@@ -16,6 +16,7 @@ from steer_sil.ecu.autosteer import AutosteerController
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
 from steer_sil.harness.codec import Codec, Decoded
 from steer_sil.harness.frames import (
+    AutosteerDiag,
     AutosteerStatus,
     GuidanceSetPoint,
     TgwVehicle,
@@ -37,7 +38,7 @@ class AutosteerEcu:
     """
 
     inputs: tuple[str, ...] = ("WAS_Angle", "TGW_Vehicle", "GUI_SetPoint")
-    outputs: tuple[str, ...] = ("AS_ValveCmd", "AS_Status")
+    outputs: tuple[str, ...] = ("AS_ValveCmd", "AS_Status", "AS_Diag")
 
     def __init__(self, calibration: AutosteerCalibration, codec: Codec) -> None:
         self.period_s = codec.cycle_time_s("AS_ValveCmd")
@@ -72,9 +73,12 @@ class AutosteerEcu:
             out.append(ValveCmd(duty_a_pct=y.duty_a_pct, duty_b_pct=y.duty_b_pct,
                                 enable=y.enable))
         if "AS_Status" in due:
-            out.append(AutosteerStatus(state=int(y.state), dtc=y.dtc, angle_deg=y.angle_deg,
-                                       set_point_deg=y.set_point_deg,
+            out.append(AutosteerStatus(state=int(y.state), dtc=y.dtc & 0xFFFF,
+                                       angle_deg=y.angle_deg, set_point_deg=y.set_point_deg,
                                        input_voltage_V=y.input_voltage_V))
+        if "AS_Diag" in due:
+            out.append(AutosteerDiag(dtc=y.dtc, duty_limited=y.duty_limited,
+                                     rate_limited=y.rate_limited))
         return out
 
     def stats(self) -> Mapping[str, Any]:

@@ -177,7 +177,10 @@ class Tolerances:
                 continue
             for pattern in entries:
                 if not any(fnmatch.fnmatchcase(n, pattern) for n in known):
-                    examples = ", ".join(sorted(known)[:4])
+                    # the names of the same message first (a misspelt signal)
+                    head = pattern.split(".", 1)[0] + "."
+                    ranked = sorted(known, key=lambda n: (not n.startswith(head), n))
+                    examples = ", ".join(ranked[:4])
                     raise ToleranceError(
                         f"{self.source}: [{table}] {pattern!r} matches no {kind}; "
                         f"expected e.g. {examples}")

@@ -69,10 +69,10 @@ class AssistLaw:
     """
 
     gain: float = 12.0  # estimate: 20 N·m hand torque → 234 N·m, enough for the plateau
-    deadband_Nm: float = 0.5  # REFERENCE.md support-map dead zone ≈ 0.5 N·m
+    deadband_Nm: float = 0.5  # docs/model-reference.md support-map dead zone ≈ 0.5 N·m
     damping_Nms: float = 2.0  # estimate
-    max_torque_Nm: float = 400.0  # REFERENCE.md: rated torque ≈ 400 N·m
-    rated_flux_Wb: float = 1.2  # REFERENCE.md: rated rotor flux ≈ 1.2 Wb
+    max_torque_Nm: float = 400.0  # docs/model-reference.md: rated torque ≈ 400 N·m
+    rated_flux_Wb: float = 1.2  # docs/model-reference.md: rated rotor flux ≈ 1.2 Wb
     magnetise_s: float = 0.6  # estimate: ≈ 0.8 τ_r; keeps |i_s| ≈ 120 A during build-up
 
     def __post_init__(self) -> None:
@@ -217,7 +217,7 @@ def headline_table(truth: dict[str, np.ndarray], gear: str) -> list[dict[str, An
         float(np.max(np.abs(truth["turning_resistance_Nm"][on]))), "N·m", True,
         f"eq. 7 (four terms; the printed fifth duplicates the fourth) with G = 41 kN, "
         f"φ = 0.9, l0 = 0.2582 m, y = 0.0209 m gives {M_plateau:.0f} N·m for a × b = "
-        "0.25 × 0.20 m; insensitive to a, b (+0.2 … +0.9 % over REFERENCE.md's range). "
+        "0.25 × 0.20 m; insensitive to a, b (+0.2 … +0.9 % over docs/model-reference.md's range). "
         "Reached once the twist exceeds 13°.",
     ))
     rows.append(_row(

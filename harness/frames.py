@@ -38,7 +38,9 @@ __all__ = [
     "TICK_ANSWER",
     "TICK_END",
     "TRACTOR_FRAMES",
+    "AutosteerDiag",
     "AutosteerStatus",
+    "EcuDiag",
     "EcuStatus",
     "Frame",
     "GuidanceSetPoint",
@@ -196,6 +198,30 @@ class EcuStatus:
     dtc: int
     support_torque_ref_Nm: float
     motor_torque_ref_Nm: float
+
+
+@dataclass(frozen=True, slots=True)
+class EcuDiag:
+    """``ECU_Diag``: the full DTC word and the flags of the ECU's safety limits.
+
+    Attributes
+    ----------
+    dtc : int
+        All 32 DTC bits (:class:`steer_sil.ecu.diagnostics.Dtc`).
+    torque_limited, rate_limited : bool
+        The motor torque request was cut by the torque limit / slowed by the rate limit.
+    driver_override, driver_limited : bool
+        The hand torque is above the override threshold / an opposing torque was reduced.
+    motor_torque_request_Nm : float
+        Motor torque requested by the assist law before the safety limits, N·m.
+    """
+
+    dtc: int
+    torque_limited: bool
+    rate_limited: bool
+    driver_override: bool
+    driver_limited: bool
+    motor_torque_request_Nm: float
 
 
 # ------------------------------------------------------------------- SIL frames
@@ -373,6 +399,23 @@ class AutosteerStatus:
     input_voltage_V: float
 
 
+@dataclass(frozen=True, slots=True)
+class AutosteerDiag:
+    """``AS_Diag``: the full DTC word of the autosteer ECU and its duty-limiter flags.
+
+    Attributes
+    ----------
+    dtc : int
+        All 32 DTC bits (:class:`steer_sil.ecu.autosteer_calibration.AsDtc`).
+    duty_limited, rate_limited : bool
+        A coil duty was cut by the duty limit / a duty step slowed by the step limit.
+    """
+
+    dtc: int
+    duty_limited: bool
+    rate_limited: bool
+
+
 Frame: TypeAlias = (
     TasTorque
     | InvRotor
@@ -389,6 +432,8 @@ Frame: TypeAlias = (
     | GuidanceSetPoint
     | ValveCmd
     | AutosteerStatus
+    | EcuDiag
+    | AutosteerDiag
 )
 """Any of the frame dataclasses of the bundled systems."""
 
@@ -463,6 +508,18 @@ EPS_FRAMES: tuple[FrameSpec, ...] = (
             "motor_torque_ref_Nm": "MotorTorqueRef",
         },
     ),
+    FrameSpec(
+        "ECU_Diag",
+        EcuDiag,
+        {
+            "dtc": "DTC",
+            "torque_limited": "TorqueLimited",
+            "rate_limited": "RateLimited",
+            "driver_override": "DriverOverride",
+            "driver_limited": "DriverLimited",
+            "motor_torque_request_Nm": "MotorTorqueRequest",
+        },
+    ),
 )
 """The EPS frames (``eps.dbc``; ``ebus.dbc`` has the same messages with the bus ranges)."""
 
@@ -493,6 +550,11 @@ TRACTOR_FRAMES: tuple[FrameSpec, ...] = (
             "set_point_deg": "AngleSetPoint",
             "input_voltage_V": "InputVoltage",
         },
+    ),
+    FrameSpec(
+        "AS_Diag",
+        AutosteerDiag,
+        {"dtc": "AsDtc", "duty_limited": "DutyLimited", "rate_limited": "RateLimited"},
     ),
 )
 """The tractor frames (``tractor.dbc``)."""

@@ -36,7 +36,7 @@ __all__ = [
 
 
 class Mode(str, Enum):
-    """Time mode of a run (see ARCHITECTURE.md, "Time")."""
+    """Time mode of a run (see docs/architecture.md, "Time")."""
 
     LOCKSTEP = "lockstep"
     REALTIME = "realtime"

@@ -220,11 +220,11 @@ class Recorder:
         last = self._last_tick if plant else self._last_ack
         if pending is not None and pending.tick == tick:  # the resend of a held segment
             # the resend carries the whole segment in its original order: log that order
-            held = {frame_key(m) for m in pending.segment.frames}
+            had = {frame_key(m) for m in pending.segment.frames}
             merged = Segment()
             for m in frames:
                 merged.add(m)
-                if frame_key(m) in held:
+                if frame_key(m) in had:
                     self._write_copy(m)
             merged.extend(pending.segment.frames)
             pending.segment = merged

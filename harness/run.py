@@ -13,7 +13,7 @@ after ``start_timeout_s``, which is long enough for a slow VM. The plant reports
 its progress on its stdout; the launcher shows one refreshing line on a
 terminal (every few seconds otherwise). When the plant has ended, the ECU ends
 on the plant's stop frame; then the recorder is asked to stop and drains what
-the bus still holds; then the run folder is analysed (ARCHITECTURE.md, "Run
+the bus still holds; then the run folder is analysed (docs/architecture.md, "Run
 folder")::
 
     scenario.toml          the scenario as run

@@ -81,7 +81,7 @@ __all__ = [
     "load_limits",
 ]
 
-#: Default bus load limit: the CAN rule of ARCHITECTURE.md ("must stay <= 70 %").
+#: Default bus load limit: the CAN rule of docs/architecture.md ("must stay <= 70 %").
 DEFAULT_LOAD_MAX = 0.70
 
 

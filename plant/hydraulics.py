@@ -3,8 +3,8 @@
 Source: Qiu, Zhang, Reid & Wu, "Modeling and simulation of an electrohydraulic
 steering system", ASAE paper 993076 (1999): PWM driver and coil (eq. 11),
 solenoid force (eq. 12), spool with spring, damping and Coulomb friction
-(eq. 13), orifice flow (eq. 16); REFERENCE.md, section "E/H tractor steering";
-the contract ``/tmp/contract/tractor.md`` (u > 0 / coil B steers LEFT).
+(eq. 13), orifice flow (eq. 16); docs/model-reference.md, section "E/H tractor steering";
+the contract docs/model-reference.md (tractor conventions) (u > 0 / coil B steers LEFT).
 
 Signal chain (one call of :func:`hydraulic_rhs` per right-hand-side evaluation)::
 

@@ -109,7 +109,7 @@ class MachineParams:
 
 
 EPS_12V = MachineParams(
-    # Derived for steer-sil (REFERENCE.md: "EPS servo, 12 V battery class —
+    # Derived for steer-sil (docs/model-reference.md: "EPS servo, 12 V battery class —
     # estimate: derive one whose peak torque is ≈4 N·m at the rotor within the
     # battery voltage limit"). Design procedure, all in peak/2-3 convention:
     #  * rated rotor flux Ψ_r = 0.02 Wb with L_m = 0.5 mH → i_ds = 40 A;
@@ -126,12 +126,12 @@ EPS_12V = MachineParams(
     L_lr_H=25e-6,  # derived
     L_m_H=0.5e-3,  # derived
     pole_pairs=2,  # estimate: typical of EPS induction servo motors
-    J_kgm2=4.0e-4,  # estimate: REFERENCE.md "EPS servo, 12 V battery class ≈4e-4"
+    J_kgm2=4.0e-4,  # estimate: docs/model-reference.md "EPS servo, 12 V battery class ≈4e-4"
 )
 """12 V EPS-class induction servo motor derived for steer-sil (peak ≈ 4 N·m)."""
 
 SMALL_SCIM_1KW = MachineParams(
-    # sourced: DOI 10.1109/EPEPEMC.2018.8522008 (REFERENCE.md, "small SCIM")
+    # sourced: DOI 10.1109/EPEPEMC.2018.8522008 (docs/model-reference.md, "small SCIM")
     R_s_ohm=2.9338,
     R_r_ohm=1.355,
     L_ls_H=0.00587,
@@ -143,7 +143,7 @@ SMALL_SCIM_1KW = MachineParams(
 """Small 1 kW, 3000 rpm squirrel-cage machine (sourced set, used in tests)."""
 
 BUS_100HP_575V = MachineParams(
-    # derived (REFERENCE.md, "100 HP, 575 V, 60 Hz, 1780 rpm (seed 001)"): the
+    # derived (docs/model-reference.md, "100 HP, 575 V, 60 Hz, 1780 rpm (seed 001)"): the
     # sourced MATLAB 100 HP / 460 V / 60 Hz preset (Modelica Buildings record
     # IM_100HP_460V_60Hz: Rs 0.03957, Rr' 0.02215, Lls = Llr' 0.000389,
     # Lm 0.01664) with every impedance × (575/460)² = 1.5625, so that the

@@ -2,9 +2,9 @@
 
 Source: Qiu, Zhang, Reid & Wu, "Modeling and simulation of an electrohydraulic
 steering system", ASAE paper 993076 (1999), section "Kinematics of the steering
-linkage", eqs (6)-(10), Figs 3 and 4.  REFERENCE.md, section "E/H tractor steering".
+linkage", eqs (6)-(10), Figs 3 and 4.  docs/model-reference.md, section "E/H tractor steering".
 
-Conventions (``/tmp/contract/tractor.md``): the Ackermann angle ``theta_a`` is in
+Conventions (docs/model-reference.md (tractor conventions)): the Ackermann angle ``theta_a`` is in
 degrees, **positive = left turn**; ``L`` is the paper's displacement of the
 right-side actuator in mm (``L > 0`` gives ``theta_a < 0``, a right turn, with the
 paper's coefficients).
@@ -16,7 +16,7 @@ Equations implemented (numbering as printed in the paper)
 * eq (7), linearisation "if the displacement L is small (less than 40 mm)":
   ``theta_a = -0.3129 L``.  The legend of Fig. 3 prints ``y = -0.3192x``
   (R^2 = 0.9869) for the same line: a digit transposition in one of the two
-  places.  The contract and REFERENCE.md use the text value 0.3129; the figure
+  places.  The contract and docs/model-reference.md use the text value 0.3129; the figure
   value is kept as :data:`LINEAR_SLOPE_FIG3_DEG_PER_MM` for reference.
 * eqs (8), (9): effective steer arms of the right- and left-side cylinders (mm)
   as 5th-order polynomials in ``L`` (Fig. 4).  They are *steer arms*, not wheel
@@ -33,7 +33,7 @@ but keeps ``+``.  Eq (6) reads ``L L a 3335 . 0 0005 . 0 2``: both minuses gone.
 
 * Eq (10) reads ``605 . 100 365 . 43 + V L``: the ``+`` before 100.605 is printed,
   so the only sign that can be missing is a *leading* minus on 43.365 V.  With
-  ``+43.365`` (as REFERENCE.md / the contract transcribe it) ``L = 0`` would sit at
+  ``+43.365`` (as docs/model-reference.md / the contract transcribe it) ``L = 0`` would sit at
   ``V = -2.32 V`` and the whole field range at -3.8 ... -1.1 V, impossible for the
   unsigned 0..6.5 V ``PotVoltage`` of ``WAS_Angle``.  With ``-43.365`` the straight-
   ahead position is at 2.320 V and +/-19 deg maps to 3.77 V (left) ... 1.10 V
@@ -101,7 +101,7 @@ LINEAR_SLOPE_FIG3_DEG_PER_MM: float = 0.3192
 #: eq (7) validity: "if the displacement L is small (less than 40 mm)" (paper 002) [mm].
 LINEAR_LIMIT_MM: float = 40.0
 #: Field-test range of the Ackermann angle, -19..+19 deg (paper 002 conclusions,
-#: REFERENCE.md) [deg].
+#: docs/model-reference.md) [deg].
 ACKERMANN_LIMIT_FIELD_DEG: float = 19.0
 #: eq (10) slope, L = GAIN V + OFFSET (paper 002 eq 10, magnitude 43.365 printed; sign
 #: restored as negative, see module docstring) [mm/V].

@@ -9,7 +9,7 @@ used, and on timeout the actuator goes to its safe state). Which messages are
 due at a tick comes from their DBC cycle times.
 
 :class:`PlantNode` drives the core on a bus in one of the two time modes
-(ARCHITECTURE.md, "Time"):
+(docs/architecture.md, "Time"):
 
 * **lockstep** — simulated time, the protocol of :mod:`steer_sil.harness.lockstep`:
   tick k sends the due frames and ``SIL_Tick(k)``, steps the plant while the

@@ -108,23 +108,24 @@ class RackParams:
 
 
 PASSENGER_CAR_RACK = RackParams(
-    J_sw_kgm2=0.04,  # sourced: Parmar & Hung EPS model (REFERENCE.md)
+    J_sw_kgm2=0.04,  # sourced: Parmar & Hung EPS model (docs/model-reference.md)
     d_sw_Nms=0.05,  # estimate: column bearings
-    k_tb_Nm_rad=2.0 * 180.0 / math.pi,  # estimate: 2 N·m/deg, mid of REFERENCE.md 1.5–2.5
+    # estimate: 2 N·m/deg, the middle of 1.5–2.5 N·m/deg (docs/model-reference.md)
+    k_tb_Nm_rad=2.0 * 180.0 / math.pi,
     d_tb_Nms=0.05,  # estimate: torsion-bar material damping
-    r_steer_pinion_m=7.1e-3,  # estimate: REFERENCE.md ≈7.1 mm (c-factor 44.6 mm/rev)
+    r_steer_pinion_m=7.1e-3,  # estimate: docs/model-reference.md ≈7.1 mm (c-factor 44.6 mm/rev)
     r_servo_pinion_m=7.1e-3,  # estimate: same pinion on the servo side
-    servo_ratio=20.0,  # estimate: REFERENCE.md ≈20:1
+    servo_ratio=20.0,  # estimate: docs/model-reference.md ≈20:1
     servo_efficiency=0.9,  # estimate: worm/belt servo gear efficiency
-    m_rack_kg=32.0,  # sourced: Parmar & Hung, rack + reduced wheel mass (REFERENCE.md)
-    F_coulomb_N=400.0,  # estimate: REFERENCE.md 200–600 N
+    m_rack_kg=32.0,  # sourced: Parmar & Hung, rack + reduced wheel mass (docs/model-reference.md)
+    F_coulomb_N=400.0,  # estimate: docs/model-reference.md 200–600 N
     v_stribeck_m_s=1e-3,  # estimate: smoothing of the Coulomb law
     c_viscous_Ns_m=800.0,  # estimate: rack seals and ball joints
     x_stop_m=0.075,  # estimate: ±75 mm rack travel of a compact car
     k_stop_N_m=5e6,  # estimate: rubber-buffered end stop
     d_stop_Ns_m=2e4,  # estimate
 )
-"""Compact-car double-pinion rack (values per REFERENCE.md, cited per field)."""
+"""Compact-car double-pinion rack (values per docs/model-reference.md, cited per field)."""
 
 
 def rack_forces(

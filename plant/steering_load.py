@@ -105,7 +105,8 @@ PASSENGER_CAR_STEERING = SteeringGeometryParams(
     caster_trail_m=0.025,  # estimate: compact-car McPherson axle, 20–30 mm
     kingpin_inclination_rad=math.radians(13.0),  # estimate: McPherson strut, 12–15°
     scrub_radius_m=0.010,  # estimate: small positive scrub radius
-    steering_arm_m=15.6 * 7.1e-3,  # derived: steering ratio 15.6 × pinion 7.1 mm (REFERENCE.md)
+    # derived: steering ratio 15.6 × pinion 7.1 mm (docs/model-reference.md)
+    steering_arm_m=15.6 * 7.1e-3,
     blend_speed_m_s=1.5,  # estimate: tyre fully rolling after ≈ 3 relaxation lengths
 )
 """Compact-car front axle (estimates, cited per field; lever as plant.eps)."""

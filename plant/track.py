@@ -452,7 +452,7 @@ class Iso3888Course:
 
     Section lengths and widths (ISO 3888-1, "Passenger cars — Test track for a
     severe lane-change manoeuvre — Part 1: Double lane-change"; the values as
-    given in ``REFERENCE.md``):
+    given in ``docs/model-reference.md``):
 
     ====  ==========  =============  ====================================
     lane  length (m)  width (m)      lateral position

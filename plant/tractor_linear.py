@@ -3,7 +3,7 @@
 Source: Qiu, Zhang, Reid & Wu, "Modeling and simulation of an electrohydraulic
 steering system", ASAE paper 993076 (1999): eq (23) (third-order velocity model),
 Fig. 7 (SIMULINK model), Figs 8-11 (step responses at +/-4 V and +/-5 V, with and
-without the 0.1 s transport delay).  REFERENCE.md, section "E/H tractor steering".
+without the 0.1 s transport delay).  docs/model-reference.md, section "E/H tractor steering".
 
 Signal chain (all blocks of Fig. 7)::
 
@@ -13,7 +13,7 @@ Signal chain (all blocks of Fig. 7)::
 
     G(s) = 94/(s + 12) * 2500/(s^2 + 2*0.7*50 s + 2500)     (deg/s)/V
 
-Conventions (``/tmp/contract/tractor.md``): ``u > 0`` steers LEFT, the Ackermann
+Conventions (docs/model-reference.md (tractor conventions)): ``u > 0`` steers LEFT, the Ackermann
 angle is positive to the left.  The dead zone behaves as Simulink's Dead Zone block
 (output ``u - deadband`` above the band, so the steady rate is
 ``(u - deadband) * 94/12``).
@@ -31,7 +31,7 @@ Dead zone
 ---------
 The paper reports a "large deadband" varying with steering load, but prints no
 number, and the curves of Figs 8-11 are not legible in the available text.  The
-preset uses 0.5 V, an estimate (5 % of the 10 V span); REFERENCE.md's figures
+preset uses 0.5 V, an estimate (5 % of the 10 V span); docs/model-reference.md's figures
 4 V -> 31.3 deg/s and 5 V -> 39.2 deg/s hold for ``deadband_V = 0``
 (:meth:`LinearEhParams.paper_002_no_deadband`).
 
@@ -184,7 +184,8 @@ class LinearEhParams:
 
     @classmethod
     def paper_002_no_deadband(cls) -> LinearEhParams:
-        """Fig. 7 of paper 002 with no dead zone (REFERENCE.md's 31.3 / 39.2 deg/s figures)."""
+        """Fig. 7 of paper 002 with no dead zone (the 31.3 / 39.2 deg/s figures of
+        docs/model-reference.md)."""
         return cls(deadband_V=0.0)
 
 

@@ -17,7 +17,7 @@ slides (an elasto-plastic element)::
     dz/dt = δ'·(1 − s),   s = clip((|z| − z_B)/ε + 1, 0, 1) if z·δ' > 0 else 0
 
 The maximum torque per wheel is the classical bore-torque estimate
-M_max = (2/3)·μ·W·R with the contact radius R = √(W/(π p)) (REFERENCE.md;
+M_max = (2/3)·μ·W·R with the contact radius R = √(W/(π p)) (docs/model-reference.md;
 uniform pressure p over a circular patch of load W). A small torsional damping
 ``d z'`` is added to the elastic torque.
 
@@ -154,15 +154,15 @@ class BoreTorqueParams:
 
 
 PASSENGER_CAR_BORE = BoreTorqueParams(
-    wheel_load_N=4700.0,  # REFERENCE.md (compact car front wheel, ≈ 250 N·m case)
-    inflation_pressure_Pa=230e3,  # REFERENCE.md
-    mu=1.0,  # REFERENCE.md (dry asphalt)
+    wheel_load_N=4700.0,  # docs/model-reference.md (compact car front wheel, ≈ 250 N·m case)
+    inflation_pressure_Pa=230e3,  # docs/model-reference.md
+    mu=1.0,  # docs/model-reference.md (dry asphalt)
     z_linear_rad=math.radians(2.0),  # estimate: linear torsion range of a 205/55 R16 tyre
     z_breakaway_rad=math.radians(6.0),  # estimate: full sliding of the patch
     linear_fraction=0.6,  # estimate: c ≈ 4.3 kN·m/rad
     damping_Nms=20.0,  # estimate
 )
-"""One front wheel of a compact car: M_max ≈ 253 N·m (REFERENCE.md ≈ 250 N·m)."""
+"""One front wheel of a compact car: M_max ≈ 253 N·m (docs/model-reference.md ≈ 250 N·m)."""
 
 
 def bore_torque(z: float, z_rate: float, p: BoreTorqueParams) -> float:

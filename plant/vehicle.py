@@ -127,17 +127,17 @@ class _K(NamedTuple):
 
 
 # -- Touran data (module constants so the axle presets can use the static loads) --
-_M = 1650.0  # REFERENCE.md: VW Touran 1T mass ≈ 1650 kg
-_L = 2.678  # VW Touran 1T data sheet (REFERENCE.md: 2.68–2.79 m)
-_A = 0.45 * _L  # REFERENCE.md: CG 0.45·L behind the front axle
+_M = 1650.0  # docs/model-reference.md: VW Touran 1T mass ≈ 1650 kg
+_L = 2.678  # VW Touran 1T data sheet (docs/model-reference.md: 2.68–2.79 m)
+_A = 0.45 * _L  # docs/model-reference.md: CG 0.45·L behind the front axle
 _FZF0 = _M * GRAVITY_M_S2 * (_L - _A) / _L  # derived: static front axle load ≈ 8.90 kN
 _FZR0 = _M * GRAVITY_M_S2 * _A / _L  # derived: static rear axle load ≈ 7.28 kN
 
 TOURAN_FRONT_AXLE_MF = ty.MagicFormulaParams.for_cornering_stiffness(
-    200e3,  # REFERENCE.md: front axle C_α ≈ 200 kN/rad (at the static load)
+    200e3,  # docs/model-reference.md: front axle C_α ≈ 200 kN/rad (at the static load)
     _FZF0,  # derived: m g b/L
     C=1.3,  # Pacejka 2012 §4.3.2: C ≈ 1.3 for the side force
-    D_mu=1.0,  # estimate: dry asphalt (as plant.tyre.PASSENGER_CAR_BORE, REFERENCE.md)
+    D_mu=1.0,  # estimate: dry asphalt (as plant.tyre.PASSENGER_CAR_BORE, docs/model-reference.md)
     E=-0.5,  # estimate: within Pacejka 2012 ch. 4 passenger-car side-force fits (E ≈ −1…0.5)
     pneumatic_trail_m=0.03,  # estimate: brush model t = a/3 (Pacejka 2012 §3.2), a ≈ 0.09 m
     relaxation_length_m=0.5,  # estimate: σ ≈ C_α/C_y (Pacejka 2012 §7.2), 0.4–0.6 m
@@ -146,7 +146,7 @@ TOURAN_FRONT_AXLE_MF = ty.MagicFormulaParams.for_cornering_stiffness(
 """Front axle of the Touran 1T: B ≈ 17.3 /rad, peak at α ≈ 7.1°, C_α = 200 kN/rad."""
 
 TOURAN_REAR_AXLE_MF = ty.MagicFormulaParams.for_cornering_stiffness(
-    257e3,  # REFERENCE.md: rear axle C_α ≈ 257 kN/rad (at the static load)
+    257e3,  # docs/model-reference.md: rear axle C_α ≈ 257 kN/rad (at the static load)
     _FZR0,  # derived: m g a/L
     C=1.3,  # Pacejka 2012 §4.3.2
     D_mu=1.0,  # estimate: dry asphalt
@@ -283,10 +283,10 @@ class VehicleParams:
 
 
 TOURAN = VehicleParams(
-    mass_kg=_M,  # REFERENCE.md: ≈ 1650 kg
-    wheelbase_m=_L,  # VW Touran 1T data sheet: 2678 mm (REFERENCE.md 2.68–2.79 m)
-    cg_to_front_axle_m=_A,  # REFERENCE.md: 0.45·L
-    yaw_inertia_kgm2=3000.0,  # REFERENCE.md: ≈ 3000 kg·m²
+    mass_kg=_M,  # docs/model-reference.md: ≈ 1650 kg
+    wheelbase_m=_L,  # VW Touran 1T data sheet: 2678 mm (docs/model-reference.md 2.68–2.79 m)
+    cg_to_front_axle_m=_A,  # docs/model-reference.md: 0.45·L
+    yaw_inertia_kgm2=3000.0,  # docs/model-reference.md: ≈ 3000 kg·m²
     cg_height_m=0.62,  # estimate: compact MPV
     drag_area_m2=0.315 * 2.6,  # estimate: C_d ≈ 0.315, A ≈ 2.6 m²
     air_density_kg_m3=1.2,  # estimate: dry air at 20 °C, sea level
@@ -297,8 +297,8 @@ TOURAN = VehicleParams(
     front_brake_share=0.7,  # estimate: typical front brake-force share
     width_m=1.794,  # VW Touran 1T data sheet
     length_m=4.391,  # VW Touran 1T data sheet
-    front_tyre=TOURAN_FRONT_AXLE_MF,  # REFERENCE.md C_α 200 kN/rad, see the preset
-    rear_tyre=TOURAN_REAR_AXLE_MF,  # REFERENCE.md C_α 257 kN/rad, see the preset
+    front_tyre=TOURAN_FRONT_AXLE_MF,  # docs/model-reference.md C_α 200 kN/rad, see the preset
+    rear_tyre=TOURAN_REAR_AXLE_MF,  # docs/model-reference.md C_α 257 kN/rad, see the preset
 )
 """VW Touran 1T (values cited per field; K ≈ 6.2e-4 s²/m², v_char ≈ 40 m/s)."""
 

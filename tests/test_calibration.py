@@ -60,11 +60,11 @@ def test_load_by_path_equals_by_name(tmp_path: Path, eps_text: str, eps: EpsCali
 def test_map_values_reference(eps: EpsCalibration) -> None:
     m = eps.support_map
     assert m.evaluate(0.5, 0.0) == 0.0  # dead zone 0.5 N·m
-    assert m.evaluate(3.0, 0.0) == pytest.approx(70.0)  # REFERENCE.md: 60–80 N·m
+    assert m.evaluate(3.0, 0.0) == pytest.approx(70.0)  # docs/model-reference.md: 60–80 N·m
     assert m.evaluate(8.0, 0.0) == pytest.approx(80.0)  # saturation
     assert eps.gear_ratio * m.evaluate(20.0, 0.0) == pytest.approx(4.0)  # m*_E ≤ 4 N·m
     assert eps.gear_ratio * m.evaluate(20.0, 0.0) <= eps.foc.torque_limit_Nm
-    assert m.evaluate(3.0, 100.0) == pytest.approx(10.0)  # REFERENCE.md: ≈ 10 N·m
+    assert m.evaluate(3.0, 100.0) == pytest.approx(10.0)  # docs/model-reference.md: ≈ 10 N·m
 
 
 def test_map_falls_with_speed_like_fig6(eps: EpsCalibration) -> None:

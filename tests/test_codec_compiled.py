@@ -472,7 +472,7 @@ def test_matrix_unknown_id_and_message(tmp_path: Path, eps: Matrix) -> None:
     with pytest.raises(CodecError) as info:
         eps.message("ECU_MotorCmnd")
     assert str(info.value).startswith(
-        "unknown message 'ECU_MotorCmnd' in eps.dbc; expected one of ['ECU_MotorCmd', "
+        "unknown message 'ECU_MotorCmnd' in eps.dbc; expected one of ['ECU_Diag', 'ECU_MotorCmd', "
     )
     # a large matrix: the closest names, not all of them
     body = "".join(
@@ -836,7 +836,7 @@ def test_codec_compiles_once_per_spec() -> None:
     codec = Codec("eps")
     assert isinstance(codec.matrix.message("TAS_Torque"), MessageCodec)
     assert repr(codec) == "Codec('eps.dbc', system='eps')"
-    assert repr(codec.matrix) == "Matrix('eps.dbc', 10 messages)"
+    assert repr(codec.matrix) == "Matrix('eps.dbc', 11 messages)"
 
 
 # -------------------------------------------------------------------------- bench

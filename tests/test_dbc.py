@@ -26,6 +26,7 @@ EXPECTED = {
     "ECU_MotorCmd": (0x090, "EPS_ECU", 8, 1, True),
     "INV_Status": (0x0C0, "INV", 8, 10, True),
     "ECU_Status": (0x098, "EPS_ECU", 8, 10, True),
+    "ECU_Diag": (0x099, "EPS_ECU", 8, 10, True),
     "SIL_Tick": (0x7F0, "SIL", 8, 1, False),
     "SIL_Ack": (0x7F1, "EPS_ECU", 6, 1, False),
     "SIL_Control": (0x7F2, "SIL", 2, None, False),  # spontaneous
@@ -128,7 +129,7 @@ def test_e2e_layout_on_every_product_frame(db: Any) -> None:
         data_id = attrs["E2EDataID"].value
         assert 0 <= data_id <= 255
         data_ids.append(data_id)
-    assert len(data_ids) == len(set(data_ids)) == 6
+    assert len(data_ids) == len(set(data_ids)) == 7
 
 
 def test_motor_cmd_layout(db: Any) -> None:

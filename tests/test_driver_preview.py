@@ -27,10 +27,10 @@ from steer_sil.plant.track import Iso3888Course, Straight, TargetTrace, Transiti
 
 WHEELBASE_M = 2.68
 STEERING_RATIO = 15.6
-CG_TO_FRONT_M = 0.45 * WHEELBASE_M  # REFERENCE.md: CG 0.45·L behind the front axle
+CG_TO_FRONT_M = 0.45 * WHEELBASE_M  # docs/model-reference.md: CG 0.45·L behind the front axle
 CG_TO_REAR_M = WHEELBASE_M - CG_TO_FRONT_M
-MASS_KG, YAW_INERTIA_KGM2 = 1650.0, 3000.0  # REFERENCE.md, VW Touran 1T
-C_FRONT_N_RAD, C_REAR_N_RAD = 200e3, 257e3  # REFERENCE.md, per axle
+MASS_KG, YAW_INERTIA_KGM2 = 1650.0, 3000.0  # docs/model-reference.md, VW Touran 1T
+C_FRONT_N_RAD, C_REAR_N_RAD = 200e3, 257e3  # docs/model-reference.md, per axle
 WIDTH_M, LENGTH_M = 1.794, 4.39
 
 Rhs = Callable[[float, np.ndarray], list[float]]

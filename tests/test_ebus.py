@@ -172,9 +172,9 @@ def test_turning_resistance_is_continuous_at_5_deg_and_has_its_plateau() -> None
 
 def test_rolling_shoulder_and_stabilisation_arm_eqs_8_9() -> None:
     ax = ebus.E19101.axle
-    assert ax.l0_m == pytest.approx(0.2582, abs=5e-5)  # REFERENCE.md
+    assert ax.l0_m == pytest.approx(0.2582, abs=5e-5)  # docs/model-reference.md
     assert ax.y_m == pytest.approx(0.0209, abs=5e-5)
-    assert ax.M_max_Nm == pytest.approx(9585.0, rel=0.01)  # REFERENCE.md ≈ 9585 N·m
+    assert ax.M_max_Nm == pytest.approx(9585.0, rel=0.01)  # docs/model-reference.md ≈ 9585 N·m
 
 
 def _uniform_pressure_moment(ax: ebus.SteeringAxleParams, a: float, b: float) -> float:
@@ -206,7 +206,7 @@ def _lumped_quadrants_moment(ax: ebus.SteeringAxleParams, a: float, b: float) ->
                          ids=["preset", "large", "mid"])
 def test_eq7_against_integration_over_the_contact_rectangle(a: float, b: float) -> None:
     """Eq. 7 (four terms) is exactly the quadrant-lumped friction moment; against the exact
-    uniform-pressure integral it is a lower bound, 3.3–4.2 % low for REFERENCE.md's
+    uniform-pressure integral it is a lower bound, 3.3–4.2 % low for docs/model-reference.md's
     patch sizes (within 1 % only for patches ≲ 0.1 m, see the next test); the printed
     fifth term would make it 10–12 % low."""
     ax = replace(ebus.E19101.axle, a_m=a, b_m=b)
@@ -248,7 +248,7 @@ def test_bus_machine_is_the_460v_set_scaled_and_gives_rated_torque_near_1780_rpm
     rated_rpm = brentq(power_minus_100hp, 1770.0, 1799.0)
     rated_T = im.equivalent_circuit_torque(u, we, rated_rpm * math.pi / 30.0, p)
     assert rated_rpm == pytest.approx(1780.0, abs=6.0)  # 1784.5 rpm
-    assert rated_T == pytest.approx(400.0, rel=0.02)  # REFERENCE.md ≈ 400 N·m
+    assert rated_T == pytest.approx(400.0, rel=0.02)  # docs/model-reference.md ≈ 400 N·m
     assert p.rotor_time_constant_s == pytest.approx(0.77, abs=0.01)
 
 

@@ -35,7 +35,7 @@ def test_motor_and_foc_derivations(variant: tuple[str, EpsCalibration]) -> None:
     m, f = cal.motor, cal.foc
     assert (m.pole_pairs, m.stator_resistance_ohm, m.rotor_resistance_ohm) == (2, 0.06183, 0.03461)
     assert (m.stator_leakage_H, m.rotor_leakage_H, m.magnetizing_H) == (0.000608, 0.000608, 0.026)
-    assert m.rotor_time_constant_s == pytest.approx(0.77, rel=0.01)  # REFERENCE.md
+    assert m.rotor_time_constant_s == pytest.approx(0.77, rel=0.01)  # docs/model-reference.md
     rated_torque = 100 * 745.7 / BASE_RAD_S
     assert rated_torque == pytest.approx(400.0, rel=1e-3)
     assert f.base_speed_rad_s == pytest.approx(BASE_RAD_S, abs=0.01)
@@ -51,7 +51,7 @@ def test_motor_and_foc_derivations(variant: tuple[str, EpsCalibration]) -> None:
     v_d = m.stator_resistance_ohm * ids - w_e * sigma_ls * iqs
     v_q = m.stator_resistance_ohm * iqs + w_e * m.stator_inductance_H * ids
     assert math.hypot(v_d, v_q) == pytest.approx(575.0 * math.sqrt(2.0 / 3.0), rel=0.01)
-    assert f.rated_flux_Wb == pytest.approx(1.2, rel=0.02)  # REFERENCE.md
+    assert f.rated_flux_Wb == pytest.approx(1.2, rel=0.02)  # docs/model-reference.md
 
 
 def test_gear_ratio_is_the_reducer(variant: tuple[str, EpsCalibration]) -> None:

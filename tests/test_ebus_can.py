@@ -138,7 +138,7 @@ def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
         assert (counter.start, counter.length, counter.is_signed) == (8, 4, False), m.name
         data_ids.append(int(m.dbc.attributes["E2EDataID"].value))
     tractor = cantools.database.load_file(str(dbc.dbc_path("tractor")), strict=True)
-    assert len(data_ids) == len(set(data_ids)) == 6
+    assert len(data_ids) == len(set(data_ids)) == 7
     assert set(data_ids).isdisjoint(_data_ids(eps_db))
     assert set(data_ids).isdisjoint(_data_ids(tractor))
 
@@ -146,10 +146,10 @@ def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 1_000_000
-    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135
+    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135 + 135
     # (worst-case stuffing, Davis et al. 2007); SIL_Control and SIL_Request are spontaneous
-    assert report.total == pytest.approx((595 + 38.5) / 1000)
-    assert report.total == pytest.approx(0.6335)
+    assert report.total == pytest.approx((595 + 52) / 1000)
+    assert report.total == pytest.approx(0.647)
     assert report.sporadic == ("SIL_Control", "SIL_Request")
     assert report.total <= 0.70
 

@@ -27,8 +27,17 @@ def _top_level_names(dist: metadata.Distribution) -> set[str]:
     return names
 
 
+def _installed() -> metadata.Distribution:
+    """The installed distribution (a ``.dist-info``), not a build's ``.egg-info`` that a
+    checkout on ``sys.path`` may hold."""
+    found = [d for d in metadata.distributions(name="steer-sil")
+             if str(getattr(d, "_path", "")).endswith(".dist-info")]
+    assert found, "steer-sil is not installed (no .dist-info on sys.path)"
+    return found[0]
+
+
 def test_only_top_level_import_name_is_steer_sil() -> None:
-    dist = metadata.distribution("steer-sil")
+    dist = _installed()
     declared = (dist.read_text("top_level.txt") or "").split()
     assert declared == ["steer_sil"]
     names = _top_level_names(dist)
@@ -40,4 +49,4 @@ def test_only_top_level_import_name_is_steer_sil() -> None:
 
 
 def test_version_matches_the_distribution() -> None:
-    assert steer_sil.__version__ == metadata.version("steer-sil")
+    assert steer_sil.__version__ == _installed().version

@@ -82,7 +82,7 @@ def test_machine_params_validation_message() -> None:
 
 def test_bore_torque_law_continuity_plateau_and_hysteresis() -> None:
     p = tyre.PASSENGER_CAR_BORE
-    assert p.max_torque_Nm == pytest.approx(252.9, abs=0.5)  # REFERENCE.md ≈ 250 N·m
+    assert p.max_torque_Nm == pytest.approx(252.9, abs=0.5)  # docs/model-reference.md ≈ 250 N·m
     zA, zB = p.z_linear_rad, p.z_breakaway_rad
     eps = 1e-9
     assert tyre.bore_torque(zA - eps, 0.0, p) == pytest.approx(tyre.bore_torque(zA + eps, 0.0, p))

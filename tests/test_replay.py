@@ -559,7 +559,7 @@ def test_fast_replay_of_an_eps_log_over_udp_multicast_loses_nothing(
 ) -> None:
     log = tmp_path / "eps10s.log"
     n = eps_log(log, 10.0)
-    assert n == 10 * (5 * 1000 + 3 * 100) + 1
+    assert n == 10 * (5 * 1000 + 4 * 100) + 1
     rx = subprocess.Popen([sys.executable, "-c", RECEIVER, str(udp_bus_spec), "20"],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:

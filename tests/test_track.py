@@ -15,7 +15,7 @@ from steer_sil.plant.track import (
     cone_hits,
 )
 
-TOURAN_WIDTH_M = 1.794  # VW Touran 1T (REFERENCE.md worked example)
+TOURAN_WIDTH_M = 1.794  # VW Touran 1T (docs/model-reference.md worked example)
 TOURAN_LENGTH_M = 4.39  # estimate: Touran 1T body length ≈ 4.39 m
 
 

@@ -33,6 +33,7 @@ from steer_sil.harness.codec import (
     load_database,
 )
 from steer_sil.harness.commands import busload as busload_cmd
+from steer_sil.harness.frames import AutosteerDiag
 
 # name: (id, sender, receivers of the first signal, length, cycle ms, protected)
 EXPECTED = {
@@ -41,6 +42,7 @@ EXPECTED = {
     "GUI_SetPoint": (0x120, "SIL", {"AS_ECU"}, 6, 10, True),
     "AS_ValveCmd": (0x100, "AS_ECU", {"VLV"}, 5, 10, True),
     "AS_Status": (0x108, "AS_ECU", {"SIL"}, 8, 10, True),
+    "AS_Diag": (0x109, "AS_ECU", {"SIL"}, 8, 10, True),
     "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 8, 10, False),
     "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 6, 10, False),
     "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, None, False),
@@ -149,6 +151,13 @@ def test_signal_layout_and_scaling(db: Any) -> None:
             "AngleSetPoint": (43, 11, True, 0.05),
             "InputVoltage": (54, 10, True, 0.02),
         },
+        # the full 32-bit DTC word and the duty-limiter flags
+        "AS_Diag": {
+            **e2e,
+            "DutyLimited": (12, 1, False, 1),
+            "RateLimited": (13, 1, False, 1),
+            "AsDtc": (16, 32, False, 1),
+        },
     }
 
 
@@ -175,7 +184,7 @@ def test_e2e_layout_on_every_product_frame(db: Any, eps_db: Any) -> None:
         for m in eps_db.messages
         if "E2EDataID" in m.dbc.attributes
     }
-    assert len(data_ids) == len(set(data_ids)) == 5
+    assert len(data_ids) == len(set(data_ids)) == 6
     assert all(0 <= i <= 255 for i in data_ids)
     assert set(data_ids).isdisjoint(eps_ids)
 
@@ -220,11 +229,11 @@ def test_value_tables(db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 250_000
-    assert len(report.frames) == 7
+    assert len(report.frames) == 8
     assert report.sporadic == ("SIL_Control", "SIL_Request")  # spontaneous: not in the total
-    # 10 ms: 95 + 115 + 105 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
-    assert report.total == pytest.approx((700 / 10e-3 + 95 / 100e-3) / 250_000)
-    assert report.total == pytest.approx(0.2838)
+    # 10 ms: 95 + 115 + 105 + 135 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
+    assert report.total == pytest.approx((835 / 10e-3 + 95 / 100e-3) / 250_000)
+    assert report.total == pytest.approx(0.3378)
     assert report.total <= 0.70
 
 
@@ -234,7 +243,7 @@ def test_busload_cli_prints_the_total(capsys: pytest.CaptureFixture[str]) -> Non
     args = parser.parse_args(["busload", "tractor"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "total 28.38 % of 250000 bit/s" in out
+    assert "total 33.78 % of 250000 bit/s" in out
     assert "AS_ValveCmd" in out and "SIL_Tick" in out
 
 
@@ -302,6 +311,7 @@ def test_frame_types_and_helpers(codec: Codec) -> None:
         GuidanceSetPoint,
         ValveCmd,
         AutosteerStatus,
+        AutosteerDiag,
         SilTick,
         SilAck,
         SilControl,
@@ -407,7 +417,7 @@ def test_cross_dbc_frames_are_rejected(codec: Codec) -> None:
         eps.encode(ValveCmd(duty_a_pct=10.0, duty_b_pct=0.0, enable=True), counter=0)
     assert str(info.value) == (
         'frame type ValveCmd (message "AS_ValveCmd") is not in eps.dbc; expected one of '
-        "TasTorque, InvRotor, VgwVehicle, MotorCmd, InvStatus, EcuStatus, "
+        "TasTorque, InvRotor, VgwVehicle, MotorCmd, InvStatus, EcuStatus, EcuDiag, "
         "SilTick, SilAck, SilControl, SilRequest"
     )
     with pytest.raises(CodecError, match=r'^frame type TasTorque \(message "TAS_Torque"\) is not '):

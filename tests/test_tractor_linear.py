@@ -1,4 +1,4 @@
-"""Linearised E/H tractor model (paper 002 Fig. 7) against scipy.signal and REFERENCE.md."""
+"""Linearised E/H tractor model (paper 002 Fig. 7) against scipy.signal and docs/model-reference.md."""
 
 from __future__ import annotations
 
@@ -94,7 +94,7 @@ def test_delay_after_dynamics_gives_same_output() -> None:
 
 
 def test_reference_timing_figures() -> None:
-    # REFERENCE.md: without delay t50 = 88 ms, t63 = 111 ms, t90 = 219 ms, 2 % settling 353 ms
+    # docs/model-reference.md: without delay t50 = 88 ms, t63 = 111 ms, t90 = 219 ms, 2 % settling 353 ms
     t, rate = step_response(5.0, 1.5, DT, PAPER_002_NO_DEADBAND, "right")
     y = rate / rate[-1]
     delay = 0.1
@@ -121,7 +121,7 @@ def test_steady_rate_beyond_dead_zone(u: float, db: float) -> None:
 
 
 def test_reference_rates_without_dead_zone() -> None:
-    # REFERENCE.md: 4 V -> 31.3 deg/s, 5 V -> 39.2 deg/s (the direction without 1.18)
+    # docs/model-reference.md: 4 V -> 31.3 deg/s, 5 V -> 39.2 deg/s (the direction without 1.18)
     assert PAPER_002_NO_DEADBAND.dc_gain_deg_s_per_V == pytest.approx(7.8333, abs=1e-4)
     _, r4 = step_response(4.0, 2.0, DT, PAPER_002_NO_DEADBAND, "right")
     _, r5 = step_response(5.0, 2.0, DT, PAPER_002_NO_DEADBAND, "right")

@@ -37,7 +37,7 @@ def test_side_force_and_aligning_torque_are_odd(
 def test_linear_range_cornering_stiffness_is_the_reference_axle_value(
     p: ty.MagicFormulaParams, fz: float, c_ref: float
 ) -> None:
-    """dF_y/dα at 0 (central difference) = B·C·D = REFERENCE.md axle value (static load)."""
+    """dF_y/dα at 0 (central difference) = B·C·D = docs/model-reference.md axle value (static load)."""
     h = 1e-6
     slope = (ty.lateral_force(h, fz, p) - ty.lateral_force(-h, fz, p)) / (2.0 * h)
     assert slope == pytest.approx(c_ref, rel=5e-3)

@@ -75,6 +75,9 @@ class Params:
 class AssistController:
     """The control law of the module docstring, one call of :meth:`step` per 1 ms."""
 
+    OUTPUTS = ("ECU_MotorCmd", "ECU_Status")
+    """The frames :meth:`step` gives the values of."""
+
     def __init__(self, p: Params, dt_s: float) -> None:
         self.p = p
         self.dt = dt_s
@@ -229,8 +232,9 @@ class Ecu:
         self.by_name = {e.name: e for e in self.by_id.values()}
         self.sil_ids = {m.frame_id for m in msgs if m.name.startswith("SIL_")}
         self.own_ids = {m.frame_id for m in msgs if NODE in m.senders}
+        # the frames this ECU computes; others the DBC gives the node (ECU_Diag) it leaves out
         self.outputs = [m.name for m in msgs if NODE in m.senders
-                        and not m.name.startswith("SIL_")]
+                        and m.name in AssistController.OUTPUTS]
         self.id = {m.name: m.frame_id for m in msgs if m.name.startswith("SIL_")}
         self.sup = {n: Supervisor(self.by_name[n].cycle_s, params.timeout_cycles)
                     for n in ("TAS_Torque", "INV_Rotor")}

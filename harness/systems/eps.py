@@ -207,7 +207,7 @@ class EpsSystem:
     dbc = "eps"
     # the sensors, the inverter and the ECU clip what they send at the DBC ranges
     frames = saturating(EPS_FRAMES, ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status",
-                                     "ECU_MotorCmd", "ECU_Status"))
+                                     "ECU_MotorCmd", "ECU_Status", "ECU_Diag"))
     plant_nodes = ("TAS", "INV", "VGW", "SIL")
     ecu_nodes = ("EPS_ECU",)
     command_message = "ECU_MotorCmd"

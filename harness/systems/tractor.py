@@ -180,7 +180,7 @@ class TractorSystem:
     dbc = "tractor"
     # the sensors, the gateway and the ECU clip what they send at the DBC ranges
     frames = saturating(TRACTOR_FRAMES, ("WAS_Angle", "TGW_Vehicle", "AS_ValveCmd",
-                                         "AS_Status"))
+                                         "AS_Status", "AS_Diag"))
     plant_nodes = ("WAS", "VLV", "TGW", "SIL")
     ecu_nodes = ("AS_ECU",)
     command_message = "AS_ValveCmd"
