@@ -92,7 +92,9 @@ Array = npt.NDArray[np.float64]
 TRUTH_DIGITS = 9
 """Significant digits of ``plant_truth.csv`` (its ``%.9g`` format)."""
 
-_EPS = 1e-9  # relative slack on a tolerance: a difference of exactly one LSB is within it
+_EPS = 1e-6
+"""Relative slack on a tolerance: a difference of exactly one LSB is within it (the
+difference of two 9-digit decimals carries a relative rounding error of about 1e-8)."""
 
 
 class ToleranceError(ValueError):
@@ -177,10 +179,7 @@ class Tolerances:
                 continue
             for pattern in entries:
                 if not any(fnmatch.fnmatchcase(n, pattern) for n in known):
-                    # the names of the same message first (a misspelt signal)
-                    head = pattern.split(".", 1)[0] + "."
-                    ranked = sorted(known, key=lambda n: (not n.startswith(head), n))
-                    examples = ", ".join(ranked[:4])
+                    examples = ", ".join(sorted(known)[:4])
                     raise ToleranceError(
                         f"{self.source}: [{table}] {pattern!r} matches no {kind}; "
                         f"expected e.g. {examples}")

@@ -226,7 +226,7 @@ COMPACT_CAR_PREVIEW = PreviewDriverParams(
 estimate (tuned here, the paper gives no values): t_Θ = 0.1 s, k_ψ = 10 rad/rad,
 k_d = 0.1 rad/m, fixed s_V = 12 m (≈ 0.54 s at 80 km/h). Tuned by a grid search
 (t_Θ ∈ {0.05, 0.1, 0.2} s, s_V ∈ 12…27 m, k_ψ ∈ 5…16, k_d ∈ {0, 0.1}) on a
-linear single-track model of the Touran (docs/model-reference.md: m = 1650 kg,
+linear single-track model of the Touran (REFERENCE.md: m = 1650 kg,
 I_z = 3000 kg·m², CG 0.45·L behind the front axle, C_f/C_r = 200/257 kN/rad),
 reference point at the CG, for the largest clearance in the ISO 3888-1 lane
 change at 80 km/h with b = 1.794 m and a 4.39 m × 1.794 m footprint: every

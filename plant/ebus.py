@@ -96,7 +96,7 @@ force φ p S_k of each such rectangle at its centroid (lever d_k/2), with signed
 areas where the trace lies outside the patch (here l0 > b/2). The printed
 eq. 7 has **five** terms: the last, ``(a − 2y)(b − 2l0)√(…)``, duplicates the
 fourth and is a typo (with it the plateau would be ≈ 8456 N·m, without it
-≈ 9607 N·m for the preset; docs/model-reference.md ≈ 9585 N·m). The lumping is a lower
+≈ 9607 N·m for the preset; REFERENCE.md ≈ 9585 N·m). The lumping is a lower
 bound of the exact uniform-pressure integral ∫∫ φ p r dA (r is convex), here
 by 3.3 % (4.2 % at 0.30 × 0.23 m; within 1 % only for patches ≲ 0.1 m, and
 −0.35 % even for a point contact); the tests check these with ``dblquad``. l0 and y::
@@ -513,7 +513,7 @@ def mechanical_energy(x: Sequence[float], d: EbusDriveParams, J4_kgm2: float) ->
 
 E19101 = EbusPlantParams(
     drive=EbusDriveParams(
-        # paper 001 gives none of J1…J4, c1…c3, β1…β3: all estimates (docs/model-reference.md)
+        # paper 001 gives none of J1…J4, c1…c3, β1…β3: all estimates (REFERENCE.md)
         J1_kgm2=0.12,  # estimate: Ø 0.5 m bus steering wheel, 3× a car's 0.04 (Parmar & Hung)
         J2_kgm2=0.10,  # estimate: lower steering shaft + driven gear of a 2.4 kN·m reducer
         J_wheels_kgm2=35.0,  # estimate: 2 × (22.5" wheel + tyre ≈ 110 kg, hub/drum ≈ 90 kg)
@@ -530,9 +530,9 @@ E19101 = EbusPlantParams(
     ),
     axle=SteeringAxleParams(
         wheel_load_N=41_000.0,  # derived: RL 82 EC max axle load 82 000 N / 2 (paper, Table 1)
-        phi=0.9,  # docs/model-reference.md: φ ≈ 0.9 (dry asphalt)
-        a_m=0.25,  # estimate: docs/model-reference.md 0.25–0.30 m (275/70 R22.5 at 41 kN)
-        b_m=0.20,  # estimate: docs/model-reference.md 0.20–0.23 m; 0.25 × 0.20 m → 820 kPa mean
+        phi=0.9,  # REFERENCE.md: φ ≈ 0.9 (dry asphalt)
+        a_m=0.25,  # estimate: REFERENCE.md 0.25–0.30 m (275/70 R22.5 at 41 kN)
+        b_m=0.20,  # estimate: REFERENCE.md 0.20–0.23 m; 0.25 × 0.20 m → 820 kPa mean
         # contact pressure, the inflation pressure class of 22.5" bus tyres
         l_c_m=0.3,  # paper 001: trunnion length
         r_k_m=0.478,  # paper 001: wheel radius
@@ -549,7 +549,7 @@ E19101 = EbusPlantParams(
         d_lock_Nms=1.0e4,  # estimate
         n_resisting_wheels=1,  # paper 001: eq. 6 for one wheel load (T2 ≈ M_φmax/i_k)
     ),
-    machine=im.BUS_100HP_575V,  # docs/model-reference.md: derived 575 V set
+    machine=im.BUS_100HP_575V,  # REFERENCE.md: derived 575 V set
     inverter=inv.BUS_575V_INVERTER,  # estimate: see plant.inverter
 )
 """Electron E19101, gear split 12x4; other splits via :meth:`EbusPlantParams.with_gear`."""
