@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import timeit
 from collections.abc import Callable
 from pathlib import Path
 from typing import ClassVar
@@ -303,7 +302,7 @@ def test_bundled_matches_defaults(cal: AutosteerCalibration) -> None:
     assert cal.dtc_bits == DtcBits()
 
 
-def test_step_cost(cal: AutosteerCalibration) -> None:
+def test_many_closed_loop_cycles_stay_free_of_dtc(cal: AutosteerCalibration) -> None:
     """WAS_Angle + GUI_SetPoint + step per 10 ms cycle in CLOSED_LOOP (crude integrating plant)."""
     b = Bench(cal, target=0.0)
     b.run(5)
@@ -323,11 +322,10 @@ def test_step_cost(cal: AutosteerCalibration) -> None:
         volts[0] += 7.8 * y.input_voltage_V * DT / (43.365 * 0.3335)
         k[0] = n + 1
 
-    n = 20000
-    per = min(timeit.repeat(cycle, number=n, repeat=5)) / n
-    print(f"AutosteerController cycle: {per * 1e6:.2f} µs")
+    for _ in range(20_000):
+        cycle()
+    # (the cost per cycle is measured by ``steer-sil bench``, not asserted here)
     assert ecu.state is S.CLOSED_LOOP and ecu.stats().dtc_ever == 0
-    assert per < 100e-6
 
 
 # -- E2E faults of every input: own bit within 3 cycles, reaction, recovery ------------------

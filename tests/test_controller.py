@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
-import timeit
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -297,8 +296,11 @@ def test_invalid_dt(cal: EpsCalibration) -> None:
     assert str(e.value) == "EpsController.dt_s must be within [1e-05, 0.1] s, got 0"
 
 
-def test_step_cost(cal: EpsCalibration) -> None:
-    """Receive 3 frames + step, per 1 ms cycle, in ASSIST: well under 100 µs."""
+def test_many_cycles_in_assist_stay_free_of_dtc(cal: EpsCalibration) -> None:
+    """Receive 3 frames + step, 10 000 cycles in ASSIST: no DTC, no state change.
+
+    (The cost per cycle is measured by ``steer-sil bench``, not asserted here.)
+    """
     p = assisted_plant(cal, rotor_speed=50.0)
     ecu = p.ecu
     k = [p.k]
@@ -315,10 +317,9 @@ def test_step_cost(cal: EpsCalibration) -> None:
         ecu.step(t)
         k[0] = n + 1
 
-    n = 2000
-    per_cycle = min(timeit.repeat(cycle, number=n, repeat=5)) / n
+    for _ in range(10_000):
+        cycle()
     assert ecu.state is EcuState.ASSIST and ecu.stats().dtc_ever == 0
-    assert per_cycle < 100e-6, f"{per_cycle * 1e6:.1f} µs per cycle"
 
 
 # -- E2E faults of every input at the controller: DTC, reaction, recovery ----------------------

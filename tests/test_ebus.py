@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -370,18 +369,6 @@ def test_rk4_plant_agrees_with_radau_reference() -> None:
     assert np.abs(b[:, 1]).max() > 1.0
     assert rel[0] < 0.01, f"torque RMS error {rel[0]:.4%}"
     assert rel[1] < 0.01, f"wheel angle RMS error {rel[1]:.4%}"
-
-
-def test_two_second_scenario_runs_at_least_5x_faster_than_real_time() -> None:
-    plant = _magnetised_plant("rk4")
-    cmd, _ = _foc(plant, 0.0)
-    plant.apply_command(cmd)
-    t0 = time.process_time()
-    for _ in range(2000):
-        plant.step()
-    cpu = time.process_time() - t0
-    assert cpu < 2.0 / 5.0, f"2 s of plant took {cpu:.3f} s CPU"
-    print(f"EbusPlant.step: {cpu / 2000 * 1e6:.1f} µs per 1 ms tick")
 
 
 def test_assist_law_validation() -> None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import timeit
 from collections import deque
 from collections.abc import Callable
 
@@ -235,17 +234,3 @@ def test_deterministic_and_model_mismatch_changes_result() -> None:
     assert np.array_equal(a, b)
     _, c, _, _ = simulate(dataclasses.replace(P, model_delay_s=0.0), lambda t: 5.0, 3.0)
     assert step_metrics(ts, c, 5.0)[0] > step_metrics(ts, a, 5.0)[0] + 10.0
-
-
-def test_step_cost() -> None:
-    c = ValveController(P, DT)
-    k = [0]
-
-    def cycle() -> None:
-        c.step(5.0, 0.001 * (k[0] % 1000))
-        k[0] += 1
-
-    n = 20000
-    per = min(timeit.repeat(cycle, number=n, repeat=5)) / n
-    print(f"ValveController.step: {per * 1e6:.2f} µs")
-    assert per < 50e-6

@@ -109,8 +109,9 @@ def shortened(scenario: str, seconds: float) -> Any:
         return scen
 
 
-def bench_plant(scenario: str, seconds: float) -> tuple[float, float]:
-    """One in-process run: (plant-alone rate, plant+ECU rate) in sim s / wall s."""
+def bench_plant(scenario: str, seconds: float) -> tuple[float, float, float]:
+    """One in-process run: plant-alone rate, plant+ECU rate (sim s / wall s), and the
+    ECU adapter's µs per control cycle (feeding its inputs and running the cycle)."""
     from steer_sil.ecu.process import make_ecu
     from steer_sil.harness import systems
     from steer_sil.harness.codec import Decoded
@@ -132,20 +133,26 @@ def bench_plant(scenario: str, seconds: float) -> tuple[float, float]:
     n = round(scen.duration_s / dt)
     counters: dict[str, int] = {}
     in_step = 0.0
+    in_ecu = 0.0
+    cycles = 0
     clock = time.perf_counter
     t_all = clock()
     for k in range(n):
         t = k * dt
-        for f in plant.outputs(k, p_sched.due_at_tick(k, dt), 0):
+        frames = plant.outputs(k, p_sched.due_at_tick(k, dt), 0)
+        t0 = clock()
+        for f in frames:
             name = codec.message_name(type(f))
             if name in inputs:
                 c = counters[name] = (counters.get(name, -1) + 1) & 15
                 ecu.feed(Decoded(f, name, c, True, t), t)
         cmd = None
         if k % every == 0:
+            cycles += 1
             for f in ecu.cycle(t, e_sched.due_at_tick(k, dt)):
                 if codec.message_name(type(f)) == command:
                     cmd = f
+        in_ecu += clock() - t0
         t0 = clock()
         plant.step()
         in_step += clock() - t0
@@ -155,7 +162,7 @@ def bench_plant(scenario: str, seconds: float) -> tuple[float, float]:
             plant.hold(0)
     total = clock() - t_all
     sim = n * dt
-    return sim / in_step, sim / total
+    return sim / in_step, sim / total, in_ecu / max(1, cycles) * 1e6
 
 
 def _e2e(scenario: str, seconds: float, bus: str, tmp: Path, tag: str) -> float:
@@ -179,15 +186,17 @@ def _measure(args: argparse.Namespace, names: list[str], tmp: Path, tag: str) ->
     out: dict[str, Any] = {"codec": bench_codec(repeat=max(3, args.repeat), number=4000)}
     for name in names:
         scen = bench_scenario(name)
-        alone, loop, e2e = [], [], []
+        alone, loop, ecu_us, e2e = [], [], [], []
         for _ in range(args.repeat):
-            a, b = bench_plant(scen, args.plant_seconds)
+            a, b, c = bench_plant(scen, args.plant_seconds)
             alone.append(a)
             loop.append(b)
+            ecu_us.append(c)
         if not args.skip_e2e:
             for i in range(args.repeat):
                 e2e.append(_e2e(scen, args.e2e_seconds, args.bus, tmp, f"{tag}-{name}-{i}"))
-        out[name] = {"scenario": scen, "alone": alone, "loop": loop, "e2e": e2e}
+        out[name] = {"scenario": scen, "alone": alone, "loop": loop, "ecu_us": ecu_us,
+                     "e2e": e2e}
     return out
 
 
@@ -202,7 +211,7 @@ def _print(label: str, res: dict[str, Any], names: list[str], bus: str) -> None:
         r = res[name]
         a, b = _med(r["alone"]), _med(r["loop"])
         line = (f"{name:<8} ({r['scenario']}): plant alone {a:7.2f}x, plant + ECU in process "
-                f"{b:7.2f}x")
+                f"{b:7.2f}x, ECU {_med(r['ecu_us']):.1f} µs/cycle")
         if r["e2e"]:
             e = _med(r["e2e"])
             line += (f", end-to-end lockstep over {bus} {e:6.2f}x "
