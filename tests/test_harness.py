@@ -233,3 +233,17 @@ def test_sigterm_stops_the_run_reaps_children_and_keeps_logs(tmp_path: Path) -> 
             if str(out).encode() in cmd and int(d.name) != os.getpid():
                 leftovers.append(d.name)
     assert leftovers == []
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "text"),
+    [("driver.t_theta_s", -1.0, "PreviewDriverParams.t_theta_s must be in (0, 2] s, got -1.0"),
+     ("driver.preview_distance_m", 0.0,
+      "PreviewDriverParams.preview_distance_m must be in (0, 200] m, got 0.0"),
+     ("driver.speed_gain_Nm_s_m", -5.0,
+      "CarParams.speed_gain_Nm_s_m must be a finite value >= 0, got -5.0")],
+)
+def test_preview_driver_gains_are_checked_at_load(key: str, value: float, text: str) -> None:
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("eps-iso-lane-change").with_values({key: value})
+    assert str(e.value) == f"<bundled>/eps-iso-lane-change.toml: [driver] {text}"

@@ -261,6 +261,8 @@ class EpsSystem:
             check(d.target_speed_kph is not None and 0.0 <= d.target_speed_kph <= 250.0,
                   f"{src}: driver.target_speed_kph must be in [0, 250] km/h for the preview "
                   f"driver, got {d.target_speed_kph!r}")
+        if v is not None and d.kind == "preview":
+            self._check_driver_params(scen, d)
         if v is not None:
             from steer_sil.plant.eps_adapter import VEHICLES
 
@@ -296,6 +298,25 @@ class EpsSystem:
               f"got {c.torque_tracking_rms_max!r}")
         check(c.cone_hits_max >= 0, f"{src}: criteria.cone_hits_max must be >= 0")
         self._check_calibration(scen)
+
+    @staticmethod
+    def _check_driver_params(scen: Scenario, d: DriverSpec) -> None:
+        """The preview driver's gains must make valid parameter sets (checked at load)."""
+        import dataclasses
+
+        from steer_sil.harness.scenario import ScenarioError
+        from steer_sil.plant.car import CarParams
+
+        base = CarParams()
+        overrides = {k: val for k, val in (
+            ("t_theta_s", d.t_theta_s), ("k_psi", d.k_psi), ("k_d", d.k_d_rad_m),
+            ("preview_distance_m", d.preview_distance_m)) if val is not None}
+        try:
+            drv = dataclasses.replace(base.driver, **overrides)
+            if d.speed_gain_Nm_s_m is not None:
+                dataclasses.replace(base, driver=drv, speed_gain_Nm_s_m=d.speed_gain_Nm_s_m)
+        except ValueError as e:
+            raise ScenarioError(f"{scen.source}: [driver] {e}") from None
 
     def _check_calibration(self, scen: Scenario) -> None:
         """The calibration must load (a bad one is a configuration error)."""
