@@ -83,6 +83,7 @@ __all__ = [
     "Tolerances",
     "is_discrete",
     "load_tolerances",
+    "pair_by_message",
     "plot_divergence",
     "truth_lsb",
 ]
@@ -179,7 +180,10 @@ class Tolerances:
                 continue
             for pattern in entries:
                 if not any(fnmatch.fnmatchcase(n, pattern) for n in known):
-                    examples = ", ".join(sorted(known)[:4])
+                    # the names of the same message first (a misspelt signal)
+                    head = pattern.split(".", 1)[0] + "."
+                    ranked = sorted(known, key=lambda n: (not n.startswith(head), n))
+                    examples = ", ".join(ranked[:4])
                     raise ToleranceError(
                         f"{self.source}: [{table}] {pattern!r} matches no {kind}; "
                         f"expected e.g. {examples}")
@@ -791,5 +795,3 @@ def pair_by_message(
             out.append((n, a[i] if i < len(a) else None, b[i] if i < len(b) else None))
     return out
 
-
-__all__ += ["pair_by_message"]

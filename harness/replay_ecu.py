@@ -88,8 +88,11 @@ from steer_sil.harness.recording import Recording, RecordingError, load_recordin
 from steer_sil.harness.scenario import Scenario
 
 __all__ = [
+    "REASON_CYCLE",
+    "REASON_STAMPS",
     "EcuReplayResult",
     "TimingReport",
+    "default_out_dir",
     "replay_ecu",
     "write_verdict",
 ]
@@ -769,12 +772,9 @@ def replay_ecu(
         wall_time_s=time.perf_counter() - started, tolerances=tol)
 
 
-def default_out_dir(result: EcuReplayResult | Any, tool: str = "replay-ecu") -> Path:
-    """``<run folder or the log's folder>/<tool>[-<what-if>]``."""
-    rec = result.recording
+def default_out_dir(rec: Recording, tool: str = "replay-ecu", tag: str | None = None) -> Path:
+    """``<run folder or the log's folder>/<tool>[-<tag>]`` (the tag of a what-if)."""
     base = rec.run_dir if rec.run_dir is not None else rec.log.parent
-    tag = result.ecu.get("what_if_tag") if isinstance(getattr(result, "ecu", None), dict) \
-        else None
     return base / (f"{tool}-{tag}" if tag else tool)
 
 
@@ -798,5 +798,3 @@ def write_verdict(result: EcuReplayResult, out_dir: Path) -> dict[str, Path]:
     paths["verdict"] = out_dir / "verdict.json"
     return paths
 
-
-__all__ += ["default_out_dir"]

@@ -103,11 +103,6 @@ class PlantReplayResult:
         """Exit status: 0 same within tolerance, 1 different."""
         return 0 if self.comparison.same else 1
 
-    @property
-    def ecu(self) -> dict[str, Any]:
-        """No ECU is replayed (for :func:`~steer_sil.harness.replay_ecu.default_out_dir`)."""
-        return {}
-
     def verdict(self, plot: str | None = None) -> dict[str, Any]:
         """The strict-JSON verdict."""
         c = self.comparison

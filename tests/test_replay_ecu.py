@@ -415,7 +415,10 @@ def test_cli_default_out_dir_and_errors(runs: dict[str, Path], tmp_path: Path,
     assert main(["replay-ecu", str(run)]) == 0
     assert (run / "replay-ecu" / "verdict.json").is_file()
     r = replay_ecu(run, calibration="tractor")
-    assert default_out_dir(r) == run / "replay-ecu-tractor"
+    assert default_out_dir(r.recording, "replay-ecu", r.ecu["what_if_tag"]) \
+        == run / "replay-ecu-tractor"
+    assert main(["replay-ecu", str(run), "--calibration", "tractor"]) == 0
+    assert (run / "replay-ecu-tractor" / "verdict.json").is_file()
     assert main(["replay-ecu", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: no such run folder or log: {str(tmp_path / 'nothing')!r}"]

@@ -77,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
                             ecu_class=args.ecu_class, tolerances=tolerances)
     except (RecordingError, ToleranceError, LogError) as e:
         raise ConfigError(str(e)) from e
-    out = args.out if args.out is not None else default_out_dir(result)
+    out = args.out if args.out is not None else default_out_dir(
+        result.recording, "replay-ecu", result.ecu.get("what_if_tag"))
     paths = write_verdict(result, out)
     if args.json:
         print(json.dumps(json.loads(paths["verdict"].read_text(encoding="utf-8")), indent=2))

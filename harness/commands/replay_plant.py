@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
         result = replay_plant(args.source, scenario=args.scenario, tolerances=tolerances)
     except (RecordingError, ToleranceError, LogError) as e:
         raise ConfigError(str(e)) from e
-    out = args.out if args.out is not None else default_out_dir(result, "replay-plant")
+    out = args.out if args.out is not None else default_out_dir(result.recording,
+                                                                "replay-plant")
     paths = write_plant_verdict(result, out)
     if args.json:
         print(json.dumps(json.loads(paths["verdict"].read_text(encoding="utf-8")), indent=2))
