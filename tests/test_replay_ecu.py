@@ -215,6 +215,18 @@ def test_candump_of_a_lockstep_run_with_repeats(runs: dict[str, Path], tmp_path:
     assert r.comparison.bit_exact and r.status == 0
 
 
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".csv"])
+def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -> None:
+    from steer_sil.harness.logtools import convert_log
+
+    log = tmp_path / f"bus{suffix}"
+    convert_log(runs["tractor"] / "bus.log", log)
+    r = replay_ecu(log, scenario=runs["tractor"] / "scenario.toml")
+    assert r.recording.mode is Mode.LOCKSTEP
+    assert r.comparison.bit_exact and r.status == 0
+    assert r.comparison.frames.paired == len(_ecu_frames(runs["tractor"], "tractor"))
+
+
 def test_a_run_with_a_lost_frame_replays_bit_exact(tmp_path: Path) -> None:
     run = _run(tmp_path, "drop", "eps-standstill-sine",
                {"duration_s": 0.6, "faults.drop_frame": "TAS_Torque", "faults.drop_at_s": 0.55})
