@@ -905,13 +905,13 @@ def write_strict_json(path: str | os.PathLike[str], data: Mapping[str, Any]) -> 
 
 #: Fault kinds of :func:`mutate_log`, in the order they are applied to one frame.
 FAULT_KINDS = (
-    "drop", "stuck", "offset", "scale", "out-of-range", "freeze-counter", "crc", "length",
-    "delay",
+    "drop", "repeat", "stuck", "offset", "scale", "out-of-range", "freeze-counter",
+    "counter-jump", "crc", "length", "delay",
 )
 #: Kinds that edit one signal's value (``MESSAGE.SIGNAL`` targets); the frame is re-signed.
 VALUE_KINDS = frozenset({"stuck", "offset", "scale", "out-of-range"})
 #: Kinds that break the E2E protection on purpose (protected messages only).
-E2E_KINDS = frozenset({"crc", "freeze-counter"})
+E2E_KINDS = frozenset({"crc", "freeze-counter", "counter-jump"})
 
 _NUM = r"(?:\d+(?:\.\d*)?|\.\d+)"
 _SPEC_RE = re.compile(
@@ -958,6 +958,8 @@ class FaultSpec:
     side
         ``out-of-range``: ``"high"`` (the first raw value above the DBC maximum,
         default) or ``"low"`` (the first below the minimum).
+    jump
+        ``counter-jump``: added to the alive counter (modulo its range), 1..15.
 
     Raises
     ------
@@ -975,10 +977,11 @@ class FaultSpec:
     factor: float | None = None
     length: int | None = None
     side: str | None = None
+    jump: int | None = None
 
     _ARG_FIELD: ClassVar[dict[str, str]] = {
         "delay": "delay_s", "offset": "value", "scale": "factor", "length": "length",
-        "out-of-range": "side",
+        "out-of-range": "side", "counter-jump": "jump",
     }
 
     def __post_init__(self) -> None:
@@ -1001,7 +1004,7 @@ class FaultSpec:
             raise FaultSpecError(f"{k} acts on whole frames: expected {k}:MESSAGE@START-END "
                                  f"without a signal, got {self}")
         wanted = self._ARG_FIELD.get(k)
-        for name in ("delay_s", "value", "factor", "length", "side"):
+        for name in ("delay_s", "value", "factor", "length", "side", "jump"):
             given = getattr(self, name) is not None
             if given and name != wanted:
                 raise FaultSpecError(f"{self}: {k} takes no {name}")
@@ -1018,6 +1021,11 @@ class FaultSpec:
                                  f"{self.length}")
         if k == "out-of-range" and self.side not in (None, "high", "low"):
             raise FaultSpecError(f"{self}: out-of-range takes high or low, got {self.side!r}")
+        if k == "counter-jump" and not (isinstance(self.jump, int)
+                                        and not isinstance(self.jump, bool)
+                                        and 1 <= self.jump <= 15):
+            raise FaultSpecError(f"{self}: counter-jump needs a counter step 1..15 (e.g. :2), "
+                                 f"got {self.jump}")
 
     def __str__(self) -> str:
         target = self.message if self.signal is None else f"{self.message}.{self.signal}"
@@ -1031,6 +1039,8 @@ class FaultSpec:
             text += f":{self.factor:g}"
         elif self.length is not None:
             text += f":{self.length}"
+        elif self.jump is not None:
+            text += f":{self.jump}"
         elif self.side is not None:
             text += f":{self.side}"
         return text
@@ -1047,13 +1057,13 @@ def parse_fault(text: str) -> FaultSpec:
     exclusive, empty: to the end). ``ARG`` by kind: ``delay`` a duration with a unit
     (``5ms``, ``250us``, ``0.01s``); ``offset`` a signed number in the signal's unit;
     ``scale`` a factor; ``length`` a byte count; ``out-of-range`` ``high`` (default)
-    or ``low``; the other kinds take none.
+    or ``low``; ``counter-jump`` the counter step; the other kinds take none.
 
     Examples
     --------
     >>> parse_fault("delay:TAS_Torque@2.0-2.5:5ms")
     FaultSpec(kind='delay', message='TAS_Torque', start_s=2.0, end_s=2.5, signal=None, \
-delay_s=0.005, value=None, factor=None, length=None, side=None)
+delay_s=0.005, value=None, factor=None, length=None, side=None, jump=None)
     >>> str(parse_fault("offset:TAS_Torque.HandTorque@5-6:+2.5"))
     'offset:TAS_Torque.HandTorque@5-6:+2.5'
     """
@@ -1078,10 +1088,11 @@ delay_s=0.005, value=None, factor=None, length=None, side=None)
             except ValueError:
                 raise FaultSpecError(f"{text!r}: expected a number after ':', got {arg!r}") \
                     from None
-        elif kind == "length":
+        elif kind in ("length", "counter-jump"):
             if not arg.isdigit():
-                raise FaultSpecError(f"{text!r}: expected a byte count after ':', got {arg!r}")
-            fields["length"] = int(arg)
+                what = "a byte count" if kind == "length" else "a counter step"
+                raise FaultSpecError(f"{text!r}: expected {what} after ':', got {arg!r}")
+            fields["length" if kind == "length" else "jump"] = int(arg)
         elif kind == "out-of-range":
             fields["side"] = arg
         else:
@@ -1363,6 +1374,10 @@ def mutate_log(
 
     ``drop``
         The frame is not written.
+    ``repeat``
+        The payload is the last frame's at or before the window start (else the
+        first frame in the window), bytes, counter and CRC alike: a stale frame
+        sent again and again (the receiver sees a repeated counter).
     ``stuck``
         The signal keeps the value it had at the window start (the last frame at or
         before ``start_s``; else the first frame in the window).
@@ -1377,6 +1392,10 @@ def mutate_log(
     ``freeze-counter``
         The counter keeps its value at the window start; the CRC is recomputed, so
         it stays valid (a frozen sender, not a corrupted frame).
+    ``counter-jump``
+        The counter is advanced by ``jump`` (modulo its range) and the CRC
+        recomputed: the receiver sees one jump at the window start and one back
+        at its end.
     ``crc``
         The CRC is replaced by its bitwise complement: always invalid.
     ``length``
@@ -1450,8 +1469,10 @@ def _mutate_frame(msg: can.Message, codec: Any, targets: Sequence[_Compiled], re
     values: dict[str, Any] | None = None
     if decodable and any(c.spec.kind in ("stuck", "freeze-counter") for c in targets):
         values = codec.decode(data)
-    # the reference value of stuck / freeze-counter: the last one at or before the start
+    # the reference of stuck / freeze-counter / repeat: the last one at or before the start
     for c in targets:
+        if decodable and rel <= c.spec.start_s and c.spec.kind == "repeat":
+            c.ref = data
         if values is not None and rel <= c.spec.start_s:
             if c.spec.kind == "stuck":
                 assert c.spec.signal is not None
@@ -1482,12 +1503,21 @@ def _mutate_frame(msg: can.Message, codec: Any, targets: Sequence[_Compiled], re
             r.fail(f"t={rel:.6f} s: payload of {len(data)} bytes, expected {codec.length}")
             continue
         try:
-            if spec.kind in VALUE_KINDS:
+            if spec.kind == "repeat":
+                if c.ref is None:
+                    c.ref = data
+                data = bytes(c.ref)
+            elif spec.kind in VALUE_KINDS:
                 data = _apply_value(c, data, codec.decode(data))
             elif spec.kind == "freeze-counter":
                 if c.ref is None:
                     c.ref = codec.check(data)[0]
                 data = bytes(codec.sign(data, counter=c.ref))
+            elif spec.kind == "counter-jump":
+                assert spec.jump is not None and codec.e2e is not None
+                counter = int(codec.check(data)[0])
+                data = bytes(codec.sign(
+                    data, counter=(counter + spec.jump) % codec.e2e.counter_modulus))
             else:  # crc
                 crc_signal = codec.e2e.crc_signal
                 good = bytes(codec.sign(data))

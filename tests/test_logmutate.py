@@ -282,8 +282,9 @@ def test_faults_on_a_wrong_length_frame_are_counted_as_failed(
 @pytest.mark.parametrize(("text", "message"), [
     ("drop:TAS_Torque", "expected a fault spec KIND:MESSAGE[.SIGNAL]@START-[END][:ARG] "
                         "(e.g. drop:TAS_Torque@2.0-2.1), got 'drop:TAS_Torque'"),
-    ("dorp:TAS_Torque@1-2", "unknown fault kind 'dorp'; expected one of drop, stuck, offset, "
-                            "scale, out-of-range, freeze-counter, crc, length, delay"),
+    ("dorp:TAS_Torque@1-2", "unknown fault kind 'dorp'; expected one of drop, repeat, stuck, "
+                            "offset, scale, out-of-range, freeze-counter, counter-jump, crc, "
+                            "length, delay"),
     ("offset:TAS_Torque@1-2:+1", "offset edits a signal: expected offset:MESSAGE.SIGNAL@START-END, "
                                  "got offset:TAS_Torque@1-2:+1"),
     ("drop:TAS_Torque.HandTorque@1-2", "drop acts on whole frames: expected "
