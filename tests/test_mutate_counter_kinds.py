@@ -48,7 +48,7 @@ def test_repeat_sends_the_last_frame_before_the_window_again(tmp_path: Path,
     # frame 15 then jumps from counter 10 to 15
     assert [s for s, _ in st[10:17]] == [E2EStatus.OK] + [E2EStatus.REPEATED] * 4 + [
         E2EStatus.WRONG_SEQUENCE, E2EStatus.OK]
-    assert {v for _, v in st[10:15]} == {pytest.approx(0.10)}
+    assert [v for _, v in st[10:15]] == [pytest.approx(0.10)] * 5
     assert all(s is E2EStatus.OK for s, _ in st[1:10])
 
 
