@@ -949,7 +949,8 @@ class FaultSpec:
     delay_s
         ``delay``: how much later the frames are sent, s (> 0).
     value
-        ``offset``: added to the physical value, in the signal's DBC unit.
+        ``offset``: added to the physical value, in the signal's DBC unit;
+        ``stuck``: the value held (default: the value at the window start).
     factor
         ``scale``: the physical value is multiplied by it.
     length
@@ -980,8 +981,8 @@ class FaultSpec:
     jump: int | None = None
 
     _ARG_FIELD: ClassVar[dict[str, str]] = {
-        "delay": "delay_s", "offset": "value", "scale": "factor", "length": "length",
-        "out-of-range": "side", "counter-jump": "jump",
+        "delay": "delay_s", "offset": "value", "stuck": "value", "scale": "factor",
+        "length": "length", "out-of-range": "side", "counter-jump": "jump",
     }
 
     def __post_init__(self) -> None:
@@ -1014,6 +1015,8 @@ class FaultSpec:
                                  f"{self.delay_s}")
         if k == "offset" and not (self.value is not None and math.isfinite(self.value)):
             raise FaultSpecError(f"{self}: offset needs a finite value (e.g. :+2.5)")
+        if k == "stuck" and self.value is not None and not math.isfinite(self.value):
+            raise FaultSpecError(f"{self}: stuck takes a finite value (e.g. :1.5)")
         if k == "scale" and not (self.factor is not None and math.isfinite(self.factor)):
             raise FaultSpecError(f"{self}: scale needs a finite factor (e.g. :1.5)")
         if k == "length" and not (isinstance(self.length, int) and 0 <= self.length <= 64):
@@ -1034,7 +1037,7 @@ class FaultSpec:
         if self.delay_s is not None:
             text += f":{self.delay_s * 1e3:g}ms"
         elif self.value is not None:
-            text += f":{self.value:+g}"
+            text += f":{self.value:g}" if self.kind == "stuck" else f":{self.value:+g}"
         elif self.factor is not None:
             text += f":{self.factor:g}"
         elif self.length is not None:
@@ -1082,9 +1085,9 @@ delay_s=0.005, value=None, factor=None, length=None, side=None, jump=None)
                     f"{text!r}: expected a duration with a unit (5ms, 250us, 0.01s), got {arg!r}"
                 )
             fields["delay_s"] = float(d["value"]) * _UNIT_S[d["unit"]]
-        elif kind in ("offset", "scale"):
+        elif kind in ("offset", "scale", "stuck"):
             try:
-                fields["value" if kind == "offset" else "factor"] = float(arg)
+                fields["factor" if kind == "scale" else "value"] = float(arg)
             except ValueError:
                 raise FaultSpecError(f"{text!r}: expected a number after ':', got {arg!r}") \
                     from None
@@ -1326,9 +1329,12 @@ def _apply_value(c: _Compiled, data: bytes, values: dict[str, Any]) -> bytes:
         return bytes(codec.sign(new)) if codec.e2e is not None else new
     old = values[sig]
     if spec.kind == "stuck":
-        if c.ref is None:  # no frame at or before the start: the first one in the window
-            c.ref = old
-        v = c.ref
+        if spec.value is not None:
+            v = _clip(c, spec.value)
+        else:
+            if c.ref is None:  # no frame at or before the start: the first one in the window
+                c.ref = old
+            v = c.ref
     elif spec.kind == "offset":
         assert spec.value is not None
         v = _clip(c, old + spec.value)
@@ -1380,7 +1386,8 @@ def mutate_log(
         sent again and again (the receiver sees a repeated counter).
     ``stuck``
         The signal keeps the value it had at the window start (the last frame at or
-        before ``start_s``; else the first frame in the window).
+        before ``start_s``; else the first frame in the window), or ``value`` when
+        given (clipped to the DBC range).
     ``offset``, ``scale``
         ``v + value``, ``v * factor``, clipped to the DBC minimum/maximum (counted).
     ``out-of-range``
@@ -1474,7 +1481,7 @@ def _mutate_frame(msg: can.Message, codec: Any, targets: Sequence[_Compiled], re
         if decodable and rel <= c.spec.start_s and c.spec.kind == "repeat":
             c.ref = data
         if values is not None and rel <= c.spec.start_s:
-            if c.spec.kind == "stuck":
+            if c.spec.kind == "stuck" and c.spec.value is None:
                 assert c.spec.signal is not None
                 c.ref = values[c.spec.signal]
             elif c.spec.kind == "freeze-counter":

@@ -75,3 +75,14 @@ def test_bad_specs_of_the_new_kinds(text: str, message: str) -> None:
     with pytest.raises(FaultSpecError) as e:
         parse_fault(text)
     assert str(e.value) == message
+
+
+def test_stuck_at_a_given_value_from_the_first_frame_of_the_window(tmp_path: Path,
+                                                                    matrix: Matrix) -> None:
+    src = _log(tmp_path / "in.log", matrix)
+    f = parse_fault("stuck:TAS_Torque.HandTorque@0.010-0.013:2.5")
+    assert f.value == 2.5 and str(f) == "stuck:TAS_Torque.HandTorque@0.01-0.013:2.5"
+    mutate_log(src, tmp_path / "out.log", matrix, [f])
+    st = _statuses(tmp_path / "out.log", matrix)
+    assert [v for _, v in st[9:14]] == [pytest.approx(x) for x in (0.09, 2.5, 2.5, 2.5, 0.13)]
+    assert all(s is E2EStatus.OK for s, _ in st[1:])  # re-signed: valid CRC, counter kept
