@@ -20,7 +20,7 @@ Pure: no I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, NamedTuple, Protocol
 
 if TYPE_CHECKING:
@@ -97,6 +97,10 @@ class SineReference:
     frequency_hz: float
     start_s: float = 0.0
     fade_in_s: float = 0.0
+    _a: float = field(init=False, repr=False, compare=False)
+    _w: float = field(init=False, repr=False, compare=False)
+    _aw: float = field(init=False, repr=False, compare=False)
+    _dgk: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.amplitude_deg) and abs(self.amplitude_deg) <= 1080.0):
@@ -112,19 +116,36 @@ class SineReference:
                 "SineReference.start_s and fade_in_s must be >= 0 s, "
                 f"got {self.start_s!r} and {self.fade_in_s!r}"
             )
+        # called 2n + 1 times per tick by the plant's integrator: the products of the
+        # parameters once here (the same values as computed per call)
+        a = math.radians(self.amplitude_deg)
+        w = 2.0 * math.pi * self.frequency_hz
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_aw", a * w)
+        fade = self.fade_in_s
+        object.__setattr__(self, "_dgk", 0.5 * math.pi / fade if fade > 0.0 else 0.0)
 
     def __call__(self, t: float) -> tuple[float, float]:
         tau = t - self.start_s
         if tau <= 0.0:
             return 0.0, 0.0
-        a = math.radians(self.amplitude_deg)
-        w = 2.0 * math.pi * self.frequency_hz
-        s, c = math.sin(w * tau), math.cos(w * tau)
-        if self.fade_in_s > 0.0 and tau < self.fade_in_s:
-            g = 0.5 - 0.5 * math.cos(math.pi * tau / self.fade_in_s)
-            dg = 0.5 * math.pi / self.fade_in_s * math.sin(math.pi * tau / self.fade_in_s)
-            return a * g * s, a * (dg * s + g * w * c)
-        return a * s, a * w * c
+        wt = self._w * tau
+        s = _sin(wt)
+        c = _cos(wt)
+        fade = self.fade_in_s
+        if tau < fade:  # fade > 0
+            a = self._a
+            pt = _PI * tau / fade
+            g = 0.5 - 0.5 * _cos(pt)
+            dg = self._dgk * _sin(pt)
+            return a * g * s, a * (dg * s + g * self._w * c)
+        return self._a * s, self._aw * c
+
+
+_sin = math.sin
+_cos = math.cos
+_PI = math.pi
 
 
 def hand_torque(

@@ -120,7 +120,9 @@ State vector ``x`` (indices in :data:`IDX`)::
     rad rad/s …            rad   Wb   Wb   Wb   Wb    V   V
 
 Integration: fixed-step RK4 (``substeps`` per tick, commands held over the
-tick) or ``solver="radau"`` (``solve_ivp``, the reference), like EpsPlant.
+tick) or ``solver="radau"`` (``solve_ivp``, the reference), like EpsPlant; the
+RK4 tick is generated (:mod:`plant.kernel`) from the kernel statements
+:data:`_BODY`, which the tests hold to the composed :func:`_eval`.
 
 Pure: no I/O.
 """
@@ -135,7 +137,8 @@ from typing import NamedTuple
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
 from steer_sil.plant.eps import EpsCommand, EpsSensors
-from steer_sil.plant.integrate import radau_tick, rk4_steps
+from steer_sil.plant.integrate import radau_tick
+from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
     "E19101",
@@ -733,69 +736,82 @@ def _eval(
     return dx, aux
 
 
-def _make_fast_rhs(
-    c: _Const, driver: Callable[[float], float]
-) -> Callable[[float, Sequence[float], Held], list[float]]:
-    """The right-hand side of :func:`_eval` inlined with locals for the RK4 loop.
+_BODY = """
+# tyre twist and turning resistance (eq. 6 on the twist)
+th_rate = w3 * inv_ik
+az = z if z >= 0.0 else -z
+dz = th_rate
+if z * th_rate > 0.0:
+    s_slide = (az - zB) * inv_band + 1.0
+    if s_slide >= 1.0:
+        dz = 0.0
+    elif s_slide > 0.0:
+        dz = th_rate * (1.0 - s_slide)
+if az <= zA:
+    mt = cw * az
+elif az <= zB:
+    r_ab = (zB - az) * inv_dAB
+    mt = M - (M - cw * az) * r_ab * r_ab
+else:
+    mt = M
+M_w = nw * copysign(mt, z)
+th = p3 * inv_ik
+over = (th if th >= 0.0 else -th) - th_lock
+if over > 0.0:
+    T_O = (M_w + (copysign(k_lock * over, th) + d_lock * th_rate)) * inv_ik
+else:
+    T_O = M_w * inv_ik
+omega_r = pp * w4
+{drive}
+# the four masses (eq. 5 re-derived)
+t1 = c1 * (p1 - p2) + b1 * (w1 - w2)
+t2 = c2 * (p2 - p3) + b2 * (w2 - w3)
+t3 = c3 * (p4 - ir * p2) + b3 * (w4 - ir * w2)
+"""
+"""Kernel statements of :func:`_eval` (:mod:`plant.kernel`); ``{drive}`` is
+:data:`plant.inverter.DRIVE_BODY`."""
 
-    Held to the composed one by the tests (RK4 plant vs the Radau plant).
+_STATES = ("p1", "w1", "p2", "w2", "p3", "w3", "p4", "w4", "z",
+           "psi_qs", "psi_ds", "psi_qr", "psi_dr", "zq", "zd")
+_DERIVATIVES = ("w1", "(T_k - t1) * iJ1", "w2", "(t1 - t2 + ir * t3) * iJ2",
+                "w3", "(t2 - T_O) * iJ3", "w4", "(m_e - t3) * iJ4",
+                "dz", "d_psi_qs", "d_psi_ds", "d_psi_qr", "d_psi_dr", "d_zq", "d_zd")
+_AUX = ("T_k", "t1", "M_w", "T_O", "m_e", "i_qs", "i_ds", "i_qr", "i_dr", "uq", "ud", "limited")
+"""The kernel's names of the :class:`_Aux` fields, in their order (the hand torque is
+``t1``: the torque-sensor link with its β1 term)."""
+
+
+def _kernel(c: _Const, driver: Callable[[float], float]) -> Kernel:
+    """The right-hand side of :func:`_eval` as a :class:`plant.kernel.Kernel`.
+
+    Held to :func:`_eval` by the tests.
     """
-    d, ax, m, g = c.d, c.ax, c.m, c.gains
-    pp = m.pole_pairs
-    drive = inv.make_drive_rhs(m, g, c.u_max)
-    c1, c2, c3 = d.c1_Nm_rad, d.c2_Nm_rad, d.c3_Nm_rad
-    b1, b2, b3 = d.beta1_Nms, d.beta2_Nms, d.beta3_Nms
-    ir, ik = d.i_r, d.i_k
-    inv_ik = 1.0 / ik
-    iJ1, iJ2, iJ3, iJ4 = 1.0 / d.J1_kgm2, 1.0 / d.J2_kgm2, 1.0 / d.J3_kgm2, 1.0 / m.J_kgm2
-    nw = float(ax.n_resisting_wheels)
-    cw, M, zA, zB, inv_band = ax.c_omega_Nm_rad, c.M_max, c.zA, c.zB, c.inv_band
-    inv_dAB = 1.0 / (zB - zA)
-    th_lock, k_lock, d_lock = math.radians(ax.lock_deg), ax.k_lock_Nm_rad, ax.d_lock_Nms
-    copysign = math.copysign
-
-    def f(t: float, x: Sequence[float], cmd: Held) -> list[float]:
-        p1, w1, p2, w2, p3, w3, p4, w4, z, psi_qs, psi_ds, psi_qr, psi_dr, zq, zd = x
-        ids_ref, iqs_ref, omega, enabled = cmd
-        T_k = driver(t)
-        # tyre twist and turning resistance (eq. 6 on the twist)
-        th_rate = w3 * inv_ik
-        dz = th_rate
-        if z * th_rate > 0.0:
-            s = (abs(z) - zB) * inv_band + 1.0
-            if s >= 1.0:
-                dz = 0.0
-            elif s > 0.0:
-                dz = th_rate * (1.0 - s)
-        az = abs(z)
-        if az <= zA:
-            mt = cw * az
-        elif az <= zB:
-            r = (zB - az) * inv_dAB
-            mt = M - (M - cw * az) * r * r
-        else:
-            mt = M
-        T_w = nw * copysign(mt, z)
-        th = p3 * inv_ik
-        over = abs(th) - th_lock
-        if over > 0.0:
-            T_w += copysign(k_lock * over, th) + d_lock * th_rate
-        T_O = T_w * inv_ik
-        d0, d1, d2, d3, dzq, dzd, m_e = drive(
-            psi_qs, psi_ds, psi_qr, psi_dr, zq, zd, ids_ref, iqs_ref, omega, pp * w4, enabled
-        )
-        t1 = c1 * (p1 - p2) + b1 * (w1 - w2)
-        t2 = c2 * (p2 - p3) + b2 * (w2 - w3)
-        t3 = c3 * (p4 - ir * p2) + b3 * (w4 - ir * w2)
-        return [
-            w1, (T_k - t1) * iJ1,
-            w2, (t1 - t2 + ir * t3) * iJ2,
-            w3, (t2 - T_O) * iJ3,
-            w4, (m_e - t3) * iJ4,
-            dz, d0, d1, d2, d3, dzq, dzd,
-        ]
-
-    return f
+    d, ax, m = c.d, c.ax, c.m
+    drive = inv.drive_kernel(m, c.gains, c.u_max)
+    consts = merge_consts(drive.consts, {
+        "c1": d.c1_Nm_rad, "c2": d.c2_Nm_rad, "c3": d.c3_Nm_rad,
+        "b1": d.beta1_Nms, "b2": d.beta2_Nms, "b3": d.beta3_Nms,
+        "ir": d.i_r, "inv_ik": 1.0 / d.i_k,
+        "iJ1": 1.0 / d.J1_kgm2, "iJ2": 1.0 / d.J2_kgm2, "iJ3": 1.0 / d.J3_kgm2,
+        "iJ4": 1.0 / m.J_kgm2, "nw": float(ax.n_resisting_wheels),
+        "cw": ax.c_omega_Nm_rad, "M": c.M_max, "zA": c.zA, "zB": c.zB,
+        "inv_band": c.inv_band, "inv_dAB": 1.0 / (c.zB - c.zA),
+        "th_lock": math.radians(ax.lock_deg), "k_lock": ax.k_lock_Nm_rad,
+        "d_lock": ax.d_lock_Nms, "pp": float(m.pole_pairs),  # float: float × float is fast
+    })
+    return Kernel(
+        name="ebus",
+        states=_STATES,
+        derivatives=_DERIVATIVES,
+        inputs=("ids_ref", "iqs_ref", "omega", "enabled"),
+        body=_BODY.replace("{drive}", drive.body.strip("\n")),
+        consts=consts,
+        prelude=drive.prelude,
+        sampled="T_k = driver(t)",
+        namespace={"driver": fast_callable(driver), "copysign": math.copysign,
+                   "sqrt": math.sqrt},
+        aux=_AUX,
+    )
 
 
 def _no_torque(t: float) -> float:
@@ -842,9 +858,11 @@ class EbusPlant:
         if len(self.x) != N_STATES:
             raise ValueError(f"EbusPlant.x must have {N_STATES} states, got {len(self.x)}")
         self._c = _constants(self.params)
-        self._f = _make_fast_rhs(self._c, self.driver)
+        self._kernel = compile_kernel(_kernel(self._c, self.driver))
+        self._f = self._kernel.rhs
+        self._tick = self._kernel.tick
         self.drive.trip_reset_s = self.params.inverter.trip_reset_s
-        self._aux = self._evaluate()[1]
+        self._aux = self._aux_at(self.x, self._cmd())
 
     # -- inputs ---------------------------------------------------------------
     def apply_command(self, cmd: EpsCommand | None, *, fault_bits: int = 0) -> None:
@@ -889,7 +907,14 @@ class EbusPlant:
         return (h.ids, h.iqs, h.omega, h.enable)
 
     def _evaluate(self) -> tuple[list[float], _Aux]:
+        """The readable right-hand side and intermediate values at the current tick."""
         return _eval(self.t_s, self.x, self._cmd(), self.driver, self._c)
+
+    def _aux_at(self, x: list[float], cmd: Held) -> _Aux:
+        """Intermediate values at ``(t_s, x)``: readable with Radau, generated with RK4."""
+        if self.solver == "radau":
+            return _eval(self.t_s, x, cmd, self.driver, self._c)[1]
+        return _Aux._make(self._kernel.aux(self.t_s, x, cmd))
 
     def step(self) -> None:
         """Advance one tick of ``dt_s`` (RK4 with ``substeps`` steps, or Radau)."""
@@ -897,7 +922,7 @@ class EbusPlant:
         if self.solver == "radau":
             self._finish_step(self._radau(cmd), cmd)
             return
-        x = rk4_steps(self._f, self.t_s, self.x, cmd, self.dt_s / self.substeps, self.substeps)
+        x = self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, cmd)
         self._finish_step(x, cmd)
 
     def _radau(self, cmd: Held) -> list[float]:
@@ -912,7 +937,7 @@ class EbusPlant:
     def _finish_step(self, x: list[float], cmd: Held) -> None:
         self.t_s = self.t_s + self.dt_s
         self.x = x
-        self._aux = aux = self._evaluate()[1]
+        self._aux = aux = self._aux_at(x, cmd)
         self.drive.end_tick(
             self.x, IDX.psi_qs, self.params.machine, self.dt_s,
             math.hypot(aux.i_qs, aux.i_ds), self.params.inverter.overcurrent_A,

@@ -25,6 +25,14 @@ order hold, like a real inverter between command frames). The tests check it
 against ``scipy.integrate.solve_ivp`` (Radau) with the same right-hand side
 :func:`rhs`.
 
+Two forms of the right-hand side: :func:`_eval` composes the subsystem
+functions (readable; the reference that Radau integrates), and the kernel
+statements :data:`_BODY` (+ :data:`plant.inverter.DRIVE_BODY`) are the same
+equations with the parameters as literals, from which :mod:`plant.kernel`
+generates the loop's whole RK4 tick (the state in locals, no call per stage).
+The tests hold the generated functions to :func:`_eval`, and the tick to
+:func:`plant.integrate.rk4_steps` bit for bit.
+
 Pure: no I/O.
 """
 
@@ -41,7 +49,8 @@ from steer_sil.plant import inverter as inv
 from steer_sil.plant import rack as rk
 from steer_sil.plant import tyre as ty
 from steer_sil.plant.car import MovingCar
-from steer_sil.plant.integrate import radau_tick, rk4_steps
+from steer_sil.plant.integrate import radau_tick
+from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
     "IDX",
@@ -311,94 +320,93 @@ def _eval(
     return dx, aux
 
 
-def _make_fast_rhs(
-    c: _Const, ref: drv.AngleReference
-) -> Callable[[float, Sequence[float], Held], list[float]]:
-    """The same right-hand side as :func:`_eval`, inlined for the RK4 loop.
+_BODY = """
+m_drv = kpd * (th_ref - th_sw) + kdd * (w_ref - w_sw)
+if m_drv > mlim:
+    m_drv = mlim
+elif m_drv < -mlim:
+    m_drv = -mlim
+m_h = k_tb * (th_sw - xr * inv_r1) + d_tb * (w_sw - vr * inv_r1)
+# tyre twist (plant.tyre.twist_rate / bore_torque)
+d_rate = vr * inv_arm
+az = z if z >= 0.0 else -z  # abs(z) without a call (the same value downstream, ±0 too)
+dz = d_rate
+if z * d_rate > 0.0:
+    s_slide = (az - zB) * inv_band + 1.0
+    if s_slide >= 1.0:
+        dz = 0.0
+    elif s_slide > 0.0:
+        dz = d_rate * (1.0 - s_slide)
+if az <= zA:
+    mt = cz * az
+elif az <= zB:
+    r_ab = (zB - az) * inv_dzAB
+    mt = Mmax - (Mmax - cz * az) * r_ab * r_ab
+else:
+    mt = Mmax
+f_load = w_load * (copysign(mt, z) + dtyre * dz) + f_roll
+omega_rm = k_rotor * vr
+omega_r = pp * omega_rm
+{drive}
+# rack forces (plant.rack.rack_forces)
+f_servo = k_servo * exp(ln_eff * tanh(m_e * omega_rm * inv_P)) * m_e
+f_fric = Fc * tanh(vr * inv_vs) + cv * vr
+over = (xr if xr >= 0.0 else -xr) - x_stop
+f_stop = copysign(k_stop * over, xr) + d_stop * vr if over > 0.0 else 0.0
+"""
+"""Kernel statements of :func:`_eval` (:mod:`plant.kernel`); ``{drive}`` is
+:data:`plant.inverter.DRIVE_BODY`."""
 
-    Every subsystem function of :func:`_eval` is expanded here with its
-    parameters bound to locals (≈ 2.5× faster in CPython). The tests hold this
-    copy to the composed one: the RK4 plant (this function) must agree with
-    the Radau reference (which integrates :func:`_eval`).
+_PRELUDE = """
+w_load = w_bore * load_k
+f_roll = (1.0 - w_bore) * f_road
+"""
+
+_STATES = ("th_sw", "w_sw", "xr", "vr", "z", "psi_qs", "psi_ds", "psi_qr", "psi_dr", "zq", "zd")
+_DERIVATIVES = (
+    "w_sw", "(m_drv - m_h - d_sw * w_sw) * inv_J", "vr",
+    "(m_h * inv_r1 + f_servo - f_fric - f_stop - f_load) * inv_meq", "dz",
+    "d_psi_qs", "d_psi_ds", "d_psi_qr", "d_psi_dr", "d_zq", "d_zd",
+)
+_AUX = ("m_h", "m_drv", "th_ref", "f_load", "m_e", "i_qs", "i_ds", "i_qr", "i_dr", "uq", "ud",
+        "limited")
+"""The kernel's names of the :class:`_Aux` fields, in their order."""
+
+
+def _kernel(c: _Const, ref: drv.AngleReference) -> Kernel:
+    """The right-hand side of :func:`_eval` as a :class:`plant.kernel.Kernel`.
+
+    Every subsystem function of :func:`_eval` is expanded with its parameters as
+    constants; the tests hold the generated functions to :func:`_eval`.
     """
-    m = c.m
-    rp = c.rack
-    bp = c.bore
-    hp = c.hand
-    g = c.gains
-    pp = m.pole_pairs
-    drive = inv.make_drive_rhs(m, g, c.u_max)
-    k_tb, d_tb = rp.k_tb_Nm_rad, rp.d_tb_Nms
-    inv_r1 = 1.0 / rp.r_steer_pinion_m
-    inv_J = 1.0 / rp.J_sw_kgm2
-    d_sw = rp.d_sw_Nms
-    inv_meq = 1.0 / c.m_eq
-    k_servo = rp.servo_ratio / rp.r_servo_pinion_m
-    ln_eff = math.log(rp.servo_efficiency)
-    inv_P = 1.0 / rp.P_eps_W
-    Fc, inv_vs, cv = rp.F_coulomb_N, 1.0 / rp.v_stribeck_m_s, rp.c_viscous_Ns_m
-    x_stop, k_stop, d_stop = rp.x_stop_m, rp.k_stop_N_m, rp.d_stop_Ns_m
-    kpd, kdd, mlim = hp.kp_Nm_rad, hp.kd_Nms_rad, hp.max_torque_Nm
-    inv_arm = c.inv_arm
-    load_k = c.n_wheels * inv_arm
+    rp, bp, hp = c.rack, c.bore, c.hand
+    drive = inv.drive_kernel(c.m, c.gains, c.u_max)
     zA, zB = bp.z_linear_rad, bp.z_breakaway_rad
-    inv_dzAB = 1.0 / (zB - zA)
-    inv_band = 1.0 / bp.slide_band_rad
-    Mmax, cz, dtyre = bp.max_torque_Nm, bp.stiffness_Nm_rad, bp.damping_Nms
-    k_rotor = c.k_rotor
-    tanh, exp, copysign = math.tanh, math.exp, math.copysign
-
-    def f(t: float, x: Sequence[float], cmd: Held) -> list[float]:
-        th_sw, w_sw, xr, vr, z, psi_qs, psi_ds, psi_qr, psi_dr, zq, zd = x
-        ids_ref, iqs_ref, omega, enabled, w_bore, f_road = cmd
-        th_ref, w_ref = ref(t)
-        m_drv = kpd * (th_ref - th_sw) + kdd * (w_ref - w_sw)
-        if m_drv > mlim:
-            m_drv = mlim
-        elif m_drv < -mlim:
-            m_drv = -mlim
-        m_h = k_tb * (th_sw - xr * inv_r1) + d_tb * (w_sw - vr * inv_r1)
-        # tyre twist (plant.tyre.twist_rate / bore_torque)
-        d_rate = vr * inv_arm
-        dz = d_rate
-        if z * d_rate > 0.0:
-            s = (abs(z) - zB) * inv_band + 1.0
-            if s >= 1.0:
-                dz = 0.0
-            elif s > 0.0:
-                dz = d_rate * (1.0 - s)
-        az = abs(z)
-        if az <= zA:
-            mt = cz * az
-        elif az <= zB:
-            r = (zB - az) * inv_dzAB
-            mt = Mmax - (Mmax - cz * az) * r * r
-        else:
-            mt = Mmax
-        f_load = w_bore * load_k * (copysign(mt, z) + dtyre * dz) + (1.0 - w_bore) * f_road
-        omega_rm = k_rotor * vr
-        d0, d1, d2, d3, dzq, dzd, m_e = drive(
-            psi_qs, psi_ds, psi_qr, psi_dr, zq, zd, ids_ref, iqs_ref, omega, pp * omega_rm, enabled
-        )
-        f_servo = k_servo * exp(ln_eff * tanh(m_e * omega_rm * inv_P)) * m_e
-        f_fric = Fc * tanh(vr * inv_vs) + cv * vr
-        over = abs(xr) - x_stop
-        f_stop = copysign(k_stop * over, xr) + d_stop * vr if over > 0.0 else 0.0
-        return [
-            w_sw,
-            (m_drv - m_h - d_sw * w_sw) * inv_J,
-            vr,
-            (m_h * inv_r1 + f_servo - f_fric - f_stop - f_load) * inv_meq,
-            dz,
-            d0,
-            d1,
-            d2,
-            d3,
-            dzq,
-            dzd,
-        ]
-
-    return f
+    consts = merge_consts(drive.consts, {
+        "kpd": hp.kp_Nm_rad, "kdd": hp.kd_Nms_rad, "mlim": hp.max_torque_Nm,
+        "k_tb": rp.k_tb_Nm_rad, "d_tb": rp.d_tb_Nms, "inv_r1": 1.0 / rp.r_steer_pinion_m,
+        "inv_J": 1.0 / rp.J_sw_kgm2, "d_sw": rp.d_sw_Nms, "inv_meq": 1.0 / c.m_eq,
+        "k_servo": rp.servo_ratio / rp.r_servo_pinion_m, "ln_eff": math.log(rp.servo_efficiency),
+        "inv_P": 1.0 / rp.P_eps_W, "Fc": rp.F_coulomb_N, "inv_vs": 1.0 / rp.v_stribeck_m_s,
+        "cv": rp.c_viscous_Ns_m, "x_stop": rp.x_stop_m, "k_stop": rp.k_stop_N_m,
+        "d_stop": rp.d_stop_Ns_m, "inv_arm": c.inv_arm, "load_k": c.n_wheels * c.inv_arm,
+        "zA": zA, "zB": zB, "inv_dzAB": 1.0 / (zB - zA), "inv_band": 1.0 / bp.slide_band_rad,
+        "Mmax": bp.max_torque_Nm, "cz": bp.stiffness_Nm_rad, "dtyre": bp.damping_Nms,
+        "k_rotor": c.k_rotor, "pp": float(c.m.pole_pairs),  # float: float × float is fast
+    })
+    return Kernel(
+        name="eps",
+        states=_STATES,
+        derivatives=_DERIVATIVES,
+        inputs=("ids_ref", "iqs_ref", "omega", "enabled", "w_bore", "f_road"),
+        body=_BODY.replace("{drive}", drive.body.strip("\n")),
+        consts=consts,
+        prelude=_PRELUDE + drive.prelude,
+        sampled="th_ref, w_ref = ref(t)",
+        namespace={"ref": fast_callable(ref), "tanh": math.tanh, "exp": math.exp,
+                   "copysign": math.copysign, "sqrt": math.sqrt},
+        aux=_AUX,
+    )
 
 
 def rhs(
@@ -486,9 +494,11 @@ class EpsPlant:
             self._inv_arm = 1.0 / self.params.steering_arm_m
             self.w_bore, self.f_road_N = self.car.road_load(0.0)
         self._c = _constants(self.params)
-        self._f = _make_fast_rhs(self._c, self.reference)
+        self._kernel = compile_kernel(_kernel(self._c, self.reference))
+        self._f = self._kernel.rhs
+        self._tick = self._kernel.tick
         self.drive.trip_reset_s = self.params.inverter.trip_reset_s
-        self._aux = self._evaluate()[1]
+        self._aux = self._aux_at(self.x, self._cmd())
 
     # -- inputs ---------------------------------------------------------------
     def apply_command(self, cmd: EpsCommand | None, *, fault_bits: int = 0) -> None:
@@ -534,7 +544,14 @@ class EpsPlant:
         return (h.ids, h.iqs, h.omega, h.enable, self.w_bore, self.f_road_N)
 
     def _evaluate(self) -> tuple[list[float], _Aux]:
+        """The readable right-hand side and intermediate values at the current tick."""
         return _eval(self.t_s, self.x, self._cmd(), self.reference, self._c)
+
+    def _aux_at(self, x: list[float], cmd: Held) -> _Aux:
+        """Intermediate values at ``(t_s, x)``: readable with Radau, generated with RK4."""
+        if self.solver == "radau":
+            return _eval(self.t_s, x, cmd, self.reference, self._c)[1]
+        return _Aux._make(self._kernel.aux(self.t_s, x, cmd))
 
     def step(self) -> None:
         """Advance one tick of ``dt_s`` with RK4 (``substeps`` steps).
@@ -553,7 +570,7 @@ class EpsPlant:
             x = self._radau(cmd)
             self._finish_step(x, cmd)
             return
-        x = rk4_steps(self._f, self.t_s, self.x, cmd, self.dt_s / self.substeps, self.substeps)
+        x = self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, cmd)
         self._finish_step(x, cmd)
 
     def _radau(self, cmd: Held) -> list[float]:
@@ -572,7 +589,7 @@ class EpsPlant:
         # advance time and field angle exactly (no accumulation of substeps)
         self.t_s = self.t_s + self.dt_s
         self.x = x
-        self._aux = aux = self._evaluate()[1]
+        self._aux = aux = self._aux_at(x, cmd)
         self.drive.end_tick(
             self.x, IDX.psi_qs, self.params.machine, self.dt_s,
             math.hypot(aux.i_qs, aux.i_ds), self.params.inverter.overcurrent_A,

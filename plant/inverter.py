@@ -24,13 +24,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from steer_sil.plant.induction_machine import MachineParams
+from steer_sil.plant.kernel import KernelPart, compile_function, substitute
 
 __all__ = [
     "BUS_575V_INVERTER",
+    "DRIVE_BODY",
+    "DRIVE_PRELUDE",
     "EPS_12V_INVERTER",
     "DriveRhs",
     "InverterParams",
     "PiGains",
+    "drive_kernel",
     "make_drive_rhs",
     "pi_gains",
     "voltage",
@@ -360,66 +364,98 @@ DriveRhs = Callable[
 (dΨ_qs, dΨ_ds, dΨ_qr, dΨ_dr, dz_q, dz_d, m_E)``."""
 
 
-def make_drive_rhs(m: MachineParams, g: PiGains, u_max: float) -> DriveRhs:
-    """Machine (eqs 13–16) + current regulators (:func:`voltage`) inlined for RK4 loops.
+DRIVE_BODY = """
+slip = omega - omega_r
+if enabled:
+    i_qs = a_s * psi_qs - b_s * psi_qr
+    i_ds = a_s * psi_ds - b_s * psi_dr
+    i_qr = a_r * psi_qr - b_s * psi_qs
+    i_dr = a_r * psi_dr - b_s * psi_ds
+    e_q = iqs_ref - i_qs
+    e_d = ids_ref - i_ds
+    uq = kp * e_q + zq + w_Ls * i_ds
+    ud = kp * e_d + zd - w_sLs * i_qs
+    mag = sqrt(uq * uq + ud * ud)
+    if mag <= u_max:
+        limited = False
+        d_zq = ki * e_q
+        d_zd = ki * e_d
+    else:
+        limited = True
+        k_lim = u_max / mag
+        uqs = uq * k_lim
+        uds = ud * k_lim
+        d_zq = ki * e_q + kaw * (uqs - uq)
+        d_zd = ki * e_d + kaw * (uds - ud)
+        uq = uqs
+        ud = uds
+    d_psi_qs = uq - omega * psi_ds - Rs * i_qs
+    d_psi_ds = ud + omega * psi_qs - Rs * i_ds
+    d_psi_qr = -slip * psi_dr - Rr * i_qr
+    d_psi_dr = slip * psi_qr - Rr * i_dr
+    m_e = tq * (psi_qr * i_dr - psi_dr * i_qr)
+else:
+    i_qs = i_ds = uq = ud = m_e = 0.0
+    limited = False
+    i_qr = psi_qr * inv_Lr
+    i_dr = psi_dr * inv_Lr
+    d_psi_qr = -slip * psi_dr - Rr * i_qr
+    d_psi_dr = slip * psi_qr - Rr * i_dr
+    d_psi_qs = k_off * d_psi_qr
+    d_psi_ds = k_off * d_psi_dr
+    d_zq = -zq * 1e3
+    d_zd = -zd * 1e3
+"""
+"""Kernel statements (:mod:`plant.kernel`) of the machine, eqs 13–16, fed by the
+current regulators of :func:`voltage`, in the field frame.
 
-    The same equations as :func:`plant.induction_machine.derivative` fed by
-    :func:`voltage`, with every parameter bound to a local (pure floats: this
-    runs 16 times per 1 ms tick). With the bridge off the stator is open:
-    i_s = 0, Ψ_s = (L_m/L_r)Ψ_r, the integrators bleed off, no torque. Shared by
-    the fast right-hand sides of :mod:`plant.eps` and :mod:`plant.ebus`; the
-    tests hold each to its composed reference (RK4 plant vs Radau plant).
+Reads the flux linkages ``psi_qs psi_ds psi_qr psi_dr`` and integrators ``zq zd``,
+the held ``ids_ref iqs_ref omega enabled``, the rotor's electrical speed ``omega_r``
+(set by the plant's statements before these) and ``w_Ls``, ``w_sLs`` (the prelude
+:data:`DRIVE_PRELUDE`). Sets the derivatives ``d_psi_qs d_psi_ds d_psi_qr d_psi_dr
+d_zq d_zd``, the air-gap torque ``m_e`` and, for the sensors and the truth,
+``i_qs i_ds i_qr i_dr uq ud limited``. With the bridge off the stator is open:
+i_s = 0, Ψ_s = (L_m/L_r)Ψ_r, the integrators bleed off, no torque."""
+
+DRIVE_PRELUDE = """
+w_Ls = omega * gLs
+w_sLs = omega * gsLs
+"""
+"""Once per tick: the decoupling gains ω L_s and ω σL_s of the held frame speed."""
+
+
+def drive_kernel(m: MachineParams, g: PiGains, u_max: float) -> KernelPart:
+    """The constants of :data:`DRIVE_BODY` for machine ``m``, gains ``g`` and limit ``u_max``.
+
+    The same arithmetic as :func:`plant.induction_machine.derivative` fed by
+    :func:`voltage` with the currents written ``i_s = a_s Ψ_s − b_s Ψ_r``,
+    ``i_r = a_r Ψ_r − b_s Ψ_s``; the tests hold the two to each other.
     """
     Ls, Lr, Lm = m.L_s_H, m.L_r_H, m.L_m_H
     inv_det = 1.0 / (Ls * Lr - Lm * Lm)
-    a_s, b_s = Lr * inv_det, Lm * inv_det  # i_s = a_s Ψ_s − b_s Ψ_r
-    a_r = Ls * inv_det  # i_r = a_r Ψ_r − b_s Ψ_s
-    Rs, Rr = m.R_s_ohm, m.R_r_ohm
-    tq = 1.5 * m.pole_pairs
     kp, ki = g.kp_V_per_A, g.ki_V_per_As
-    kaw = ki / kp
-    gLs, gsLs = g.Ls_H, g.sigma_Ls_H
-    k_off = Lm / Lr
-    inv_Lr = 1.0 / Lr
-    sqrt = math.sqrt
+    consts = {
+        "a_s": Lr * inv_det, "b_s": Lm * inv_det, "a_r": Ls * inv_det,
+        "Rs": m.R_s_ohm, "Rr": m.R_r_ohm, "tq": 1.5 * m.pole_pairs,
+        "kp": kp, "ki": ki, "kaw": ki / kp, "gLs": g.Ls_H, "gsLs": g.sigma_Ls_H,
+        "k_off": Lm / Lr, "inv_Lr": 1.0 / Lr, "u_max": u_max,
+    }
+    return KernelPart(DRIVE_BODY, consts, DRIVE_PRELUDE)
 
-    def drive(
-        psi_qs: float, psi_ds: float, psi_qr: float, psi_dr: float, zq: float, zd: float,
-        ids_ref: float, iqs_ref: float, omega: float, omega_r: float, enabled: bool,
-    ) -> tuple[float, float, float, float, float, float, float]:
-        slip = omega - omega_r
-        if enabled:
-            i_qs = a_s * psi_qs - b_s * psi_qr
-            i_ds = a_s * psi_ds - b_s * psi_dr
-            i_qr = a_r * psi_qr - b_s * psi_qs
-            i_dr = a_r * psi_dr - b_s * psi_ds
-            e_q = iqs_ref - i_qs
-            e_d = ids_ref - i_ds
-            uq = kp * e_q + zq + omega * gLs * i_ds
-            ud = kp * e_d + zd - omega * gsLs * i_qs
-            mag = sqrt(uq * uq + ud * ud)
-            if mag <= u_max:
-                dzq = ki * e_q
-                dzd = ki * e_d
-            else:
-                k = u_max / mag
-                uqs, uds = uq * k, ud * k
-                dzq = ki * e_q + kaw * (uqs - uq)
-                dzd = ki * e_d + kaw * (uds - ud)
-                uq, ud = uqs, uds
-            return (
-                uq - omega * psi_ds - Rs * i_qs,
-                ud + omega * psi_qs - Rs * i_ds,
-                -slip * psi_dr - Rr * i_qr,
-                slip * psi_qr - Rr * i_dr,
-                dzq,
-                dzd,
-                tq * (psi_qr * i_dr - psi_dr * i_qr),
-            )
-        i_qr = psi_qr * inv_Lr
-        i_dr = psi_dr * inv_Lr
-        d2 = -slip * psi_dr - Rr * i_qr
-        d3 = slip * psi_qr - Rr * i_dr
-        return (k_off * d2, k_off * d3, d2, d3, -zq * 1e3, -zd * 1e3, 0.0)
 
-    return drive
+def make_drive_rhs(m: MachineParams, g: PiGains, u_max: float) -> DriveRhs:
+    """Machine (eqs 13–16) + current regulators (:func:`voltage`) as one generated function.
+
+    :data:`DRIVE_BODY` compiled with the constants of :func:`drive_kernel`; the
+    plants inline the same statements into their whole RK4 tick (:mod:`plant.kernel`).
+    """
+    part = drive_kernel(m, g, u_max)
+    args = ("psi_qs, psi_ds, psi_qr, psi_dr, zq, zd, ids_ref, iqs_ref, omega, omega_r, "
+            "enabled")
+    src = "\n".join([
+        f"def drive({args}, sqrt=sqrt):",
+        *("    " + ln for ln in (part.prelude + part.body).strip("\n").splitlines()),
+        "    return (d_psi_qs, d_psi_ds, d_psi_qr, d_psi_dr, d_zq, d_zd, m_e)",
+    ]) + "\n"
+    fn: DriveRhs = compile_function(substitute(src, part.consts), "drive", {"sqrt": math.sqrt})
+    return fn

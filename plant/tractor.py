@@ -40,7 +40,9 @@ Integration: classical RK4 with ``substeps`` steps per 1 ms tick over the
 8-state ODE :func:`rhs` (commands held over the tick); states in :data:`IDX`.
 The duty commands pass the dead time of :class:`plant.hydraulics.TransportDelay`
 before the coils. Tested against ``scipy.integrate.solve_ivp`` (Radau) on the
-same right-hand side.
+same right-hand side. The right-hand side and the whole RK4 tick are generated
+(:mod:`plant.kernel`) from the kernel statements :data:`_BODY`; the tests hold
+them to :func:`reference_rhs`, composed of the readable subsystem functions.
 
 Tuning (defaults vs the linear model of :mod:`plant.tractor_linear`)
 --------------------------------------------------------------------
@@ -67,6 +69,7 @@ Pure: no I/O.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -74,7 +77,7 @@ from typing import NamedTuple
 
 from steer_sil.plant import hydraulics as hy
 from steer_sil.plant import linkage as lk
-from steer_sil.plant.integrate import rk4_steps
+from steer_sil.plant.kernel import Kernel, KernelFunctions, KernelPart, compile_kernel, merge_consts
 from steer_sil.plant.tractor_linear import PAPER_002, U_FULL_V, LinearEhModel, LinearEhParams
 
 __all__ = [
@@ -86,6 +89,7 @@ __all__ = [
     "TractorSensors",
     "TractorTruth",
     "WheelLoadSpec",
+    "reference_rhs",
     "rhs",
 ]
 
@@ -299,98 +303,170 @@ def _kin(th_deg: float) -> tuple[float, float, float, float]:
     return -1e-3 * L_r, 1e-3 * L_l, a_r, a_l
 
 
-def _make_rhs(
-    p: TractorPlantParams, load: WheelLoadSpec
-) -> Callable[[float, Sequence[float], Held], list[float]]:
-    """The plant ODE with every constant bound to a local (hot path)."""
+_BODY = """
+# coils (eq. 11) and spool (eqs 12, 13)
+di_a = (dV_a - R * i_a) * inv_L
+di_b = (dV_b - R * i_b) * inv_L
+dv = (Bp * (i_b - i_a) - k_s * xs - c_s * vs - Ff * tanh(vs * inv_vf)) * inv_m
+# orifices (eq. 16, regularised), overlap dead zone, saturation
+o = (xs if xs > 0.0 else -xs) - x_ov
+if o > 0.0:
+    if o > o_full:
+        o = o_full
+    ka = kq * o
+    if xs > 0.0:
+        dp1 = ps - p_b
+        dp2 = p_a - pt
+        q_b = ka * dp1 / sqrt(sqrt(dp1 * dp1 + dpt2))
+        q_a = -ka * dp2 / sqrt(sqrt(dp2 * dp2 + dpt2))
+    else:
+        dp1 = ps - p_a
+        dp2 = p_b - pt
+        q_a = ka * dp1 / sqrt(sqrt(dp1 * dp1 + dpt2))
+        q_b = -ka * dp2 / sqrt(sqrt(dp2 * dp2 + dpt2))
+else:
+    q_a = q_b = 0.0
+q_a += kl * (pspt - 2.0 * p_a)
+q_b += kl * (pspt - 2.0 * p_b)
+# anti-cavitation checks and shock valves
+if p_a < pt:
+    q_a += kv * (pt - p_a)
+elif p_a > p_shock:
+    q_a -= kv * (p_a - p_shock)
+if p_b < pt:
+    q_b += kv * (pt - p_b)
+elif p_b > p_shock:
+    q_b -= kv * (p_b - p_shock)
+# linkage kinematics (eq. 6 and its mirror for the left cylinder)
+thd = th * RAD2DEG
+if thd > th_kin:
+    thd = th_kin
+elif thd < -th_kin:
+    thd = -th_kin
+L_r = -2.0 * thd / (QB + sqrt(qb2 - qa4 * thd))
+L_l = 2.0 * thd / (QB + sqrt(qb2 + qa4 * thd))
+a_r = arm_k / (qa2 * L_r + QB)
+a_l = arm_k / (qa2 * L_l + QB)
+a_sum = a_r + a_l
+s = 1e-3 * (L_l - L_r)
+s_dot = a_sum * om
+# chamber pressures (oil + hose compliance)
+dp_b = beta / (V0 + Ah * s) * (q_b - Ah * s_dot)
+dp_a = beta / (V0 - Ar * s) * (q_a + Ar * s_dot)
+# linkage dynamics (eqs 21, 22)
+f_p = p_b * Ah - p_a * Ar
+m_h = f_p * a_sum - Fc * (tanh(a_r * om * inv_vc) * a_r + tanh(a_l * om * inv_vc) * a_l)
+{load}
+over = (th if th > 0.0 else -th) - th_stop
+m_stop = (k_stop * over * (1.0 if th > 0.0 else -1.0) + d_stop * om) if over > 0.0 else 0.0
+"""
+"""Kernel statements of the plant ODE (:mod:`plant.kernel`); ``{load}`` sets ``m_l``
+(:func:`_load_part`). The readable composition is :func:`reference_rhs`."""
+
+_PRELUDE = """
+dV_a = d_a * Vs
+dV_b = d_b * Vs
+"""
+
+
+def _load_part(load: WheelLoadSpec) -> KernelPart:
+    """:meth:`WheelLoadSpec.moment_Nm` as kernel statements setting ``m_l``."""
+    if load.kind == "none":
+        return KernelPart("m_l = 0.0", {})
+    body = ["m_l = L_bore_v * tanh(om / L_smooth)", "m_l += L_align_v * th", "m_l += L_const"]
+    if load.amplitude_Nm != 0.0:
+        body.append("m_l += L_amp * sin(L_2pif * t)")
+    body.append("m_l = L_scale * m_l")
+    prelude = """
+L_v = abs(v_kph)
+L_bore_v = L_bore / (1.0 + L_v / L_bore_half)
+L_align_v = L_align * L_v / (L_v + L_align_half)
+"""
+    return KernelPart("\n".join(body), {
+        "L_bore": load.bore_Nm, "L_bore_half": load.bore_half_kph,
+        "L_smooth": load.bore_smooth_rad_s, "L_align": load.aligning_Nm_per_rad,
+        "L_align_half": load.aligning_half_kph, "L_const": load.constant_Nm,
+        "L_amp": load.amplitude_Nm, "L_2pif": 2.0 * math.pi * load.frequency_hz,
+        "L_scale": load.scale,
+    }, prelude)
+
+
+def _kernel(p: TractorPlantParams, load: WheelLoadSpec) -> Kernel:
+    """The plant ODE as a :class:`plant.kernel.Kernel` (held to :func:`reference_rhs`)."""
     hp = p.hydraulics
     v = hp.valve
     cyl = hp.cylinder
-    Vs, R, inv_L, Bp = v.supply_V, v.R_ohm, 1.0 / v.L_H, v.B_p_N_per_A
-    inv_m, c_s, k_s = 1.0 / v.m_kg, v.c_Ns_m, v.k_N_m
-    Ff, inv_vf = v.F_f_N, 1.0 / v.v_f_m_s
-    x_ov, o_full, w = v.x_overlap_m, v.x_full_m - v.x_overlap_m, v.w_m
-    kq = v.Cd * w * math.sqrt(2.0 / hp.rho_kg_m3)
-    dpt2 = v.dp_transition_Pa**2
-    kl = v.K_leak_m3_s_Pa
-    ps, pt = hp.p_supply_Pa, hp.p_tank_Pa
-    pspt = ps + pt
-    kv, p_shock = hp.K_valve_m3_s_Pa, hp.p_shock_Pa
-    Ah, Ar = cyl.head_area_m2, cyl.rod_area_m2
-    beta, V0 = hp.beta_Pa, hp.V_line_m3
-    Fc, inv_vc = cyl.F_coulomb_N, 1.0 / cyl.v_coulomb_m_s
-    inv_J, C_eq = 1.0 / p.J_eq_kgm2, p.C_eq_Nms
-    th_stop, k_stop, d_stop = p.stop_deg * _DEG, p.k_stop_Nm_rad, p.d_stop_Nms
-    th_kin = 50.0  # deg: clamp of the kinematics (eq. 6 has its vertex at 55.6 deg)
-    qa4, qb2 = 4.0 * _QA, _QB * _QB
-    qa2 = 2.0 * _QA
-    arm_k = 1e-3 * _RAD2DEG
-    sqrt, tanh = math.sqrt, math.tanh
-    no_load = load.kind == "none"
-    moment = load.moment_Nm
+    lp = _load_part(load)
+    consts = merge_consts(lp.consts, {
+        "Vs": v.supply_V, "R": v.R_ohm, "inv_L": 1.0 / v.L_H, "Bp": v.B_p_N_per_A,
+        "inv_m": 1.0 / v.m_kg, "c_s": v.c_Ns_m, "k_s": v.k_N_m,
+        "Ff": v.F_f_N, "inv_vf": 1.0 / v.v_f_m_s,
+        "x_ov": v.x_overlap_m, "o_full": v.x_full_m - v.x_overlap_m,
+        "kq": v.Cd * v.w_m * math.sqrt(2.0 / hp.rho_kg_m3), "dpt2": v.dp_transition_Pa**2,
+        "kl": v.K_leak_m3_s_Pa, "ps": hp.p_supply_Pa, "pt": hp.p_tank_Pa,
+        "pspt": hp.p_supply_Pa + hp.p_tank_Pa, "kv": hp.K_valve_m3_s_Pa, "p_shock": hp.p_shock_Pa,
+        "Ah": cyl.head_area_m2, "Ar": cyl.rod_area_m2, "beta": hp.beta_Pa, "V0": hp.V_line_m3,
+        "Fc": cyl.F_coulomb_N, "inv_vc": 1.0 / cyl.v_coulomb_m_s,
+        "inv_J": 1.0 / p.J_eq_kgm2, "C_eq": p.C_eq_Nms,
+        "th_stop": p.stop_deg * _DEG, "k_stop": p.k_stop_Nm_rad, "d_stop": p.d_stop_Nms,
+        "th_kin": 50.0,  # deg: clamp of the kinematics (eq. 6 has its vertex at 55.6 deg)
+        "qa4": 4.0 * _QA, "qb2": _QB * _QB, "qa2": 2.0 * _QA, "QB": _QB,
+        "arm_k": 1e-3 * _RAD2DEG, "RAD2DEG": _RAD2DEG,
+    })
+    return Kernel(
+        name="tractor",
+        states=("i_a", "i_b", "xs", "vs", "p_a", "p_b", "th", "om"),
+        derivatives=("di_a", "di_b", "vs", "dv", "dp_a", "dp_b", "om",
+                     "(m_h - C_eq * om - m_l - m_stop) * inv_J"),
+        inputs=("d_a", "d_b", "v_kph"),
+        body=_BODY.replace("{load}", lp.body),
+        consts=consts,
+        prelude=_PRELUDE + lp.prelude,
+        namespace={"sqrt": math.sqrt, "tanh": math.tanh, "sin": math.sin},
+        aux=("m_h", "m_l"),
+    )
 
-    def f(t: float, x: Sequence[float], u: Held) -> list[float]:
-        i_a, i_b, xs, vs, p_a, p_b, th, om = x
-        d_a, d_b, v_kph = u
-        # coils (eq. 11) and spool (eqs 12, 13)
-        di_a = (d_a * Vs - R * i_a) * inv_L
-        di_b = (d_b * Vs - R * i_b) * inv_L
-        dv = (Bp * (i_b - i_a) - k_s * xs - c_s * vs - Ff * tanh(vs * inv_vf)) * inv_m
-        # orifices (eq. 16, regularised), overlap dead zone, saturation
-        o = (xs if xs > 0.0 else -xs) - x_ov
-        if o > 0.0:
-            if o > o_full:
-                o = o_full
-            ka = kq * o
-            if xs > 0.0:
-                dp1 = ps - p_b
-                dp2 = p_a - pt
-                q_b = ka * dp1 / sqrt(sqrt(dp1 * dp1 + dpt2))
-                q_a = -ka * dp2 / sqrt(sqrt(dp2 * dp2 + dpt2))
-            else:
-                dp1 = ps - p_a
-                dp2 = p_b - pt
-                q_a = ka * dp1 / sqrt(sqrt(dp1 * dp1 + dpt2))
-                q_b = -ka * dp2 / sqrt(sqrt(dp2 * dp2 + dpt2))
-        else:
-            q_a = q_b = 0.0
-        q_a += kl * (pspt - 2.0 * p_a)
-        q_b += kl * (pspt - 2.0 * p_b)
-        # anti-cavitation checks and shock valves
-        if p_a < pt:
-            q_a += kv * (pt - p_a)
-        elif p_a > p_shock:
-            q_a -= kv * (p_a - p_shock)
-        if p_b < pt:
-            q_b += kv * (pt - p_b)
-        elif p_b > p_shock:
-            q_b -= kv * (p_b - p_shock)
-        # linkage kinematics (eq. 6 and its mirror for the left cylinder)
-        thd = th * _RAD2DEG
-        if thd > th_kin:
-            thd = th_kin
-        elif thd < -th_kin:
-            thd = -th_kin
-        L_r = -2.0 * thd / (_QB + sqrt(qb2 - qa4 * thd))
-        L_l = 2.0 * thd / (_QB + sqrt(qb2 + qa4 * thd))
-        a_r = arm_k / (qa2 * L_r + _QB)
-        a_l = arm_k / (qa2 * L_l + _QB)
-        a_sum = a_r + a_l
-        s = 1e-3 * (L_l - L_r)
-        s_dot = a_sum * om
-        # chamber pressures (oil + hose compliance)
-        dp_b = beta / (V0 + Ah * s) * (q_b - Ah * s_dot)
-        dp_a = beta / (V0 - Ar * s) * (q_a + Ar * s_dot)
-        # linkage dynamics (eqs 21, 22)
-        f_p = p_b * Ah - p_a * Ar
-        m_h = f_p * a_sum - Fc * (tanh(a_r * om * inv_vc) * a_r + tanh(a_l * om * inv_vc) * a_l)
-        m_l = 0.0 if no_load else moment(t, th, om, v_kph)
-        over = (th if th > 0.0 else -th) - th_stop
-        m_stop = (k_stop * over * (1.0 if th > 0.0 else -1.0) + d_stop * om) if over > 0.0 else 0.0
-        dw = (m_h - C_eq * om - m_l - m_stop) * inv_J
-        return [di_a, di_b, vs, dv, dp_a, dp_b, om, dw]
 
-    return f
+@functools.lru_cache(maxsize=32)
+def _compiled(p: TractorPlantParams, load: WheelLoadSpec) -> KernelFunctions:
+    return compile_kernel(_kernel(p, load))
+
+
+def _make_rhs(
+    p: TractorPlantParams, load: WheelLoadSpec
+) -> Callable[[float, Sequence[float], Held], list[float]]:
+    """The plant ODE, generated with every constant a literal (hot path)."""
+    return _compiled(p, load).rhs
+
+
+def reference_rhs(
+    t: float,
+    x: Sequence[float],
+    u: Held,
+    params: TractorPlantParams = MAGNUM_8920,
+    load: WheelLoadSpec = NO_LOAD,
+) -> list[float]:
+    """:func:`rhs` composed from the readable subsystem functions (the tests' reference).
+
+    :func:`plant.hydraulics.hydraulic_rhs` for the valve and the lines, :func:`_kin`
+    for the linkage, :meth:`WheelLoadSpec.moment_Nm` for the load, eqs 21–22 for the
+    linkage dynamics with the end stops.
+    """
+    hp = params.hydraulics
+    cyl = hp.cylinder
+    th, om = x[IDX.th], x[IDX.w]
+    e_r, e_l, a_r, a_l = _kin(min(max(th * _RAD2DEG, -50.0), 50.0))
+    s_dot = (a_r + a_l) * om
+    dh, force = hy.hydraulic_rhs(tuple(x[:6]), u[0], u[1], e_r + e_l, s_dot, hp)
+    m_p = 0.5 * force * (a_r + a_l)
+    v_c = cyl.v_coulomb_m_s
+    fric = cyl.F_coulomb_N * (math.tanh(a_r * om / v_c) * a_r + math.tanh(a_l * om / v_c) * a_l)
+    over = abs(th) - params.stop_deg * _DEG
+    m_stop = (math.copysign(params.k_stop_Nm_rad * over, th) + params.d_stop_Nms * om
+              if over > 0.0 else 0.0)
+    m_l = load.moment_Nm(t, th, om, u[2])
+    dw = (m_p - fric - params.C_eq_Nms * om - m_l - m_stop) / params.J_eq_kgm2
+    return [*dh, om, dw]
 
 
 def rhs(
@@ -471,6 +547,7 @@ class TractorPlant:
         self.t_s = 0.0
         self.x: list[float] = rest_state(params)
         self._f = _make_rhs(params, self.load)
+        self._tick = _compiled(params, self.load).tick
         self._delay = hy.TransportDelay(round(params.hydraulics.dead_time_s / dt_s))
         self._driver = hy.PwmDriver(params.hydraulics.driver)
         self._linear = LinearEhModel(params.linear, dt_s) if model == "linear" else None
@@ -533,8 +610,7 @@ class TractorPlant:
         d_a, d_b = self._delay.push(self._cmd)
         u: Held = (d_a, d_b, self._speed(self.t_s))
         self._held = u
-        x = rk4_steps(self._f, self.t_s, self.x, u, self.dt_s / self.substeps, self.substeps)
-        self.x = x
+        self.x = self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, u)
         self.t_s += self.dt_s
 
     # -- outputs --------------------------------------------------------------
