@@ -9,9 +9,11 @@ alive counter, no new data, timeout), the E2E state machine
 input          cycle    plausibility ("range")                         DTC bits
 =============  =======  =============================================  =================
 TAS_Torque     1 ms     hand torque in range, sensor status == 0       0-3, 14, 15
-INV_Rotor      1 ms     rotor speed in range, angle finite             4-7, 16, 17
+INV_Rotor      1 ms     rotor speed in range, angle finite, inverter   4-7, 16, 17
+                        state one of 0, 1, 2
 VGW_Vehicle    10 ms    vehicle speed in range, wheel angle finite     8-11, 18, 19
-INV_Status     10 ms    inverter state != 2, fault bits 0..3 == 0      12, 13, 20-23
+INV_Status     10 ms    inverter state 0 or 1, fault bits 0..3 == 0,   12, 13, 20-23
+                        no fault bit above 5 (undefined)
 =============  =======  =============================================  =================
 
 The DTC word (:class:`Dtc`, 32 bits; bits 0..13 keep the meaning they had in
@@ -27,8 +29,10 @@ bit    name                   set when
 3      TAS_RANGE              hand torque out of range or sensor status != 0
 4-7    ROTOR_*                the same for INV_Rotor (speed range, finite angle)
 8-11   VEHICLE_*              the same for VGW_Vehicle (speed range, finite angle)
-12     INVERTER_FAULT         INV_Status state 2 or fault bits 0..3 set, or
-                              INV_Rotor state 2 (INV_Status's "range")
+12     INVERTER_FAULT         INV_Status state 2 (or a state the matrix does not
+                              define), fault bits 0..3 set or an undefined
+                              fault bit (6, 7), or INV_Rotor state 2
+                              (INV_Status's "range")
 13     INV_STATUS_CRC         an INV_Status frame fails its CRC
 14     TAS_REPEATED           3 TAS_Torque frames in a row repeat the last counter
 15     TAS_LENGTH             a TAS_Torque frame of the wrong length
@@ -93,7 +97,9 @@ __all__ = [
     "DTC_WIDTH",
     "INPUT_NAMES",
     "INVALID_FRAME_REASONS",
+    "INVERTER_FAULT_DEFINED",
     "INVERTER_FAULT_MASK",
+    "INVERTER_STATES",
     "Diagnostics",
     "Dtc",
     "InputMonitor",
@@ -160,6 +166,14 @@ _PLAUSIBILITY_BIT = int(Dtc.ROTOR_PLAUSIBILITY)
 
 INVERTER_FAULT_STATE = 2
 """InverterState value meaning "fault"."""
+
+INVERTER_STATES = (0, 1, 2)
+"""The InverterState values the matrix defines (0 off, 1 on, 2 fault): any other value
+in a frame with a good CRC is implausible (a corrupted sender, never a state to act on)."""
+
+INVERTER_FAULT_DEFINED = 0x3F
+"""InverterFault bits the matrix defines (0..5; its range is 0..63): a higher bit set is
+implausible."""
 
 _OK = E2EStatus.OK
 _INITIAL = E2EStatus.INITIAL
@@ -553,11 +567,13 @@ class Diagnostics:
     ) -> bool:
         """INV_Rotor frame; True when its values may be used.
 
-        Plausible: speed within ``rotor_speed_range_rad_s``, angle finite. An
-        ``inverter_state`` of 2 in a good frame latches bit 12 (inverter fault).
+        Plausible: speed within ``rotor_speed_range_rad_s``, angle finite, the
+        inverter state one of :data:`INVERTER_STATES`. An ``inverter_state`` of 2
+        in a good frame latches bit 12 (inverter fault).
         """
         lo, hi = self._rotor_range
-        ok = lo <= rotor_speed_rad_s <= hi and math.isfinite(rotor_angle_rad)
+        ok = (lo <= rotor_speed_rad_s <= hi and math.isfinite(rotor_angle_rad)
+              and inverter_state in INVERTER_STATES)
         usable = self.rotor.on_frame(t, counter, crc_ok, ok)
         if usable and inverter_state == INVERTER_FAULT_STATE:
             self.inverter_status.fault(_INVERTER_FAULT_BIT)
@@ -607,9 +623,12 @@ class Diagnostics:
         """INV_Status frame; True when it is good (E2E ok, no inverter fault).
 
         A fault: InverterState 2 or any of the InverterFault bits of
-        :data:`INVERTER_FAULT_MASK`.
+        :data:`INVERTER_FAULT_MASK`; implausible (the same bit): a state outside
+        :data:`INVERTER_STATES` or a fault bit outside :data:`INVERTER_FAULT_DEFINED`.
         """
-        ok = inverter_state != INVERTER_FAULT_STATE and not fault_bits & INVERTER_FAULT_MASK
+        ok = (inverter_state != INVERTER_FAULT_STATE and inverter_state in INVERTER_STATES
+              and not fault_bits & INVERTER_FAULT_MASK
+              and not fault_bits & ~INVERTER_FAULT_DEFINED)
         return self.inverter_status.on_frame(t, counter, crc_ok, ok)
 
     def check_timeouts(self, t: float) -> None:
