@@ -62,7 +62,6 @@ recorder's ``bus.log``.
 
 from __future__ import annotations
 
-import copy
 import itertools
 import math
 import time
@@ -86,6 +85,7 @@ from steer_sil.harness.logtools import write_strict_json
 from steer_sil.harness.node import Mode
 from steer_sil.harness.recording import Recording, RecordingError, load_recording, lockstep_ticks
 from steer_sil.harness.scenario import Scenario
+from steer_sil.harness.snapshot import snapshot
 
 __all__ = [
     "REASON_CYCLE",
@@ -135,6 +135,8 @@ class TimingReport:
         Of those, cycles whose recorded frames needed another cut than the likeliest.
     unresolved_cycles : int
         Ambiguous cycles whose recorded frames no cut reproduced.
+    first_unresolved : int or None
+        The ECU cycle index of the first of those.
     skipped_deadlines : int
         Deadlines the ECU's scheduler skipped after overruns (from the frames' times).
     clock_origin_lag_s : float or None
@@ -148,6 +150,7 @@ class TimingReport:
     resolved_cycles: int = 0
     unresolved_cycles: int = 0
     skipped_deadlines: int = 0
+    first_unresolved: int | None = None
     clock_origin_lag_s: float | None = None
     note: str = ""
 
@@ -158,6 +161,7 @@ class TimingReport:
                 "resolved_cycles": self.resolved_cycles,
                 "unresolved_cycles": self.unresolved_cycles,
                 "skipped_deadlines": self.skipped_deadlines,
+                "first_unresolved_cycle": self.first_unresolved,
                 "clock_origin_lag_s": self.clock_origin_lag_s, "note": self.note}
 
 
@@ -219,8 +223,14 @@ class EcuReplayResult:
             return (f"same: {c.frames.paired} frame pairs over {self.cycles} cycles "
                     f"({mode}), {exact}")
         assert c.first is not None
-        return (f"different: {len(c.diverging())} signal(s) out of tolerance; first "
+        line = (f"different: {len(c.diverging())} signal(s) out of tolerance; first "
                 f"divergence {c.first.describe()}")
+        u = self.timing.unresolved_cycles
+        if u:
+            line += (f" — {u} cycle(s) whose inputs no assignment the log allows reproduced "
+                     f"(first at cycle {self.timing.first_unresolved}): wall timing the log "
+                     "cannot settle, or a changed ECU")
+        return line
 
 
 # --------------------------------------------------------------------------- the ECU
@@ -245,8 +255,7 @@ def _describe_ecu(core: EcuCore, scen: Scenario, rec: Recording, tag: str | None
 
 def _snapshot(core: EcuCore) -> EcuCore:
     """A deep copy of the ECU's state (the codec is shared, not copied)."""
-    memo: dict[int, Any] = {id(core.codec): core.codec}
-    return copy.deepcopy(core, memo)
+    return snapshot(core, core.codec)
 
 
 def _same_bytes(recorded: Sequence[can.Message], replayed: Sequence[can.Message],
@@ -453,8 +462,9 @@ class _Decision:
 
     i: int
     cuts: list[int]
-    next: int  # the next cut to try on coming back
+    alts: list[int]  # the other cuts (indices) that reproduce its frames, to try next
     first: list[can.Message] | None  # the frames of the likeliest cut
+    bias: float  # the read-time bias before the cycle
 
 
 def _resolve(
@@ -492,6 +502,8 @@ def _resolve(
     carry: Inputs = []
     resume: _Decision | None = None
     first: list[can.Message] | None = None
+    bias = 0.0  # how much later than estimated the ECU reads (a drifting receive clock)
+    bound = 0.5 * wide
     i = 0
 
     def state_before(i: int) -> EcuCore:
@@ -509,23 +521,35 @@ def _resolve(
                 stack.clear()
                 return None
             stack.pop()
-            if d.next < len(d.cuts):
+            if d.alts:
                 budget -= 1
                 return d
         return None
 
-    def attempt(before: EcuCore, cyc: _Cycle, pending: Inputs, cuts: list[int], start: int,
-                recorded: list[can.Message]
-                ) -> tuple[int, EcuCore, list[can.Message]] | None:
+    def attempt(before: EcuCore, cyc: _Cycle, pending: Inputs, cuts: list[int],
+                order: Sequence[int], recorded: list[can.Message]
+                ) -> tuple[tuple[int, EcuCore, list[can.Message]] | None, list[int]]:
+        """The first of ``order`` (cut indices) that reproduces the frames, and the
+        others that do too (two cuts with the same frames: a choice to revisit)."""
         nonlocal first
-        for ci in range(start, len(cuts)):
+        taken: tuple[int, EcuCore, list[can.Message]] | None = None
+        others: list[int] = []
+        for ci in order:
+            if taken is not None and len(others) >= 1 and len(order) > 2:
+                break  # one alternative is enough to know the choice is open
             trial = _snapshot(before)
             out = p.run(trial, cyc, pending[:cuts[ci]])
             if ci == 0:
                 first = out
             if _same_bytes(recorded, out, rec.name_of):
-                return ci, trial, out
-        return None
+                if taken is None:
+                    taken = (ci, trial, out)
+                else:
+                    others.append(ci)
+        if taken is not None and len(order) > 2 and others:
+            rest = list(order)
+            others = [c for c in rest[rest.index(others[-1]):] if c != taken[0]]
+        return taken, others
 
     while i < n:
         cyc = cycles[i]
@@ -534,16 +558,18 @@ def _resolve(
             d, resume = resume, None
             carry = carries[i]
             pending = carry + cyc.logged
-            cuts, start, first = d.cuts, d.next, d.first
+            cuts, order, first, bias = d.cuts, d.alts, d.first, d.bias
         else:
             carries[i] = carry
             pending = carry + cyc.logged
-            cuts = _candidates(pending, cyc.read, slack)
-            start, first = 0, None
+            cuts = _candidates(pending, cyc.read + bias, slack)
+            order, first = list(range(len(cuts))), None
+        bias_in = bias
+        others: list[int] = []
         if i % _CHECKPOINT_CYCLES == 0 and i not in saved:
             saved[i] = _snapshot(core)
         taken: tuple[int, EcuCore, list[can.Message]] | None = None
-        if len(cuts) == 1 and start == 0:
+        if len(cuts) == 1 and order == [0]:
             trial = core if i not in saved else _snapshot(saved[i])
             out = p.run(trial, cyc, pending[:cuts[0]])
             first = out
@@ -551,17 +577,17 @@ def _resolve(
                 taken = (0, trial, out)
         else:
             if i not in saved:
-                saved[i] = _snapshot(core) if start == 0 else state_before(i)
-            taken = attempt(saved[i], cyc, pending, cuts, start, recorded)
+                saved[i] = _snapshot(core)
+            taken, others = attempt(saved[i], cyc, pending, cuts, order, recorded)
         if taken is None and i not in widened:
             widened.add(i)
-            more = [c for c in _candidates(pending, cyc.read, wide) if c not in cuts]
+            more = [c for c in _candidates(pending, cyc.read + bias, wide) if c not in cuts]
             if more:
                 if i not in saved:
                     saved[i] = state_before(i)
-                got = attempt(saved[i], cyc, pending, cuts + more, len(cuts), recorded)
+                taken, others = attempt(saved[i], cyc, pending, cuts + more,
+                                        range(len(cuts), len(cuts) + len(more)), recorded)
                 cuts = cuts + more
-                taken = got
         if taken is None and i not in unresolved and tries.get(i, 0) < _BACKTRACK_PER_CYCLE:
             tries[i] = tries.get(i, 0) + 1
             d2 = back(i)
@@ -581,10 +607,12 @@ def _resolve(
             taken = (0, trial, p.run(trial, cyc, pending[:cuts[0]]))
         ci, core, out = taken
         if len(cuts) > 1:
-            if ci + 1 < len(cuts):
-                stack.append(_Decision(i, cuts, ci + 1, first))
+            if others:
+                stack.append(_Decision(i, cuts, others, first, bias_in))
             if first is not None:
                 firsts[i] = first
+            if i not in unresolved:
+                bias = _track_bias(bias, cyc.read, pending, cuts[ci], bound)
         for j in [j for j in saved if j < i - 2 * _BACKTRACK_CYCLES - _CHECKPOINT_CYCLES]:
             del saved[j]  # too far back to be needed again
         chosen[i] = ci
@@ -598,8 +626,24 @@ def _resolve(
             timing.resolved_cycles += 1
             changed |= _differing(rec, firsts[i], outs[i])
     timing.unresolved_cycles = len(unresolved)
+    timing.first_unresolved = cycles[min(unresolved)].n if unresolved else None
     timing.ambiguous_cycles = len(firsts | {i: [] for i in unresolved})
     return plan, changed
+
+
+def _track_bias(bias: float, read: float, pending: Inputs, cut: int, bound: float) -> float:
+    """The read-time bias kept consistent with a decided cut: the ECU read after the
+    last frame it took in and before the first it left for the next cycle."""
+    est = read + bias
+    if cut > 0:
+        lo = float(pending[cut - 1][1].timestamp)
+        if est < lo:
+            est = lo + _READ_DELAY_S
+    if cut < len(pending):
+        hi = float(pending[cut][1].timestamp)
+        if est >= hi:
+            est = hi - _READ_DELAY_S
+    return max(-bound, min(bound, est - read))
 
 
 def _differing(rec: Recording, a: Sequence[can.Message], b: Sequence[can.Message]) -> set[str]:

@@ -30,7 +30,6 @@ later than its stamp says: that is wall timing, and the verdict notes it.
 
 from __future__ import annotations
 
-import copy
 import time
 from collections import defaultdict, deque
 from collections.abc import Mapping, Sequence
@@ -52,6 +51,7 @@ from steer_sil.harness.logtools import write_strict_json
 from steer_sil.harness.node import Mode
 from steer_sil.harness.recording import Recording, RecordingError, load_recording, lockstep_ticks
 from steer_sil.harness.scenario import Scenario
+from steer_sil.harness.snapshot import snapshot
 from steer_sil.plant.process import PlantCore
 
 __all__ = ["PlantReplayResult", "replay_plant", "write_plant_verdict"]
@@ -173,8 +173,7 @@ def _replay_lockstep(rec: Recording, core: PlantCore, comp: Comparator
 
 def _snapshot(core: PlantCore) -> PlantCore:
     """A deep copy of the plant's state (system and codec shared, not copied)."""
-    memo: dict[int, Any] = {id(core.codec): core.codec, id(core.system): core.system}
-    return copy.deepcopy(core, memo)
+    return snapshot(core, core.codec, core.system)
 
 
 def _by_stamp(msgs: list[can.Message]) -> list[can.Message]:
@@ -305,8 +304,10 @@ class _Realtime:
         return good
 
     def start(self, core: PlantCore, q: int) -> list[can.Message]:
-        """The node's warm-up: the frames that came before the first tick but the last
-        ``q`` taken in at time 0; returns those still queued."""
+        """The node's warm-up: one call of the per-tick code (as ``PlantNode`` makes,
+        which the plant's state may depend on), the frames that came before the first
+        tick but the last ``q`` taken in at time 0; returns those still queued."""
+        core.frames(0, [])
         cut = len(self.before) - q
         for m in self.before[:cut]:
             core.receive(m, 0.0)
