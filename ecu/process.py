@@ -25,6 +25,14 @@ outputs are due in a cycle comes from their DBC cycle times.
   counted), stamps them with their arrival time (the kernel's receive time
   stamp where the bus gives one), runs the ECU software and sends the due
   outputs, scheduled on the clock (skipped cycles do not stretch their period).
+
+Faults: the scenario's ``[[faults]]`` on the ECU's own frames are injected in
+its transmit path (:class:`~steer_sil.harness.faults.FaultInjector`); a
+``kill`` of the ECU ends the process with SIGKILL at its start time (lockstep:
+simulated time; realtime: time since the plant's first frame reached the
+ECU), like a crashed ECU; in thread mode (``virtual`` bus) the ECU thread ends
+there instead. An ECU started again after such a kill (``incarnation`` 1) does
+not kill itself again.
 """
 
 from __future__ import annotations
@@ -321,10 +329,16 @@ class EcuResult:
     end_reason: str = ""
     controller: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, Any] = field(default_factory=dict)
+    incarnation: int = 0
+    faults: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
         return dict(self.__dict__)
+
+
+class _KilledError(Exception):
+    """The scenario's kill of the ECU, where the process cannot kill itself (a thread)."""
 
 
 class EcuNode:
@@ -351,16 +365,20 @@ class EcuNode:
     clock : callable
         Wall clock, s.
     allow_self_kill : bool
-        Honour ``faults.ecu_kill_at_s`` by SIGKILL of this process (False in
-        thread mode, where it would kill the launcher too).
+        Honour the scenario's ``kill`` of the ECU by SIGKILL of this process
+        (False in thread mode, where it would kill the launcher too: the node
+        ends its run there instead).
     rt_priority : int
         Realtime: ``SCHED_FIFO`` priority to ask for (0: do not ask).
     pace : float
         Realtime: simulated seconds per wall second.
     faults : SendPath, optional
         The transmit path (default: straight onto the bus); e.g. a
-        :class:`~steer_sil.harness.transport.TransportFaults` test hook, or a
-        fault injector that edits frames in the sender's path.
+        :class:`~steer_sil.harness.transport.TransportFaults` test hook. The
+        scenario's ``[[faults]]`` on the ECU's frames are injected in front of it.
+    incarnation : int
+        0 for the ECU a run starts with, 1 for one started again after the
+        scenario killed it (it does not kill itself again).
     """
 
     def __init__(
@@ -380,8 +398,10 @@ class EcuNode:
         rt_priority: int = 0,
         pace: float = 1.0,
         faults: SendPath | None = None,
+        incarnation: int = 0,
     ) -> None:
         from steer_sil.harness import systems
+        from steer_sil.harness.faults import FaultInjector, ecu_kill
 
         self.bus = bus
         self.scenario = scenario
@@ -399,10 +419,20 @@ class EcuNode:
         if not (math.isfinite(pace) and pace > 0.0):
             raise ValueError(f"pace must be a finite value > 0, got {pace}")
         self.pace = pace
-        self.faults: SendPath = faults or TransportFaults()
+        path: SendPath = faults or TransportFaults()
+        self.injector: FaultInjector | None = None
+        if scenario.faults:
+            self.injector = FaultInjector("ecu", scenario, self.system, self.codec,
+                                          lockstep=mode is Mode.LOCKSTEP, inner=path)
+            if self.injector.active:
+                path = self.injector
+        self.faults: SendPath = path
+        self.incarnation = incarnation
+        kill = ecu_kill(scenario) if incarnation == 0 else None
+        self._kill_at = kill.start_s if kill is not None else None
         self.now = 0.0
-        """The node's current time (simulated seconds), for the send path."""
-        self.result = EcuResult()
+        """The node's current time (run time, simulated seconds), for the send path."""
+        self.result = EcuResult(incarnation=incarnation)
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
@@ -422,9 +452,11 @@ class EcuNode:
         self.result.requests_sent += 1
 
     def _maybe_die(self, t: float) -> None:
-        kill_at = self.scenario.faults.ecu_kill_at_s
-        if kill_at is not None and t >= kill_at and self.allow_self_kill:
-            os.kill(os.getpid(), signal.SIGKILL)  # a crashed ECU: no goodbye, no flush
+        kill_at = self._kill_at
+        if kill_at is not None and t >= kill_at - 1e-9:
+            if self.allow_self_kill:
+                os.kill(os.getpid(), signal.SIGKILL)  # a crashed ECU: no goodbye, no flush
+            raise _KilledError(f"killed by the scenario at t = {t:.3f} s (the ECU thread ends)")
 
     def _is_stop(self, msg: can.Message) -> bool:
         if msg.arbitration_id != self._ids["SIL_Control"] or msg.is_extended_id:
@@ -443,9 +475,16 @@ class EcuNode:
                 self._run_lockstep()
             else:
                 self._run_realtime()
+        except _KilledError as e:
+            self.result.end_reason = str(e)
         finally:
+            if self.injector is not None:
+                self.result.faults = self.injector.report()
             self.result.controller = dict(self.core.adapter.stats())
             self.result.frames_sent_by_message = dict(self.core.sent_by_message)
+            if self.injector is not None:
+                self.result.frames_sent_by_message = self.injector.adjust(
+                    self.result.frames_sent_by_message)
             self.result.invalid_frames = self.core.invalid_frames
             if not self.result.end_reason:
                 self.result.end_reason = self.stop.reason or "stopped"
@@ -554,7 +593,7 @@ class EcuNode:
                 epoch0 = time.time() - (time.perf_counter() - info.deadline)
                 first = False
             t = info.k * period
-            self.now = t
+            self.now = t - run_t0 if run_t0 is not None else -1.0
             if run_t0 is not None:
                 self._maybe_die(t - run_t0)
             msgs = recv_ready(self.bus, limit)

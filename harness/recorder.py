@@ -21,6 +21,12 @@ logs every frame as it comes (and says so in its report).
 **Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
 the epoch) and are logged as they come.
 
+**Killed.** A scenario's ``kill`` of the recorder (``[[faults]]``, docs/faults.md)
+ends the process with SIGKILL at that run time (lockstep: from the ticks;
+realtime: from the plant's first frame), without flushing the log: the run's
+recorder check then finds frames missing. In a thread (``virtual`` bus) the
+recorder stops recording there instead.
+
 **Stopping.** Started by ``steer-sil run``, the recorder runs until the launcher
 asks it to stop, which happens after the plant and the ECU have exited: it then
 drains everything the bus still holds (until it has been quiet for
@@ -104,6 +110,12 @@ class Recorder:
         blocking spares the senders a wake-up of this process per frame).
     retransmissions_path : Path, optional
         Where copies and protocol requests go (lockstep; default beside ``path``).
+    kill_at_s : float, optional
+        Run time (s) at which the recorder is killed (the scenario's fault).
+    allow_self_kill : bool
+        SIGKILL of this process at ``kill_at_s`` (False in a thread: it stops).
+    pace : float
+        Realtime: simulated seconds per wall second (for ``kill_at_s``).
     """
 
     def __init__(
@@ -121,6 +133,9 @@ class Recorder:
         quiet_s: float = 0.2,
         poll_s: float = 2e-3,
         retransmissions_path: Path | None = None,
+        kill_at_s: float | None = None,
+        allow_self_kill: bool = True,
+        pace: float = 1.0,
     ) -> None:
         self.bus = bus
         self.path = path
@@ -135,6 +150,11 @@ class Recorder:
         self.poll_s = poll_s
         self.retx_path = retransmissions_path or path.with_name("retransmissions.log")
         self.result = RecorderResult()
+        self.kill_at_s = kill_at_s
+        self.allow_self_kill = allow_self_kill
+        self.pace = pace
+        self._first_plant_ts: float | None = None
+        self._killed = False
         self._tick = codec.frame_id("SIL_Tick")
         self._ack = codec.frame_id("SIL_Ack")
         self._ctrl = codec.frame_id("SIL_Control")
@@ -198,6 +218,7 @@ class Recorder:
                 self._write(msg, self._sim_t)
                 return
             if isinstance(mark, SilTick):
+                self._maybe_die(mark.tick * self.dt_s)
                 self._close(msg, mark.tick, mark.count, plant=True)
             else:
                 self._close(msg, mark.tick, mark.count, plant=False)
@@ -275,7 +296,23 @@ class Recorder:
         self._flush(False)
 
     def _realtime(self, msg: can.Message) -> None:
+        if self.kill_at_s is not None and self.plant_ids is not None \
+                and not msg.is_extended_id and msg.arbitration_id in self.plant_ids:
+            if self._first_plant_ts is None:
+                self._first_plant_ts = float(msg.timestamp)
+            self._maybe_die((float(msg.timestamp) - self._first_plant_ts) * self.pace)
         self._write(msg)
+
+    def _maybe_die(self, t: float) -> None:
+        """The scenario's kill of the recorder at run time ``t`` (s)."""
+        if self.kill_at_s is None or t < self.kill_at_s - 1e-9:
+            return
+        if self.allow_self_kill:
+            import os
+            import signal
+
+            os.kill(os.getpid(), signal.SIGKILL)  # a crashed recorder: no flush
+        raise _StoppedError(f"killed by the scenario at t = {t:.3f} s (the recorder thread stops)")
 
     # -- run -------------------------------------------------------------------
     def run(self) -> RecorderResult:
@@ -296,14 +333,23 @@ class Recorder:
                 if msgs:
                     quiet_from = now
                     for m in msgs:
+                        if self.kill_at_s is not None and self._killed:
+                            break
                         if (self.stop_on_control and draining_since is None
                                 and not m.is_extended_id and m.arbitration_id == self._ctrl
                                 and len(m.data) >= 1 and m.data[0] in (2, 3)):
                             self.result.end_reason = "SIL_Control stop received"
                             draining_since = now
-                        handle(m)
+                        try:
+                            handle(m)
+                        except _StoppedError as e:
+                            self._killed = True
+                            self.result.end_reason = str(e)
+                            break
                         if draining_since is not None:
                             self.result.drained_after_stop += 1
+                    if self._killed:
+                        break
                     continue
                 if draining_since is None and self.stop.is_set():
                     self.result.end_reason = self.stop.reason or "stop requested"
@@ -334,6 +380,10 @@ class Recorder:
             if isinstance(mark, SilTick):
                 self._sim_t = mark.tick * self.dt_s
         self._write(msg, self._sim_t)
+
+
+class _StoppedError(Exception):
+    """The recorder's kill where it cannot kill its process (a thread)."""
 
 
 class _Held:

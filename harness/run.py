@@ -65,6 +65,7 @@ from steer_sil.harness.transport import (
     check_bus,
     open_bus,
     parse_bus_spec,
+    recv_ready,
 )
 
 __all__ = [
@@ -87,7 +88,7 @@ DEFAULT_START_TIMEOUT_S = 120.0
 """How long a child may take to open its bus (a software-emulated VM needs tens of s)."""
 RT_PRIORITY = 50
 """Default SCHED_FIFO priority of plant and ECU in realtime mode (asked for, if permitted)."""
-SCHEMA_VERSION = "2.0"
+SCHEMA_VERSION = "2.1"
 """Version of ``summary.json`` (``steer_sil/harness/summary.schema.json``)."""
 
 Progress = Callable[[Mapping[str, Any]], None]
@@ -194,6 +195,7 @@ def node_main(
     stop_on_control: bool = True,
     system_name: str | None = None,
     ecu_class_path: str | None = None,
+    incarnation: int = 0,
 ) -> int:
     """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
 
@@ -245,7 +247,7 @@ def node_main(
             cls = load_ecu_class(ecu_class_path) if ecu_class_path else None
             node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
                            ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
-                           pace=pace, faults=faults)
+                           pace=pace, faults=faults, incarnation=incarnation)
         elif role == "record":
             if codec is None:
                 from steer_sil.harness.codec import Codec
@@ -260,10 +262,14 @@ def node_main(
                 from steer_sil.harness.clock import try_realtime_priority
 
                 try_realtime_priority(max(1, rt_priority - 10))
+            from steer_sil.harness.faults import recorder_kill
+
+            kill = recorder_kill(scen) if scen is not None else None
             node = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S,
                             codec=codec, plant_ids=plant_ids,
                             channel=channel_name(b, spec.interface, spec.channel),
-                            stop_on_control=stop_on_control)
+                            stop_on_control=stop_on_control,
+                            kill_at_s=kill.start_s if kill is not None else None, pace=pace)
         else:  # pragma: no cover - guarded by argparse choices
             raise ValueError(f"unknown node role {role!r}")
         if ready:
@@ -297,9 +303,10 @@ class _Child:
     """One node process, with a lifeline on its stdin and its stdout read by a thread."""
 
     def __init__(self, name: str, argv: Sequence[str], run_dir: Path,
-                 on_line: Callable[[str], None] | None = None) -> None:
+                 on_line: Callable[[str], None] | None = None, log_name: str | None = None
+                 ) -> None:
         self.name = name
-        self.stderr_path = run_dir / f"{name}.stderr.log"
+        self.stderr_path = run_dir / f"{log_name or name}.stderr.log"
         self.stderr: IO[bytes] = self.stderr_path.open("wb")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         # the child imports what this process imports (user ECU classes, test modules)
@@ -384,6 +391,7 @@ class _Launch:
     batch: bool
     inject: Mapping[str, str]
     ecu_class: type | None
+    ecu_restart_after_s: float | None = None
 
 
 def _run_processes(
@@ -418,6 +426,7 @@ def _run_processes(
         rec.wait_ready(lau.start_timeout_s)
         ecu: _Child | None = None
         peer: list[str] = []
+        ecu_argv: list[str] = []
         if not lau.external_ecu:
             ecu_argv = [*base, "ecu", *scen, *common, *rt, *inject("ecu")]
             if lau.ecu_class is not None:
@@ -432,11 +441,24 @@ def _run_processes(
                                  *inject("plant")], lau.run_dir, on_line=on_plant_line)
         children.append(plant)
         plant.wait_ready(lau.start_timeout_s)
+        restart = lau.ecu_restart_after_s
         while plant.proc.poll() is None:
             if interrupted.wait(0.05):
                 for c in children:
                     c.terminate()
                 break
+            if restart is not None and ecu is not None and ecu.proc.poll() is not None:
+                # the scenario killed the ECU and starts it again (docs/faults.md): in
+                # realtime restart_after_s later on the clock, in lockstep at once (the
+                # plant takes it back at the restart time of simulated time)
+                codes["ecu.0"] = ecu.reap(5.0)
+                if lau.mode is Mode.REALTIME and interrupted.wait(restart / lau.pace):
+                    break
+                ecu = _Child("ecu", [*ecu_argv, "--incarnation", "1"], lau.run_dir,
+                             log_name="ecu.1")
+                children.append(ecu)
+                ecu.wait_ready(lau.start_timeout_s)
+                restart = None
         codes["plant"] = plant.reap(60.0)
         if ecu is not None:
             codes["ecu"] = ecu.reap(30.0)
@@ -474,18 +496,35 @@ def _run_threads(
     from steer_sil.harness.lockstep import PEER_TIMEOUT_S
 
     peer_timeout = lau.peer_timeout_s if lau.peer_timeout_s is not None else PEER_TIMEOUT_S
+    from steer_sil.harness.faults import ecu_kill, recorder_kill
+
+    rec_kill = recorder_kill(scen)
+    kill = ecu_kill(scen)
     try:
         rec = Recorder(buses["recorder"], lau.run_dir / "bus.log", lau.mode, stops["recorder"],
                        dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
-                       stop_on_control=False)
-        ecu = None if lau.external_ecu else EcuNode(
-            buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system, codec=codec,
-            ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
-            faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout)
+                       stop_on_control=False, allow_self_kill=False, pace=lau.pace,
+                       kill_at_s=rec_kill.start_s if rec_kill is not None else None)
+
+        def make_ecu(incarnation: int) -> EcuNode:
+            return EcuNode(
+                buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system,
+                codec=codec, ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
+                faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout,
+                incarnation=incarnation)
+
+        ecu = None if lau.external_ecu else make_ecu(0)
+        ecu_thread: dict[str, threading.Thread] = {}
+
+        def ecu_alive() -> bool:
+            th = ecu_thread.get("ecu")
+            return th is None or th.is_alive()
+
         plant = PlantNode(buses["plant"], scen, lau.mode, lau.run_dir, stops["plant"],
                           dt_s=DT_S, system=system, codec=codec, pace=lau.pace,
                           progress=progress, faults=TransportFaults(lau.inject.get("plant", "")),
-                          peer_timeout_s=peer_timeout)
+                          peer_timeout_s=peer_timeout,
+                          peer_alive=ecu_alive if kill is not None and ecu is not None else None)
 
         def body(name: str, node: Any) -> None:
             try:
@@ -498,20 +537,40 @@ def _run_threads(
         if ecu is not None:
             threads["ecu"] = threading.Thread(target=body, args=("ecu", ecu), name="ecu",
                                               daemon=True)
+            ecu_thread["ecu"] = threads["ecu"]
         for th in threads.values():
             th.start()
         done = threading.Event()
+        plant_done = threading.Event()
+        restart = kill.restart_after_s if kill is not None and ecu is not None else None
 
         def watch() -> None:
+            nonlocal restart
             while not done.is_set():
                 if interrupted.wait(0.05):
                     for s in stops.values():
                         s.set(interrupted.reason)
                     return
+                if restart is not None and not threads["ecu"].is_alive():
+                    # the scenario's kill of the ECU thread, then its restart (lockstep:
+                    # at once, the plant takes it back at the restart time; realtime:
+                    # restart_after_s later on the clock)
+                    if lau.mode is Mode.REALTIME and interrupted.wait(restart / lau.pace):
+                        continue
+                    restart = None
+                    if plant_done.is_set():
+                        continue
+                    recv_ready(buses["ecu"])  # what the dead ECU did not take in
+                    th = threading.Thread(target=body, args=("ecu", make_ecu(1)), name="ecu",
+                                          daemon=True)
+                    threads["ecu"] = th
+                    ecu_thread["ecu"] = th
+                    th.start()
 
         w = threading.Thread(target=watch, name="interrupt-watch", daemon=True)
         w.start()
         body("plant", plant)
+        plant_done.set()
         if "ecu" in threads:
             threads["ecu"].join(30.0)
             if threads["ecu"].is_alive():
@@ -601,6 +660,11 @@ def build_summary(
     ctx = RunContext(mode=mode, dt_s=float(plant.get("dt_s", DT_S)), pace=pace, bus=bus)
     part, data = analyse(run_dir, scen, system, ctx, codec,
                          has_ecu_report=not external_ecu, plots=plots)
+    from steer_sil.harness.faultcheck import judge_faults
+
+    faults = judge_faults(scen, system, codec, ctx, data, part["nodes"], dict(codes or {}),
+                          part["criteria"])
+    part["criteria"] = [*part["criteria"], *(c.to_dict() for c in faults.criteria)]
     criteria = part["criteria"]
     passed = all(c["passed"] for c in criteria) and interrupted is None and bool(plant)
     failed = [c["name"] for c in criteria if not c["passed"]]
@@ -637,6 +701,10 @@ def build_summary(
         "nodes": part["nodes"],
         "scenario_definition": scen.to_dict(),
     }
+    if scen.faults:
+        summary["faults"] = faults.entries
+    elif faults.false_positive is not None:
+        summary["false_positive"] = faults.false_positive
     return _strict(summary), data
 
 
@@ -744,11 +812,15 @@ def run_scenario(
 
             ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
+    from steer_sil.harness.faults import ecu_kill
+
+    kill = ecu_kill(scen)
     launch = _Launch(
         spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
         start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
         external_ecu=external_ecu, batch=private and not external_ecu,
         inject=dict(inject or {}), ecu_class=ecu_class,
+        ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
     )
     interrupted = StopFlag()
     old: dict[int, Any] = {}

@@ -15,8 +15,8 @@ Tables owned by the harness (the same for every system):
     ``class`` (``"package.module:ClassName"``: a user ECU implementing
     :class:`steer_sil.harness.system.EcuAdapter`), plus the system's own
     ECU keys (:attr:`System.ecu_options`).
-``[faults]``
-    :class:`FaultSpec`.
+``[[faults]]``
+    :class:`FaultSpec` (an array of tables: one per fault).
 ``[criteria]``
     :class:`Criteria` (common to every system) plus the system's own keys
     (:attr:`System.criteria`).
@@ -67,7 +67,9 @@ else:  # pragma: no cover - Python 3.10
 from steer_sil.harness.system import System
 
 __all__ = [
+    "FAULT_KINDS",
     "HARNESS_TABLES",
+    "SIGNAL_KINDS",
     "CompareSpec",
     "Criteria",
     "EcuSpec",
@@ -110,30 +112,180 @@ class EcuSpec:
     options: object | None = None
 
 
+FAULT_KINDS = (
+    "drop", "loss", "delay", "crc", "freeze-counter", "counter-jump", "repeat", "stuck",
+    "offset", "scale", "out-of-range", "length", "babble", "kill",
+)
+"""Kinds of ``[[faults]]`` (docs/faults.md says what each does in lockstep and realtime)."""
+
+SIGNAL_KINDS = frozenset({"stuck", "offset", "scale", "out-of-range"})
+"""Kinds that edit one signal: their target is ``MESSAGE.SIGNAL``."""
+
+_FAULT_ARGS: dict[str, tuple[str, ...]] = {
+    "delay": ("delay_ms",), "stuck": ("value",), "offset": ("value",), "scale": ("factor",),
+    "out-of-range": ("side",), "length": ("length",), "counter-jump": ("jump",),
+    "babble": ("rate_hz",), "kill": ("restart_after_s",),
+}
+_ARG_NAMES = ("delay_ms", "value", "factor", "side", "length", "jump", "rate_hz",
+              "restart_after_s")
+
+
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
-    """``[faults]``: fault injection.
+    """``[[faults]]``: one fault on the bus, its time window, target and expected reaction.
+
+    The fault acts in the sender's transmit path (or as a disturbance on the
+    bus), never inside the receiver; docs/faults.md defines every kind in
+    lockstep and realtime and how the reaction is judged.
 
     Attributes
     ----------
-    ecu_kill_at_s : float or None
-        The ECU process kills itself with SIGKILL when the run time reaches
-        this value, s, like a crashed ECU (lockstep: simulated time; realtime:
-        time since the plant's first frame reached the ECU); inside the run
-        (0, duration_s). Not honoured on the ``virtual`` bus, where the ECU is
-        a thread of the launcher.
-    drop_frame : str or None
-        A DBC message the plant sends: one transmission of it is omitted at
-        ``drop_at_s`` (lockstep: detected and recovered by retransmission;
-        realtime: seen by the ECU as a counter jump). Given together with
-        ``drop_at_s``.
-    drop_at_s : float or None
-        Time of that omission, s (the first transmission at or after it).
+    kind : str
+        One of ``drop``, ``loss``, ``delay``, ``crc``, ``freeze-counter``,
+        ``counter-jump``, ``repeat``, ``stuck``, ``offset``, ``scale``,
+        ``out-of-range``, ``length``, ``babble``, ``kill``; required.
+    target : str
+        What the fault hits: a DBC message (``TAS_Torque``), a signal
+        (``INV_Rotor.RotorSpeed``: the kinds stuck, offset, scale, out-of-range)
+        or, for ``kill``, a node: ``ECU``, ``recorder`` or a DBC node the plant
+        plays (``TAS``, ``WAS``, ...); required.
+    start_s : float
+        Start of the window, s of run time (simulated time in lockstep, the
+        plant's clock in realtime), >= 0.
+    end_s : float or None
+        End of the window (exclusive), s; not set: to the end of the run.
+    frames : int or None
+        At most this many frames are affected (the first ones in the window);
+        not set: every frame in the window.
+    delay_ms : float or None
+        ``delay``: how much later the frames go out, ms (> 0).
+    value : float or None
+        ``offset``: added to the physical value (DBC unit); ``stuck``: the value
+        held (not set: the value at the window start).
+    factor : float or None
+        ``scale``: the physical value is multiplied by it.
+    side : str or None
+        ``out-of-range``: ``"high"`` (default) or ``"low"``.
+    length : int or None
+        ``length``: the wrong payload length, bytes (0..8, not the DBC's).
+    jump : int or None
+        ``counter-jump``: added to the alive counter, 1..15 (default 2).
+    rate_hz : float or None
+        ``babble``: frames per second of the babbling sender (default 5000).
+    restart_after_s : float or None
+        ``kill``: the node starts again this long after the kill, s (not set:
+        it stays dead); the ECU is started again by the launcher, a sensor
+        node resumes with its counters from 0.
+    dtc : str or None
+        Expected reaction: the DTC bit (by name, e.g. ``"TAS_CRC"``) the ECU
+        must raise; not set: the system's default for the kind and target
+        (docs/faults.md), ``""``: no DTC expected.
+    within_cycles : int or None
+        The DTC must show within this many cycles of the first affected frame
+        (cycles of the target message or of the DTC frame, the longer); not
+        set: any time before the end of the run.
+    safe_state_within_cycles : int or None
+        The ECU (for ``kill`` of the ECU: the actuator) must be in a safe state
+        within this many cycles; not set: not judged.
+    recover_after_frames : int or None
+        After the window the DTC must clear after this many good frames (a
+        cycle of slack either way, plus the DTC frame's cycle) and the ECU
+        return to operation by the end of the run; not set: not judged.
+    end_reason : str or None
+        The run must end with this reason (a part of the run's end reason, the
+        exit statuses, or the name of a failed criterion); not set: not judged.
     """
 
-    ecu_kill_at_s: float | None = None
-    drop_frame: str | None = None
-    drop_at_s: float | None = None
+    kind: str
+    target: str
+    start_s: float = 0.0
+    end_s: float | None = None
+    frames: int | None = None
+    delay_ms: float | None = None
+    value: float | None = None
+    factor: float | None = None
+    side: str | None = None
+    length: int | None = None
+    jump: int | None = None
+    rate_hz: float | None = None
+    restart_after_s: float | None = None
+    dtc: str | None = None
+    within_cycles: int | None = None
+    safe_state_within_cycles: int | None = None
+    recover_after_frames: int | None = None
+    end_reason: str | None = None
+
+    def __post_init__(self) -> None:
+        k = self.kind
+        if k not in FAULT_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(FAULT_KINDS)}, got {k!r}")
+        if not self.target:
+            raise ValueError("target must name a message, a signal or a node")
+        if not self.start_s >= 0.0:
+            raise ValueError(f"start_s must be >= 0 s, got {self.start_s!r}")
+        if self.end_s is not None and not self.end_s > self.start_s:
+            raise ValueError(f"end_s must be greater than start_s = {self.start_s:g} s, "
+                             f"got {self.end_s!r}")
+        wanted = _FAULT_ARGS.get(k, ())
+        for name in _ARG_NAMES:
+            if getattr(self, name) is not None and name not in wanted:
+                raise ValueError(f"{k} takes no {name}")
+        signal = "." in self.target
+        if k in SIGNAL_KINDS and not signal:
+            raise ValueError(f"{k} edits a signal: target must be MESSAGE.SIGNAL, "
+                             f"got {self.target!r}")
+        if k not in SIGNAL_KINDS and signal:
+            raise ValueError(f"{k} acts on whole frames: target must be a message"
+                             f"{' or a node' if k == 'kill' else ''}, got {self.target!r}")
+        for name in ("frames", "within_cycles", "safe_state_within_cycles",
+                     "recover_after_frames"):
+            v = getattr(self, name)
+            if v is not None and v < (1 if name in ("frames", "recover_after_frames") else 0):
+                raise ValueError(f"{name} must be >= "
+                                 f"{1 if name in ('frames', 'recover_after_frames') else 0}, "
+                                 f"got {v!r}")
+        if k == "delay" and not (self.delay_ms is not None and self.delay_ms > 0.0):
+            raise ValueError(f"delay needs delay_ms > 0, got {self.delay_ms!r}")
+        if k == "offset" and self.value is None:
+            raise ValueError("offset needs a value (added, in the signal's DBC unit)")
+        if k == "scale" and self.factor is None:
+            raise ValueError("scale needs a factor")
+        if k == "out-of-range" and self.side not in (None, "high", "low"):
+            raise ValueError(f"side must be 'high' or 'low', got {self.side!r}")
+        if k == "length" and not (self.length is not None and 0 <= self.length <= 8):
+            raise ValueError(f"length needs a byte count 0..8, got {self.length!r}")
+        if self.jump is not None and not 1 <= self.jump <= 15:
+            raise ValueError(f"jump must be within 1..15, got {self.jump!r}")
+        if self.rate_hz is not None and not 0.0 < self.rate_hz <= 100_000.0:
+            raise ValueError(f"rate_hz must be in (0, 100000] Hz, got {self.rate_hz!r}")
+        if self.restart_after_s is not None:
+            if not self.restart_after_s > 0.0:
+                raise ValueError(f"restart_after_s must be > 0 s, got {self.restart_after_s!r}")
+            if self.end_s is not None:
+                raise ValueError("kill with restart_after_s takes no end_s (the node is back "
+                                 "restart_after_s after start_s)")
+
+    @property
+    def message(self) -> str:
+        """The message (or node) part of :attr:`target`."""
+        return self.target.partition(".")[0]
+
+    @property
+    def signal(self) -> str | None:
+        """The signal part of :attr:`target` (None for a message or a node)."""
+        return self.target.partition(".")[2] or None
+
+    @property
+    def until_s(self) -> float | None:
+        """When the fault stops acting, s: ``end_s``, or ``start_s + restart_after_s``."""
+        if self.restart_after_s is not None:
+            return self.start_s + self.restart_after_s
+        return self.end_s
+
+    def contains(self, t: float) -> bool:
+        """Whether run time ``t`` (s) is inside the window ``[start_s, end_s)``."""
+        end = self.until_s
+        return self.start_s <= t and (end is None or t < end)
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,8 +347,10 @@ class Scenario:
     source : str
         Where the scenario came from (a path, ``<bundled>/NAME.toml``,
         ``<mapping>``); not a key.
-    ecu, faults, criteria, compare
+    ecu, criteria, compare
         The harness tables.
+    faults : tuple of FaultSpec
+        The ``[[faults]]`` entries, in the order given.
     system_criteria : object
         The system's ``[criteria]`` keys (its ``criteria`` dataclass).
     timing : mapping or None
@@ -216,7 +370,7 @@ class Scenario:
     description: str = ""
     source: str = ""
     ecu: EcuSpec = field(default_factory=EcuSpec)
-    faults: FaultSpec = field(default_factory=FaultSpec)
+    faults: tuple[FaultSpec, ...] = ()
     criteria: Criteria = field(default_factory=Criteria)
     system_criteria: object = None
     timing: Mapping[str, Any] | None = None
@@ -259,20 +413,32 @@ class Scenario:
 
         ``values`` maps dotted keys to values: ``"driver.amplitude_deg"``,
         ``"ecu.calibration"``; a key without a dot is a ``[scenario]`` key
-        (``"duration_s"``).
+        (``"duration_s"``). An entry of an array of tables is addressed by its
+        index: ``"faults.0.kind"`` (``"faults.0"``: the whole entry); the index
+        just past the end appends an entry (``"faults.0.kind"`` on a scenario
+        without faults creates its first one).
 
         >>> s = load_scenario("eps-standstill-sine").with_values({"duration_s": 1.0})
         >>> s.duration_s
         1.0
+        >>> f = s.with_values({"faults.0.kind": "crc", "faults.0.target": "TAS_Torque",
+        ...                    "faults.0.start_s": 0.5}).faults[0]
+        >>> f.kind, f.target, f.start_s
+        ('crc', 'TAS_Torque', 0.5)
         """
         data = copy.deepcopy(dict(self.data))
-        for key, value in values.items():
+        for key, value in sorted(values.items(), key=lambda kv: _index_order(kv[0])):
             table, sep, name = key.partition(".")
             if not sep:
                 table, name = "scenario", key
+            head, dot, rest = name.partition(".")
+            if head.isdigit() and (table not in data or isinstance(data[table], list)):
+                _set_entry(data, table, int(head), rest if dot else None, value, key)
+                continue
             if not name or "." in name:
                 raise ScenarioError(
-                    f"bad override key {key!r}; expected 'table.key' or a [scenario] key"
+                    f"bad override key {key!r}; expected 'table.key', 'table.N.key' (an "
+                    "entry of an array of tables) or a [scenario] key"
                 )
             tab = data.setdefault(table, {})
             if not isinstance(tab, dict):
@@ -283,6 +449,34 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         """The scenario as tables of plain values (for ``summary.json``)."""
         return copy.deepcopy(dict(self.data))
+
+
+def _index_order(key: str) -> tuple[int, str]:
+    """Sort key of overrides: entries of arrays of tables by index (appends in order)."""
+    parts = key.split(".")
+    return (int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else -1, key)
+
+
+def _set_entry(data: dict[str, Any], table: str, index: int, name: str | None, value: Any,
+               key: str) -> None:
+    """``data[table][index][name] = value`` (the entry itself when ``name`` is None)."""
+    arr = data.setdefault(table, [])
+    if index > len(arr):
+        raise ScenarioError(f"override {key!r}: [[{table}]] has {len(arr)} entries; expected "
+                            f"an index up to {len(arr)} (the next one appends)")
+    if index == len(arr):
+        arr.append({})
+    if name is None:
+        if not isinstance(value, Mapping):
+            raise ScenarioError(f"override {key!r}: expected a table, got {value!r}")
+        arr[index] = dict(value)
+        return
+    if not name or "." in name:
+        raise ScenarioError(f"bad override key {key!r}; expected '{table}.N.key'")
+    entry = arr[index]
+    if not isinstance(entry, dict):
+        raise ScenarioError(f"override {key!r}: [[{table}]] entry {index} is not a table")
+    entry[name] = value
 
 
 # ------------------------------------------------------------------------ loading
@@ -488,6 +682,31 @@ def _system(name: Any, src: str) -> System:
     return found
 
 
+_OLD_FAULTS = (
+    "[faults] is an array of tables now: one [[faults]] entry per fault with kind, target, "
+    "start_s, ... (ecu_kill_at_s = T is kind = \"kill\", target = \"ECU\", start_s = T; "
+    "drop_frame = M, drop_at_s = T is kind = \"loss\", target = M, start_s = T, frames = 1); "
+    "see docs/faults.md"
+)
+
+
+def _faults(raw: Any, src: str) -> tuple[FaultSpec, ...]:
+    """The ``[[faults]]`` entries, each built strictly (``faults.N.key`` in errors)."""
+    if isinstance(raw, Mapping):
+        raise ScenarioError(f"{src}: {_OLD_FAULTS}")
+    if not isinstance(raw, list):
+        raise ScenarioError(f"{src}: [[faults]] must be an array of tables, got {raw!r}")
+    out: list[FaultSpec] = []
+    for i, table in enumerate(raw):
+        where = f"faults.{i}"
+        if not isinstance(table, Mapping):
+            raise ScenarioError(f"{src}: {where} must be a table, got {table!r}")
+        for key in ("kind", "target"):
+            check(key in table, f"{src}: missing key {where}.{key}")
+        out.append(build_table(FaultSpec, table, where, src))
+    return tuple(out)
+
+
 def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") -> Scenario:
     """Build and validate a scenario from TOML-shaped tables (a mapping built in code).
 
@@ -551,7 +770,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
         value = getattr(criteria, key)
         check(value >= 0, f"{src}: criteria.{key} must be >= 0, got {value!r}")
 
-    faults = build_table(FaultSpec, data.get("faults", {}), "faults", src)
+    faults = _faults(data.get("faults", []), src)
     compare = build_table(CompareSpec, data["compare"], "compare", src) if "compare" in data \
         else None
     timing = data.get("timing")
@@ -580,13 +799,14 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
         timing=dict(timing) if timing is not None else None, compare=compare,
         sections=sections, data=copy.deepcopy(dict(data)),
     )
-    f = scen.faults
-    if f.ecu_kill_at_s is not None:
-        check(0.0 < f.ecu_kill_at_s < scen.duration_s,
-              f"{src}: faults.ecu_kill_at_s must be inside the run (0, {scen.duration_s:g}) s, "
-              f"got {f.ecu_kill_at_s!r}")
-    check((f.drop_frame is None) == (f.drop_at_s is None),
-          f"{src}: faults.drop_frame and faults.drop_at_s must be given together")
+    for i, f in enumerate(scen.faults):
+        check(f.start_s < scen.duration_s,
+              f"{src}: faults.{i}.start_s must be inside the run [0, {scen.duration_s:g}) s, "
+              f"got {f.start_s!r}")
+    if scen.faults:
+        from steer_sil.harness.faults import check_faults
+
+        check_faults(scen, system)
     if compare is not None:
         check(compare.scenario != "", f"{src}: compare.scenario must name a scenario")
     system.check(scen)

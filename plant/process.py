@@ -19,7 +19,11 @@ due at a tick comes from their DBC cycle times.
   declared lost only when its process has ended (``peer_pid``) or it has been
   silent for ``peer_timeout_s``; then the plant carries on alone, its command
   monitor times out after three missed periods, the actuator goes to its safe
-  state, and the run ends with the reason.
+  state, and the run ends with the reason. When the scenario kills the ECU
+  with ``restart_after_s`` (``[[faults]]``, docs/faults.md), the plant takes the
+  ECU back at the first answer tick at or after the restart time: that
+  segment starts the protocol afresh (``gap = 0``) and is offered until the
+  new ECU process answers.
 * **realtime** — the monotonic clock (``t0 + k·dt/pace``, sleep then spin,
   ``SCHED_FIFO`` when permitted): take in at most a bounded number of received
   frames (stamped with their arrival time), latch the newest valid command,
@@ -223,7 +227,9 @@ class PlantResult:
     """What the plant node reports when it ends (written to ``plant.json``).
 
     ``frames_sent`` counts each frame once (the original transmission);
-    ``frames_resent`` the copies sent again on request.
+    ``frames_resent`` the copies sent again on request. ``ecu_restarts``: per
+    restart of a killed ECU (lockstep), when it was lost and taken back (s);
+    ``faults``: what the fault injector did to the plant's frames.
     """
 
     ticks: int = 0
@@ -244,6 +250,8 @@ class PlantResult:
     command_repeats: int = 0
     command_length_errors: int = 0
     inverter_off_at_s: float | None = None
+    ecu_restarts: list[dict[str, float]] = field(default_factory=list)
+    faults: list[dict[str, Any]] = field(default_factory=list)
     ecu_status_frames: int = 0
     backlog_cycles: int = 0
     waits: dict[str, int] = field(default_factory=dict)
@@ -284,8 +292,10 @@ class _Truth:
 class _Peer:
     """Is the ECU still there? Its process (pidfd where the OS has one) and its traffic."""
 
-    def __init__(self, pid: int | None, timeout_s: float, clock: Callable[[], float]) -> None:
+    def __init__(self, pid: int | None, timeout_s: float, clock: Callable[[], float],
+                 alive: Callable[[], bool] | None = None) -> None:
         self.pid = pid
+        self.alive = alive
         self.timeout_s = timeout_s
         self.clock = clock
         self.last_heard = clock()
@@ -306,6 +316,8 @@ class _Peer:
 
     def gone(self) -> str | None:
         """Why the peer counts as lost, or None while it is alive."""
+        if self.alive is not None and not self.alive():
+            return "ECU thread ended"
         if self.fd is not None:
             r, _, _ = select.select([self.fd], [], [], 0.0)
             if r:
@@ -364,8 +376,11 @@ class PlantNode:
         Called about every 0.5 s of wall time with the progress figures.
     faults : SendPath, optional
         The transmit path (default: straight onto the bus); e.g. a
-        :class:`~steer_sil.harness.transport.TransportFaults` test hook, or a
-        fault injector that edits frames in the sender's path.
+        :class:`~steer_sil.harness.transport.TransportFaults` test hook. The
+        scenario's ``[[faults]]`` on the plant's frames are injected in front of
+        it (:class:`~steer_sil.harness.faults.FaultInjector`).
+    peer_alive : callable, optional
+        Lockstep, ECU in a thread: False once the ECU thread has ended.
     """
 
     def __init__(
@@ -386,8 +401,10 @@ class PlantNode:
         pace: float = 1.0,
         progress: Progress | None = None,
         faults: SendPath | None = None,
+        peer_alive: Callable[[], bool] | None = None,
     ) -> None:
         from steer_sil.harness import systems
+        from steer_sil.harness.faults import FaultInjector, ecu_kill
 
         self.bus = bus
         self.scenario = scenario
@@ -406,7 +423,19 @@ class PlantNode:
             raise ValueError(f"pace must be a finite value > 0, got {pace}")
         self.pace = pace
         self.progress = progress
-        self.faults: SendPath = faults or TransportFaults()
+        path: SendPath = faults or TransportFaults()
+        self.injector: FaultInjector | None = None
+        if scenario.faults:
+            self.injector = FaultInjector("plant", scenario, self.system, self.codec,
+                                          lockstep=mode is Mode.LOCKSTEP, inner=path)
+            if self.injector.active:
+                path = self.injector
+        self.faults: SendPath = path
+        self._idle = self.injector.idle if path is self.injector else None
+        self.peer_alive = peer_alive
+        kill = ecu_kill(scenario)
+        self._rejoin_at = (None if kill is None or kill.restart_after_s is None
+                           else kill.start_s + kill.restart_after_s)
         self.now = 0.0
         """The node's current time (simulated seconds), for the send path."""
         self.result = PlantResult()
@@ -415,10 +444,6 @@ class PlantNode:
         self._stop_sent = False
         self._t_start = 0.0
         self._next_progress = 0.0
-        f = scenario.faults
-        self._drop_name = f.drop_frame
-        self._drop_at = f.drop_at_s
-        self._dropped = False
         self._status_name = self.system.status_message
         self._sil_ack = self.codec.frame_id("SIL_Ack")
         self._sil_request = self.codec.frame_id("SIL_Request")
@@ -484,26 +509,17 @@ class PlantNode:
             r.command_timeouts = core.command_timeouts
             r.command_length_errors = core.length_errors
             r.inverter_off_at_s = core.actuator_off_at_s
+            if self.injector is not None:
+                r.faults = self.injector.report()
+                r.frames_sent_by_message = self.injector.adjust(r.frames_sent_by_message)
             self._truth.close()
         return self.result
-
-    def _drop(self, k: int, frames: list[can.Message]) -> list[can.Message]:
-        """The scenario's drop fault: this tick's copy of the frame is not sent."""
-        if self._dropped or self._drop_name is None or self._drop_at is None:
-            return frames
-        if k * self.dt_s < self._drop_at:
-            return frames
-        fid = self.codec.frame_id(self._drop_name)
-        kept = [m for m in frames if m.arbitration_id != fid]
-        if len(kept) != len(frames):
-            self._dropped = True
-        return kept
 
     # -- lockstep ----------------------------------------------------------------
     def _run_lockstep(self) -> None:
         dt = self.dt_s
         core = self.core
-        peer = _Peer(self.peer_pid, self.peer_timeout_s, self.clock)
+        peer = _Peer(self.peer_pid, self.peer_timeout_s, self.clock, self.peer_alive)
         waiter = Waiter(self.bus)
         history: OrderedDict[int, tuple[list[can.Message], float]] = OrderedDict()
         prev_tick: int | None = None
@@ -516,6 +532,22 @@ class PlantNode:
                 t = k * dt
                 self.now = t
                 frames = core.frames(k, core.due_at_tick(k))
+                if lost and self._rejoin_at is not None and t >= self._rejoin_at - 1e-9 \
+                        and k % self.answer_every == 0:
+                    # the killed ECU is started again: this segment starts the protocol
+                    # afresh, offered (discovery) until the new ECU process answers
+                    lost = False
+                    self._rejoin_at = None
+                    prev_tick = None
+                    history.clear()
+                    peer.close()
+                    peer = _Peer(None, self.peer_timeout_s, self.clock)
+                    self.result.ecu_restarts.append(
+                        {"lost_at_s": float(self.result.peer_lost_at_s or t),
+                         "rejoined_at_s": t})
+                    self.result.peer_lost_at_s = None
+                    self.result.unrecovered_losses -= 1
+                    self.result.end_reason = "end of scenario"
                 answer = not lost and k % self.answer_every == 0
                 if frames or answer:
                     flags = (TICK_ANSWER if answer else 0) | (
@@ -524,8 +556,11 @@ class PlantNode:
                     marker = self.codec.encode(
                         SilTick(tick=k, flags=flags, count=len(frames), gap=gap))
                     segment = [*frames, marker]
-                    self._send([*self._drop(k, frames), marker])
-                    history[k] = (segment, time.time())  # when it really went out
+                    self._send(segment)
+                    if lost:
+                        history.clear()  # nobody to send it again to
+                    else:
+                        history[k] = (segment, time.time())  # when it really went out
                     prev_tick = k
                 self._truth.write(t, core.truth())
                 core.step()
@@ -572,7 +607,7 @@ class PlantNode:
                 why = peer.gone()
                 if why is not None:
                     return why
-                if self.peer_pid is None and not peer.heard_any \
+                if peer.pid is None and not peer.heard_any \
                         and self.clock() - last_probe > 1.0:
                     # discovery: no ECU has spoken yet (an ECU started by hand may
                     # come up after the plant); send what it has missed once a second
@@ -678,7 +713,9 @@ class PlantNode:
                     core.latch(t)
                     frames = core.frames(k, core.schedule.due_on_clock(t))
                     if frames:
-                        self._send(self._drop(k, frames))
+                        self._send(frames)
+                    elif self._idle is not None:
+                        self._idle(self.bus, t)
                     wall = epoch0 + (info.wake - rt.sched.t0)
                     self._truth.write(wall, core.truth())
                     core.step()

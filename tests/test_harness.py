@@ -37,6 +37,10 @@ hand_torque_in_calibration_range = false
 """
 
 
+KILL_ECU = '\n[[faults]]\nkind = "kill"\ntarget = "ECU"\nstart_s = {t}\n'
+"""The ECU process killed at ``t`` (the old ``[faults] ecu_kill_at_s``)."""
+
+
 def _scenario(tmp_path: Path, name: str = "t", duration: float = 1.0, extra: str = "") -> Path:
     path = tmp_path / f"{name}.toml"
     path.write_text(BASE.format(name=name, duration=duration) + extra, encoding="utf-8")
@@ -83,11 +87,11 @@ def test_cli_config_error_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[s
         f"error: unknown scenario 'no-such-scenario'; expected a bundled name ({names}) "
         "or a path to a .toml file"
     ]
-    p = _scenario(tmp_path, extra="\n[faults]\necu_kill_at_s = 99.0\n")
+    p = _scenario(tmp_path, extra=KILL_ECU.format(t=99.0))
     assert main(["run", str(p), "--bus", "virtual"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == (
-        f"error: {p}: faults.ecu_kill_at_s must be inside the run (0, 1) s, got 99.0"
+        f"error: {p}: faults.0.start_s must be inside the run [0, 1) s, got 99.0"
     )
 
 
@@ -138,8 +142,9 @@ def test_lost_frame_is_recovered_without_changing_the_result(tmp_path: Path) -> 
     """A dropped sensor frame is detected, retransmitted, counted — same results."""
     clean = run_scenario(_scenario(tmp_path, "clean", 0.8), bus="virtual",
                          out_dir=tmp_path / "clean", report=False)
-    lossy_scen = _scenario(
-        tmp_path, "lossy", 0.8, "\n[faults]\ndrop_frame = \"TAS_Torque\"\ndrop_at_s = 0.5\n"
+    lossy_scen = _scenario(  # one transmission lost on the way (the old drop_frame)
+        tmp_path, "lossy", 0.8, '\n[[faults]]\nkind = "loss"\ntarget = "TAS_Torque"\n'
+        'start_s = 0.5\nframes = 1\ndtc = ""\n'
     )
     lossy = run_scenario(lossy_scen, bus="virtual", out_dir=tmp_path / "lossy", report=False)
     f = lossy.summary["frames"]
@@ -170,7 +175,7 @@ def test_lockstep_two_processes_udp_multicast_deterministic(tmp_path: Path) -> N
 @pytest.mark.multiprocess
 @pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
 def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mode: Mode) -> None:
-    scen = _scenario(tmp_path, duration=1.5, extra="\n[faults]\necu_kill_at_s = 0.8\n")
+    scen = _scenario(tmp_path, duration=1.5, extra=KILL_ECU.format(t=0.8))
     out = run_scenario(scen, bus="udp_multicast", mode=mode, out_dir=tmp_path / "k",
                        report=False)
     s = out.summary

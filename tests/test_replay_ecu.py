@@ -229,7 +229,8 @@ def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -
 
 def test_a_run_with_a_lost_frame_replays_bit_exact(tmp_path: Path) -> None:
     run = _run(tmp_path, "drop", "eps-standstill-sine",
-               {"duration_s": 0.6, "faults.drop_frame": "TAS_Torque", "faults.drop_at_s": 0.55})
+               {"duration_s": 0.6, "faults.0.kind": "loss", "faults.0.target": "TAS_Torque",
+                "faults.0.start_s": 0.55, "faults.0.frames": 1})
     assert (run / "retransmissions.log").stat().st_size > 0
     r = replay_ecu(run)
     assert r.comparison.bit_exact and r.status == 0

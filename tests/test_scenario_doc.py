@@ -42,7 +42,7 @@ def test_a_stale_reference_fails_and_names_the_command(
 ) -> None:
     """Anti test: the drift test fails on a file that differs, and says how to regenerate it."""
     stale = tmp_path / "scenario-keys.md"
-    stale.write_text(scenario_keys_markdown().replace("| `drop_at_s` |", "| `drop_at` |"),
+    stale.write_text(scenario_keys_markdown().replace("| `restart_after_s` |", "| `restart_after` |"),
                      encoding="utf-8")
     monkeypatch.setattr(sys.modules[__name__], "DOC", stale)
     with pytest.raises(pytest.fail.Exception, match=re.escape(f"regenerate it with: {COMMAND}")):
@@ -186,7 +186,7 @@ def test_optional_and_array_types_are_written_as_toml_types() -> None:
     from steer_sil.harness.systems.tractor import GuidanceSpec
 
     rows = {k.key: k for k in table_docs("faults")[0].keys}
-    assert rows["ecu_kill_at_s"].type == "float" and rows["ecu_kill_at_s"].default == "not set"
+    assert rows["restart_after_s"].type == "float" and rows["restart_after_s"].default == "not set"
     from steer_sil.harness.scenario_doc import _key_rows
 
     g = {k.key: k for k in _key_rows(GuidanceSpec)[0]}

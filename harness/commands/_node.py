@@ -51,6 +51,7 @@ def add_node_subparser(
     if role == "ecu":
         p.add_argument("--ecu-class", default=None, metavar="MODULE:CLASS",
                        help="a Python ECU class instead of the scenario's ECU")
+        p.add_argument("--incarnation", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--peer-timeout", type=float, default=None, metavar="S",
                    help="lockstep liveness timeout (default 60 s)")
     p.add_argument("--ready", action="store_true",
@@ -84,6 +85,7 @@ def add_node_subparser(
             stop_on_control=not getattr(args, "no_stop_on_control", False),
             system_name=getattr(args, "system", None),
             ecu_class_path=getattr(args, "ecu_class", None),
+            incarnation=getattr(args, "incarnation", 0),
         )
 
     p.set_defaults(func=run)

@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 
     from steer_sil.harness.analysis import RunContext, RunData
     from steer_sil.harness.codec import Codec
+    from steer_sil.harness.faults import Diagnosis
     from steer_sil.plant.eps_adapter import EpsPlantAdapter
 
 __all__ = [
@@ -370,6 +371,42 @@ class EpsSystem:
 
         opts = scen.ecu_options_as(EpsEcuOptions)
         return EpsEcu(self.calibration(scen), codec, assist=opts.assist)
+
+    def diagnosis(self, scen: Scenario) -> Diagnosis:
+        """What the EPS ECU reports about faults (``ECU_Diag.DTC``, ``ECU_Status.EcuState``).
+
+        Safe states: RAMP_DOWN (assist from the frozen last valid value falling to
+        zero) and FAULT; run states: ASSIST and ASSIST_OFF. ROTOR_PLAUSIBILITY is
+        latched for the drive; a stuck rotor speed is caught by it. A fault on the
+        ECU's own command shows as INVERTER_FAULT (the inverter reports it).
+        """
+        from steer_sil.ecu.controller import EcuState
+        from steer_sil.ecu.diagnostics import Dtc
+        from steer_sil.harness.faults import Diagnosis
+
+        def checks(prefix: str, range_name: str | None = None) -> dict[str, str]:
+            return {"crc": f"{prefix}_CRC", "counter": f"{prefix}_COUNTER",
+                    "timeout": f"{prefix}_TIMEOUT", "range": range_name or f"{prefix}_RANGE",
+                    "repeated": f"{prefix}_REPEATED", "length": f"{prefix}_LENGTH"}
+
+        return Diagnosis(
+            dtc_message="ECU_Diag", dtc_signal="DTC",
+            state_message="ECU_Status", state_signal="EcuState",
+            dtc_bits={str(m.name): int(m) for m in Dtc},
+            states={int(s): s.name for s in EcuState},
+            safe_states=frozenset({int(EcuState.RAMP_DOWN), int(EcuState.FAULT)}),
+            run_states=frozenset({int(EcuState.ASSIST), int(EcuState.ASSIST_OFF)}),
+            latched=frozenset({"ROTOR_PLAUSIBILITY"}),
+            inputs={"TAS_Torque": checks("TAS"), "INV_Rotor": checks("ROTOR"),
+                    "VGW_Vehicle": checks("VEHICLE"),
+                    "INV_Status": checks("INV_STATUS", "INVERTER_FAULT"),
+                    # faults on the ECU's own command: the inverter reports its receiver's
+                    # fault bits in INV_Status (timeout, CRC, counter), the ECU latches them
+                    "ECU_MotorCmd": dict.fromkeys(("crc", "counter", "timeout", "repeated"),
+                                                  "INVERTER_FAULT")},
+            stuck={"INV_Rotor.RotorSpeed": "ROTOR_PLAUSIBILITY"},
+            timeout_cycles=self.calibration(scen).diagnostics.timeout_cycles,
+        )
 
     # -- evaluation ------------------------------------------------------------
     def evaluate(self, data: RunData, scen: Scenario, ctx: RunContext) -> Evaluation:

@@ -43,6 +43,7 @@ if TYPE_CHECKING:
 
     from steer_sil.harness.analysis import RunContext, RunData
     from steer_sil.harness.codec import Codec
+    from steer_sil.harness.faults import Diagnosis
     from steer_sil.plant.tractor_adapter import TractorPlantAdapter
 
 __all__ = [
@@ -276,6 +277,44 @@ class TractorSystem:
 
         cal = load_tractor_calibration(scen.ecu.calibration or self.default_calibration)
         return AutosteerEcu(cal, codec)
+
+    def diagnosis(self, scen: Scenario) -> Diagnosis:
+        """What the autosteer ECU reports about faults (``AS_Diag.AsDtc``, ``AS_Status.AsState``).
+
+        The DTC names are those of :class:`~steer_sil.ecu.autosteer_calibration.AsDtc`
+        with the bit numbers of the calibration's ``[dtc_bits]``. Safe state:
+        SAFE_STATE. No run states: after a fault the ECU stays in SAFE_STATE until
+        the operator switches guidance off (GUI_SetPoint mode 0), so the recovery
+        is the DTC word clearing. TGW_Vehicle faults are reported only (the
+        ground speed is not used by the loop): no safe state.
+        """
+        from dataclasses import fields
+
+        from steer_sil.ecu.autosteer import AutosteerState
+        from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
+        from steer_sil.harness.faults import Diagnosis
+
+        bits = load_tractor_calibration(scen.ecu.calibration or self.default_calibration).dtc_bits
+
+        def checks(prefix: str, range_name: str) -> dict[str, str]:
+            return {"crc": f"{prefix}_CRC", "counter": f"{prefix}_COUNTER",
+                    "timeout": f"{prefix}_TIMEOUT", "range": range_name,
+                    "repeated": f"{prefix}_REPEATED", "length": f"{prefix}_LENGTH"}
+
+        return Diagnosis(
+            dtc_message="AS_Diag", dtc_signal="AsDtc",
+            state_message="AS_Status", state_signal="AsState",
+            dtc_bits={f.name.upper(): bits.mask(f.name) for f in fields(bits)},
+            states={int(s): s.name for s in AutosteerState},
+            safe_states=frozenset({int(AutosteerState.SAFE_STATE)}),
+            inputs={"WAS_Angle": checks("WAS", "WAS_VOLTS_HIGH"),
+                    "GUI_SetPoint": checks("SET_POINT", "SET_POINT_RANGE"),
+                    "TGW_Vehicle": checks("VEHICLE", "VEHICLE_RANGE")},
+            stuck={"WAS_Angle.PotVoltage": "WAS_STUCK"},
+            report_only=frozenset({"TGW_Vehicle"}),
+            timeout_cycles=load_tractor_calibration(
+                scen.ecu.calibration or self.default_calibration).diagnostics.timeout_cycles,
+        )
 
     def evaluate(self, data: RunData, scen: Scenario, ctx: RunContext) -> Evaluation:
         """Open-loop step rates, or set-point settling, overshoot and sine tracking."""
