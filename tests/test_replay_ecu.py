@@ -383,15 +383,23 @@ def realtime_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 
 @pytest.mark.multiprocess
 def test_realtime_run_replays_where_inputs_decide(realtime_run: Path, tmp_path: Path) -> None:
+    """Bit-exact where the log settles which cycle read which input (docs/replay.md: when
+    the two schedules run in phase it may not; then only the cycles before the first
+    unresolved one are held to it)."""
     r = replay_ecu(realtime_run)
     c = r.comparison
     assert r.recording.mode is Mode.REALTIME
-    assert r.status == 0, c.first.describe() if c.first else ""
     assert r.cycles == json.loads((realtime_run / "ecu.json").read_text())["cycles"]
     assert c.frames.missing == c.frames.extra == 0
-    for name, s in c.signals.items():
-        if name not in r.timing.dependent:
-            assert s.differing == 0, name  # bit-exact where the inputs decide the outputs
+    settled = r.timing.first_unresolved
+    why = r.summary_line() + "; " + r.timing.note
+    if settled is None:
+        assert r.status == 0, why
+        for name, s in c.signals.items():
+            if name not in r.timing.dependent:
+                assert s.differing == 0, name  # bit-exact where the inputs decide
+    else:
+        assert c.first is None or c.first.position["cycle"] >= settled, why
     verdict = r.verdict()
     assert set(verdict["timing"]["dependent_signals"]) == set(r.timing.dependent)
     cal = _calibration_copy(tmp_path, "eps", "flux_ramp_time_s = 0.2 ", "flux_ramp_time_s = 0.3 ")
