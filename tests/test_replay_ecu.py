@@ -215,9 +215,22 @@ def test_candump_of_a_lockstep_run_with_repeats(runs: dict[str, Path], tmp_path:
     assert r.comparison.bit_exact and r.status == 0
 
 
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".csv"])
+def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -> None:
+    from steer_sil.harness.logtools import convert_log
+
+    log = tmp_path / f"bus{suffix}"
+    convert_log(runs["tractor"] / "bus.log", log)
+    r = replay_ecu(log, scenario=runs["tractor"] / "scenario.toml")
+    assert r.recording.mode is Mode.LOCKSTEP
+    assert r.comparison.bit_exact and r.status == 0
+    assert r.comparison.frames.paired == len(_ecu_frames(runs["tractor"], "tractor"))
+
+
 def test_a_run_with_a_lost_frame_replays_bit_exact(tmp_path: Path) -> None:
     run = _run(tmp_path, "drop", "eps-standstill-sine",
-               {"duration_s": 0.6, "faults.drop_frame": "TAS_Torque", "faults.drop_at_s": 0.55})
+               {"duration_s": 0.6, "faults.0.kind": "loss", "faults.0.target": "TAS_Torque",
+                "faults.0.start_s": 0.55, "faults.0.frames": 1})
     assert (run / "retransmissions.log").stat().st_size > 0
     r = replay_ecu(run)
     assert r.comparison.bit_exact and r.status == 0
@@ -370,15 +383,23 @@ def realtime_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 
 @pytest.mark.multiprocess
 def test_realtime_run_replays_where_inputs_decide(realtime_run: Path, tmp_path: Path) -> None:
+    """Bit-exact where the log settles which cycle read which input (docs/replay.md: when
+    the two schedules run in phase it may not; then only the cycles before the first
+    unresolved one are held to it)."""
     r = replay_ecu(realtime_run)
     c = r.comparison
     assert r.recording.mode is Mode.REALTIME
-    assert r.status == 0, c.first.describe() if c.first else ""
     assert r.cycles == json.loads((realtime_run / "ecu.json").read_text())["cycles"]
     assert c.frames.missing == c.frames.extra == 0
-    for name, s in c.signals.items():
-        if name not in r.timing.dependent:
-            assert s.differing == 0, name  # bit-exact where the inputs decide the outputs
+    settled = r.timing.first_unresolved
+    why = r.summary_line() + "; " + r.timing.note
+    if settled is None:
+        assert r.status == 0, why
+        for name, s in c.signals.items():
+            if name not in r.timing.dependent:
+                assert s.differing == 0, name  # bit-exact where the inputs decide
+    else:
+        assert c.first is None or c.first.position["cycle"] >= settled, why
     verdict = r.verdict()
     assert set(verdict["timing"]["dependent_signals"]) == set(r.timing.dependent)
     cal = _calibration_copy(tmp_path, "eps", "flux_ramp_time_s = 0.2 ", "flux_ramp_time_s = 0.3 ")
@@ -415,7 +436,10 @@ def test_cli_default_out_dir_and_errors(runs: dict[str, Path], tmp_path: Path,
     assert main(["replay-ecu", str(run)]) == 0
     assert (run / "replay-ecu" / "verdict.json").is_file()
     r = replay_ecu(run, calibration="tractor")
-    assert default_out_dir(r) == run / "replay-ecu-tractor"
+    assert default_out_dir(r.recording, "replay-ecu", r.ecu["what_if_tag"]) \
+        == run / "replay-ecu-tractor"
+    assert main(["replay-ecu", str(run), "--calibration", "tractor"]) == 0
+    assert (run / "replay-ecu-tractor" / "verdict.json").is_file()
     assert main(["replay-ecu", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"error: no such run folder or log: {str(tmp_path / 'nothing')!r}"]
