@@ -30,7 +30,9 @@ recorder stops recording there instead.
 **Stopping.** Started by ``steer-sil run``, the recorder runs until the launcher
 asks it to stop, which happens after the plant and the ECU have exited: it then
 drains everything the bus still holds (until it has been quiet for
-``quiet_s``), so no frame is cut off. Started by hand it also stops after the
+``quiet_s``; frames of ids the system's DBC does not have, background traffic
+on a shared bus, do not count, and ``max_drain_s`` caps it), so no frame is cut
+off. Started by hand it also stops after the
 plant's ``SIL_Control`` stop frame (draining the same way). The log is flushed
 and closed in every case; the report counts frames per message so that the
 summary can compare them with what the nodes say they sent.
@@ -38,6 +40,7 @@ summary can compare them with what the nodes say they sent.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -104,7 +107,11 @@ class Recorder:
     stop_on_control : bool
         Also stop (after draining) on the plant's ``SIL_Control`` stop frame.
     quiet_s : float
-        Draining ends after this long without a frame, s.
+        Draining ends after this long without a frame of the system's DBC, s
+        (frames of other ids, background traffic on a shared bus, are logged
+        but do not keep the drain going).
+    max_drain_s : float
+        Draining ends after this long in any case, s.
     poll_s : float
         Sleep between polls of an empty receive queue, s (polling instead of
         blocking spares the senders a wake-up of this process per frame).
@@ -131,6 +138,7 @@ class Recorder:
         channel: str = LOGICAL_CHANNEL,
         stop_on_control: bool = True,
         quiet_s: float = 0.2,
+        max_drain_s: float = 10.0,
         poll_s: float = 2e-3,
         retransmissions_path: Path | None = None,
         kill_at_s: float | None = None,
@@ -147,6 +155,7 @@ class Recorder:
         self.channel = channel
         self.stop_on_control = stop_on_control
         self.quiet_s = quiet_s
+        self.max_drain_s = max_drain_s
         self.poll_s = poll_s
         self.retx_path = retransmissions_path or path.with_name("retransmissions.log")
         self.result = RecorderResult()
@@ -330,8 +339,17 @@ class Recorder:
             while True:
                 msgs = recv_ready(self.bus, 4096)
                 now = time.monotonic()
+                if draining_since is not None and now - draining_since >= self.max_drain_s:
+                    with contextlib.suppress(_StoppedError):  # what was read is logged
+                        for m in msgs:
+                            handle(m)
+                            self.result.drained_after_stop += 1
+                    break
                 if msgs:
-                    quiet_from = now
+                    names = self._names
+                    if draining_since is None or any(
+                            m.arbitration_id in names and not m.is_extended_id for m in msgs):
+                        quiet_from = now  # the run's own frames: not quiet yet
                     for m in msgs:
                         if self.kill_at_s is not None and self._killed:
                             break
