@@ -193,6 +193,8 @@ def measure_baseline(
     sleep: Callable[[float], None] | None = None,
     frame_id: int = BASELINE_ID,
     drain_s: float = 1.0,
+    upper_factor: float = 1.5,
+    lower_factor: float = 0.5,
 ) -> GapCheck:
     """Send one frame per period on ``tx`` for ``duration_s``; check their gaps on ``rx``.
 
@@ -212,6 +214,9 @@ def measure_baseline(
         (``time.perf_counter``, ``time.sleep``).
     drain_s : float
         How long to wait for the last frames on ``rx``, s.
+    upper_factor, lower_factor : float
+        The rule the gaps are checked with (default the timing analyser's); a
+        tighter one asks the baseline for a margin.
 
     Returns
     -------
@@ -240,7 +245,8 @@ def measure_baseline(
             if k % 64 == 63:  # keep the receive queue short
                 stamps.extend(_stamps(recv_ready(rx), frame_id))
     stamps.extend(_drain(rx, frame_id, n - len(stamps), drain_s))
-    return check_gaps(sorted(stamps), period, expected_frames=n)
+    return check_gaps(sorted(stamps), period, expected_frames=n, upper_factor=upper_factor,
+                      lower_factor=lower_factor)
 
 
 def _drain(rx: can.BusABC, frame_id: int, missing: int, wait_s: float) -> list[float]:
@@ -293,6 +299,8 @@ def measure_plant(
     rt_priority: int = 0,
     dt_s: float = 1e-3,
     drain_s: float = 1.0,
+    upper_factor: float = 1.5,
+    lower_factor: float = 0.5,
 ) -> GapCheck:
     """The system's plant node alone on ``tx`` at ``pace`` for ``duration_s`` of wall time.
 
@@ -314,6 +322,8 @@ def measure_plant(
     rt_priority : int
         ``SCHED_FIFO`` priority as the plant process asks for (0: do not ask); the
         calling process gets its old policy back afterwards.
+    upper_factor, lower_factor : float
+        The rule of the gap check (as :func:`measure_baseline`).
     """
     import threading
 
@@ -345,7 +355,8 @@ def measure_plant(
     sent = result.frames_sent_by_message.get(system.row_message, 0)
     stamps = _stamps(recv_ready(rx), sensor)
     stamps.extend(_drain(rx, sensor, sent - len(stamps), drain_s))
-    check = check_gaps(sorted(stamps), period, expected_frames=sent)
+    check = check_gaps(sorted(stamps), period, expected_frames=sent, upper_factor=upper_factor,
+                       lower_factor=lower_factor)
     work = result.timing.get("work_p99_us")
     return dataclasses.replace(
         check, overruns=int(result.timing.get("overruns", 0)),

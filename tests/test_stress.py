@@ -1,0 +1,224 @@
+"""Stress on the run's bus (issue 11 item 4): background load, a second sender of a plant id.
+
+Both run ``eps-standstill-sine`` (shortened) in realtime on a fixed udp_multicast
+port with a separate process on the same bus:
+
+* ``steer-sil busload --generate 50``: 50 % of the DBC's 1 Mbit/s in random frames
+  above and below the system's ids. The run's frame timing (its own ``[timing]``
+  limits: cycle-time rule, timeouts, jitter, E2E counters and CRCs, the sensor ->
+  command latency) must hold; the bus load limit must be broken (38 % of the run's
+  own realtime frames + 50 % is more than the 70 % a real bus may carry, and the
+  analyser must see it).
+* a cloned torque sensor: a process sending ``TAS_Torque`` with its own alive
+  counters (valid CRCs) at 1.1 times the cycle rate. The ECU must raise its
+  counter DTCs (``metrics.dtc_ever``) and ``steer-sil timing`` must report the
+  counter gaps/repeats and early gaps of TAS_Torque.
+
+The pace is the one this host keeps right now (:mod:`steer_sil.harness.pacing`,
+the trivial sender and the plant alone on the same bus, as in the vcan VM):
+the product's timing criteria are judged at that pace, never loosened. The
+figures are printed (``STRESS ...``).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from steer_sil.harness.node import Mode
+from steer_sil.harness.pacing import choose_pace, measure_baseline, measure_plant
+from steer_sil.harness.run import run_scenario
+from steer_sil.harness.scenario import load_scenario
+from steer_sil.harness.transport import DEFAULT_UDP_GROUP, open_bus
+
+pytestmark = pytest.mark.multiprocess
+
+SCENARIO = "eps-standstill-sine"
+HOST_LADDER = (1.0, 0.5, 0.2, 0.1)
+DURATION_S = 3.0
+BASELINE_S = 2.0
+#: The host baselines must keep their gaps within half the rule's margin (1.25 / 0.75
+#: instead of 1.5 / 0.5): they are one sender for two seconds, the run is three
+#: processes and a second sender for several times as long on a machine others share.
+MARGIN = {"upper_factor": 1.25, "lower_factor": 0.75}
+
+CLONE = """\
+import signal, sys, time
+from steer_sil.harness import systems
+from steer_sil.harness.frames import TasTorque
+from steer_sil.harness.transport import open_bus
+
+codec = systems.codec_for(systems.get("eps"))
+modulus = codec.counter_modulus("TAS_Torque")
+period = float(sys.argv[2])
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+with open_bus(sys.argv[1]) as bus:
+    print("READY", flush=True)
+    t0 = time.perf_counter()
+    k = 0
+    while not stop:  # its own counters, valid CRCs, an absolute schedule
+        bus.send(codec.encode(TasTorque(hand_torque_Nm=0.5), counter=k % modulus))
+        k += 1
+        wait = t0 + k * period - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+print("sent", k, flush=True)
+"""
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("", 0))
+        return int(sock.getsockname()[1])
+
+
+def _host_pace(bus: str) -> tuple[float, str]:
+    """The largest pace of :data:`HOST_LADDER` this host keeps now, and the figures."""
+    found: list[str] = []
+
+    def both(pace: float) -> Any:
+        t = measure_baseline(tx, rx, 1000.0 * pace, BASELINE_S, rt_priority=50, **MARGIN)
+        found.append(f"{pace:g}: sender {t.violation_pct:.2f} % (max gap "
+                     f"{1e3 * (t.max_gap_s or 0):.2f} ms)")
+        if not t.kept:
+            return t
+        p = measure_plant(tx, rx, SCENARIO, pace, BASELINE_S, rt_priority=50, **MARGIN)
+        found[-1] += f", plant {p.violation_pct:.2f} % {p.overruns} overruns"
+        return p
+
+    with open_bus(bus) as tx, open_bus(bus) as rx:
+        choice = choose_pace(both, 1000.0, HOST_LADDER)
+    if choice.pace is None:
+        pytest.fail(f"this host keeps none of the paces {HOST_LADDER} now: {'; '.join(found)}",
+                    pytrace=False)
+    return choice.pace, "; ".join(found)
+
+
+def _show(capsys: pytest.CaptureFixture[str], *lines: str) -> None:
+    with capsys.disabled():
+        for line in lines:
+            print(f"\nSTRESS {line}", end="")
+        print()
+
+
+def _steer_sil(*args: str) -> list[str]:
+    return [sys.executable, "-m", "steer_sil.harness.cli", *args]
+
+
+def _stop(proc: subprocess.Popen[str]) -> tuple[int, str]:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        out, _ = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return proc.returncode, out
+
+
+def _run(bus: str, pace: float, out: Path) -> dict[str, Any]:
+    scen = load_scenario(SCENARIO).with_values({"duration_s": DURATION_S})
+    return run_scenario(scen, bus=bus, mode=Mode.REALTIME, pace=pace, out_dir=out,
+                        report=False).summary
+
+
+def test_eps_frame_timing_holds_under_50_percent_background_load(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    pace, baseline = _host_pace(bus)
+    gen = subprocess.Popen(
+        _steer_sil("busload", "--generate", "50", "--bus", bus, "--dbc", "eps", "--pace",
+                   repr(pace), "--seed", "11"),
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert gen.stderr is not None
+        started = gen.stderr.readline()  # "generating ..." once its bus is open
+        assert started.startswith("generating 50 % of 1000000 bit/s"), started
+        s = _run(bus, pace, tmp_path / "run")
+    finally:
+        rc, gen_out = _stop(gen)
+        if gen.stderr is not None:
+            gen.stderr.close()
+    bt = s["bus_timing"]
+    failed = {(f["subject"], f["quantity"]): f for f in bt["failed"]}
+    load = failed.get(("bus", "load_max"))
+    lat = bt["latency"][0]
+    per = bt["frames"]
+    timing = json.loads((tmp_path / "run" / "timing.json").read_text())
+    crit = {c["name"]: c for c in s["criteria"]}
+    _show(
+        capsys,
+        f"background 50 %: pace {pace:g} ({baseline}); generator: {gen_out.strip()}",
+        f"background 50 %: run {s['reason']}; bus load max {bt['bus_load']['max']:.3f} "
+        f"(limit {bt['bus_load']['limit']:.3f}); violations "
+        + ", ".join(f"{n} {v['violations']}" for n, v in per.items())
+        + f"; jitter p99 TAS_Torque {per['TAS_Torque']['jitter_p99_ms']:.3f} ms; latency p99 "
+        f"{lat['p99_ms']:.3f} ms (limit {lat['p99_limit_ms']:.3f} ms); overruns "
+        f"{crit['overruns']['value']}; unknown ids in the log {len(timing['unknown_ids'])}",
+    )
+    assert rc == 0 and gen_out.startswith("generated "), gen_out
+    # the background is on the bus, in ids the DBC does not have, and the analyser sees
+    # the overload; it collides with nothing (no E2E error, every frame where it belongs)
+    assert len(timing["unknown_ids"]) > 500
+    assert load is not None and load["value"] > load["limit"], bt["bus_load"]
+    assert crit["e2e_errors"]["passed"] and crit["recorder_complete"]["passed"]
+    # the run's own frame timing holds at its pace
+    others = {k: v for k, v in failed.items() if k != ("bus", "load_max")}
+    assert not others, f"frame timing broken under background load: {others}"
+
+
+def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    pace, baseline = _host_pace(bus)
+    clone = subprocess.Popen(
+        [sys.executable, "-c", CLONE, bus, repr(1e-3 / pace / 1.1)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+    try:
+        assert clone.stdout is not None
+        assert clone.stdout.readline().strip() == "READY"
+        s = _run(bus, pace, tmp_path / "run")
+    finally:
+        rc, clone_out = _stop(clone)
+    out = tmp_path / "timing"
+    t = subprocess.run(
+        _steer_sil("timing", str(tmp_path / "run" / "bus.log"), "--scenario", SCENARIO,
+                   "--pace", repr(pace), "--window", str(tmp_path / "run"), "--out", str(out)),
+        capture_output=True, text=True, timeout=300, check=False)
+    timing = json.loads((out / "timing.json").read_text())
+    tas = next(f for f in timing["frames"] if f["name"] == "TAS_Torque")
+    rotor = next(f for f in timing["frames"] if f["name"] == "INV_Rotor")
+    dtcs = s["metrics"]["dtc_ever"]
+    plant_sent = s["nodes"]["plant"]["frames_sent_by_message"]["TAS_Torque"]
+    _show(
+        capsys,
+        f"cloned TAS_Torque: pace {pace:g} ({baseline}); clone {clone_out.strip()}",
+        f"cloned TAS_Torque: ECU DTCs ever {dtcs}; timing exit {t.returncode}: TAS_Torque "
+        f"{tas['count']} frames (plant sent {plant_sent}), counter gaps "
+        f"{tas['e2e']['counter_gaps']}, repeats {tas['e2e']['counter_repeats']}, early gaps "
+        f"{tas['violations']['early']}, late {tas['violations']['late']}; run {s['reason']}",
+    )
+    assert rc == 0 and clone_out.startswith("sent ")
+    # the ECU: counter supervision of TAS_Torque
+    assert {"TAS_COUNTER", "TAS_REPEATED"} & set(dtcs), dtcs
+    # the timing analyser on the log: two senders of one id
+    assert t.returncode == 1
+    assert tas["count"] > plant_sent
+    assert tas["e2e"]["counter_gaps"] + tas["e2e"]["counter_repeats"] > 10
+    assert tas["violations"]["early"] > 10
+    failed = {(c["subject"], c["quantity"]) for c in timing["limits"] if c["status"] == "FAIL"}
+    assert ("TAS_Torque (0x0A0)", "violations") in failed
+    assert {("TAS_Torque (0x0A0)", "counter_gaps"), ("TAS_Torque (0x0A0)", "counter_repeats")} \
+        & failed
+    # anti test: the sensor frames nobody cloned keep their counters
+    assert rotor["e2e"]["counter_gaps"] == rotor["e2e"]["counter_repeats"] == 0
