@@ -114,6 +114,7 @@ class MovingCar:
         psi0 = self.trace.heading(0.0)
         self.state = vh.VehicleState(x0, y0, psi0, self.initial_speed_m_s, 0.0, 0.0, 0.0, 0.0)
         self.driver = drv.PreviewDriver(self.trace, self.params.driver)
+        self._kf = vh.kernel_functions(self.params.vehicle)
 
     @property
     def speed_m_s(self) -> float:
@@ -153,9 +154,11 @@ class MovingCar:
             max_drive_Nm=p.max_drive_Nm, max_brake_Nm=p.max_brake_Nm,
         )
         fx = self.fx_N()
-        nxt = vh.step(s, delta_rad, fx, dt_s, p.vehicle)
-        d = vh.derivative(nxt, delta_rad, fx, p.vehicle)
-        self.lateral_accel_m_s2 = d[4] + nxt.vx_m_s * nxt.r_rad_s  # a_y = v̇_y + v_x r
+        # vh.step and vh.derivative as generated (the same arithmetic, see kernel_functions)
+        kf = self._kf
+        u = (delta_rad, fx)
+        nxt = vh.VehicleState(*kf.tick(0.0, dt_s, 1, s, u))
+        self.lateral_accel_m_s2 = kf.aux(0.0, nxt, u)[0] + nxt.vx_m_s * nxt.r_rad_s  # v̇_y + v_x r
         self.state = nxt
         self.steer_angle_rad = delta_rad
         c, sn = math.cos(nxt.psi_rad), math.sin(nxt.psi_rad)

@@ -44,12 +44,14 @@ Pure: no I/O.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from steer_sil.plant import tyre as ty
+from steer_sil.plant.kernel import Kernel, KernelFunctions, compile_kernel
 
 __all__ = [
     "GRAVITY_M_S2",
@@ -61,6 +63,7 @@ __all__ = [
     "axle_loads",
     "derivative",
     "front_axle_forces",
+    "kernel_functions",
     "steady_state_yaw_gain",
     "step",
     "understeer_gradient",
@@ -384,6 +387,69 @@ def derivative(
     daf = -(vwy * cos(af) + abs(vwx) * sin(af)) * k.inv_sigf
     dar = -((vy - b * r) * cos(ar) + abs(vx) * sin(ar)) * k.inv_sigr
     return (vx * cp - vy * sp, vx * sp + vy * cp, r, dvx, dvy, dr, daf, dar)
+
+
+_BODY = """
+# resistances and quasi-static longitudinal load transfer
+f_res = k_drag * vx * abs(vx) + F_roll * tanh(vx * inv_vc)
+fzf = Fzf0 - h_over_L * (fx_N - f_res)
+if fzf < 0.0:
+    fzf = 0.0
+elif fzf > m_g:
+    fzf = m_g
+fzr = m_g - fzf
+# axle side forces (plant.tyre.lateral_force)
+xf = Bf * af
+fyf = muf * fzf * sin(Cf * atan(xf - Ef * (xf - atan(xf))))
+xr_ = Br * ar
+fyr = mur * fzr * sin(Cr * atan(xr_ - Er * (xr_ - atan(xr_))))
+f_lat_f = fxf_sd + fyf * cd
+dvx = (fxf_cd - fyf * sd + fx_rear - f_res) * inv_m + vy * r
+dvy = (f_lat_f + fyr) * inv_m - vx * r
+dr = (a * f_lat_f - b * fyr) * inv_Iz
+cp = cos(psi)
+sp = sin(psi)
+# slip relaxation (plant.tyre.slip_angle_rate), wheel-centre velocities
+vfy = vy + a * r
+vwx = vx * cd + vfy * sd
+vwy = vfy * cd - vx * sd
+daf = -(vwy * cos(af) + abs(vwx) * sin(af)) * inv_sigf
+dar = -((vy - b * r) * cos(ar) + abs(vx) * sin(ar)) * inv_sigr
+"""
+"""Kernel statements of :func:`derivative` (:mod:`plant.kernel`)."""
+
+_PRELUDE = """
+fxf = (s_drive if fx_N >= 0.0 else s_brake) * fx_N
+cd = cos(delta_rad)
+sd = sin(delta_rad)
+fxf_sd = fxf * sd
+fxf_cd = fxf * cd
+fx_rear = fx_N - fxf
+"""
+"""Once per step: the drive/brake split and the steer angle's sine and cosine."""
+
+
+@functools.lru_cache(maxsize=16)
+def kernel_functions(p: VehicleParams) -> KernelFunctions:
+    """:func:`derivative` and one RK4 step generated for ``p`` (:mod:`plant.kernel`).
+
+    ``tick(0.0, dt, 1, s, (δ, F_x))`` is :func:`step` (the same floating-point
+    operations; the tests compare them bit for bit) and ``aux(0.0, s, (δ, F_x))``
+    gives ``(dv_y/dt,)``. Used by :class:`plant.car.MovingCar` every tick.
+    """
+    k = p._k
+    return compile_kernel(Kernel(
+        name="vehicle",
+        states=("X", "Y", "psi", "vx", "vy", "r", "af", "ar"),
+        derivatives=("vx * cp - vy * sp", "vx * sp + vy * cp", "r", "dvx", "dvy", "dr",
+                     "daf", "dar"),
+        inputs=("delta_rad", "fx_N"),
+        body=_BODY,
+        consts={name: getattr(k, name) for name in _K._fields if name != "Fzr0"},
+        prelude=_PRELUDE,
+        namespace={"sin": math.sin, "cos": math.cos, "atan": math.atan, "tanh": math.tanh},
+        aux=("dvy",),
+    ))
 
 
 def front_axle_forces(

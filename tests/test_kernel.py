@@ -19,6 +19,7 @@ import pytest
 from steer_sil.plant import ebus, eps, tractor
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
+from steer_sil.plant import vehicle as vh
 from steer_sil.plant.driver import SineReference
 from steer_sil.plant.integrate import rk4_steps
 from steer_sil.plant.kernel import (
@@ -222,6 +223,28 @@ def test_drive_rhs_equals_machine_and_regulator_functions() -> None:
         off = drive(*psi, zq, zd, ids, iqs, omega, omega_r, False)
         assert off[6] == 0.0 and off[4] == -zq * 1e3
         assert off[0] == pytest.approx(m.L_m_H / m.L_r_H * off[2], rel=1e-12)
+
+
+def _vehicle_samples(rng: np.random.Generator, n: int) -> list[tuple[list[float], tuple]]:
+    out = []
+    for _ in range(n):
+        s = [float(v) for v in (*rng.uniform(-100, 100, 2), rng.uniform(-4, 4),
+                                rng.choice([0.0, rng.uniform(-5, 40)]), rng.uniform(-3, 3),
+                                rng.uniform(-1, 1), *rng.uniform(-0.3, 0.3, 2))]
+        u = (float(rng.uniform(-0.2, 0.2)), float(rng.choice([0.0, rng.uniform(-2e4, 2e4)])))
+        out.append((s, u))
+    return out
+
+
+def test_vehicle_generated_step_and_derivative_equal_the_readable_ones() -> None:
+    kf = vh.kernel_functions(vh.TOURAN)
+    for s, (delta, fx) in _vehicle_samples(np.random.default_rng(16), 300):
+        want = vh.derivative(s, delta, fx, vh.TOURAN)
+        assert [_bits(a) for a in kf.rhs(0.0, s, (delta, fx))] == [_bits(b) for b in want]
+        assert _bits(kf.aux(0.0, s, (delta, fx))[0]) == _bits(want[4])
+        nxt = kf.tick(0.0, 1e-3, 1, s, (delta, fx))
+        assert [_bits(a) for a in nxt] == [_bits(b) for b in vh.step(s, delta, fx, 1e-3,
+                                                                     vh.TOURAN)]
 
 
 # -- the plants: generated tick vs rk4_steps over the generated rhs -------------------
