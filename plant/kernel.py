@@ -110,12 +110,13 @@ def fast_callable(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
-def _stored_names(source: str) -> set[str]:
+@functools.lru_cache(maxsize=256)
+def _stored_names(source: str) -> frozenset[str]:
     names: set[str] = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
             names.add(node.id)
-    return names
+    return frozenset(names)
 
 
 @functools.lru_cache(maxsize=128)
@@ -327,14 +328,31 @@ class KernelFunctions:
     source: str
 
 
+_SourceKey = tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...], str,
+                   tuple[tuple[str, float], ...], str, str, tuple[str, ...], tuple[str, ...]]
+
+
+@functools.lru_cache(maxsize=64)
+def _sources(key: _SourceKey) -> tuple[tuple[str, str], ...]:
+    name, states, derivatives, inputs, body, consts, prelude, sampled, names, aux = key
+    k = Kernel(name, states, derivatives, inputs, body, dict(consts), prelude, sampled,
+               dict.fromkeys(names), aux)
+    c = dict(consts)
+    return (("rhs", substitute(k.rhs_source(), c)), ("tick", substitute(k.tick_source(), c)),
+            ("aux", substitute(k.aux_source(), c)))
+
+
 def compile_kernel(k: Kernel) -> KernelFunctions:
-    """Generate ``rhs``, ``tick`` and ``aux`` of ``k`` (constants as literals)."""
+    """Generate ``rhs``, ``tick`` and ``aux`` of ``k`` (constants as literals).
+
+    The sources depend on the statements and constants only, so they (and their
+    code objects) are cached; each call binds ``k.namespace`` anew.
+    """
+    key: _SourceKey = (k.name, tuple(k.states), tuple(k.derivatives), tuple(k.inputs), k.body,
+                       tuple(sorted(k.consts.items())), k.prelude, k.sampled,
+                       tuple(k.namespace), tuple(k.aux))
+    srcs = dict(_sources(key))
     ns = dict(k.namespace)
-    srcs = {
-        "rhs": substitute(k.rhs_source(), k.consts),
-        "tick": substitute(k.tick_source(), k.consts),
-        "aux": substitute(k.aux_source(), k.consts),
-    }
     fns = {name: compile_function(src, name, ns, f"<kernel {k.name} {name}>")
            for name, src in srcs.items()}
     return KernelFunctions(fns["rhs"], fns["tick"], fns["aux"], "\n".join(srcs.values()))
