@@ -5,9 +5,9 @@ functions (``plant.induction_machine``, ``plant.rack``, ``plant.tyre``, ...): it
 reference, integrated by the Radau solver and used by the tests. The **kernel** form
 is the same right-hand side as one block of assignments over named scalars, with the
 parameters as names that the generator replaces by literals (the spirit of the codec's
-per-message code and of cantools' ``generate_c_source``: every constant of the
-generated source is a constant, ``exec``-ed once). From one :class:`Kernel` three
-functions are generated (:func:`compile_kernel`):
+per-message code and of cantools' ``generate_c_source``: every parameter is a literal
+of the generated source, ``exec``-ed once). From one :class:`Kernel` three functions
+are generated (:func:`compile_kernel`):
 
 * ``rhs(t, x, u) -> list``: ``dx/dt`` (the python-control convention), for tests and
   for :func:`plant.integrate.rk4_steps`;
@@ -24,7 +24,9 @@ literals instead of parameter fields, statements that depend only on the held in
 statement, e.g. the driver's reference angle) evaluated once per distinct stage time
 (``2n + 1`` times per tick, not ``4n``): RK4's second and third stages share a time,
 and the fourth stage's time is the next step's first. The sampled statement must
-therefore be a pure function of ``t``.
+therefore be a pure function of ``t``. Constants that multiply floats are best given
+as floats: CPython 3.11 specialises float × float, not int × float (the value is the
+same either way).
 
 Pure: no I/O.
 """
