@@ -5,9 +5,9 @@ functions (``plant.induction_machine``, ``plant.rack``, ``plant.tyre``, ...): it
 reference, integrated by the Radau solver and used by the tests. The **kernel** form
 is the same right-hand side as one block of assignments over named scalars, with the
 parameters as names that the generator replaces by literals (the spirit of the codec's
-per-message code and of cantools' ``generate_c_source``: every constant of the
-generated source is a constant, ``exec``-ed once). From one :class:`Kernel` three
-functions are generated (:func:`compile_kernel`):
+per-message code and of cantools' ``generate_c_source``: every parameter is a literal
+of the generated source, ``exec``-ed once). From one :class:`Kernel` three functions
+are generated (:func:`compile_kernel`):
 
 * ``rhs(t, x, u) -> list``: ``dx/dt`` (the python-control convention), for tests and
   for :func:`plant.integrate.rk4_steps`;
@@ -24,7 +24,9 @@ literals instead of parameter fields, statements that depend only on the held in
 statement, e.g. the driver's reference angle) evaluated once per distinct stage time
 (``2n + 1`` times per tick, not ``4n``): RK4's second and third stages share a time,
 and the fourth stage's time is the next step's first. The sampled statement must
-therefore be a pure function of ``t``.
+therefore be a pure function of ``t``. Constants that multiply floats are best given
+as floats: CPython 3.11 specialises float × float, not int × float (the value is the
+same either way).
 
 Pure: no I/O.
 """
@@ -110,12 +112,13 @@ def fast_callable(fn: Callable[..., Any]) -> Callable[..., Any]:
     return fn
 
 
-def _stored_names(source: str) -> set[str]:
+@functools.lru_cache(maxsize=256)
+def _stored_names(source: str) -> frozenset[str]:
     names: set[str] = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
             names.add(node.id)
-    return names
+    return frozenset(names)
 
 
 @functools.lru_cache(maxsize=128)
@@ -327,14 +330,31 @@ class KernelFunctions:
     source: str
 
 
+_SourceKey = tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...], str,
+                   tuple[tuple[str, float], ...], str, str, tuple[str, ...], tuple[str, ...]]
+
+
+@functools.lru_cache(maxsize=64)
+def _sources(key: _SourceKey) -> tuple[tuple[str, str], ...]:
+    name, states, derivatives, inputs, body, consts, prelude, sampled, names, aux = key
+    k = Kernel(name, states, derivatives, inputs, body, dict(consts), prelude, sampled,
+               dict.fromkeys(names), aux)
+    c = dict(consts)
+    return (("rhs", substitute(k.rhs_source(), c)), ("tick", substitute(k.tick_source(), c)),
+            ("aux", substitute(k.aux_source(), c)))
+
+
 def compile_kernel(k: Kernel) -> KernelFunctions:
-    """Generate ``rhs``, ``tick`` and ``aux`` of ``k`` (constants as literals)."""
+    """Generate ``rhs``, ``tick`` and ``aux`` of ``k`` (constants as literals).
+
+    The sources depend on the statements and constants only, so they (and their
+    code objects) are cached; each call binds ``k.namespace`` anew.
+    """
+    key: _SourceKey = (k.name, tuple(k.states), tuple(k.derivatives), tuple(k.inputs), k.body,
+                       tuple(sorted(k.consts.items())), k.prelude, k.sampled,
+                       tuple(k.namespace), tuple(k.aux))
+    srcs = dict(_sources(key))
     ns = dict(k.namespace)
-    srcs = {
-        "rhs": substitute(k.rhs_source(), k.consts),
-        "tick": substitute(k.tick_source(), k.consts),
-        "aux": substitute(k.aux_source(), k.consts),
-    }
     fns = {name: compile_function(src, name, ns, f"<kernel {k.name} {name}>")
            for name, src in srcs.items()}
     return KernelFunctions(fns["rhs"], fns["tick"], fns["aux"], "\n".join(srcs.values()))
