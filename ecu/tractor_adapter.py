@@ -61,9 +61,7 @@ class AutosteerEcu:
     def invalid(self, name: str, t: float, reason: str) -> None:
         """A frame of input ``name`` that could not be decoded (e.g. wrong length)."""
         self.invalid_frames[name] = self.invalid_frames.get(name, 0) + 1
-        hook = getattr(self.controller, "on_invalid_frame", None)
-        if hook is not None:
-            hook(name, t, reason)
+        self.controller.on_invalid_frame(name, t, reason)
 
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One 10 ms control cycle; the valve command and the status when due."""
