@@ -464,7 +464,6 @@ class _Decision:
     cuts: list[int]
     alts: list[int]  # the other cuts (indices) that reproduce its frames, to try next
     first: list[can.Message] | None  # the frames of the likeliest cut
-    bias: float  # the read-time bias before the cycle
 
 
 def _resolve(
@@ -502,8 +501,6 @@ def _resolve(
     carry: Inputs = []
     resume: _Decision | None = None
     first: list[can.Message] | None = None
-    bias = 0.0  # how much later than estimated the ECU reads (a drifting receive clock)
-    bound = 0.5 * wide
     i = 0
 
     def state_before(i: int) -> EcuCore:
@@ -558,13 +555,12 @@ def _resolve(
             d, resume = resume, None
             carry = carries[i]
             pending = carry + cyc.logged
-            cuts, order, first, bias = d.cuts, d.alts, d.first, d.bias
+            cuts, order, first = d.cuts, d.alts, d.first
         else:
             carries[i] = carry
             pending = carry + cyc.logged
-            cuts = _candidates(pending, cyc.read + bias, slack)
+            cuts = _candidates(pending, cyc.read, slack)
             order, first = list(range(len(cuts))), None
-        bias_in = bias
         others: list[int] = []
         if i % _CHECKPOINT_CYCLES == 0 and i not in saved:
             saved[i] = _snapshot(core)
@@ -581,7 +577,7 @@ def _resolve(
             taken, others = attempt(saved[i], cyc, pending, cuts, order, recorded)
         if taken is None and i not in widened:
             widened.add(i)
-            more = [c for c in _candidates(pending, cyc.read + bias, wide) if c not in cuts]
+            more = [c for c in _candidates(pending, cyc.read, wide) if c not in cuts]
             if more:
                 if i not in saved:
                     saved[i] = state_before(i)
@@ -608,11 +604,9 @@ def _resolve(
         ci, core, out = taken
         if len(cuts) > 1:
             if others:
-                stack.append(_Decision(i, cuts, others, first, bias_in))
+                stack.append(_Decision(i, cuts, others, first))
             if first is not None:
                 firsts[i] = first
-            if i not in unresolved:
-                bias = _track_bias(bias, cyc.read, pending, cuts[ci], bound)
         for j in [j for j in saved if j < i - 2 * _BACKTRACK_CYCLES - _CHECKPOINT_CYCLES]:
             del saved[j]  # too far back to be needed again
         chosen[i] = ci
@@ -629,21 +623,6 @@ def _resolve(
     timing.first_unresolved = cycles[min(unresolved)].n if unresolved else None
     timing.ambiguous_cycles = len(firsts | {i: [] for i in unresolved})
     return plan, changed
-
-
-def _track_bias(bias: float, read: float, pending: Inputs, cut: int, bound: float) -> float:
-    """The read-time bias kept consistent with a decided cut: the ECU read after the
-    last frame it took in and before the first it left for the next cycle."""
-    est = read + bias
-    if cut > 0:
-        lo = float(pending[cut - 1][1].timestamp)
-        if est < lo:
-            est = lo + _READ_DELAY_S
-    if cut < len(pending):
-        hi = float(pending[cut][1].timestamp)
-        if est >= hi:
-            est = hi - _READ_DELAY_S
-    return max(-bound, min(bound, est - read))
 
 
 def _differing(rec: Recording, a: Sequence[can.Message], b: Sequence[can.Message]) -> set[str]:

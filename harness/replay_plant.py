@@ -87,6 +87,8 @@ class PlantReplayResult:
     wall_time_s : float
     tolerances : Tolerances
     note : str
+    unresolved_ticks : int
+        Realtime: ticks where no read of the ambiguous commands reproduced the truth.
     """
 
     comparison: Comparison
@@ -97,6 +99,7 @@ class PlantReplayResult:
     wall_time_s: float
     tolerances: Tolerances
     note: str = ""
+    unresolved_ticks: int = 0
 
     @property
     def status(self) -> int:
@@ -131,8 +134,13 @@ class PlantReplayResult:
             return (f"same: {truth} over {self.ticks} ticks "
                     f"({self.recording.mode.value}), {exact}")
         assert c.first is not None
-        return (f"different: {len(c.diverging())} signal(s)/column(s) out of tolerance; "
+        line = (f"different: {len(c.diverging())} signal(s)/column(s) out of tolerance; "
                 f"first divergence {c.first.describe()}")
+        if self.unresolved_ticks:
+            line += (f" — at {self.unresolved_ticks} tick(s) no read of the commands the log "
+                     "allows reproduced the truth: wall timing the log cannot settle, or a "
+                     "changed plant")
+        return line
 
 
 def _tick_count(rec: Recording, last_tick: int) -> int:
@@ -436,8 +444,10 @@ def replay_plant(
     if rec.mode is Mode.LOCKSTEP:
         n, commands, rows = _replay_lockstep(rec, core, comp)
         note = "lockstep: commands of tick k's answer latched for tick k+1"
+        unresolved = 0
     else:
         n, commands, rows, st = _replay_realtime(rec, core, comp)
+        unresolved = st["unresolved_ticks"]
         note = ("realtime: each command read at the first tick woken up after its receive "
                 f"stamp, at most {_QUEUE_LIMIT} frames a tick; at {st['ambiguous_ticks']} "
                 "tick(s) a command came between the wake-up and the plant's frames (read "
@@ -465,7 +475,7 @@ def replay_plant(
     return PlantReplayResult(
         comparison=comp.result(), recording=rec, ticks=n, commands=commands,
         truth_compared=truth_compared, wall_time_s=time.perf_counter() - started,
-        tolerances=tol, note=note)
+        tolerances=tol, note=note, unresolved_ticks=unresolved)
 
 
 def write_plant_verdict(result: PlantReplayResult, out_dir: Path) -> dict[str, Path]:
