@@ -164,6 +164,7 @@ def _judge_one(
     unit = max(c for c in (cycle, dtc_cycle, ctx.dt_s) if c is not None)
     # the first affected frame
     applied: int | None = None
+    until = f.until_s  # when the fault ends (None: with the run)
     if f.kind == "kill" and f.target in (ECU_TARGET, RECORDER_TARGET):
         t_first: float | None = f.start_s
     else:
@@ -173,6 +174,11 @@ def _judge_one(
         if not applied or t_first is None:
             problems.append("the fault never acted (no frame of the target in its window)")
             t_first = None
+        elif f.frames is not None and applied >= f.frames and rep is not None \
+                and rep.get("last_t_s") is not None and cycle is not None:
+            # a fault of N frames ends with its last one: the next frame is good again
+            end = float(rep["last_t_s"]) + cycle
+            until = end if until is None else min(until, end)
     # the expected DTC
     dtc = f.dtc
     if dtc is None and diag is not None:
@@ -210,8 +216,8 @@ def _judge_one(
             t_safe = _first(st_t, np.isin(st_v.astype(np.int64), list(diag.safe_states)),
                             t_first)
             safe = t_safe is not None
-        recovered, t_recovered = _recovery(f, scen, diag, dtc, bit, t_detect, dtc_t, dtc_v,
-                                           st_t, st_v, nodes)
+        recovered, t_recovered = _recovery(f, until, scen, diag, dtc, bit, t_detect, dtc_t,
+                                           dtc_v, st_t, st_v)
     # the judged parts
     if bit:
         lim = f.within_cycles
@@ -236,7 +242,6 @@ def _judge_one(
     if f.recover_after_frames is not None:
         m = f.recover_after_frames
         expect.append(f"recovery after {m} good frames")
-        until = f.until_s
         if recovered is not True:
             problems.append("no recovery" if recovered is False else
                             "no recovery to judge (the fault does not end or its DTC latches)")
@@ -256,7 +261,7 @@ def _judge_one(
             problems.append(f"the run did not end with {end_reason!r} ({end_text})")
     entry = {
         "index": i, "kind": f.kind, "target": f.target, "start_s": f.start_s,
-        "end_s": f.until_s, "dtc": dtc, "applied": applied, "first_affected_s": t_first,
+        "end_s": until, "dtc": dtc, "applied": applied, "first_affected_s": t_first,
         "detected": bool(detected), "detection_latency_cycles": latency,
         "detected_at_s": t_detect, "cycle_s": unit, "safe_state": bool(safe),
         "safe_state_at_s": t_safe, "recovered": recovered, "recovered_at_s": t_recovered,
@@ -278,12 +283,10 @@ def _clear_time(dtc_t: Array, dtc_v: Array, bit: int, after: float) -> float | N
 
 
 def _recovery(
-    f: FaultSpec, scen: Scenario, diag: Diagnosis | None, dtc: str | None, bit: int,
-    t_detect: float | None, dtc_t: Array, dtc_v: Array, st_t: Array, st_v: Array,
-    nodes: Mapping[str, Any],
+    f: FaultSpec, until: float | None, scen: Scenario, diag: Diagnosis | None, dtc: str | None,
+    bit: int, t_detect: float | None, dtc_t: Array, dtc_v: Array, st_t: Array, st_v: Array,
 ) -> tuple[bool | None, float | None]:
-    """Whether the ECU recovered after the window (None: nothing to recover or to judge)."""
-    until = f.until_s
+    """Whether the ECU recovered after the fault ended at ``until`` (None: nothing to judge)."""
     if diag is None or until is None or until >= scen.duration_s:
         return None, None
     run = np.isin(st_v.astype(np.int64), list(diag.run_states)) if diag.run_states else None

@@ -602,9 +602,9 @@ class FaultInjector:
             self.inner.send(bus, msgs, counted, t)  # SIL_Control: not a segment
             return
         body = list(msgs[:-1]) if marker is not None else list(msgs)
+        due = self._due(t)  # delayed and babbled frames were due before this send's own
         frames, lost = self._edit(body, t)
-        frames += self._due(t)
-        frames = _unique(frames)
+        frames = _unique([*due, *frames])
         self._tally(body, -1)
         if marker is None:
             kept = [m for m in frames if all(m is not x for x in lost)]

@@ -517,7 +517,8 @@ def _run_threads(
         ecu_thread: dict[str, threading.Thread] = {}
 
         def ecu_alive() -> bool:
-            th = ecu_thread.get("ecu")
+            """The first ECU thread (a restarted one is taken back by the plant itself)."""
+            th = ecu_thread.get("first")
             return th is None or th.is_alive()
 
         plant = PlantNode(buses["plant"], scen, lau.mode, lau.run_dir, stops["plant"],
@@ -537,7 +538,7 @@ def _run_threads(
         if ecu is not None:
             threads["ecu"] = threading.Thread(target=body, args=("ecu", ecu), name="ecu",
                                               daemon=True)
-            ecu_thread["ecu"] = threads["ecu"]
+            ecu_thread["first"] = threads["ecu"]
         for th in threads.values():
             th.start()
         done = threading.Event()
@@ -564,7 +565,6 @@ def _run_threads(
                     th = threading.Thread(target=body, args=("ecu", make_ecu(1)), name="ecu",
                                           daemon=True)
                     threads["ecu"] = th
-                    ecu_thread["ecu"] = th
                     th.start()
 
         w = threading.Thread(target=watch, name="interrupt-watch", daemon=True)

@@ -416,7 +416,8 @@ class Scenario:
         (``"duration_s"``). An entry of an array of tables is addressed by its
         index: ``"faults.0.kind"`` (``"faults.0"``: the whole entry); the index
         just past the end appends an entry (``"faults.0.kind"`` on a scenario
-        without faults creates its first one).
+        without faults creates its first one). A value of None removes the key
+        (its default applies again; TOML has no null).
 
         >>> s = load_scenario("eps-standstill-sine").with_values({"duration_s": 1.0})
         >>> s.duration_s
@@ -443,7 +444,10 @@ class Scenario:
             tab = data.setdefault(table, {})
             if not isinstance(tab, dict):
                 raise ScenarioError(f"override {key!r}: [{table}] is not a table")
-            tab[name] = value
+            if value is None:
+                tab.pop(name, None)
+            else:
+                tab[name] = value
         return scenario_from_dict(data, source=self.source)
 
     def to_dict(self) -> dict[str, Any]:
@@ -476,7 +480,10 @@ def _set_entry(data: dict[str, Any], table: str, index: int, name: str | None, v
     entry = arr[index]
     if not isinstance(entry, dict):
         raise ScenarioError(f"override {key!r}: [[{table}]] entry {index} is not a table")
-    entry[name] = value
+    if value is None:
+        entry.pop(name, None)
+    else:
+        entry[name] = value
 
 
 # ------------------------------------------------------------------------ loading

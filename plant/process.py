@@ -543,8 +543,8 @@ class PlantNode:
                     peer.close()
                     peer = _Peer(None, self.peer_timeout_s, self.clock)
                     self.result.ecu_restarts.append(
-                        {"lost_at_s": float(self.result.peer_lost_at_s or t),
-                         "rejoined_at_s": t})
+                        {"lost_at_s": round(float(self.result.peer_lost_at_s or t), 9),
+                         "rejoined_at_s": round(t, 9)})
                     self.result.peer_lost_at_s = None
                     self.result.unrecovered_losses -= 1
                     self.result.end_reason = "end of scenario"
@@ -603,6 +603,8 @@ class PlantNode:
             if self.stop.is_set():
                 return None
             msgs = waiter.wait(0.1, peer.fds())
+            if peer.alive is not None and not peer.alive():
+                return "ECU thread ended"  # a thread has no pidfd: asked on every wake-up
             if not msgs:
                 why = peer.gone()
                 if why is not None:

@@ -443,6 +443,7 @@ def tracking_metrics(tr: Mapping[str, np.ndarray], g: GuidanceSpec) -> dict[str,
     steps: list[dict[str, Any]] = []
     bounds = [float(p[0]) for p in g.set_points]
     ends = [*bounds[1:], g.sine_start_s if g.sine_start_s is not None else float(t[-1])]
+    ends = ends[:len(bounds)]  # a sine without set-points has no step
     prev = 0.0
     for (t0, a), t1 in zip(g.set_points, ends, strict=True):
         a = float(a)
