@@ -12,7 +12,7 @@ TAS_Torque     1 ms     hand torque in range, sensor status == 0       0-3, 14, 
 INV_Rotor      1 ms     rotor speed in range, angle finite, inverter   4-7, 16, 17
                         state one of 0, 1, 2
 VGW_Vehicle    10 ms    vehicle speed in range, wheel angle finite     8-11, 18, 19
-INV_Status     10 ms    inverter state 0 or 1, fault bits 0..3 == 0,   12, 13, 20-23
+INV_Status     10 ms    inverter state 0 or 1, fault bits 0..3, 5 == 0, 12, 13, 20-23
                         no fault bit above 5 (undefined)
 =============  =======  =============================================  =================
 
@@ -30,7 +30,7 @@ bit    name                   set when
 4-7    ROTOR_*                the same for INV_Rotor (speed range, finite angle)
 8-11   VEHICLE_*              the same for VGW_Vehicle (speed range, finite angle)
 12     INVERTER_FAULT         INV_Status state 2 (or a state the matrix does not
-                              define), fault bits 0..3 set or an undefined
+                              define), fault bits 0..3 or 5 set or an undefined
                               fault bit (6, 7), or INV_Rotor state 2
                               (INV_Status's "range")
 13     INV_STATUS_CRC         an INV_Status frame fails its CRC
@@ -157,9 +157,10 @@ INVALID_FRAME_REASONS = ("length", "range")
 payload length differs from the DBC: E2E ``ERROR``, the LENGTH bit) and
 ``"range"`` (a raw value outside the DBC's range: the input's range bit)."""
 
-INVERTER_FAULT_MASK = 0x0F
+INVERTER_FAULT_MASK = 0x2F
 """INV_Status InverterFault bits that are faults: 0 command timeout, 1 command CRC,
-2 command counter, 3 overcurrent (bit 4, voltage limit active, is not a fault)."""
+2 command counter, 3 overcurrent, 5 command length (the matrix's bit 5; bit 4, voltage
+limit active, is not a fault)."""
 
 _INVERTER_FAULT_BIT = int(Dtc.INVERTER_FAULT)
 _PLAUSIBILITY_BIT = int(Dtc.ROTOR_PLAUSIBILITY)
