@@ -420,6 +420,7 @@ class Diagnostics:
         "_hand_range",
         "_latched",
         "_rotor_range",
+        "_twist",
         "_vehicle_range",
         "inverter_status",
         "plausibility",
@@ -457,6 +458,7 @@ class Diagnostics:
         self._vehicle_range = p.vehicle_speed_range_kph
         self.plausibility = plausibility
         self._hand = 0.0
+        self._twist: float | None = None
         self._latched = 0
 
     @property
@@ -552,9 +554,16 @@ class Diagnostics:
         """
         lo, hi = self._hand_range
         ok = status == 0 and lo <= hand_torque_Nm <= hi  # False for NaN
-        usable = self.tas.on_frame(t, counter, crc_ok, ok)
+        tas = self.tas
+        usable = tas.on_frame(t, counter, crc_ok, ok)
         if usable:
             self._hand = hand_torque_Nm
+        # the torsion-bar twist of the rotor plausibility: the measured hand torque of a
+        # frame the E2E check passed and the sensor reports good, also beyond the support
+        # map's range (a torsion bar twisted that far is still measured); else unknown
+        st = tas.last_status
+        self._twist = (hand_torque_Nm if (st is _OK or st is _INITIAL) and status == 0
+                       and math.isfinite(hand_torque_Nm) else None)
         return usable
 
     def on_rotor(
@@ -599,8 +608,12 @@ class Diagnostics:
         Plausible: speed within ``vehicle_speed_range_kph``, steering-wheel angle
         finite. A usable frame also runs the rotor plausibility check, which
         latches ``ROTOR_PLAUSIBILITY`` on a confirmed violation; the check is
-        skipped (and restarts with a new reference) while TAS_Torque is not
-        valid, because the torsion-bar twist M_H/k_tb is then unknown.
+        skipped (and restarts with a new reference) while the torsion-bar twist
+        M_H/k_tb is unknown: the last TAS_Torque frame failed its E2E check or
+        reported a sensor fault, or a TAS_Torque DTC other than the range one is
+        set. A hand torque beyond the calibration range alone does not stop the
+        check: its value is still a measurement (a wrong rotor speed that kicks
+        the wheel would otherwise blind the very check that finds it).
         """
         lo, hi = self._vehicle_range
         ok = lo <= vehicle_speed_kph <= hi and math.isfinite(steering_wheel_angle_deg)
@@ -610,9 +623,11 @@ class Diagnostics:
         if pl is not None:
             tas = self.tas
             st = tas.last_status
-            # the twist term needs a valid, current hand torque at both ends of the interval
-            if usable and tas.dtc == 0 and (st is _OK or st is _INITIAL):
-                if pl.on_vehicle(t, steering_wheel_angle_deg, self._hand, veh.e2e.last_delta):
+            # the twist term needs a measured, current hand torque at both ends of the interval
+            twist = self._twist
+            if usable and twist is not None and not tas.dtc & ~tas.range_bit \
+                    and (st is _OK or st is _INITIAL):
+                if pl.on_vehicle(t, steering_wheel_angle_deg, twist, veh.e2e.last_delta):
                     self._latched |= _PLAUSIBILITY_BIT
             else:
                 pl.drop_reference()

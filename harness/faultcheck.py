@@ -18,8 +18,9 @@ frame it dropped, edited, delayed or added):
   10 ms cannot show a 1 ms latency);
 * **safe state**: a state frame at or after it in one of the system's safe
   states (for a killed ECU: the plant's actuator switched off);
-* **recovered** (faults that end before the run does, DTCs that are not
-  latched): the bit clears after the window and the ECU is back in a run state
+* **recovered** (faults that end before the run does and did not lead to a DTC
+  latched for the drive, e.g. a delayed rotor speed caught by the rotor
+  plausibility): the bit clears after the window and the ECU is back in a run state
   (a system without run states: the bit clearing is the recovery); with
   ``recover_after_frames = M`` the clearing must come with the M-th good frame
   (two cycles of slack either way, plus the DTC frame's cycle; realtime two more).
@@ -299,6 +300,10 @@ def _recovery(
         return None, None
     if not bit or t_detect is None or (dtc in diag.latched):
         return None, None
+    latched = sum(diag.bit(n) for n in diag.latched)
+    words = dtc_v.astype(np.int64)
+    if latched and np.any(((words & latched) != 0) & (dtc_t >= t_detect - 1e-9)):
+        return None, None  # the fault led to a DTC latched for the drive: no recovery due
     t_clear = _clear_time(dtc_t, dtc_v, bit, max(until, t_detect))
     if t_clear is None:
         return False, None
