@@ -12,7 +12,7 @@ TAS_Torque     1 ms     hand torque in range, sensor status == 0       0-3, 14, 
 INV_Rotor      1 ms     rotor speed in range, angle finite, inverter   4-7, 16, 17
                         state one of 0, 1, 2
 VGW_Vehicle    10 ms    vehicle speed in range, wheel angle finite     8-11, 18, 19
-INV_Status     10 ms    inverter state 0 or 1, fault bits 0..3 == 0,   12, 13, 20-23
+INV_Status     10 ms    inverter state 0 or 1, fault bits 0..3, 5 == 0, 12, 13, 20-23
                         no fault bit above 5 (undefined)
 =============  =======  =============================================  =================
 
@@ -30,7 +30,7 @@ bit    name                   set when
 4-7    ROTOR_*                the same for INV_Rotor (speed range, finite angle)
 8-11   VEHICLE_*              the same for VGW_Vehicle (speed range, finite angle)
 12     INVERTER_FAULT         INV_Status state 2 (or a state the matrix does not
-                              define), fault bits 0..3 set or an undefined
+                              define), fault bits 0..3 or 5 set or an undefined
                               fault bit (6, 7), or INV_Rotor state 2
                               (INV_Status's "range")
 13     INV_STATUS_CRC         an INV_Status frame fails its CRC
@@ -157,9 +157,10 @@ INVALID_FRAME_REASONS = ("length", "range")
 payload length differs from the DBC: E2E ``ERROR``, the LENGTH bit) and
 ``"range"`` (a raw value outside the DBC's range: the input's range bit)."""
 
-INVERTER_FAULT_MASK = 0x0F
+INVERTER_FAULT_MASK = 0x2F
 """INV_Status InverterFault bits that are faults: 0 command timeout, 1 command CRC,
-2 command counter, 3 overcurrent (bit 4, voltage limit active, is not a fault)."""
+2 command counter, 3 overcurrent, 5 command length (the matrix's bit 5; bit 4, voltage
+limit active, is not a fault)."""
 
 _INVERTER_FAULT_BIT = int(Dtc.INVERTER_FAULT)
 _PLAUSIBILITY_BIT = int(Dtc.ROTOR_PLAUSIBILITY)
@@ -419,6 +420,7 @@ class Diagnostics:
         "_hand_range",
         "_latched",
         "_rotor_range",
+        "_twist",
         "_vehicle_range",
         "inverter_status",
         "plausibility",
@@ -456,6 +458,7 @@ class Diagnostics:
         self._vehicle_range = p.vehicle_speed_range_kph
         self.plausibility = plausibility
         self._hand = 0.0
+        self._twist: float | None = None
         self._latched = 0
 
     @property
@@ -551,9 +554,16 @@ class Diagnostics:
         """
         lo, hi = self._hand_range
         ok = status == 0 and lo <= hand_torque_Nm <= hi  # False for NaN
-        usable = self.tas.on_frame(t, counter, crc_ok, ok)
+        tas = self.tas
+        usable = tas.on_frame(t, counter, crc_ok, ok)
         if usable:
             self._hand = hand_torque_Nm
+        # the torsion-bar twist of the rotor plausibility: the measured hand torque of a
+        # frame the E2E check passed and the sensor reports good, also beyond the support
+        # map's range (a torsion bar twisted that far is still measured); else unknown
+        st = tas.last_status
+        self._twist = (hand_torque_Nm if (st is _OK or st is _INITIAL) and status == 0
+                       and math.isfinite(hand_torque_Nm) else None)
         return usable
 
     def on_rotor(
@@ -598,8 +608,12 @@ class Diagnostics:
         Plausible: speed within ``vehicle_speed_range_kph``, steering-wheel angle
         finite. A usable frame also runs the rotor plausibility check, which
         latches ``ROTOR_PLAUSIBILITY`` on a confirmed violation; the check is
-        skipped (and restarts with a new reference) while TAS_Torque is not
-        valid, because the torsion-bar twist M_H/k_tb is then unknown.
+        skipped (and restarts with a new reference) while the torsion-bar twist
+        M_H/k_tb is unknown: the last TAS_Torque frame failed its E2E check or
+        reported a sensor fault, or a TAS_Torque DTC other than the range one is
+        set. A hand torque beyond the calibration range alone does not stop the
+        check: its value is still a measurement (a wrong rotor speed that kicks
+        the wheel would otherwise blind the very check that finds it).
         """
         lo, hi = self._vehicle_range
         ok = lo <= vehicle_speed_kph <= hi and math.isfinite(steering_wheel_angle_deg)
@@ -609,9 +623,11 @@ class Diagnostics:
         if pl is not None:
             tas = self.tas
             st = tas.last_status
-            # the twist term needs a valid, current hand torque at both ends of the interval
-            if usable and tas.dtc == 0 and (st is _OK or st is _INITIAL):
-                if pl.on_vehicle(t, steering_wheel_angle_deg, self._hand, veh.e2e.last_delta):
+            # the twist term needs a measured, current hand torque at both ends of the interval
+            twist = self._twist
+            if usable and twist is not None and not tas.dtc & ~tas.range_bit \
+                    and (st is _OK or st is _INITIAL):
+                if pl.on_vehicle(t, steering_wheel_angle_deg, twist, veh.e2e.last_delta):
                     self._latched |= _PLAUSIBILITY_BIT
             else:
                 pl.drop_reference()

@@ -18,8 +18,9 @@ frame it dropped, edited, delayed or added):
   10 ms cannot show a 1 ms latency);
 * **safe state**: a state frame at or after it in one of the system's safe
   states (for a killed ECU: the plant's actuator switched off);
-* **recovered** (faults that end before the run does, DTCs that are not
-  latched): the bit clears after the window and the ECU is back in a run state
+* **recovered** (faults that end before the run does and did not lead to a DTC
+  latched for the drive, e.g. a delayed rotor speed caught by the rotor
+  plausibility): the bit clears after the window and the ECU is back in a run state
   (a system without run states: the bit clearing is the recovery); with
   ``recover_after_frames = M`` the clearing must come with the M-th good frame
   (two cycles of slack either way, plus the DTC frame's cycle; realtime two more).
@@ -164,6 +165,7 @@ def _judge_one(
     unit = max(c for c in (cycle, dtc_cycle, ctx.dt_s) if c is not None)
     # the first affected frame
     applied: int | None = None
+    until = f.until_s  # when the fault ends (None: with the run)
     if f.kind == "kill" and f.target in (ECU_TARGET, RECORDER_TARGET):
         t_first: float | None = f.start_s
     else:
@@ -173,6 +175,11 @@ def _judge_one(
         if not applied or t_first is None:
             problems.append("the fault never acted (no frame of the target in its window)")
             t_first = None
+        elif f.frames is not None and applied >= f.frames and rep is not None \
+                and rep.get("last_t_s") is not None and cycle is not None:
+            # a fault of N frames ends with its last one: the next frame is good again
+            end = float(rep["last_t_s"]) + cycle
+            until = end if until is None else min(until, end)
     # the expected DTC
     dtc = f.dtc
     if dtc is None and diag is not None:
@@ -210,8 +217,8 @@ def _judge_one(
             t_safe = _first(st_t, np.isin(st_v.astype(np.int64), list(diag.safe_states)),
                             t_first)
             safe = t_safe is not None
-        recovered, t_recovered = _recovery(f, scen, diag, dtc, bit, t_detect, dtc_t, dtc_v,
-                                           st_t, st_v, nodes)
+        recovered, t_recovered = _recovery(f, until, scen, diag, dtc, bit, t_detect, dtc_t,
+                                           dtc_v, st_t, st_v)
     # the judged parts
     if bit:
         lim = f.within_cycles
@@ -236,7 +243,6 @@ def _judge_one(
     if f.recover_after_frames is not None:
         m = f.recover_after_frames
         expect.append(f"recovery after {m} good frames")
-        until = f.until_s
         if recovered is not True:
             problems.append("no recovery" if recovered is False else
                             "no recovery to judge (the fault does not end or its DTC latches)")
@@ -256,7 +262,7 @@ def _judge_one(
             problems.append(f"the run did not end with {end_reason!r} ({end_text})")
     entry = {
         "index": i, "kind": f.kind, "target": f.target, "start_s": f.start_s,
-        "end_s": f.until_s, "dtc": dtc, "applied": applied, "first_affected_s": t_first,
+        "end_s": until, "dtc": dtc, "applied": applied, "first_affected_s": t_first,
         "detected": bool(detected), "detection_latency_cycles": latency,
         "detected_at_s": t_detect, "cycle_s": unit, "safe_state": bool(safe),
         "safe_state_at_s": t_safe, "recovered": recovered, "recovered_at_s": t_recovered,
@@ -278,12 +284,10 @@ def _clear_time(dtc_t: Array, dtc_v: Array, bit: int, after: float) -> float | N
 
 
 def _recovery(
-    f: FaultSpec, scen: Scenario, diag: Diagnosis | None, dtc: str | None, bit: int,
-    t_detect: float | None, dtc_t: Array, dtc_v: Array, st_t: Array, st_v: Array,
-    nodes: Mapping[str, Any],
+    f: FaultSpec, until: float | None, scen: Scenario, diag: Diagnosis | None, dtc: str | None,
+    bit: int, t_detect: float | None, dtc_t: Array, dtc_v: Array, st_t: Array, st_v: Array,
 ) -> tuple[bool | None, float | None]:
-    """Whether the ECU recovered after the window (None: nothing to recover or to judge)."""
-    until = f.until_s
+    """Whether the ECU recovered after the fault ended at ``until`` (None: nothing to judge)."""
     if diag is None or until is None or until >= scen.duration_s:
         return None, None
     run = np.isin(st_v.astype(np.int64), list(diag.run_states)) if diag.run_states else None
@@ -296,6 +300,10 @@ def _recovery(
         return None, None
     if not bit or t_detect is None or (dtc in diag.latched):
         return None, None
+    latched = sum(diag.bit(n) for n in diag.latched)
+    words = dtc_v.astype(np.int64)
+    if latched and np.any(((words & latched) != 0) & (dtc_t >= t_detect - 1e-9)):
+        return None, None  # the fault led to a DTC latched for the drive: no recovery due
     t_clear = _clear_time(dtc_t, dtc_v, bit, max(until, t_detect))
     if t_clear is None:
         return False, None
