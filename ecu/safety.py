@@ -40,9 +40,13 @@ bounds:
     ω_rm against the steering-wheel rate: between two VGW_Vehicle frames the
     mean rotor speed times the gear ratio i must match the rate of the
     steering-pinion angle θ_p = θ_sw − M_H/k_tb (steering-wheel angle minus the
-    torsion-bar twist), within ``tol + ratio·|rate|``. ``rotor_plausibility_checks``
-    consecutive violations latch ``ROTOR_PLAUSIBILITY`` (a hard fault: without a
-    trusted ω_rm the field cannot be oriented).
+    torsion-bar twist), within ``tol + ratio·|rate|``. A counter of consecutive
+    violations (AUTOSAR-style counter debouncing) latches ``ROTOR_PLAUSIBILITY``
+    (a hard fault: without a trusted ω_rm the field cannot be oriented) when it
+    reaches ``rotor_plausibility_checks``: a violation adds 1, a gross one (error
+    above ``rotor_plausibility_gross_factor`` × the tolerance) adds 2, a plausible
+    interval resets it. So a rotor speed far off (stuck, or of the wrong sign at
+    speed) is found in two intervals, a marginal error only in three in a row.
 
 :class:`DutyLimiter` (tractor ECU, :class:`ecu.autosteer.AutosteerController`)
     on the signed valve duty d = duty_B − duty_A: ``|d| <= max_duty`` in every
@@ -89,7 +93,8 @@ class EpsSafetyParams:
     torsion_bar_stiffness_Nm_rad          N·m/rad    k_tb: twist = M_H / k_tb
     rotor_plausibility_tolerance_rad_s    rad/s      absolute tolerance at the steering wheel
     rotor_plausibility_tolerance_ratio    –          relative tolerance (of the larger rate)
-    rotor_plausibility_checks             –          consecutive violations → DTC
+    rotor_plausibility_checks             –          debounce count of violations → DTC
+    rotor_plausibility_gross_factor       –          error / tolerance of a gross violation
     ====================================  =========  ======================================
 
     Defaults are the ``eps`` calibration (``ecu/calibrations/eps.toml``, where
@@ -105,6 +110,7 @@ class EpsSafetyParams:
     rotor_plausibility_tolerance_rad_s: float = 0.5
     rotor_plausibility_tolerance_ratio: float = 0.25
     rotor_plausibility_checks: int = 3
+    rotor_plausibility_gross_factor: float = 2.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -133,6 +139,11 @@ class EpsSafetyParams:
             raise ValueError(
                 f"EpsSafetyParams.rotor_plausibility_checks must be an integer within [1, 100], "
                 f"got {n!r}"
+            )
+        g = self.rotor_plausibility_gross_factor
+        if not (math.isfinite(g) and g > 1.0):
+            raise ValueError(
+                f"EpsSafetyParams.rotor_plausibility_gross_factor must be > 1, got {g!r}"
             )
 
 
@@ -311,14 +322,21 @@ class RotorPlausibility:
     False
     >>> interval(0.01, math.degrees(0.01), 20.0)  # 20 rad/s · 0.05 = 1 rad/s: plausible
     False
-    >>> # the wheel keeps turning at 1 rad/s, the rotor speed changes sign: 3 violations
-    >>> [interval(0.01 * k, math.degrees(0.01 * k), -20.0) for k in (2, 3, 4)]
+    >>> # the wheel keeps turning at 1 rad/s, the rotor says 0: 1 against 0.75, 3 violations
+    >>> [interval(0.01 * k, math.degrees(0.01 * k), 0.0) for k in (2, 3, 4)]
     [False, False, True]
+    >>> pl = RotorPlausibility(EpsSafetyParams(), 0.05, 0.001, 0.01)
+    >>> pl.on_rotor(20.0); pl.on_vehicle(0.0, 0.0, 0.0, 0)
+    False
+    >>> # the rotor speed changes sign: 2 against 0.75, gross (> 2.5 x): counted twice
+    >>> [interval(0.01 * k, math.degrees(0.01 * k), -20.0) for k in (1, 2)]
+    [False, True]
     """
 
     __slots__ = (
         "_acc",
         "_broken",
+        "_gross",
         "_i",
         "_k",
         "_n",
@@ -344,6 +362,7 @@ class RotorPlausibility:
         self._tol = p.rotor_plausibility_tolerance_rad_s
         self._ratio = p.rotor_plausibility_tolerance_ratio
         self._need = p.rotor_plausibility_checks
+        self._gross = p.rotor_plausibility_gross_factor
         self._i = float(gear_ratio)
         self._rot_dt = float(rotor_cycle_s)
         self._veh_dt = float(vehicle_cycle_s)
@@ -413,7 +432,7 @@ class RotorPlausibility:
         self.last_tolerance_rad_s = tol
         if err > tol:
             self.violations += 1
-            self._run += 1
+            self._run += 2 if err > self._gross * tol else 1
             return self._run >= self._need
         self._run = 0
         return False

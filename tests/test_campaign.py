@@ -751,6 +751,37 @@ def test_bundled_campaign_passes(tmp_path: Path) -> None:
     assert res.summary["passed"] == 15
 
 
+@pytest.mark.slow
+@pytest.mark.multiprocess
+def test_bundled_fault_campaign_sample_same_table_on_pool_and_dask(tmp_path: Path) -> None:
+    """The bundled fault campaign, 2 variants of each sweep: its floors, the same table."""
+    pytest.importorskip("distributed", reason="the dask extra (in the test extra) is missing")
+    import re
+
+    from steer_sil.harness import campaigns as bundled_specs
+
+    bundled = Path(bundled_specs.__file__).resolve().parent / "fault-injection.toml"
+    text, n = re.subn(r"(?m)^samples = \d+", "samples = 2", bundled.read_text("utf-8"))
+    assert n >= 10  # every sweep cut to two variants
+    text = text.replace('name = "fault-injection"', 'name = "fault-injection-sample"', 1)
+    spec_path = tmp_path / "fault-injection-sample.toml"
+    spec_path.write_text(text, encoding="utf-8")
+    pool = run_campaign(load_campaign(spec_path), out_dir=tmp_path / "pool", jobs=2,
+                        progress=False)
+    assert pool.status == 0, pool.summary["verdict"]
+    f = pool.summary["faults"]
+    assert f["fault_runs"] > 0 and f["clean_runs"] > 0, f
+    script = tmp_path / "dask_campaign.py"
+    script.write_text(DASK_SCRIPT, encoding="utf-8")
+    scratch = tmp_path / "dask-scratch"
+    proc = subprocess.run([sys.executable, str(script), str(spec_path), str(tmp_path / "dask"),
+                           str(scratch)], capture_output=True, text=True, timeout=1800,
+                          cwd=tmp_path, env={**os.environ, "DASK_TEMPORARY_DIRECTORY": str(scratch)})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (tmp_path / "dask" / "results.csv").read_bytes() == \
+        (tmp_path / "pool" / "results.csv").read_bytes()
+
+
 def test_docs_spec_example_is_valid(tmp_path: Path) -> None:
     """The spec in docs/campaigns.md's reference section loads and expands."""
     docs = Path(__file__).resolve().parents[1] / "docs" / "campaigns.md"

@@ -151,26 +151,44 @@ def test_twist_is_compensated_anti_test() -> None:
 
 
 @pytest.mark.parametrize(
-    ("factor", "rate"), [(-1.0, 1.0), (0.0, 1.0), (2.0, 2.0), (1.0, 0.0)],
-    ids=["sign", "stuck-at-zero", "scale-x2", "still"],
+    ("factor", "rate", "checks"), [(-1.0, 1.0, 2), (0.0, 1.0, 3), (2.0, 2.0, 3), (1.0, 0.0, 0)],
+    ids=["sign-gross", "stuck-at-zero", "scale-x2", "still"],
 )  # fmt: skip
-def test_implausible_rotor_speed_detected_after_three_checks(factor: float, rate: float) -> None:
+def test_implausible_rotor_speed_detected_after_three_checks_or_two_gross_ones(
+        factor: float, rate: float, checks: int) -> None:
     pl = fresh()
     out = drive(pl, rate, rotor_factor=factor, n=5)
     if rate == 0.0:
         assert not any(out)  # nothing moves: nothing to see
         return
-    assert out[:3] == [False, False, False]  # out[0] only sets the reference
-    assert out[3] and pl.violations >= 3
-    assert pl.last_error_rad_s > pl.last_tolerance_rad_s
+    # out[0] only sets the reference; a marginal violation counts 1 (3 latch), a gross one
+    # (error above 2.5 x the tolerance: the wrong sign at 1 rad/s, 2.0 against 0.75) counts 2
+    assert out[:checks] == [False] * checks
+    assert out[checks] and pl.violations >= checks
+    ratio = pl.last_error_rad_s / pl.last_tolerance_rad_s
+    assert ratio > P.rotor_plausibility_gross_factor if checks == 2 else 1.0 < ratio < 2.5
 
 
 def test_a_violation_needs_consecutive_checks() -> None:
     pl = fresh()
-    for _ in range(4):
-        assert not any(drive(pl, 2.0, rotor_factor=-1.0, n=2))  # 2 violations, then a reset
+    for _ in range(4):  # stuck at zero at 2 rad/s: error 2.0 against 1.0, marginal
+        assert not any(drive(pl, 2.0, rotor_factor=0.0, n=2))  # 2 violations, then a reset
         assert not any(drive(pl, 2.0, n=2))
     assert pl.violations == 8
+
+
+def test_a_gross_violation_counts_twice_and_a_plausible_interval_resets() -> None:
+    pl = fresh()  # drive(..., n=1): a reference and one check
+    assert not any(drive(pl, 2.0, rotor_factor=-1.0, n=1))  # one gross violation: 2 of 3
+    assert not any(drive(pl, 2.0, n=1))  # plausible: back to 0
+    assert not any(drive(pl, 2.0, rotor_factor=0.0, n=1))  # a marginal one (2.0/1.0): 1, then
+    assert drive(pl, 2.0, rotor_factor=-1.0, n=1)[1]  # a gross one: 1 + 2 = 3, latched
+    assert pl.violations == 3
+
+
+def test_gross_factor_is_checked() -> None:
+    with pytest.raises(ValueError, match=r"rotor_plausibility_gross_factor must be > 1, got 1\.0"):
+        EpsSafetyParams(rotor_plausibility_gross_factor=1.0)
 
 
 def test_gaps_and_mismatched_intervals_are_skipped() -> None:

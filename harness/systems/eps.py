@@ -414,14 +414,17 @@ class EpsSystem:
         c = scen.criteria_as(EpsCriteria)
         tr = data.truth
         cal = self.calibration(scen)
-        tracking = torque_tracking(data, ctx)
+        windows = [(f.start_s, scen.duration_s if f.until_s is None else f.until_s)
+                   for f in scen.faults]
+        tracking = torque_tracking(data, ctx, fault_windows=windows)
         hand_peak = peak(tr, "hand_torque_Nm")
         lo, hi = cal.intended_hand_torque_Nm
         out: list[Criterion] = []
         if scen.ecu_options_as(EpsEcuOptions).assist:
             value = tracking["rms_error_of_peak"]
             out.append(Criterion(
-                "torque_tracking", "RMS(air-gap torque − m*_E) / peak |m*_E| while assisting",
+                "torque_tracking", "RMS(air-gap torque − m*_E) / peak |m*_E| while assisting"
+                + (" (outside the fault windows)" if windows else ""),
                 value, c.torque_tracking_rms_max,
                 value is not None and value <= c.torque_tracking_rms_max,
                 note=tracking.get("note", "")))
@@ -540,7 +543,9 @@ def peak(truth: Mapping[str, np.ndarray], column: str) -> float | None:
     return float(np.max(np.abs(values)))
 
 
-def torque_tracking(data: RunData, ctx: RunContext) -> dict[str, Any]:
+def torque_tracking(
+    data: RunData, ctx: RunContext, fault_windows: Sequence[tuple[float, float]] = ()
+) -> dict[str, Any]:
     """RMS torque-tracking error over the assisted phase.
 
     For every ``ECU_Status`` sample taken while the ECU is in ASSIST, the plant's
@@ -548,6 +553,11 @@ def torque_tracking(data: RunData, ctx: RunContext) -> dict[str, Any]:
     command is realised: two ticks later in lockstep (the command computed at
     tick k is applied over tick k+1, so its torque stands at the end of that
     tick) and 1.5 ticks after the status frame was received in realtime.
+
+    Samples inside a fault window (``fault_windows``: simulated start and end, s,
+    of each ``[[faults]]`` entry) are not counted: what a fault does to the torque
+    until the ECU detects it is judged by that fault's own criterion (its DTC and
+    safe state within N cycles), not by the tracking of the fault-free assist.
     """
     from steer_sil.harness.node import Mode
 
@@ -557,8 +567,14 @@ def torque_tracking(data: RunData, ctx: RunContext) -> dict[str, Any]:
     none = {"samples": 0, "rms_error_Nm": None, "peak_ref_Nm": None,
             "rms_error_of_peak": None}
     mask = state == STATE_ASSIST
+    if fault_windows and tr and "t_s" in tr and st_t.size:
+        sim = st_t if ctx.mode is Mode.LOCKSTEP else np.interp(
+            st_t, tr["wall_time_s"], tr["t_s"])
+        for lo, hi in fault_windows:
+            mask = mask & ~((sim >= lo) & (sim <= hi))
     if not tr or "air_gap_torque_Nm" not in tr or not mask.any():
-        return {**none, "note": "no ECU_Status sample in ASSIST"}
+        return {**none, "note": "no ECU_Status sample in ASSIST"
+                + (" outside the fault windows" if fault_windows else "")}
     ref = motor[mask]
     dt = ctx.dt_s
     if ctx.mode is Mode.LOCKSTEP:
