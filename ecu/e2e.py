@@ -318,7 +318,7 @@ class E2EMonitor:
             ``counter`` outside 0..15.
         """
         _check_counter(counter)
-        self._last_rx_t = t
+        self._last_rx_t = max(self._last_rx_t, t)
         self._nnd = 0
         if not crc_ok:
             self.crc_errors += 1
@@ -339,7 +339,7 @@ class E2EMonitor:
             status = E2EStatus.OK
             self.last_delta = delta
         self.ok_frames += 1
-        self._last_valid_t = float(t)
+        self._last_valid_t = max(self._last_valid_t, float(t))
         self._in_timeout = False
         return status
 
@@ -351,7 +351,7 @@ class E2EMonitor:
         and the timeout are untouched, the ``NONEWDATA`` count restarts (a frame
         did arrive).
         """
-        self._last_rx_t = t
+        self._last_rx_t = max(self._last_rx_t, t)
         self._nnd = 0
         self.length_errors += 1
         return E2EStatus.LENGTH_ERROR
@@ -361,7 +361,7 @@ class E2EMonitor:
 
         Restarts the ``NONEWDATA`` count only (nothing else is known of it).
         """
-        self._last_rx_t = t
+        self._last_rx_t = max(self._last_rx_t, t)
         self._nnd = 0
 
     def no_new_data(self, t: float) -> int:
@@ -382,6 +382,24 @@ class E2EMonitor:
         self._nnd = missed
         self.no_new_data_cycles += new
         return new
+
+    def suspend(self, duration_s: float, t: float) -> None:
+        """The receiver itself did not run for ``duration_s`` (s) before ``t`` (s).
+
+        Its silence over that time is not the sender's (on a stalled host both
+        stop at once): the timeout and the ``NONEWDATA`` count are moved on by
+        the absence, at most to ``t``.
+
+        >>> mon = E2EMonitor("MotorCmd", cycle_s=0.001)
+        >>> mon.on_frame(0.010, 1, True).name
+        'INITIAL'
+        >>> mon.suspend(0.030, 0.045)  # the receiver was away 30 ms
+        >>> mon.check_timeout(0.0425), mon.check_timeout(0.0436)
+        (False, True)
+        """
+        d = max(0.0, float(duration_s))
+        self._last_valid_t = max(self._last_valid_t, min(t, self._last_valid_t + d))
+        self._last_rx_t = max(self._last_rx_t, min(t, self._last_rx_t + d))
 
     def check_timeout(self, t: float) -> bool:
         """True while no usable frame arrived for more than the timeout before ``t``.

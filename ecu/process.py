@@ -52,7 +52,7 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.clock import RealtimeLoop
+from steer_sil.harness.clock import OwnStalls, RealtimeLoop
 from steer_sil.harness.codec import Codec, CodecError
 from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.lockstep import (
@@ -331,6 +331,7 @@ class EcuResult:
     timing: dict[str, Any] = field(default_factory=dict)
     incarnation: int = 0
     faults: list[dict[str, Any]] = field(default_factory=list)
+    own_stalls: dict[str, float | int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -585,14 +586,24 @@ class EcuNode:
         limit = max(16, 8 * len(core.inputs))
         run_t0: float | None = None
         epoch0 = 0.0
+        d0 = 0.0
         last_rx = self.clock()
         first = True
+        # the ECU software runs on node time: it stands still while this process
+        # itself was not running (clock.OwnStalls), so that its input timeouts count
+        # only the time it could see frames; the bus schedule stays on the clock
+        stalls = OwnStalls(period / self.pace, self.pace)
+        self.result.own_stalls = stalls.to_dict()
+        last_c = -math.inf
         while not self.stop.is_set():
             info = rt.sched.wait_next()
             if first:
                 epoch0 = time.time() - (time.perf_counter() - info.deadline)
+                d0 = info.deadline
                 first = False
+            stalls.wake(epoch0 + (info.wake - d0), time.thread_time(), info.idle_s)
             t = info.k * period
+            t_c = t - stalls.warp_s
             self.now = t - run_t0 if run_t0 is not None else -1.0
             if run_t0 is not None:
                 self._maybe_die(t - run_t0)
@@ -609,11 +620,16 @@ class EcuNode:
                 if self._is_stop(msg):
                     self.result.end_reason = "SIL_Control stop received"
                     return
-                arrival = t
+                arrival = t_c
                 if msg.timestamp:
-                    arrival = min(t, (float(msg.timestamp) - epoch0) * self.pace)
+                    stamp = float(msg.timestamp)
+                    arrival = min(t_c, max(last_c, (stamp - epoch0) * self.pace
+                                           - stalls.warp_at(stamp)))
+                last_c = arrival
                 if core.feed(msg, arrival) and run_t0 is None:
                     run_t0 = t  # the run starts with the plant's first frame
-            self._send(core.cycle(t, core.schedule.due_on_clock(t)))
+            self._send(core.cycle(t_c, core.schedule.due_on_clock(t)))
             self.result.cycles += 1
+            if stalls.count != self.result.own_stalls["count"]:
+                self.result.own_stalls = stalls.to_dict()
             rt.work.record(time.perf_counter() - info.wake)

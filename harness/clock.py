@@ -27,7 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "RealtimeLoop","RealtimeScheduler", "TickInfo", "TimingStats", "try_realtime_priority"]
+    "OwnStalls", "RealtimeLoop", "RealtimeScheduler", "TickInfo", "TimingStats",
+    "try_realtime_priority"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +51,9 @@ class TickInfo:
     skipped
         Number of deadlines skipped right before this tick (0 unless ``overran``, or
         on tick 0 when an explicit ``start`` had already passed).
+    idle_s
+        How long the scheduler meant to sleep before this tick (from the call of
+        :meth:`~RealtimeScheduler.wait_next` to the deadline less the spin), s.
     """
 
     k: int
@@ -58,6 +62,7 @@ class TickInfo:
     lateness_s: float
     overran: bool
     skipped: int
+    idle_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -231,6 +236,7 @@ class RealtimeScheduler:
                 self.overruns_scheduling += 1
             self.skipped += skipped
         wake_sleep = deadline - self.spin_s
+        idle = max(0.0, wake_sleep - now)
         if now < wake_sleep:
             self._sleep(wake_sleep - now)
         now = self._clock()
@@ -243,7 +249,7 @@ class RealtimeScheduler:
         self.count += 1
         self._next_k = k + 1
         self._prev_wake = now
-        return TickInfo(k, deadline, now, lateness, overran, skipped)
+        return TickInfo(k, deadline, now, lateness, overran, skipped, idle)
 
     def stats(self) -> TimingStats:
         """Timing statistics so far (lateness in µs)."""
@@ -410,3 +416,98 @@ class RealtimeLoop:
             "lateness_max_us": st.max_us,
             **self.work.stats(),
         }
+
+
+class OwnStalls:
+    """The times a realtime node itself was not running, and the time its software saw.
+
+    A node that did not run for a while (the host did not schedule it: a
+    virtual machine's vCPU taken away, another process on its core) cannot tell
+    whether its peers were silent over that time or stopped with it: on a
+    shared or virtualised host the whole machine stalls at once. It must not
+    take that silence for a lost peer (a slow peer is waited for). This class
+    measures the node's own absences and maps wall time to *node time*, which
+    stands still while the node was away, like an ECU halted and resumed: a
+    timeout counted in node time only counts the time the node was there to
+    see frames.
+
+    Between two wake-ups the loop thread either ran (its CPU time), slept as
+    its schedule meant to, or was away: ``away = wall − CPU − planned sleep``.
+    Slow work of its own is not an absence (the thread ran); an absence is
+    counted when it exceeds ``threshold`` periods. Frames stamped inside an
+    absence map to its start.
+
+    Parameters
+    ----------
+    period_s : float
+        The node's period, s of wall time.
+    pace : float
+        Simulated seconds per wall second.
+    threshold : float
+        Smallest absence counted, in periods.
+
+    Examples
+    --------
+    >>> st = OwnStalls(0.001, 1.0)
+    >>> st.wake(10.000, 5.0, 0.0), st.wake(10.001, 5.0002, 0.0008), st.warp_s
+    (0.0, 0.0, 0.0)
+    >>> # 11 ms between wake-ups: 0.2 ms running, 0.8 ms of planned sleep, 10 ms away
+    >>> round(st.wake(10.012, 5.0004, 0.0008), 6)
+    0.01
+    >>> st.count, round(st.warp_s, 6)
+    (1, 0.01)
+    >>> round(st.warp_at(10.0005), 6), round(st.warp_at(10.005), 6), round(st.warp_at(10.013), 6)
+    (0.0, 0.003, 0.01)
+    >>> st.wake(10.025, 5.0134, 0.0)  # 13 ms of work of its own: not an absence
+    0.0
+    """
+
+    __slots__ = ("_keep", "_pace", "_prev", "_spans", "_threshold", "count", "max_s",
+                 "total_s", "warp_s")
+
+    def __init__(self, period_s: float, pace: float = 1.0, threshold: float = 0.5) -> None:
+        self._pace = float(pace)
+        self._threshold = float(threshold) * float(period_s)
+        self._prev: tuple[float, float] | None = None
+        self._spans: list[tuple[float, float, float]] = []  # (start, end, warp before)
+        self._keep = 64
+        self.count = 0
+        self.total_s = 0.0
+        self.max_s = 0.0
+        self.warp_s = 0.0
+
+    def wake(self, wall_s: float, cpu_s: float, idle_s: float) -> float:
+        """The loop woke up at ``wall_s`` (s) with its thread's CPU time ``cpu_s`` (s).
+
+        ``idle_s`` is the sleep the schedule meant before this wake-up
+        (:attr:`TickInfo.idle_s`). Returns the absence this wake-up ends (s of
+        wall time; 0.0 when none).
+        """
+        prev = self._prev
+        self._prev = (wall_s, cpu_s)
+        if prev is None:
+            return 0.0
+        away = (wall_s - prev[0]) - (cpu_s - prev[1]) - idle_s
+        if away <= self._threshold:
+            return 0.0
+        self._spans.append((wall_s - away, wall_s, self.warp_s))
+        if len(self._spans) > self._keep:
+            del self._spans[0]
+        self.warp_s += away * self._pace
+        self.count += 1
+        self.total_s += away
+        self.max_s = max(self.max_s, away)
+        return away
+
+    def warp_at(self, wall_s: float) -> float:
+        """Node time lost to absences up to the wall time ``wall_s``, simulated s."""
+        for start, end, before in reversed(self._spans):
+            if wall_s >= end:
+                return before + (end - start) * self._pace
+            if wall_s > start:
+                return before + (wall_s - start) * self._pace
+        return self._spans[0][2] if self._spans else self.warp_s
+
+    def to_dict(self) -> dict[str, float | int]:
+        """Count, total and longest absence (s) for the node's report."""
+        return {"count": self.count, "total_s": self.total_s, "max_s": self.max_s}

@@ -50,7 +50,7 @@ from typing import IO, Any
 import can
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
-from steer_sil.harness.clock import RealtimeLoop
+from steer_sil.harness.clock import OwnStalls, RealtimeLoop
 from steer_sil.harness.codec import Codec, CodecError
 from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.lockstep import (
@@ -245,6 +245,7 @@ class PlantResult:
     unrecovered_losses: int = 0
     peer_lost_at_s: float | None = None
     command_timeouts: int = 0
+    own_stalls: dict[str, float | int] = field(default_factory=dict)
     command_crc_errors: int = 0
     command_sequence_errors: int = 0
     command_repeats: int = 0
@@ -695,6 +696,8 @@ class PlantNode:
         core.frames(0, [])
         for m in recv_ready(self.bus):
             self._rt_receive(m, 0.0, 0.0)
+        stalls = OwnStalls(period, self.pace)
+        self.result.own_stalls = stalls.to_dict()
         with RealtimeLoop(period, self.rt_priority, max(1, self.n_ticks)) as rt:
             epoch0 = 0.0
             try:
@@ -707,6 +710,12 @@ class PlantNode:
                         epoch0 = time.time() - (time.perf_counter() - info.deadline)
                     t = k * dt
                     self.now = t
+                    away = stalls.wake(info.wake, time.thread_time(), info.idle_s)
+                    if away:
+                        # the plant itself did not run: the ECU's silence over that
+                        # time (up to this tick's lateness) is not a lost command
+                        core.monitor.suspend(away * self.pace, t + info.lateness_s * self.pace)
+                        self.result.own_stalls = stalls.to_dict()
                     msgs = recv_ready(self.bus, limit)
                     if len(msgs) == limit:
                         self.result.backlog_cycles += 1

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import doctest
 import math
 from typing import Any
 
 import pytest
 
-from steer_sil.harness.clock import RealtimeScheduler, try_realtime_priority
+import steer_sil.harness.clock
+from steer_sil.ecu.e2e import E2EMonitor
+from steer_sil.harness.clock import OwnStalls, RealtimeScheduler, try_realtime_priority
 
 PERIOD = 1e-3
 
@@ -214,3 +217,51 @@ def test_invalid_parameters(kwargs: dict[str, float], message: str) -> None:
 def test_try_realtime_priority_rejects_bad_priority() -> None:
     with pytest.raises(ValueError, match=r"SCHED_FIFO priority must be in 1\.\.99, got 0"):
         try_realtime_priority(0)
+
+
+def test_clock_doctests() -> None:
+    assert doctest.testmod(steer_sil.harness.clock).failed == 0
+
+
+def test_own_stalls_count_absence_not_slow_work_nor_planned_sleep() -> None:
+    st = OwnStalls(0.001, pace=0.5)  # a 1 ms wall period at half speed
+    wall, cpu = 100.0, 1.0
+    assert st.wake(wall, cpu, 0.0) == 0.0
+    for _ in range(50):  # on time: 0.2 ms of work, 0.8 ms of sleep
+        wall += 0.001
+        cpu += 0.0002
+        assert st.wake(wall, cpu, 0.0008) == 0.0
+    wall += 0.004  # 4 ms of its own work: the thread ran
+    cpu += 0.004
+    assert st.wake(wall, cpu, 0.0) == 0.0
+    wall += 0.0012  # late by 0.4 periods: ordinary lateness, below the threshold
+    cpu += 0.0002
+    assert st.wake(wall, cpu, 0.0006) == 0.0
+    start = wall
+    wall += 0.030  # away 29 ms (0.2 ms ran, 0.8 ms meant sleep)
+    cpu += 0.0002
+    away = st.wake(wall, cpu, 0.0008)
+    assert away == pytest.approx(0.029)
+    assert st.count == 1 and st.warp_s == pytest.approx(0.0145)  # simulated s at pace 0.5
+    assert st.warp_at(start) == 0.0 and st.warp_at(wall) == pytest.approx(0.0145)
+    assert st.warp_at(wall - 0.029 + 0.010) == pytest.approx(0.005)  # inside: node time stood still
+    assert st.to_dict() == {"count": 1, "total_s": pytest.approx(0.029),
+                            "max_s": pytest.approx(0.029)}
+
+
+def test_a_suspended_monitor_times_out_only_after_the_receivers_absence() -> None:
+    mon = E2EMonitor("MotorCmd", cycle_s=0.001, timeout_cycles=3)
+    assert mon.on_frame(0.100, 0, True).usable
+    # the receiver was away 20 ms until 0.121 s: no timeout for its own absence
+    mon.suspend(0.020, 0.121)
+    assert not mon.check_timeout(0.1225)
+    # a frame read now that had arrived before the absence does not undo it
+    assert mon.on_frame(0.1005, 1, True).usable
+    assert not mon.check_timeout(0.1235)
+    # and the sender silent while the receiver runs: timed out 3 cycles (+ tolerance) on
+    assert mon.check_timeout(0.1245)
+    # an absence never moves the reference past the receiver's present
+    mon2 = E2EMonitor("MotorCmd", cycle_s=0.001, timeout_cycles=3)
+    mon2.on_frame(0.0, 0, True)
+    mon2.suspend(1.0, 0.005)
+    assert not mon2.check_timeout(0.008) and mon2.check_timeout(0.0091)

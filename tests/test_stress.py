@@ -18,15 +18,27 @@ The pace is the one this host keeps right now (:mod:`steer_sil.harness.pacing`,
 the trivial sender and the plant alone on the same bus, as in the vcan VM):
 the product's timing criteria are judged at that pace, never loosened. The
 figures are printed (``STRESS ...``).
+
+A host can stall every process at once (a virtual machine's vCPUs taken away by
+its hypervisor: here several times a minute, for 1-36 ms, seen by a bare
+``SCHED_FIFO`` loop on each core). No sender keeps a cycle through that, so the
+background-load test runs a *witness* on each CPU during the run: a
+``SCHED_FIFO`` process (priority above the nodes') that only sleeps to 1 ms
+deadlines and records every wake-up later than 0.5 ms. A broken gap of the run's
+frames counts as the host's only where a witness stall overlaps it; every other
+broken gap fails the test.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
+import os
 import signal
 import socket
 import subprocess
 import sys
+from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +60,80 @@ BASELINE_S = 2.0
 #: instead of 1.5 / 0.5): they are one sender for two seconds, the run is three
 #: processes and a second sender for several times as long on a machine others share.
 MARGIN = {"upper_factor": 1.25, "lower_factor": 0.75}
+
+WITNESS = """\
+import json, os, signal, sys, time
+os.sched_setaffinity(0, {int(sys.argv[1])})
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(60))
+except OSError:
+    pass
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+print("READY", flush=True)
+period, stalls = 1e-3, []
+deadline = time.time() + period
+while not stop:
+    wait = deadline - time.time()
+    if wait > 0:
+        time.sleep(wait)
+    now = time.time()
+    if now - deadline > 5e-4:
+        stalls.append((deadline, now))
+    deadline = max(deadline + period, now + period / 2)
+print(json.dumps(stalls), flush=True)
+"""
+
+
+class Witnesses:
+    """A host-stall witness per CPU (see the module docstring)."""
+
+    def __init__(self) -> None:
+        cpus = sorted(os.sched_getaffinity(0))
+        self.procs = [subprocess.Popen([sys.executable, "-c", WITNESS, str(c)],
+                                       stdout=subprocess.PIPE, text=True) for c in cpus]
+        for p in self.procs:
+            assert p.stdout is not None and p.stdout.readline().strip() == "READY"
+        self.stalls: list[tuple[float, float]] = []
+
+    def stop(self) -> list[tuple[float, float]]:
+        """Stop them; every stall (start, end), epoch s."""
+        for p in self.procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.procs:
+            out, _ = p.communicate(timeout=30)
+            lines = out.strip().splitlines()
+            self.stalls += [tuple(x) for x in json.loads(lines[-1])] if lines else []
+        return sorted(self.stalls)
+
+
+def _broken_gaps(run: Path, timing: dict[str, Any]) -> list[tuple[str, float, float]]:
+    """Every gap of the run's own periodic frames outside the rule: (name, start, end)."""
+    limits = {int(f["frame_id"]): (f["name"], f["lower_limit_ms"], f["upper_limit_ms"])
+              for f in timing["frames"] if f["known"] and f["upper_limit_ms"] is not None}
+    stamps: dict[int, list[float]] = defaultdict(list)
+    with (run / "bus.log").open(encoding="ascii") as fh:
+        for line in fh:
+            parts = line.split()
+            fid = int(parts[2].split("#", 1)[0], 16)
+            if fid in limits:
+                stamps[fid].append(float(parts[0].strip("()")))
+    out = []
+    for fid, ts in stamps.items():
+        name, lo, hi = limits[fid]
+        for a, b in itertools.pairwise(ts):
+            gap_ms = (b - a) * 1e3
+            if gap_ms > hi + 1e-3 or (lo is not None and gap_ms < lo - 1e-3):
+                out.append((name, a, b))
+    return out
+
+
+def _host_stall_near(stalls: list[tuple[float, float]], a: float, b: float,
+                     slack_s: float) -> bool:
+    """A witness stall overlapping [a - slack, b] (an early gap follows a late one)."""
+    return any(s0 < b and s1 > a - slack_s for s0, s1 in stalls)
+
 
 CLONE = """\
 import signal, sys, time
@@ -143,7 +229,11 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
         assert gen.stderr is not None
         started = gen.stderr.readline()  # "generating ..." once its bus is open
         assert started.startswith("generating 50 % of 1000000 bit/s"), started
-        s = _run(bus, pace, tmp_path / "run")
+        witnesses = Witnesses()
+        try:
+            s = _run(bus, pace, tmp_path / "run")
+        finally:
+            stalls = witnesses.stop()
     finally:
         rc, gen_out = _stop(gen)
         if gen.stderr is not None:
@@ -171,8 +261,17 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     assert len(timing["unknown_ids"]) > 500
     assert load is not None and load["value"] > load["limit"], bt["bus_load"]
     assert crit["e2e_errors"]["passed"] and crit["recorder_complete"]["passed"]
-    # the run's own frame timing holds at its pace
-    others = {k: v for k, v in failed.items() if k != ("bus", "load_max")}
+    # the run's own frame timing holds at its pace, except where the host stalled
+    broken = _broken_gaps(tmp_path / "run", timing)
+    slack = 3e-3 / pace  # a few cycles: the gap after a stall's catch-up
+    ours = [g for g in broken if not _host_stall_near(stalls, g[1], g[2], slack)]
+    host = len(broken) - len(ours)
+    _show(capsys, f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
+          f"during a host stall ({len(stalls)} witness stalls, longest "
+          f"{max((b - a for a, b in stalls), default=0.0) * 1e3:.2f} ms)")
+    assert not ours, f"frame timing broken under background load, no host stall: {ours[:5]}"
+    others = {k: v for k, v in failed.items() if k != ("bus", "load_max")
+              and not (host and k[1] in ("violations", "timeouts"))}
     assert not others, f"frame timing broken under background load: {others}"
 
 
