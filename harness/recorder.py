@@ -43,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,9 @@ class Recorder:
         SIGKILL of this process at ``kill_at_s`` (False in a thread: it stops).
     pace : float
         Realtime: simulated seconds per wall second (for ``kill_at_s``).
+    also : sequence of Path
+        Further logs written with the same frames (the suffix selects the format,
+        as in ``can.Logger``: ``.asc``, ``.blf``, ``.trc``, ``.csv``, ...).
     """
 
     def __init__(
@@ -144,6 +148,7 @@ class Recorder:
         kill_at_s: float | None = None,
         allow_self_kill: bool = True,
         pace: float = 1.0,
+        also: Sequence[Path] = (),
     ) -> None:
         self.bus = bus
         self.path = path
@@ -162,6 +167,8 @@ class Recorder:
         self.kill_at_s = kill_at_s
         self.allow_self_kill = allow_self_kill
         self.pace = pace
+        self.also = tuple(also)
+        self._extra: list[Any] = []
         self._first_plant_ts: float | None = None
         self._killed = False
         self._tick = codec.frame_id("SIL_Tick")
@@ -186,6 +193,8 @@ class Recorder:
             msg.timestamp = t
         msg.channel = self.channel
         self._writer.on_message_received(msg)
+        for w in self._extra:
+            w.on_message_received(msg)
         r = self.result
         r.frames += 1
         if r.first_timestamp is None:
@@ -327,6 +336,7 @@ class Recorder:
     def run(self) -> RecorderResult:
         """Record until the run ends; returns the counts."""
         self._writer = can.Logger(str(self.path))
+        self._extra = [can.Logger(str(p)) for p in self.also]
         canonical = self.mode is Mode.LOCKSTEP and self.plant_ids is not None
         self.result.canonical = canonical
         if self.mode is Mode.LOCKSTEP and not canonical:
@@ -386,6 +396,8 @@ class Recorder:
                 for m in seg.take():
                     self._write(m, self._sim_t)
             self._writer.stop()
+            for w in self._extra:
+                w.stop()
             if self._retx is not None:
                 self._retx.stop()
             self.result.frames_by_message = dict(sorted(self._counts.items()))

@@ -70,6 +70,7 @@ from steer_sil.harness.transport import (
 
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
+    "LOG_FORMATS",
     "SCHEMA_VERSION",
     "RunError",
     "RunOutDirError",
@@ -163,6 +164,10 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False) -> Path:
     return path
 
 
+#: Formats of the bus log besides candump ``bus.log`` (``run --log-format``): the
+#: suffixes python-can's ``can.Logger`` writes without extra packages.
+LOG_FORMATS = ("asc", "blf", "trc", "csv")
+
 # ---------------------------------------------------------------------------- nodes
 
 
@@ -184,6 +189,7 @@ def node_main(
     out_dir: Path,
     ready: bool,
     log_path: Path | None = None,
+    also_logs: Sequence[Path] = (),
     rt_priority: int = RT_PRIORITY,
     pace: float = 1.0,
     peer_pid: int | None = None,
@@ -269,7 +275,8 @@ def node_main(
                             codec=codec, plant_ids=plant_ids,
                             channel=channel_name(b, spec.interface, spec.channel),
                             stop_on_control=stop_on_control,
-                            kill_at_s=kill.start_s if kill is not None else None, pace=pace)
+                            kill_at_s=kill.start_s if kill is not None else None, pace=pace,
+                            also=also_logs)
         else:  # pragma: no cover - guarded by argparse choices
             raise ValueError(f"unknown node role {role!r}")
         if ready:
@@ -392,6 +399,11 @@ class _Launch:
     inject: Mapping[str, str]
     ecu_class: type | None
     ecu_restart_after_s: float | None = None
+    log_formats: tuple[str, ...] = ()
+
+    def also_logs(self) -> list[Path]:
+        """The logs written beside bus.log (``--log-format``)."""
+        return [self.run_dir / f"bus.{fmt}" for fmt in self.log_formats]
 
 
 def _run_processes(
@@ -420,8 +432,9 @@ def _run_processes(
         return ["--inject", spec] if spec else []
 
     try:
-        rec = _Child("recorder", [*base, "record", *scen, *common, *rt, "--no-stop-on-control"],
-                     lau.run_dir)
+        also = [a for path in lau.also_logs() for a in ("--also", str(path))]
+        rec = _Child("recorder", [*base, "record", *scen, *common, *rt, "--no-stop-on-control",
+                                  *also], lau.run_dir)
         children.append(rec)
         rec.wait_ready(lau.start_timeout_s)
         ecu: _Child | None = None
@@ -504,7 +517,8 @@ def _run_threads(
         rec = Recorder(buses["recorder"], lau.run_dir / "bus.log", lau.mode, stops["recorder"],
                        dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
                        stop_on_control=False, allow_self_kill=False, pace=lau.pace,
-                       kill_at_s=rec_kill.start_s if rec_kill is not None else None)
+                       kill_at_s=rec_kill.start_s if rec_kill is not None else None,
+                       also=lau.also_logs())
 
         def make_ecu(incarnation: int) -> EcuNode:
             return EcuNode(
@@ -752,6 +766,7 @@ def run_scenario(
     progress: Progress | None = None,
     on_start: Callable[[Path], None] | None = None,
     inject: Mapping[str, str] | None = None,
+    log_formats: Sequence[str] = (),
 ) -> RunOutcome:
     """Run a scenario and build its run folder.
 
@@ -780,6 +795,9 @@ def run_scenario(
         Called with the run folder before anything is started.
     inject
         Test hook: transport faults per node (``{"ecu": "delay@5:0.3"}``).
+    log_formats
+        Further formats of the bus log, written beside ``bus.log`` with the same
+        frames (:data:`LOG_FORMATS`: ``"asc"``, ``"blf"``, ``"trc"``, ``"csv"``).
 
     Raises
     ------
@@ -794,6 +812,11 @@ def run_scenario(
         private = True
     if not (math.isfinite(pace) and pace > 0.0):
         raise ScenarioError(f"pace must be a finite value > 0, got {pace!r}")
+    formats = tuple(dict.fromkeys(f for f in log_formats if f != "log"))
+    bad = [f for f in formats if f not in LOG_FORMATS]
+    if bad:
+        raise ScenarioError(f"log format {bad[0]!r} is not one of "
+                            f"{', '.join(('log', *LOG_FORMATS))}")
     check_bus(spec)
     run_dir = prepare_out_dir(out_dir if out_dir is not None else default_run_dir(scen),
                               overwrite=overwrite)
@@ -821,6 +844,7 @@ def run_scenario(
         external_ecu=external_ecu, batch=private and not external_ecu,
         inject=dict(inject or {}), ecu_class=ecu_class,
         ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
+        log_formats=formats,
     )
     interrupted = StopFlag()
     old: dict[int, Any] = {}

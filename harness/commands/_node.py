@@ -38,6 +38,9 @@ def add_node_subparser(
         p.add_argument("--log", type=Path, default=None,
                        help="log file (default <out>/bus.log); the suffix selects the format "
                        "(.log candump, .asc, .blf, ...)")
+        p.add_argument("--also", type=Path, action="append", default=[], metavar="PATH",
+                       help="a further log of the same frames (repeatable; the suffix selects "
+                       "the format)")
         p.add_argument("--system", default=None,
                        help="the system, when no --scenario is given (lockstep)")
         p.add_argument("--no-stop-on-control", action="store_true",
@@ -74,6 +77,7 @@ def add_node_subparser(
             out_dir=args.out,
             ready=args.ready,
             log_path=getattr(args, "log", None),
+            also_logs=tuple(getattr(args, "also", ())),
             rt_priority=_rt_priority(args.rt_priority),
             pace=args.pace,
             peer_pid=getattr(args, "peer_pid", None),

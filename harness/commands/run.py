@@ -75,6 +75,10 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="lockstep liveness timeout: a peer silent this long is lost "
                    "(default 60 s)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--log-format", action="append", default=[], metavar="FMT",
+                   choices=("log", "asc", "blf", "trc", "csv"),
+                   help="also write the bus log as bus.FMT (asc, blf, trc, csv; repeatable; "
+                   "bus.log, candump format, is always written)")
     p.add_argument(
         "--shared-port", action="store_true",
         help="udp_multicast: keep python-can's default port instead of a private one per "
@@ -167,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
             ecu_class=ecu_class, pace=_positive("--pace", args.pace) or 1.0,
             start_timeout_s=_positive("--start-timeout", args.start_timeout) or 120.0,
             peer_timeout_s=_positive("--peer-timeout", args.peer_timeout),
-            progress=line, on_start=started,
+            progress=line, on_start=started, log_formats=tuple(args.log_format),
         )
     finally:
         if line is not None:
