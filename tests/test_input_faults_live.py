@@ -22,6 +22,7 @@ host); the realtime figures themselves come from the frames' stamps.
 
 from __future__ import annotations
 
+import json
 import math
 import socket
 import subprocess
@@ -161,7 +162,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     ecu = subprocess.Popen(
         [sys.executable, "-m", "steer_sil.harness.cli", "ecu", "--scenario", spec["scenario"],
          "--bus", bus_spec, "--mode", "realtime", "--out", str(tmp_path / "ecu"), "--ready",
-         "--lifeline", "--rt-priority", "0", "--pace", repr(PACE)],
+         "--lifeline", "--rt-priority", "50", "--pace", repr(PACE)],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err.open("wb"))
     bus = open_bus(bus_spec)
     listener = _Listener(bus)
@@ -172,7 +173,8 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         end = first_bad + (0.45 if message == "TGW_Vehicle" else AFTER_S)
         replay = subprocess.run(
             [sys.executable, "-m", "steer_sil.harness.cli", "replay", str(faulty), "--bus",
-             bus_spec, "--rate", repr(PACE), "--end", f"{end:.3f}", "--dbc", system,
+             bus_spec, "--rate", repr(PACE), "--rt-priority", "50", "--end", f"{end:.3f}",
+             "--dbc", system,
              "--from-node", *spec["nodes"],
              *(["--exclude-id", *spec["exclude"]] if spec["exclude"] else [])],
             capture_output=True, text=True, timeout=120)
@@ -213,8 +215,11 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
             states.append((sim(m.timestamp), int(mc.decode(bytes(m.data))[diag.state_signal])))
     assert words and states
     before = [(round(t, 4), hex(w)) for t, w in words if 0.05 < t < t_fault - 0.002]
-    assert before and not any(int(w, 16) for _, w in before), \
-        f"a DTC before the fault: {[x for x in before if int(x[1], 16)][:5]}"
+    ecu_report = tmp_path / "ecu" / "ecu.json"
+    stalls = json.loads(ecu_report.read_text()).get("own_stalls") if ecu_report.is_file() else None
+    assert before and not any(int(w, 16) for _, w in before), (
+        f"a DTC before the fault: {[x for x in before if int(x[1], 16)][:5]}; the ECU's own "
+        f"stalls {stalls}; the replay: {replay.stdout.strip()[-600:]}")
     t_dtc = next((t for t, w in words if t >= t_fault - 0.002 and w & bit), None)
     assert t_dtc is not None, f"{dtc} never set ({[hex(w) for _, w in words if w][:5]})"
     cycle = codec.cycle_time_s(message)

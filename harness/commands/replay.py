@@ -66,6 +66,9 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     speed.add_argument("--rate", type=float, default=1.0, metavar="X",
                        help="time scale: 2 plays twice as fast as recorded (default 1)")
     speed.add_argument("--fast", action="store_true", help="no waits: frames back to back")
+    t.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="SCHED_FIFO priority of the player when permitted (1..99; default 0: "
+                   "the normal scheduler)")
     t.add_argument("--loop", type=int, default=1, metavar="N",
                    help="passes over the log (default 1; 0 = until interrupted)")
     t.add_argument("--loop-gap", type=float, default=None, metavar="S",
@@ -142,6 +145,12 @@ def run(args: argparse.Namespace) -> int:
     _check_range("--spin-us", args.spin_us, 0.0, strict=False)
     if args.loop < 0:
         raise ConfigError(f"--loop must be >= 0 (0 = until interrupted), got {args.loop}")
+    if not 0 <= args.rt_priority <= 99:
+        raise ConfigError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
+    if args.rt_priority and not args.fast:
+        from steer_sil.harness.clock import try_realtime_priority
+
+        try_realtime_priority(args.rt_priority)  # without the permission: the normal scheduler
     options = ReplayOptions(
         rate=args.rate, fast=args.fast, loops=args.loop, loop_gap_s=args.loop_gap,
         max_gap_s=args.max_gap, selection=selection, extended_ok=not args.no_extended,
