@@ -188,8 +188,9 @@ class FaultSpec:
         The ECU (for ``kill`` of the ECU: the actuator) must be in a safe state
         within this many cycles; not set: not judged.
     recover_after_frames : int or None
-        After the window the DTC must clear after this many good frames (a
-        cycle of slack either way, plus the DTC frame's cycle) and the ECU
+        After the window the DTC must clear after this many good frames (two
+        cycles of slack either way, four in realtime, plus the DTC frame's
+        cycle) and the ECU
         return to operation by the end of the run; not set: not judged.
     end_reason : str or None
         The run must end with this reason (a part of the run's end reason, the
