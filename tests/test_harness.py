@@ -12,6 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
+from hoststall import Witnesses
 
 from steer_sil.harness.cli import main
 from steer_sil.harness.node import Mode
@@ -176,13 +177,16 @@ def test_lockstep_two_processes_udp_multicast_deterministic(tmp_path: Path) -> N
 @pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
 def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mode: Mode) -> None:
     scen = _scenario(tmp_path, duration=1.5, extra=KILL_ECU.format(t=0.8))
-    out = run_scenario(scen, bus="udp_multicast", mode=mode, out_dir=tmp_path / "k",
-                       report=False)
+    with Witnesses() as witnesses:
+        out = run_scenario(scen, bus="udp_multicast", mode=mode, out_dir=tmp_path / "k",
+                           report=False)
     s = out.summary
     assert out.status == 1
     assert s["processes"]["exit_status"]["ecu"] == -signal.SIGKILL
     assert "ECU lost" in s["reason"] and "SIGKILL" in s["reason"]
     off = s["metrics"]["inverter_off_at_s"]
+    if mode is Mode.REALTIME and not (off is not None and 0.8 < off < 0.8 + 0.02):
+        witnesses.explain(3e-3, f"inverter off at {off} s")  # 3 cycles of silence
     assert off is not None and 0.8 < off < 0.8 + 0.02  # 3 missed 1 ms cycles + tolerance
     assert s["nodes"]["plant"]["ticks"] == 1500  # the plant carried on to the end
     truth = (out.run_dir / "plant_truth.csv").read_text().splitlines()

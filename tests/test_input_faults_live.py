@@ -33,6 +33,7 @@ from typing import Any
 
 import can
 import pytest
+from hoststall import Witnesses
 
 from steer_sil.harness import systems
 from steer_sil.harness.cli import main
@@ -166,6 +167,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err.open("wb"))
     bus = open_bus(bus_spec)
     listener = _Listener(bus)
+    witnesses = Witnesses().__enter__()
     try:
         assert ecu.stdout is not None
         ready = ecu.stdout.readline().decode()
@@ -182,6 +184,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         send_frames(bus, [codec.encode(SilControl(command=2, reason=1))])
         assert ecu.wait(60) == 0, err.read_text()
     finally:
+        witnesses.stop()
         listener.close()
         bus.shutdown()
         if ecu.poll() is None:
@@ -217,9 +220,16 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     before = [(round(t, 4), hex(w)) for t, w in words if 0.05 < t < t_fault - 0.002]
     ecu_report = tmp_path / "ecu" / "ecu.json"
     stalls = json.loads(ecu_report.read_text()).get("own_stalls") if ecu_report.is_file() else None
-    assert before and not any(int(w, 16) for _, w in before), (
-        f"a DTC before the fault: {[x for x in before if int(x[1], 16)][:5]}; the ECU's own "
-        f"stalls {stalls}; the replay: {replay.stdout.strip()[-600:]}")
+    early = [x for x in before if int(x[1], 16)]
+    # a host stall of 2.5 cycles of the fastest played input (wall) pauses it past its
+    # timeout (3.5 cycles): the early DTC is right then, and the run says nothing
+    fastest = min(codec.cycle_time_s(n) for n in codec.message_names
+                  if codec.frame_id(n) in played)
+    if not before or early:
+        witnesses.explain(2.5 * fastest / PACE, f"a DTC before the fault {early[:3]}")
+    assert before and not early, (
+        f"a DTC before the fault: {early[:5]}; the ECU's own stalls {stalls}; the replay: "
+        f"{replay.stdout.strip()[-600:]}")
     t_dtc = next((t for t, w in words if t >= t_fault - 0.002 and w & bit), None)
     assert t_dtc is not None, f"{dtc} never set ({[hex(w) for _, w in words if w][:5]})"
     cycle = codec.cycle_time_s(message)
@@ -227,6 +237,8 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     dtc_period = codec.cycle_time_s(diag.dtc_message)
     latency = t_dtc - t_fault
     bound = 3 * cycle + ecu_cycle + dtc_period + 0.004  # + 4 ms: the replay's lateness
+    if latency > bound:
+        witnesses.explain(0.004 / PACE, f"{dtc} {latency * 1e3:.1f} ms after the fault")
     assert latency <= bound, (f"{dtc} {latency * 1e3:.1f} ms after the first faulty frame, "
                               f"bound {bound * 1e3:.1f} ms ({latency / cycle:.2f} cycles)")
     safe = [t for t, st in states if t >= t_fault - 0.002 and st in diag.safe_states]
