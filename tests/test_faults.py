@@ -34,10 +34,14 @@ TRACTOR_BASE = {
 }
 
 
+#: The base scenario of each system the tests inject faults into.
+BASES: dict[str, tuple[dict[str, Any], str]] = {
+    "eps": (EPS_BASE, "eps-standstill-sine"), "tractor": (TRACTOR_BASE, "tractor-track")}
+
+
 def scenario(system: str, *faults: dict[str, Any], **values: Any) -> Scenario:
     """The base scenario of ``system`` with these ``[[faults]]`` and overrides."""
-    base, name = (EPS_BASE, "eps-standstill-sine") if system == "eps" else (
-        TRACTOR_BASE, "tractor-track")
+    base, name = BASES[system]
     over: dict[str, Any] = {**base, **values}
     over.update({f"faults.{i}": dict(f) for i, f in enumerate(faults)})
     return load_scenario(name).with_values(over)

@@ -324,21 +324,20 @@ def test_fuzzed_frames_never_crash_the_ecu_and_its_commands_stay_within_the_limi
         tmp_path: Path, system: str, capsys: pytest.CaptureFixture[str]) -> None:
     sy = systems.get(system)
     codec = systems.codec_for(sy)
-    scenario = "eps-standstill-sine" if system == "eps" else "tractor-track"
+    # scenario, plant sources, fuzz period (ticks), seed base, clean/burst phases, check
+    setup: dict[str, tuple[str, Any, int, int, int, int, Any]] = {
+        "eps": ("eps-standstill-sine", _eps_sources, 1, 100, 700, 300, _eps_check),
+        "tractor": ("tractor-track", _tractor_sources, 10, 200, 40, 20, _tractor_check),
+    }
+    scenario, sources, period, seed, clean, burst, check = setup[system]
     states: dict[str, int] = {}
     kinds: dict[str, int] = {}
     total = 0
     for p in range(PROCESSES):
-        if system == "eps":
-            fuzz = Fuzzer(system, codec, _eps_sources(), 1, seed=100 + p)
-            out = _drive(fuzz, system, scenario, tmp_path / f"p{p}",
-                         FUZZ_FRAMES // PROCESSES, clean=700, burst=300)
-            _eps_check(out, codec, states)
-        else:
-            fuzz = Fuzzer(system, codec, _tractor_sources(), 10, seed=200 + p)
-            out = _drive(fuzz, system, scenario, tmp_path / f"p{p}",
-                         FUZZ_FRAMES // PROCESSES, clean=40, burst=20)
-            _tractor_check(out, codec, states)
+        fuzz = Fuzzer(system, codec, sources(), period, seed=seed + p)
+        out = _drive(fuzz, system, scenario, tmp_path / f"p{p}", FUZZ_FRAMES // PROCESSES,
+                     clean=clean, burst=burst)
+        check(out, codec, states)
         _check_process(system, out)
         total += fuzz.fuzzed
         for k, n in fuzz.kinds.items():
