@@ -1,15 +1,19 @@
 """The out-of-tree system installed the way a user installs it (issue 8 item 6).
 
 Builds the steer-sil wheel from a copy of the checkout, installs it and
-``examples/dc_column_eps`` into a fresh venv, and runs there: the system's scenario by name on udp_multicast
-(the entry point found in every node process), the example package's tests and
-the pytest-plugin examples (the ``pytest11`` entry point of the wheel).
-Everything is written under ``tmp_path``. No package index is needed (the
-suite runs in a loopback-only network namespace): the fresh venv sees this
-environment's dependencies through a ``.pth`` file placed after its own
-site-packages, and pip installs the two packages' wheels (built here, as the
-test builds steer-sil's) with ``--no-index --no-deps``; the venv's own steer-sil comes first on its path (and
-``importlib.metadata`` keeps the first distribution of a name).
+``examples/dc_column_eps`` into a fresh venv, and runs there: the system's
+scenario by name on udp_multicast (the entry point found in every node process),
+the example package's tests and the pytest-plugin examples (the ``pytest11``
+entry point of the wheel). Everything is written under ``tmp_path``.
+
+No package index is needed (the suite runs in a loopback-only network
+namespace): the fresh venv sees this environment's dependencies through a
+``.pth`` file placed after its own site-packages, and pip installs the two
+packages' wheels (built here, as steer-sil's) with ``--no-index --no-deps
+--ignore-installed`` (this environment's own steer-sil, visible through the
+``.pth``, must not count as installed). The venv's own steer-sil comes first on
+its path, which the test asserts (``importlib.metadata`` keeps the first
+distribution of a name).
 """
 
 from __future__ import annotations
@@ -57,8 +61,8 @@ def test_dc_column_package_in_a_fresh_venv(tmp_path: Path) -> None:
     (site,) = (venv / "lib").glob("python*/site-packages")
     parent = dict.fromkeys([sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]])
     (site / "zz_parent_environment.pth").write_text("\n".join(parent) + "\n", encoding="utf-8")
-    _run([str(py), "-m", "pip", "install", "-q", "--no-index", "--no-deps", str(wheel),
-          str(example)], tmp_path)
+    _run([str(py), "-m", "pip", "install", "-q", "--no-index", "--no-deps", "--ignore-installed",
+          str(wheel), str(example)], tmp_path)
     where = _run([str(py), "-c", "import steer_sil; print(steer_sil.__file__)"], tmp_path)
     assert where.stdout.strip().startswith(str(site)), where.stdout
 
