@@ -198,7 +198,13 @@ def _judge_one(
     t_recovered: float | None = None
     if t_first is not None:
         if f.kind == "kill" and f.target == ECU_TARGET:
-            off = plant.get("inverter_off_at_s")
+            # the first switch-off at or after the kill (an earlier or later command
+            # timeout of a slow ECU is not this fault's)
+            offs = plant.get("inverter_off_s")
+            if offs is None:  # a plant.json of an older release: the first time only
+                first_off = plant.get("inverter_off_at_s")
+                offs = [] if first_off is None else [first_off]
+            off = next((float(x) for x in offs if float(x) >= t_first - 1e-9), None)
             if off is not None:
                 detected = safe = True
                 t_detect = t_safe = float(off)

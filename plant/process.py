@@ -139,7 +139,9 @@ class PlantCore:
         self._armed = False  # the timeout counts once the ECU has answered once
         self.command_timeouts = 0
         self.length_errors = 0
-        self.actuator_off_at_s: float | None = None
+        self.actuator_off_at_s: float | None = None  # the first time
+        self.actuator_off_s: list[float] = []  # every episode's start (the first 1000)
+        self._off_since: float | None = None
         self.sent_by_message: dict[str, int] = dict.fromkeys(self.outputs, 0)
 
     # -- frames ----------------------------------------------------------------
@@ -194,7 +196,11 @@ class PlantCore:
         if self._armed and self.monitor.check_timeout(t_next):
             if not self._timed_out:
                 self.command_timeouts += 1
-                self.actuator_off_at_s = t_next
+                self._off_since = t_next
+                if self.actuator_off_at_s is None:
+                    self.actuator_off_at_s = t_next
+                if len(self.actuator_off_s) < 1000:
+                    self.actuator_off_s.append(t_next)
             self._timed_out = True
             self.faults |= RECEIVER_FAULT_TIMEOUT
             self.adapter.command(None, self.faults)
@@ -208,10 +214,19 @@ class PlantCore:
             self.adapter.hold(self.faults)
         self._fresh = False
 
+    def coast(self) -> None:
+        """A tick stepped late to catch up with the clock: the actuator holds its state."""
+        self.adapter.hold(self.faults)
+
     @property
     def timed_out(self) -> bool:
         """Whether the command stream is timed out now."""
         return self._timed_out
+
+    @property
+    def off_since_s(self) -> float | None:
+        """Start of the current timeout (actuator off), s; None while commands flow."""
+        return self._off_since if self._timed_out else None
 
     def step(self) -> None:
         """Advance the plant one tick."""
@@ -230,6 +245,10 @@ class PlantResult:
     ``frames_resent`` the copies sent again on request. ``ecu_restarts``: per
     restart of a killed ECU (lockstep), when it was lost and taken back (s);
     ``faults``: what the fault injector did to the plant's frames.
+    ``inverter_off_at_s``: the first command timeout (actuator switched off), s;
+    ``inverter_off_s``: the start of every such episode (the first 1000), s.
+    ``catch_up_ticks`` (realtime): ticks stepped late, without frames, after
+    deadlines the plant missed, so that its simulated time stays on the clock.
     """
 
     ticks: int = 0
@@ -251,6 +270,8 @@ class PlantResult:
     command_repeats: int = 0
     command_length_errors: int = 0
     inverter_off_at_s: float | None = None
+    inverter_off_s: list[float] = field(default_factory=list)
+    catch_up_ticks: int = 0
     ecu_restarts: list[dict[str, float]] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
     ecu_status_frames: int = 0
@@ -510,6 +531,7 @@ class PlantNode:
             r.command_timeouts = core.command_timeouts
             r.command_length_errors = core.length_errors
             r.inverter_off_at_s = core.actuator_off_at_s
+            r.inverter_off_s = list(core.actuator_off_s)
             if self.injector is not None:
                 r.faults = self.injector.report()
                 r.frames_sent_by_message = self.injector.adjust(r.frames_sent_by_message)
@@ -700,14 +722,30 @@ class PlantNode:
         self.result.own_stalls = stalls.to_dict()
         with RealtimeLoop(period, self.rt_priority, max(1, self.n_ticks)) as rt:
             epoch0 = 0.0
+            k0: int | None = None
+            k = 0  # the next tick to step
+            progress_at = 500
             try:
-                for k in range(self.n_ticks):
+                while k < self.n_ticks:
                     if self.stop.is_set():
                         self.result.end_reason = f"stopped: {self.stop.reason}"
                         return
                     info = rt.sched.wait_next()
-                    if k == 0:
+                    if k0 is None:
+                        k0 = info.k
                         epoch0 = time.time() - (time.perf_counter() - info.deadline)
+                    # deadlines the plant missed (an overrun skips them): the physics does
+                    # not wait. It steps through them with the actuator held and no frames
+                    # (the frames due go out once at this tick, on their grid), so that its
+                    # simulated time stays on the clock, the ECU's and the scenario's.
+                    k_clock = min(info.k - k0, self.n_ticks - 1)
+                    while k < k_clock:
+                        core.coast()
+                        self._truth.write(epoch0 + k * period, core.truth())
+                        core.step()
+                        k += 1
+                        self.result.catch_up_ticks += 1
+                        self.result.ticks = k
                     t = k * dt
                     self.now = t
                     away = stalls.wake(info.wake, time.thread_time(), info.idle_s)
@@ -727,21 +765,24 @@ class PlantNode:
                         self._send(frames)
                     elif self._idle is not None:
                         self._idle(self.bus, t)
-                    wall = epoch0 + (info.wake - rt.sched.t0)
+                    wall = epoch0 + (info.wake - rt.sched.t0 - k0 * period)
                     self._truth.write(wall, core.truth())
                     core.step()
-                    self.result.ticks = k + 1
+                    k += 1
+                    self.result.ticks = k
                     rt.work.record(time.perf_counter() - info.wake)
-                    if k % 500 == 499:
-                        self._report_progress(k + 1)
+                    if k >= progress_at:
+                        self._report_progress(k)
+                        progress_at += 500
             finally:
                 self._send_stop()
                 self.result.timing = rt.timing()
-                if core.timed_out and self.result.peer_lost_at_s is None:
-                    self.result.peer_lost_at_s = core.actuator_off_at_s
+                off = core.off_since_s
+                if off is not None and self.result.peer_lost_at_s is None:
+                    self.result.peer_lost_at_s = off
                     self.result.end_reason = (
-                        f"ECU lost: {core.command_name} timeout at t = "
-                        f"{core.actuator_off_at_s:.3f} s, actuator switched off"
+                        f"ECU lost: {core.command_name} timeout at t = {off:.3f} s, "
+                        f"actuator switched off"
                     )
 
     def _rt_receive(self, msg: can.Message, t: float, epoch0: float) -> None:

@@ -241,7 +241,10 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         witnesses.explain(0.004 / PACE, f"{dtc} {latency * 1e3:.1f} ms after the fault")
     assert latency <= bound, (f"{dtc} {latency * 1e3:.1f} ms after the first faulty frame, "
                               f"bound {bound * 1e3:.1f} ms ({latency / cycle:.2f} cycles)")
-    safe = [t for t, st in states if t >= t_fault - 0.002 and st in diag.safe_states]
+    # the states while the log was still played: after its end every input goes silent
+    # and times out (the stop follows the replay's exit, late on a loaded host)
+    safe = [t for t, st in states
+            if t_fault - 0.002 <= t <= end and st in diag.safe_states]
     if message in diag.report_only:
         assert not safe, "a report-only input put the ECU into its safe state"
     else:
