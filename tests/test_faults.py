@@ -10,6 +10,7 @@ from typing import Any
 
 import can
 import pytest
+from hoststall import Witnesses
 
 from steer_sil.harness import systems
 from steer_sil.harness.node import Mode
@@ -288,12 +289,22 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                                                                mode: Mode) -> None:
     f = {"kind": "kill", "target": "ECU", "start_s": 0.5, "restart_after_s": 0.2,
          "safe_state_within_cycles": 5}
-    status, s = run(tmp_path, scenario("eps", f, duration_s=3.0), bus="udp_multicast", mode=mode)
+    with Witnesses() as witnesses:
+        status, s = run(tmp_path, scenario("eps", f, duration_s=3.0), bus="udp_multicast",
+                        mode=mode)
     e = fault_entry(s)
     codes = s["processes"]["exit_status"]
     assert codes["ecu.0"] == -signal.SIGKILL and codes["ecu"] == 0
-    assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= 0.505 + (0.01 if mode is
-                                                                     Mode.REALTIME else 0)
+    hi = 0.505 + (0.01 if mode is Mode.REALTIME else 0)
+    if mode is Mode.REALTIME and not (e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi):
+        # 3 cycles of the plant's own absence around the kill delay its timeout
+        tas = systems.codec_for(systems.get("eps")).frame_id("TAS_Torque")
+        t0 = next(m.timestamp for m in can.LogReader(str(tmp_path / "run" / "bus.log"))
+                  if m.arbitration_id == tas)
+        at = e["safe_state_at_s"] if e["safe_state_at_s"] is not None else 3.0
+        witnesses.explain(3e-3, f"safe state at {e['safe_state_at_s']} s",
+                          start=t0 + 0.45, end=t0 + max(at, hi) + 0.01)
+    assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi, s["nodes"]["plant"]
     assert e["recovered"], (s["reason"], e)
     assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"]
     assert (tmp_path / "run" / "ecu.1.stderr.log").is_file()

@@ -184,7 +184,8 @@ def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mod
     assert out.status == 1
     assert s["processes"]["exit_status"]["ecu"] == -signal.SIGKILL
     assert "ECU lost" in s["reason"] and "SIGKILL" in s["reason"]
-    off = s["metrics"]["inverter_off_at_s"]
+    # the first switch-off after the kill (a slow ECU may have timed out before)
+    off = next((t for t in s["nodes"]["plant"]["inverter_off_s"] if t > 0.8), None)
     if mode is Mode.REALTIME and not (off is not None and 0.8 < off < 0.8 + 0.02):
         witnesses.explain(3e-3, f"inverter off at {off} s")  # 3 cycles of silence
     assert off is not None and 0.8 < off < 0.8 + 0.02  # 3 missed 1 ms cycles + tolerance
