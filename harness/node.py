@@ -10,11 +10,15 @@ is lost on Ctrl-C or ``kill``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import select
 import signal
 import sys
 import threading
+import time
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
@@ -48,28 +52,81 @@ REALTIME = Mode.REALTIME
 
 @dataclass
 class StopFlag:
-    """A thread-safe stop request with the reason that raised it."""
+    """A thread-safe stop request with the reason that raised it, safe in signal handlers.
 
-    _event: threading.Event
+    :meth:`set` takes no lock it could wait for: a signal handler runs in the
+    main thread between two bytecodes, possibly inside another :meth:`set` of
+    the same flag (a second SIGTERM, or the launcher's death seen by the lifeline
+    thread at the same moment), and a :class:`threading.Event` there would wait
+    for its own lock forever. Waiters are woken through a pipe (``os.write`` is
+    safe there), made on the first :meth:`wait`.
+
+    >>> flag = StopFlag()
+    >>> flag.is_set(), flag.wait(0.0)
+    (False, False)
+    >>> flag.set("SIGTERM"); flag.set("launcher gone")
+    >>> flag.is_set(), flag.reason, flag.wait(10.0)
+    (True, 'SIGTERM', True)
+    """
+
     reason: str = ""
 
     def __init__(self) -> None:
-        self._event = threading.Event()
         self.reason = ""
+        self._set = False
+        self._lock = threading.Lock()  # set() only tries it, never waits for it
+        self._pipe_lock = threading.Lock()
+        self._pipe: tuple[int, int] | None = None
 
     def set(self, reason: str) -> None:
         """Request a stop (the first reason given is kept)."""
-        if not self._event.is_set():
-            self.reason = reason
-        self._event.set()
+        if self._lock.acquire(blocking=False):
+            try:
+                if not self._set:
+                    self.reason = reason
+                    self._set = True
+            finally:
+                self._lock.release()
+        # else: another set() holds it (another thread's, or the one this signal
+        # handler interrupted) and sets the flag with the first reason
+        pipe = self._pipe
+        if pipe is not None:
+            with contextlib.suppress(OSError):
+                os.write(pipe[1], b"x")
 
     def is_set(self) -> bool:
         """Whether a stop was requested."""
-        return self._event.is_set()
+        return self._set
 
     def wait(self, timeout: float) -> bool:
-        """Wait up to ``timeout`` s for a stop request."""
-        return self._event.wait(timeout)
+        """Wait up to ``timeout`` s for a stop request; whether there was one."""
+        if self._set:
+            return True
+        if self._pipe is None:
+            with self._pipe_lock:
+                if self._pipe is None:
+                    r, w = os.pipe()
+                    os.set_blocking(r, False)
+                    os.set_blocking(w, False)
+                    self._pipe = (r, w)
+                    weakref.finalize(self, _close_fds, r, w)
+        r = self._pipe[0]
+        deadline = time.monotonic() + max(0.0, timeout)
+        while not self._set:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                break
+            ready, _, _ = select.select([r], [], [], left)
+            if ready:
+                with contextlib.suppress(OSError):
+                    os.read(r, 4096)
+        return self._set
+
+
+def _close_fds(*fds: int) -> None:
+    for fd in fds:
+        with contextlib.suppress(OSError):
+            os.close(fd)
 
 
 def install_stop_handlers(flag: StopFlag) -> None:
@@ -217,10 +274,11 @@ class Lifeline:
             except OSError:
                 chunk = b""
             if not chunk:
-                self.stop.set("launcher gone")
+                # the exit is armed first: whatever the stop does, the node ends
                 timer = threading.Timer(self.grace_s, os._exit, args=(3,))
                 timer.daemon = True
                 timer.start()
+                self.stop.set("launcher gone")
                 return
             buf += chunk
             while b"\n" in buf:

@@ -263,6 +263,16 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _describe(pid: int) -> str:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        wchan = Path(f"/proc/{pid}/wchan").read_text()
+    except OSError as exc:
+        return f"{pid}: {exc}"
+    return f"{pid} state {stat.split(')')[-1].split()[0]} wchan {wchan} {cmd[:160]}"
+
+
 @pytest.mark.multiprocess
 def test_sigkilled_launcher_leaves_no_process_and_report_rebuilds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -291,7 +301,8 @@ def test_sigkilled_launcher_leaves_no_process_and_report_rebuilds(
         while any(_alive(k) for k in kids) and time.monotonic() - t0 < 5.0:
             time.sleep(0.02)
         gone_after = time.monotonic() - t0
-        assert not any(_alive(k) for k in kids), "children outlived the launcher"
+        assert not any(_alive(k) for k in kids), (
+            f"children outlived the launcher: {[_describe(k) for k in kids if _alive(k)]}")
         assert gone_after < 1.0, f"children took {gone_after:.2f} s to stop"
     finally:
         if proc.poll() is None:
