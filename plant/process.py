@@ -84,6 +84,12 @@ SIL_REASON_PEER_LOST = 3
 COMMAND_TIMEOUT_CYCLES = 3
 """The plant's command monitor times out after this many missed command periods."""
 
+END_LIVENESS_S = 0.5
+"""Realtime: how long (s of wall time) the plant waits after its last tick for a
+command when the command stream is timed out then. An ECU that answers within it
+was late (a stall of its own at the end) and its timeout counts as one; only an
+ECU that stays silent is lost."""
+
 Progress = Callable[[dict[str, Any]], None]
 """Called about twice a second with the plant's progress figures."""
 
@@ -138,6 +144,7 @@ class PlantCore:
         self._timed_out = False
         self._armed = False  # the timeout counts once the ECU has answered once
         self.command_timeouts = 0
+        self.commands_usable = 0
         self.length_errors = 0
         self.actuator_off_at_s: float | None = None  # the first time
         self.actuator_off_s: list[float] = []  # every episode's start (the first 1000)
@@ -184,6 +191,7 @@ class PlantCore:
             elif st is E2EStatus.WRONG_SEQUENCE:
                 self.faults |= RECEIVER_FAULT_COUNTER
             if st.usable:
+                self.commands_usable += 1
                 self._latest = d.frame
                 self._fresh = True
                 self._armed = True
@@ -249,6 +257,9 @@ class PlantResult:
     ``inverter_off_s``: the start of every such episode (the first 1000), s.
     ``catch_up_ticks`` (realtime): ticks stepped late, without frames, after
     deadlines the plant missed, so that its simulated time stays on the clock.
+    ``late_at_end`` (realtime): the command stream was timed out at the last tick
+    and a command came within :data:`END_LIVENESS_S` after it (a late ECU, not
+    a lost one).
     """
 
     ticks: int = 0
@@ -272,6 +283,7 @@ class PlantResult:
     inverter_off_at_s: float | None = None
     inverter_off_s: list[float] = field(default_factory=list)
     catch_up_ticks: int = 0
+    late_at_end: bool = False
     ecu_restarts: list[dict[str, float]] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
     ecu_status_frames: int = 0
@@ -774,16 +786,33 @@ class PlantNode:
                     if k >= progress_at:
                         self._report_progress(k)
                         progress_at += 500
+                # a command timeout at the end: a slow ECU is waited for, a silent one lost
+                if core.off_since_s is not None and self._heard_within(
+                        END_LIVENESS_S, k * dt, epoch0):
+                    self.result.late_at_end = True
             finally:
                 self._send_stop()
                 self.result.timing = rt.timing()
                 off = core.off_since_s
-                if off is not None and self.result.peer_lost_at_s is None:
+                if off is not None and not self.result.late_at_end \
+                        and self.result.peer_lost_at_s is None:
                     self.result.peer_lost_at_s = off
                     self.result.end_reason = (
                         f"ECU lost: {core.command_name} timeout at t = {off:.3f} s, "
                         f"actuator switched off"
                     )
+
+    def _heard_within(self, wait_s: float, t: float, epoch0: float) -> bool:
+        """Whether a usable command arrives within ``wait_s`` s of wall time (after the run)."""
+        n0 = self.core.commands_usable
+        deadline = self.clock() + wait_s
+        while (left := deadline - self.clock()) > 0.0:
+            m = self.bus.recv(min(left, 0.05))
+            if m is not None:
+                self._rt_receive(m, t, epoch0)
+            if self.core.commands_usable > n0:
+                return True
+        return False
 
     def _rt_receive(self, msg: can.Message, t: float, epoch0: float) -> None:
         """A received frame in realtime, stamped with its arrival time (simulated seconds)."""

@@ -197,7 +197,34 @@ def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mod
     assert float(last[head.index("inverter_state")]) == 0.0
     # manual steering through the mechanical path: the rack still follows the wheel
     rack = [float(r.split(",")[head.index("rack_position_m")]) for r in truth[1:]]
-    assert max(rack[1000:]) - min(rack[1000:]) > 1e-3
+    span = max(rack[1000:]) - min(rack[1000:])
+    if mode is Mode.REALTIME and span <= 1e-3:
+        # the physics is judged in lockstep; in realtime a plant that was late by an
+        # input timeout before the kill took the assist away (a DTC, then TAS_RANGE
+        # from the driver's unassisted torque at standstill): the rack stands in
+        # the tyre's friction. Only a host stall may explain that.
+        lost = _ecu_faults_before(out.run_dir / "bus.log", 0.8)
+        if lost:
+            witnesses.explain(3.5e-3, f"the ECU left assist before the kill ({lost[:3]})")
+    assert span > 1e-3, span
+
+
+def _ecu_faults_before(log: Path, t_end: float) -> list[tuple[float, int]]:
+    """(plant time, DTC word) of every ECU_Status frame in RAMP_DOWN/FAULT before t_end."""
+    from steer_sil.harness import systems
+
+    codec = systems.codec_for(systems.get("eps"))
+    status = codec.matrix.message("ECU_Status")
+    tas, sid = codec.frame_id("TAS_Torque"), codec.frame_id("ECU_Status")
+    frames = list(can.LogReader(str(log)))
+    t0 = next(m.timestamp for m in frames if m.arbitration_id == tas)
+    out = []
+    for m in frames:
+        if m.arbitration_id == sid and 0.0 <= m.timestamp - t0 < t_end:
+            d = status.decode(bytes(m.data))
+            if int(d["EcuState"]) in (3, 4):  # RAMP_DOWN, FAULT
+                out.append((round(m.timestamp - t0, 4), int(d["DTC"])))
+    return out
 
 
 @pytest.mark.multiprocess
