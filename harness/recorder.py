@@ -252,6 +252,8 @@ class Recorder:
         A segment that arrived incomplete is held until its resend completes it, or
         until the run has moved on (the other side's marker of that tick, or a later
         tick): the peer got it whole then, and what this recorder missed is counted.
+        The ECU's answer to tick k is logged after the plant's segment k, also when
+        it reached this socket first.
         """
         seg = self._plant_seg if plant else self._ecu_seg
         frames = seg.take()
@@ -276,19 +278,33 @@ class Recorder:
                 self._write_copy(m)
             self._write_copy(marker)
             return
-        if plant:
-            self._flush_pending()
-        else:
-            self._flush(True)  # the ECU answered tick k: the plant's segment k is over
-            self._flush(False)
         held = _Held(tick, count, marker)
         held.segment.extend(frames)
         if plant:
+            self._flush(True)
+            answer = self._pending_ecu
+            if answer is not None and answer.tick < tick:
+                self._flush(False)
+                answer = None
             self._pending_plant = held
-        else:
-            self._pending_ecu = held
-        if held.complete:
-            self._flush(plant)
+            if held.complete or answer is not None:
+                # complete; or the ECU's answer to this tick came first and waits
+                # for it (so the ECU got the segment: what this recorder missed is gone)
+                self._flush(True)
+                if answer is not None and answer.complete:
+                    self._flush(False)
+            return
+        waiting = self._pending_plant
+        if waiting is not None and waiting.tick <= tick:
+            self._flush(True)  # the ECU answered tick k: the plant's segment k is over
+        self._flush(False)
+        self._pending_ecu = held
+        # the answer is logged after the plant's segment of its tick: two senders'
+        # datagrams can reach this socket out of order (one delivered to its
+        # backlog while it was being read), so an answer that comes before the
+        # plant's segment waits for it (or for a later tick of the plant's)
+        if held.complete and self._last_tick >= tick:
+            self._flush(False)
 
     def _flush(self, plant: bool) -> None:
         held = self._pending_plant if plant else self._pending_ecu
