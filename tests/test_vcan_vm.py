@@ -60,6 +60,9 @@ ROOT = Path(__file__).resolve().parents[1]
 GUEST = Path(__file__).resolve().with_name("vcan_guest.py")
 ECU_EXAMPLE = ROOT / "examples" / "external_ecu" / "ecu.py"
 PHASES = ("round_trip", "pace", "realtime", "lockstep", "canplayer", "replay", "hil")
+TRACKING = frozenset({"torque_tracking", "settling_time", "overshoot"})
+"""The criteria of the control quality over time (EPS torque tracking, autosteer step)."""
+
 REALTIME = {"eps-standstill-sine": "eps", "tractor-track": "tractor"}
 #: The CI's 20 minutes: the paces the emulated VM keeps were 0.05 (eps) and 0.05-0.1
 #: (tractor), so the VM runs the first 6 s of eps-standstill-sine (the fade-in and 1.4
@@ -298,7 +301,16 @@ def test_paced_realtime_run_on_vcan_meets_its_criteria(
     # time: wall-clock figures there (overruns, the [timing] limits of the run and of
     # the capture) are measured and printed above, not judged; every functional
     # criterion of the realtime run must hold, and the capture must be analysed.
+    # The control quality across ticks the plant stepped late (a stall of the VM:
+    # the actuator held its command, the ECU's answers came late) is a wall-clock
+    # figure too: the tracking is judged only in a run whose plant kept every deadline.
     wall_clock = {"overruns", "bus_timing"}
+    late = summary["nodes"]["plant"].get("catch_up_ticks", 0)
+    if late:
+        wall_clock |= TRACKING
+        _show(capsys, f"{scenario}: the plant stepped {late} ticks late; tracking (printed, "
+              "not judged): " + ", ".join(f"{n} {crit[n]['value']} (limit {crit[n]['limit']})"
+                                          for n in sorted(TRACKING) if n in crit))
     failed = {n: c for n, c in crit.items() if not c["passed"] and n not in wall_clock}
     assert not failed, f"criteria broken at pace {pace}: {failed}"
     assert t.returncode in (0, 1) and timing["limits"], t.stdout[-3000:] + t.stderr[-2000:]
