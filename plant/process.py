@@ -146,7 +146,6 @@ class PlantCore:
         self.command_timeouts = 0
         self.commands_usable = 0
         self.length_errors = 0
-        self.actuator_off_at_s: float | None = None  # the first time
         self.actuator_off_s: list[float] = []  # every episode's start (the first 1000)
         self._off_since: float | None = None
         self.sent_by_message: dict[str, int] = dict.fromkeys(self.outputs, 0)
@@ -205,8 +204,6 @@ class PlantCore:
             if not self._timed_out:
                 self.command_timeouts += 1
                 self._off_since = t_next
-                if self.actuator_off_at_s is None:
-                    self.actuator_off_at_s = t_next
                 if len(self.actuator_off_s) < 1000:
                     self.actuator_off_s.append(t_next)
             self._timed_out = True
@@ -230,6 +227,11 @@ class PlantCore:
     def timed_out(self) -> bool:
         """Whether the command stream is timed out now."""
         return self._timed_out
+
+    @property
+    def actuator_off_at_s(self) -> float | None:
+        """The first command timeout (actuator switched off), s; None if there was none."""
+        return self.actuator_off_s[0] if self.actuator_off_s else None
 
     @property
     def off_since_s(self) -> float | None:
