@@ -752,7 +752,7 @@ def run_scenario(
     *,
     bus: str | None = None,
     mode: Mode = Mode.LOCKSTEP,
-    out_dir: Path | None = None,
+    out_dir: str | os.PathLike[str] | None = None,
     report: bool = True,
     handle_signals: bool = True,
     rt_priority: int = RT_PRIORITY,
@@ -780,6 +780,8 @@ def run_scenario(
     ----------
     scenario
         Bundled name, path, mapping (tables built in code) or Scenario.
+    out_dir
+        The run folder (a path or a string); default: a new folder under ``runs/``.
     report
         Write the figures: ``report.png`` and, in realtime with ``[timing]``,
         ``timing.png`` (``timing.json`` is written either way).
@@ -818,7 +820,7 @@ def run_scenario(
         raise ScenarioError(f"log format {bad[0]!r} is not one of "
                             f"{', '.join(('log', *LOG_FORMATS))}")
     check_bus(spec)
-    run_dir = prepare_out_dir(out_dir if out_dir is not None else default_run_dir(scen),
+    run_dir = prepare_out_dir(Path(out_dir) if out_dir is not None else default_run_dir(scen),
                               overwrite=overwrite)
     if on_start is not None:
         on_start(run_dir)

@@ -90,6 +90,9 @@ command when the command stream is timed out then. An ECU that answers within it
 was late (a stall of its own at the end) and its timeout counts as one; only an
 ECU that stays silent is lost."""
 
+MAX_CATCH_UP_TIMES = 1000
+"""Realtime: ``plant.json`` lists the times of this many ticks stepped late, at most."""
+
 Progress = Callable[[dict[str, Any]], None]
 """Called about twice a second with the plant's progress figures."""
 
@@ -258,7 +261,8 @@ class PlantResult:
     ``inverter_off_at_s``: the first command timeout (actuator switched off), s;
     ``inverter_off_s``: the start of every such episode (the first 1000), s.
     ``catch_up_ticks`` (realtime): ticks stepped late, without frames, after
-    deadlines the plant missed, so that its simulated time stays on the clock.
+    deadlines the plant missed, so that its simulated time stays on the clock;
+    ``catch_up_s``: the simulated times of those ticks (the first 1000), s.
     ``late_at_end`` (realtime): the command stream was timed out at the last tick
     and a command came within :data:`END_LIVENESS_S` after it (a late ECU, not
     a lost one).
@@ -285,6 +289,7 @@ class PlantResult:
     inverter_off_at_s: float | None = None
     inverter_off_s: list[float] = field(default_factory=list)
     catch_up_ticks: int = 0
+    catch_up_s: list[float] = field(default_factory=list)
     late_at_end: bool = False
     ecu_restarts: list[dict[str, float]] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
@@ -757,6 +762,8 @@ class PlantNode:
                         core.coast()
                         self._truth.write(epoch0 + k * period, core.truth())
                         core.step()
+                        if len(self.result.catch_up_s) < MAX_CATCH_UP_TIMES:
+                            self.result.catch_up_s.append(round(k * dt, 9))
                         k += 1
                         self.result.catch_up_ticks += 1
                         self.result.ticks = k

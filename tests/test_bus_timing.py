@@ -75,7 +75,14 @@ def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
     assert bt["timestamps"]["source"] == "sender"  # python-can's virtual bus
     (lat,) = bt["latency"]
     assert (lat["request"], lat["response"]) == ("TAS_Torque", "ECU_MotorCmd")
-    assert lat["requests"] >= 390 and lat["answered"] > 0
+    # every TAS_Torque the plant sent in the run is a request: one per tick it kept
+    # (a tick it stepped late, after a host stall, sends no frames: catch_up_ticks)
+    plant = json.loads((rt_run / "plant.json").read_text())
+    assert plant["ticks"] == 400 and plant["catch_up_ticks"] < plant["ticks"]
+    sent = plant["ticks"] - plant["catch_up_ticks"]
+    assert lat["requests"] == sent == bt["frames"]["TAS_Torque"]["count"]
+    assert lat["answered"] > 0
+    assert lat["answered"] + lat["unanswered"] + lat["pending_at_end"] == lat["requests"]
     assert 0.0 <= lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
     assert lat["p99_limit_ms"] == pytest.approx(1.5)  # [[timing.latency]] p99_max_ms
     assert set(bt["frames"]) >= {"TAS_Torque", "INV_Rotor", "ECU_MotorCmd"}

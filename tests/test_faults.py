@@ -336,7 +336,14 @@ def test_faults_act_on_the_clock_in_realtime(tmp_path: Path) -> None:
     assert [crit(s, f"fault_{i}")["passed"] for i in (0, 1)] == [True, True], s["faults"]
     crc, babble = s["faults"]
     assert crc["dtc"] == "TAS_CRC" and babble["dtc"] == "VEHICLE_CRC"
-    assert 0.5 <= crc["first_affected_s"] < 0.502 and babble["applied"] >= 90
+    # the first torque frame the plant sent at or after 0.5 s is corrupted (a tick the
+    # plant stepped late, after a host stall, sends no frames: catch_up_s)
+    plant = s["nodes"]["plant"]
+    assert len(plant["catch_up_s"]) == plant["catch_up_ticks"] < 1000
+    late = {round(t, 6) for t in plant["catch_up_s"]}
+    first_sent = next(k / 1000 for k in range(500, 1500) if round(k / 1000, 6) not in late)
+    assert first_sent <= crc["first_affected_s"] < first_sent + 0.002, (crc, sorted(late))
+    assert babble["applied"] >= 90
 
 
 # -- the loader ----------------------------------------------------------------------------

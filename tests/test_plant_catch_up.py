@@ -90,6 +90,7 @@ def test_a_plant_that_overran_steps_through_the_skipped_ticks(
     # tick 100's work ended 5.5 periods late: deadlines 101..105 were skipped, their
     # ticks stepped at tick 106 (no frames), and the run still has all its ticks
     assert r.timing["skipped"] == 5 and r.catch_up_ticks == 5
+    assert r.catch_up_s == pytest.approx([0.101, 0.102, 0.103, 0.104, 0.105])
     assert r.ticks == n and r.sim_time_s == pytest.approx(0.3)
     rows = list(csv.reader((tmp_path / "plant_truth.csv").open()))[1:]
     assert len(rows) == n
@@ -108,6 +109,7 @@ def test_a_plant_on_time_steps_no_tick_late(tmp_path: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     node, frames = _run(tmp_path, monkeypatch, stall_at=None, stall_periods=0.0)
     assert node.result.catch_up_ticks == 0 and node.result.timing["skipped"] == 0
+    assert node.result.catch_up_s == []
     assert node.result.ticks == 300
     tas = [m for m in frames if m.arbitration_id == node.codec.frame_id("TAS_Torque")]
     assert len(tas) == 300
