@@ -309,8 +309,10 @@ def main(params_file: str) -> int:
         if "pace" in phases:
             with g.check("pace"):
                 paces[scenario] = choose(g, scenario)
-        pace = paces.get(scenario)
-        if "realtime" in phases and pace:
+        # no pace kept (the emulated VM stalls now and then at any pace): the run goes at
+        # the ladder's lowest, where the wall-clock figures are printed, not judged
+        pace = paces.get(scenario) or min(g.p["ladder"])
+        if "realtime" in phases:
             with g.check("realtime"):
                 realtime(g, scenario, float(pace))
     if "lockstep" in phases:
