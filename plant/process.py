@@ -90,8 +90,9 @@ command when the command stream is timed out then. An ECU that answers within it
 was late (a stall of its own at the end) and its timeout counts as one; only an
 ECU that stays silent is lost."""
 
-MAX_CATCH_UP_TIMES = 1000
-"""Realtime: ``plant.json`` lists the times of this many ticks stepped late, at most."""
+MAX_LISTED_TIMES = 1000
+"""``plant.json`` lists at most this many times of a kind: the actuator-off episodes'
+starts (``inverter_off_s``), the ticks stepped late (``catch_up_s``)."""
 
 Progress = Callable[[dict[str, Any]], None]
 """Called about twice a second with the plant's progress figures."""
@@ -207,7 +208,7 @@ class PlantCore:
             if not self._timed_out:
                 self.command_timeouts += 1
                 self._off_since = t_next
-                if len(self.actuator_off_s) < 1000:
+                if len(self.actuator_off_s) < MAX_LISTED_TIMES:
                     self.actuator_off_s.append(t_next)
             self._timed_out = True
             self.faults |= RECEIVER_FAULT_TIMEOUT
@@ -762,7 +763,7 @@ class PlantNode:
                         core.coast()
                         self._truth.write(epoch0 + k * period, core.truth())
                         core.step()
-                        if len(self.result.catch_up_s) < MAX_CATCH_UP_TIMES:
+                        if len(self.result.catch_up_s) < MAX_LISTED_TIMES:
                             self.result.catch_up_s.append(round(k * dt, 9))
                         k += 1
                         self.result.catch_up_ticks += 1

@@ -16,6 +16,7 @@ from steer_sil.harness import systems
 from steer_sil.harness.node import Mode
 from steer_sil.harness.run import run_scenario
 from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario
+from steer_sil.plant.process import MAX_LISTED_TIMES
 
 #: EPS standstill sine, short: ASSIST from 0.2 s, the wheel moving from 0.3 s; a driver who
 #: gives up at 12 N·m (so that a lost assist does not drive the hand torque out of the
@@ -339,7 +340,7 @@ def test_faults_act_on_the_clock_in_realtime(tmp_path: Path) -> None:
     # the first torque frame the plant sent at or after 0.5 s is corrupted (a tick the
     # plant stepped late, after a host stall, sends no frames: catch_up_s)
     plant = s["nodes"]["plant"]
-    assert len(plant["catch_up_s"]) == plant["catch_up_ticks"] < 1000
+    assert len(plant["catch_up_s"]) == plant["catch_up_ticks"] < MAX_LISTED_TIMES
     late = {round(t, 6) for t in plant["catch_up_s"]}
     first_sent = next(k / 1000 for k in range(500, 1500) if round(k / 1000, 6) not in late)
     assert first_sent <= crc["first_affected_s"] < first_sent + 0.002, (crc, sorted(late))
