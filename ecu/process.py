@@ -52,7 +52,7 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.clock import OwnStalls, RealtimeLoop
+from steer_sil.harness.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.codec import Codec, CodecError
 from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.lockstep import (
@@ -507,6 +507,7 @@ class EcuNode:
         asked_after: int | None = -1
         last_rx = self.clock()
         started = False
+        stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
         while not self.stop.is_set():
             msgs = waiter.wait(wait_s)
             if not msgs:
@@ -559,6 +560,7 @@ class EcuNode:
                         asked_after = last_complete
                         self._request(last_complete, REQUEST_FRAMES_MISSING)
                     continue
+                t_work = time.perf_counter()
                 t = j * dt
                 self.now = t
                 for f in segment.take():
@@ -572,6 +574,7 @@ class EcuNode:
                     self._send(out)
                     cache, cache_tick = out, j
                     self.result.cycles += 1
+                stretch(t_work)
 
     def _run_realtime(self) -> None:
         period = self.core.period_s
@@ -632,4 +635,4 @@ class EcuNode:
             self.result.cycles += 1
             if stalls.count != self.result.own_stalls["count"]:
                 self.result.own_stalls = stalls.to_dict()
-            rt.work.record(time.perf_counter() - info.wake)
+            rt.end_tick(info.wake)

@@ -19,7 +19,7 @@ import math
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,8 +27,8 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
-    "OwnStalls", "RealtimeLoop", "RealtimeScheduler", "TickInfo", "TimingStats",
-    "try_realtime_priority"]
+    "WORK_FACTOR_ENV", "OwnStalls", "RealtimeLoop", "RealtimeScheduler", "TickInfo",
+    "TimingStats", "WorkStretch", "try_realtime_priority", "work_factor"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -314,6 +314,99 @@ class WorkTimer:
         }
 
 
+WORK_FACTOR_ENV = "STEER_SIL_WORK_FACTOR"
+"""Environment variable: stretch every plant and ECU tick's work to this factor (tests).
+
+A test switch that makes this machine behave like one ``F`` times slower: each
+node busy-waits after its tick's work until ``F`` times the measured work has
+passed (:class:`WorkStretch`). Unset or ``1``: no stretch. The nodes report the
+factor in their timing figures (``work_factor``).
+"""
+WORK_FACTOR_MAX = 100.0
+"""The largest work factor accepted."""
+
+
+def work_factor(environ: Mapping[str, str] | None = None) -> float:
+    """The work factor of :data:`WORK_FACTOR_ENV` (1 when unset).
+
+    Parameters
+    ----------
+    environ
+        The environment to read (default :data:`os.environ`).
+
+    Raises
+    ------
+    ValueError
+        If the value is not a number in [1, :data:`WORK_FACTOR_MAX`].
+
+    Examples
+    --------
+    >>> work_factor({})
+    1.0
+    >>> work_factor({"STEER_SIL_WORK_FACTOR": "3"})
+    3.0
+    """
+    raw = (os.environ if environ is None else environ).get(WORK_FACTOR_ENV, "").strip()
+    if not raw:
+        return 1.0
+    try:
+        factor = float(raw)
+    except ValueError:
+        factor = math.nan
+    if not (math.isfinite(factor) and 1.0 <= factor <= WORK_FACTOR_MAX):
+        raise ValueError(f"{WORK_FACTOR_ENV} must be a number from 1 to {WORK_FACTOR_MAX:g} "
+                         f"(the factor every node tick's work is stretched to), got {raw!r}")
+    return factor
+
+
+class WorkStretch:
+    """Stretch a tick's work to ``factor`` times its measured duration (a busy-wait).
+
+    ``stretch(start)`` is called when the tick's work is done, with the clock
+    reading at its start; it spins until ``start + factor · (now - start)`` and
+    returns the clock reading at the end. With ``factor`` 1 it only reads the
+    clock. The time added is summed in :attr:`added_s`.
+
+    Parameters
+    ----------
+    factor
+        Work factor, ≥ 1 (default: :func:`work_factor` of the environment).
+    clock
+        Monotonic clock, s.
+
+    Examples
+    --------
+    >>> t = [0.0]
+    >>> def clock() -> float:
+    ...     t[0] += 1e-4
+    ...     return t[0]
+    >>> stretch = WorkStretch(3.0, clock=clock)
+    >>> end = stretch(0.0)  # 0.1 ms of work, stretched to 0.3 ms
+    >>> round(end, 6), round(stretch.added_s, 6)
+    (0.0003, 0.0002)
+    """
+
+    __slots__ = ("_clock", "added_s", "factor")
+
+    def __init__(self, factor: float | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
+        self.factor = work_factor() if factor is None else float(factor)
+        if not (math.isfinite(self.factor) and 1.0 <= self.factor <= WORK_FACTOR_MAX):
+            raise ValueError(f"work factor must be in [1, {WORK_FACTOR_MAX:g}], got {factor!r}")
+        self._clock = clock
+        self.added_s = 0.0
+
+    def __call__(self, start: float) -> float:
+        now = self._clock()
+        if self.factor > 1.0:
+            end = start + self.factor * (now - start)
+            begin = now
+            while now < end:
+                now = self._clock()
+            self.added_s += now - begin
+        return now
+
+
 SPIN_FIFO_S = 200e-6
 """Spin before each deadline under ``SCHED_FIFO``: wake-ups are then within tens of µs."""
 SPIN_NORMAL_S = 500e-6
@@ -367,7 +460,9 @@ class RealtimeLoop:
     cyclic garbage, so its pauses of up to milliseconds are not needed), a
     :class:`RealtimeScheduler` with the spin that suits the scheduling class,
     and a :class:`WorkTimer`. On exit the collector is restored.
-    :meth:`timing` gives the figures for the node's report.
+    :meth:`end_tick` ends a tick's work (stretched by the work factor of
+    :data:`WORK_FACTOR_ENV`, then timed); :meth:`timing` gives the figures for
+    the node's report.
     """
 
     def __init__(self, period_s: float, rt_priority: int, capacity: int) -> None:
@@ -378,6 +473,11 @@ class RealtimeLoop:
         self._gc_was_enabled = True
         self.sched: RealtimeScheduler
         self.work: WorkTimer
+        self.stretch = WorkStretch()
+
+    def end_tick(self, wake: float) -> None:
+        """The tick woken at ``wake`` (scheduler clock, s) has done its work: time it."""
+        self.work.record(self.stretch(wake) - wake)
 
     def __enter__(self) -> RealtimeLoop:
         import gc
@@ -410,6 +510,7 @@ class RealtimeLoop:
             "overruns": st.overruns,
             "overruns_work": self.sched.overruns_work,
             "overruns_scheduling": self.sched.overruns_scheduling,
+            "work_factor": self.stretch.factor,
             "skipped": st.skipped,
             "lateness_p50_us": st.p50_us,
             "lateness_p99_us": st.p99_us,

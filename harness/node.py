@@ -235,7 +235,9 @@ class Lifeline:
 
     ``steer-sil run`` starts every node with a pipe on its stdin and keeps the
     write end. A thread here reads that pipe: a line ``STOP`` asks for an
-    orderly stop (the recorder drains the bus first); end of file means the
+    orderly stop (the recorder drains the bus first); a line ``GO`` sets
+    :attr:`go` (a node started before its peers had opened their buses waits
+    for it before its first frame: :meth:`wait_go`); end of file means the
     launcher is gone (exited, crashed, killed): the node's :class:`StopFlag`
     is set at once, so its loop ends and closes its files, and if the process
     is still alive ``grace_s`` later it exits with status 3 anyway.
@@ -257,12 +259,20 @@ class Lifeline:
         self.stop = stop
         self.fd = fd
         self.grace_s = grace_s
+        self.go = threading.Event()
         self.thread = threading.Thread(target=self._watch, name="lifeline", daemon=True)
 
     def start(self) -> Lifeline:
         """Start watching."""
         self.thread.start()
         return self
+
+    def wait_go(self, poll_s: float = 0.05) -> bool:
+        """Until the launcher says ``GO`` (True) or the node is stopped first (False)."""
+        while not self.go.wait(poll_s):
+            if self.stop.is_set():
+                return False
+        return True
 
     def _watch(self) -> None:
         buf = b""
@@ -285,3 +295,5 @@ class Lifeline:
                 line, _, buf = buf.partition(b"\n")
                 if line.strip() == b"STOP":
                     self.stop.set("stop requested by the launcher")
+                elif line.strip() == b"GO":
+                    self.go.set()

@@ -23,9 +23,16 @@ As the realtime node: each recorded ECU frame is received at the first tick whos
 wake-up time (``plant_truth.csv``'s ``wall_time_s``) is at or after its receive
 stamp, stamped ``min(t, (stamp - wake₀)·pace)``, then latched, then the due
 frames (:meth:`Periodic.due_on_clock`), the truth row and one step. The plant's
-frames are paired with the recorded ones of the same message in order. A command
-that arrived within microseconds of a tick's wake-up may have been read one tick
-later than its stamp says: that is wall timing, and the verdict notes it.
+frames are paired with the recorded ones of the same message in order.
+
+Which tick read a frame is wall timing. A realtime plant records it: its truth's
+column ``rx_frames`` counts the frames of other nodes it took in at each tick and
+``plant.json``'s ``rx_before_first_tick`` those taken in before (at time 0). With
+them, the log's frames of other nodes (in log order) are read exactly where the
+plant read them. Without them (a recording of an older plant), each is read at the
+first wake-up at or after its stamp; one that arrived within microseconds of a
+tick's wake-up may have been read one tick later than its stamp says: both reads
+are tried against the recorded truth, and the verdict notes it.
 """
 
 from __future__ import annotations
@@ -52,12 +59,12 @@ from steer_sil.harness.node import Mode
 from steer_sil.harness.recording import Recording, RecordingError, load_recording, lockstep_ticks
 from steer_sil.harness.scenario import Scenario
 from steer_sil.harness.snapshot import snapshot
-from steer_sil.plant.process import PlantCore
+from steer_sil.plant.process import RX_COAST, RX_FRAMES_COLUMN, PlantCore
 
 __all__ = ["PlantReplayResult", "replay_plant", "write_plant_verdict"]
 
-SKIP_COLUMNS = ("wall_time_s",)
-"""Truth columns never compared (the wall clock of the run)."""
+SKIP_COLUMNS = ("wall_time_s", RX_FRAMES_COLUMN)
+"""Truth columns never compared (the wall clock of the run, the frames read per tick)."""
 READ_DELAY_S = 10e-6
 """Realtime: the plant reads its queue this soon after waking up (a command stamped later
 is taken for the next tick unless the recorded truth says otherwise)."""
@@ -184,6 +191,22 @@ def _snapshot(core: PlantCore) -> PlantCore:
     return snapshot(core, core.codec, core.system)
 
 
+def _same(m: can.Message, ref: Mapping[str, Any] | None) -> bool:
+    """Whether ``m`` is the frame ``ref`` names (id, extended, data)."""
+    return ref is not None and m.arbitration_id == ref.get("id") \
+        and bool(m.is_extended_id) == bool(ref.get("extended")) \
+        and bytes(m.data).hex() == ref.get("data")
+
+
+def _find(frames: list[can.Message], ref: Mapping[str, Any] | None) -> int | None:
+    """Index of the frame ``ref`` names, the one nearest its stamp (None if absent)."""
+    if ref is None:
+        return None
+    stamp = float(ref.get("stamp", 0.0))
+    hits = [i for i, m in enumerate(frames) if _same(m, ref)]
+    return min(hits, key=lambda i: abs(float(frames[i].timestamp) - stamp)) if hits else None
+
+
 def _by_stamp(msgs: list[can.Message]) -> list[can.Message]:
     return sorted(msgs, key=lambda m: float(m.timestamp))
 
@@ -211,6 +234,7 @@ class _Realtime:
         self.sure: dict[int, list[can.Message]] = defaultdict(list)  # read at this tick
         self.maybe: dict[int, list[can.Message]] = defaultdict(list)  # here or the next
         self.before: list[can.Message] = []  # came before the first wake-up
+        self.lost_reads = 0  # frames the plant read that the log does not hold
         self.recorded: dict[str, deque[tuple[int, can.Message]]] = defaultdict(deque)
         commands: list[can.Message] = []
         plant_stamps: list[float] = []
@@ -223,6 +247,11 @@ class _Realtime:
                 plant_stamps.append(float(m.timestamp))
             else:
                 commands.append(m)
+        self.backlog = int(rec.plant_report.get("backlog_cycles", 0) or 0)
+        self.coast = self._coast_ticks()
+        self.exact = self._assign_recorded_reads(commands)
+        if self.exact:
+            return
         # the plant reads its queue between its wake-up and its first frame of the tick
         stamps = np.sort(np.asarray(plant_stamps, float))
         j = np.searchsorted(stamps, self.wall, side="left")
@@ -238,13 +267,59 @@ class _Realtime:
                 self.maybe[k - 1].append(m)  # after a wake-up, before that tick's frames
             elif k < n:
                 self.sure[k].append(m)
-        self.backlog = int(rec.plant_report.get("backlog_cycles", 0) or 0)
+
+    def _coast_ticks(self) -> frozenset[int]:
+        """The ticks the plant stepped late (no frames read or sent): ``rx_frames`` of
+        :data:`RX_COAST`, else ``plant.json``'s ``catch_up_s`` (its first 1000)."""
+        counts = self.rec.truth.get(RX_FRAMES_COLUMN)
+        if counts is not None:
+            return frozenset(int(k) for k in np.flatnonzero(np.asarray(counts, float)
+                                                            == RX_COAST))
+        dt = self.rec.dt_s
+        return frozenset(round(float(t) / dt)
+                         for t in self.rec.plant_report.get("catch_up_s") or [])
+
+    def _assign_recorded_reads(self, commands: list[can.Message]) -> bool:
+        """The reads the plant recorded, when it did and the log holds them in order.
+
+        The plant read a contiguous run of the other nodes' frames: from the first
+        one its socket received (``rx_first``, found in the log by id, data and
+        nearest stamp) on, ``rx_before_first_tick`` before its first tick and
+        ``rx_frames`` at each tick. The run must end on the frame the plant read
+        last (``rx_last``); otherwise (a frame lost on the way to the plant or to
+        the log) the reads are not used.
+        """
+        report = self.rec.plant_report
+        counts = self.rec.truth.get(RX_FRAMES_COLUMN)
+        before = report.get("rx_before_first_tick")
+        first, last = report.get("rx_first"), report.get("rx_last")
+        if counts is None or before is None:
+            return False
+        per_tick = np.asarray(counts, float)
+        if not (np.all(np.isfinite(per_tick)) and np.all(per_tick >= RX_COAST)):
+            return False
+        reads = [int(before), *(max(0, int(x)) for x in per_tick)]
+        total = sum(reads)
+        if total == 0:
+            return True
+        start = _find(commands, first)
+        if start is None or start + total > len(commands) \
+                or not _same(commands[start + total - 1], last):
+            self.lost_reads = 1
+            return False
+        self.before = commands[start:start + reads[0]]
+        i = start + reads[0]
+        for k, r in enumerate(reads[1:]):
+            if r:
+                self.sure[k] = commands[i:i + r]
+                i += r
+        return True
 
     def startup_options(self) -> list[int]:
         """How many of the frames that came before the first tick may still have been
         queued then (the others taken in by the node's warm-up), the likeliest first."""
         q = [0]
-        if self.backlog:
+        if self.backlog and not self.exact:
             q += [x for x in range(_QUEUE_LIMIT * self.backlog,
                                    _QUEUE_LIMIT * (self.backlog + 1))
                   if x <= len(self.before)]
@@ -283,7 +358,11 @@ class _Realtime:
     def tick(self, c: PlantCore, k: int, queue: list[can.Message], msgs: list[can.Message]
              ) -> tuple[list[can.Message], tuple[float, ...], list[can.Message], int]:
         """One realtime tick: at most the node's limit of queued frames taken in, latch,
-        frames, truth. Returns the frames, the truth row, what stays queued, frames read."""
+        frames, truth. Returns the frames, the truth row, what stays queued, frames read.
+        A tick the plant stepped late holds the actuator and reads and sends nothing."""
+        if k in self.coast:
+            c.coast()
+            return [], tuple(c.truth()), _by_stamp(queue + msgs), 0
         t = k * self.rec.dt_s
         pending = _by_stamp(queue + msgs)
         take, rest = pending[:_QUEUE_LIMIT], pending[_QUEUE_LIMIT:]
@@ -325,7 +404,8 @@ class _Realtime:
             ) -> tuple[int, int, list[Sequence[float]], dict[str, int]]:
         rec, n = self.rec, self.n
         stats = {"ambiguous_ticks": 0, "resolved_ticks": 0, "unresolved_ticks": 0,
-                 "startup_queued": 0}
+                 "startup_queued": 0, "recorded_reads": int(self.exact),
+                 "lost_reads": self.lost_reads}
         qs = self.startup_options()
         if len(qs) > 1:
             best = max(qs, key=lambda q: (self._start_score(core, q), -qs.index(q)))
@@ -448,12 +528,19 @@ def replay_plant(
     else:
         n, commands, rows, st = _replay_realtime(rec, core, comp)
         unresolved = st["unresolved_ticks"]
-        note = ("realtime: each command read at the first tick woken up after its receive "
-                f"stamp, at most {_QUEUE_LIMIT} frames a tick; at {st['ambiguous_ticks']} "
-                "tick(s) a command came between the wake-up and the plant's frames (read "
-                f"then or a tick later: wall timing), {st['resolved_ticks']} needed the "
-                f"other tick to reproduce the recorded truth, {st['unresolved_ticks']} "
-                "matched neither")
+        if st["recorded_reads"]:
+            note = ("realtime: each frame of another node read at the tick the plant "
+                    f"recorded reading it ({RX_FRAMES_COLUMN} of plant_truth.csv)")
+        else:
+            note = ("realtime: each command read at the first tick woken up after its "
+                    f"receive stamp, at most {_QUEUE_LIMIT} frames a tick; at "
+                    f"{st['ambiguous_ticks']} tick(s) a command came between the wake-up "
+                    "and the plant's frames (read then or a tick later: wall timing), "
+                    f"{st['resolved_ticks']} needed the other tick to reproduce the "
+                    f"recorded truth, {st['unresolved_ticks']} matched neither")
+            if st["lost_reads"]:
+                note += ("; the frames the plant recorded reading are not all in the log "
+                         "in order: its reads could not be used")
         if st["startup_queued"]:
             note += (f"; {st['startup_queued']} command(s) of before the first tick were "
                      "still queued then (the plant took them in over its first ticks)")

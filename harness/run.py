@@ -56,6 +56,7 @@ from types import FrameType
 from typing import IO, Any
 
 from steer_sil.harness.analysis import RunData
+from steer_sil.harness.clock import work_factor
 from steer_sil.harness.node import Lifeline, Mode, StopFlag, announce_ready, install_stop_handlers
 from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario, to_toml
 from steer_sil.harness.transport import (
@@ -97,6 +98,14 @@ Progress = Callable[[Mapping[str, Any]], None]
 
 class RunError(RuntimeError):
     """A run could not be carried out (a node failed to start, ...): exit status 2."""
+
+
+def _check_work_factor() -> None:
+    """A bad ``STEER_SIL_WORK_FACTOR`` (the nodes' test switch) is a usage error: exit 2."""
+    try:
+        work_factor()
+    except ValueError as e:
+        raise RunError(str(e)) from None
 
 
 class RunOutDirError(RunError, ValueError):
@@ -202,8 +211,13 @@ def node_main(
     system_name: str | None = None,
     ecu_class_path: str | None = None,
     incarnation: int = 0,
+    wait_go: bool = False,
 ) -> int:
     """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
+
+    With ``wait_go`` (and ``lifeline``) the node opens its bus, says READY and
+    waits for the launcher's ``GO`` line before it runs: the launcher starts
+    every node at once and lets the plant go once the others are ready.
 
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
     (peer lost), 130 interrupted (signal, or the launcher gone).
@@ -217,13 +231,13 @@ def node_main(
 
     if lifeline:
         _die_with_parent()
+    _check_work_factor()
     scen = load_scenario(scenario) if scenario is not None else None
     spec = parse_bus_spec(bus)
     out_dir.mkdir(parents=True, exist_ok=True)
     stop = StopFlag()
     install_stop_handlers(stop)
-    if lifeline:
-        Lifeline(stop).start()
+    watch = Lifeline(stop).start() if lifeline else None
     faults = TransportFaults(inject)
     timeout = PEER_TIMEOUT_S if peer_timeout_s is None else peer_timeout_s
     name = scen.system if scen is not None else system_name
@@ -281,6 +295,8 @@ def node_main(
             raise ValueError(f"unknown node role {role!r}")
         if ready:
             announce_ready(role)
+        if wait_go and watch is not None and not watch.wait_go():
+            return 130  # stopped before the run began: nothing was sent
         res = node.run()
         data = res.to_dict()
         if role == "plant":
@@ -433,10 +449,12 @@ def _run_processes(
 
     try:
         also = [a for path in lau.also_logs() for a in ("--also", str(path))]
+        # The three start at once (each imports for a while). The ECU and the plant open
+        # their buses and wait for GO: the ECU gets it once the recorder listens, the
+        # plant once the ECU does too, so nothing is sent before its listeners are there.
         rec = _Child("recorder", [*base, "record", *scen, *common, *rt, "--no-stop-on-control",
                                   *also], lau.run_dir)
         children.append(rec)
-        rec.wait_ready(lau.start_timeout_s)
         ecu: _Child | None = None
         peer: list[str] = []
         ecu_argv: list[str] = []
@@ -446,14 +464,19 @@ def _run_processes(
                 from steer_sil.ecu.process import ecu_class_spec
 
                 ecu_argv += ["--ecu-class", ecu_class_spec(lau.ecu_class)]
-            ecu = _Child("ecu", ecu_argv, lau.run_dir)
+            ecu = _Child("ecu", [*ecu_argv, "--wait-go"], lau.run_dir)
             children.append(ecu)
-            ecu.wait_ready(lau.start_timeout_s)
             peer = ["--peer-pid", str(ecu.proc.pid)]
         plant = _Child("plant", [*base, "plant", *scen, *common, *rt, *peer, "--progress",
-                                 *inject("plant")], lau.run_dir, on_line=on_plant_line)
+                                 "--wait-go", *inject("plant")], lau.run_dir,
+                       on_line=on_plant_line)
         children.append(plant)
+        rec.wait_ready(lau.start_timeout_s)
+        if ecu is not None:
+            ecu.wait_ready(lau.start_timeout_s)
+            ecu.tell("GO")
         plant.wait_ready(lau.start_timeout_s)
+        plant.tell("GO")
         restart = lau.ecu_restart_after_s
         while plant.proc.poll() is None:
             if interrupted.wait(0.05):
@@ -807,6 +830,7 @@ def run_scenario(
         Configuration and environment errors (the CLI maps them to exit status 2).
     """
     scen = load_scenario(scenario)
+    _check_work_factor()
     spec = parse_bus_spec(bus)
     private = False
     if spec.interface == "udp_multicast" and spec.port == DEFAULT_UDP_PORT and not shared_port:

@@ -50,7 +50,7 @@ from typing import IO, Any
 import can
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
-from steer_sil.harness.clock import OwnStalls, RealtimeLoop
+from steer_sil.harness.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.codec import Codec, CodecError
 from steer_sil.harness.frames import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.lockstep import (
@@ -96,6 +96,21 @@ starts (``inverter_off_s``), the ticks stepped late (``catch_up_s``)."""
 
 Progress = Callable[[dict[str, Any]], None]
 """Called about twice a second with the plant's progress figures."""
+
+
+RX_FRAMES_COLUMN = "rx_frames"
+"""Realtime ``plant_truth.csv`` column: frames of other nodes taken in at the tick
+(:data:`RX_COAST` for a tick stepped late, which reads nothing and sends nothing)."""
+RX_COAST = -1
+"""``rx_frames`` of a tick stepped late after missed deadlines (``catch_up_ticks``)."""
+
+
+def _frame_ref(msg: can.Message | None) -> dict[str, Any] | None:
+    """A received frame as ``plant.json`` names it (id, extended, data hex, stamp s)."""
+    if msg is None:
+        return None
+    return {"id": int(msg.arbitration_id), "extended": bool(msg.is_extended_id),
+            "data": bytes(msg.data).hex(), "stamp": float(msg.timestamp)}
 
 
 def _sil_messages(codec: Codec) -> set[str]:
@@ -266,7 +281,11 @@ class PlantResult:
     ``catch_up_s``: the simulated times of those ticks (the first 1000), s.
     ``late_at_end`` (realtime): the command stream was timed out at the last tick
     and a command came within :data:`END_LIVENESS_S` after it (a late ECU, not
-    a lost one).
+    a lost one). ``rx_before_first_tick`` (realtime): frames of other nodes taken
+    in before the first tick (at time 0); ``plant_truth.csv``'s column
+    ``rx_frames`` counts those taken in at each tick, and ``rx_first`` /
+    ``rx_last`` name the first and the last of them (id, extended, data, receive
+    stamp), so that a replay reads every frame at the tick the plant read it.
     """
 
     ticks: int = 0
@@ -292,6 +311,9 @@ class PlantResult:
     catch_up_ticks: int = 0
     catch_up_s: list[float] = field(default_factory=list)
     late_at_end: bool = False
+    rx_before_first_tick: int = 0
+    rx_first: dict[str, Any] | None = None
+    rx_last: dict[str, Any] | None = None
     ecu_restarts: list[dict[str, float]] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
     ecu_status_frames: int = 0
@@ -490,8 +512,14 @@ class PlantNode:
         self._sil_ack = self.codec.frame_id("SIL_Ack")
         self._sil_request = self.codec.frame_id("SIL_Request")
         self._sil_control = self.codec.frame_id("SIL_Control")
+        # realtime: which tick read which frame is wall timing; the truth says it
+        rx = [RX_FRAMES_COLUMN] if mode is Mode.REALTIME else []
         self._truth = _Truth(out_dir / "plant_truth.csv" if out_dir is not None else None,
-                             self.core.adapter.truth_fields)
+                             [*self.core.adapter.truth_fields, *rx])
+        self._own = frozenset(self.codec.frame_id(n) for n in [
+            *plant_outputs(self.system, self.codec), *_sil_messages(self.codec)])
+        self._rx_first: can.Message | None = None
+        self._rx_last: can.Message | None = None
 
     # -- sending ---------------------------------------------------------------
     def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
@@ -567,11 +595,13 @@ class PlantNode:
         history: OrderedDict[int, tuple[list[can.Message], float]] = OrderedDict()
         prev_tick: int | None = None
         lost = False
+        stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
         try:
             for k in range(self.n_ticks):
                 if self.stop.is_set():
                     self.result.end_reason = f"stopped: {self.stop.reason}"
                     return
+                t_work = time.perf_counter()
                 t = k * dt
                 self.now = t
                 frames = core.frames(k, core.due_at_tick(k))
@@ -607,6 +637,7 @@ class PlantNode:
                     prev_tick = k
                 self._truth.write(t, core.truth())
                 core.step()
+                stretch(t_work)
                 self.result.ticks = k + 1
                 if answer:
                     reason = self._await_answer(k, t, waiter, peer, history)
@@ -737,7 +768,7 @@ class PlantNode:
         # warm up the per-tick code paths before the schedule (first calls are slow)
         core.frames(0, [])
         for m in recv_ready(self.bus):
-            self._rt_receive(m, 0.0, 0.0)
+            self.result.rx_before_first_tick += self._rt_receive(m, 0.0, 0.0)
         stalls = OwnStalls(period, self.pace)
         self.result.own_stalls = stalls.to_dict()
         with RealtimeLoop(period, self.rt_priority, max(1, self.n_ticks)) as rt:
@@ -761,7 +792,7 @@ class PlantNode:
                     k_clock = min(info.k - k0, self.n_ticks - 1)
                     while k < k_clock:
                         core.coast()
-                        self._truth.write(epoch0 + k * period, core.truth())
+                        self._truth.write(epoch0 + k * period, (*core.truth(), RX_COAST))
                         core.step()
                         if len(self.result.catch_up_s) < MAX_LISTED_TIMES:
                             self.result.catch_up_s.append(round(k * dt, 9))
@@ -779,8 +810,9 @@ class PlantNode:
                     msgs = recv_ready(self.bus, limit)
                     if len(msgs) == limit:
                         self.result.backlog_cycles += 1
+                    rx = 0
                     for m in msgs:
-                        self._rt_receive(m, t, epoch0)
+                        rx += self._rt_receive(m, t, epoch0)
                     core.latch(t)
                     frames = core.frames(k, core.schedule.due_on_clock(t))
                     if frames:
@@ -788,11 +820,11 @@ class PlantNode:
                     elif self._idle is not None:
                         self._idle(self.bus, t)
                     wall = epoch0 + (info.wake - rt.sched.t0 - k0 * period)
-                    self._truth.write(wall, core.truth())
+                    self._truth.write(wall, (*core.truth(), rx))
                     core.step()
                     k += 1
                     self.result.ticks = k
-                    rt.work.record(time.perf_counter() - info.wake)
+                    rt.end_tick(info.wake)
                     if k >= progress_at:
                         self._report_progress(k)
                         progress_at += 500
@@ -803,6 +835,8 @@ class PlantNode:
             finally:
                 self._send_stop()
                 self.result.timing = rt.timing()
+                self.result.rx_first = _frame_ref(self._rx_first)
+                self.result.rx_last = _frame_ref(self._rx_last)
                 off = core.off_since_s
                 if off is not None and not self.result.late_at_end \
                         and self.result.peer_lost_at_s is None:
@@ -824,24 +858,34 @@ class PlantNode:
                 return True
         return False
 
-    def _rt_receive(self, msg: can.Message, t: float, epoch0: float) -> None:
-        """A received frame in realtime, stamped with its arrival time (simulated seconds)."""
+    def _rt_receive(self, msg: can.Message, t: float, epoch0: float) -> bool:
+        """A received frame in realtime, stamped with its arrival time (simulated seconds).
+
+        True for a frame of another node (not the plant's own, not a ``SIL_*`` frame):
+        those are counted in ``rx_frames``.
+        """
         self.result.frames_received += 1
         aid = msg.arbitration_id
         if aid == self._sil_control and not msg.is_extended_id:
             try:
                 d = self.codec.decode(msg)
             except CodecError:
-                return
+                return False
             if isinstance(d.frame, SilControl) and d.frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
-            return
+            return False
+        other = msg.is_extended_id or aid not in self._own
+        if other:
+            if self._rx_first is None:
+                self._rx_first = msg
+            self._rx_last = msg
         arrival = t
         if epoch0 and msg.timestamp:
             arrival = min(t, (float(msg.timestamp) - epoch0) * self.pace)
         name = self.core.receive(msg, arrival)
         if name == self._status_name:
             self.result.ecu_status_frames += 1
+        return other
 
 
 class _Answer:

@@ -10,6 +10,7 @@ from pathlib import Path
 import can
 import cantools
 import pytest
+from pace import realtime_pace
 
 from steer_sil.harness.cli import main as cli
 from steer_sil.harness.node import Mode
@@ -62,16 +63,19 @@ def test_load_limit_scales_with_the_pace(pace: float, load_max: float, passed: b
 @pytest.fixture(scope="module")
 def rt_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A short realtime run of eps-standstill-sine on the virtual bus, without figures."""
+    pace = realtime_pace("eps", "virtual").require()
     scen = load_scenario("eps-standstill-sine").with_values({"duration_s": 0.4})
     out = tmp_path_factory.mktemp("bt") / "run"
-    run_scenario(scen, bus="virtual:bus-timing", mode=Mode.REALTIME, out_dir=out, report=False)
+    run_scenario(scen, bus="virtual:bus-timing", mode=Mode.REALTIME, pace=pace, out_dir=out,
+                 report=False)
     return out
 
 
 def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
     s = json.loads((rt_run / "summary.json").read_text())
     bt = s["bus_timing"]
-    assert bt["evaluated"] is True and bt["pace"] == 1.0
+    pace = realtime_pace("eps", "virtual").require()
+    assert bt["evaluated"] is True and bt["pace"] == pace
     assert bt["timestamps"]["source"] == "sender"  # python-can's virtual bus
     (lat,) = bt["latency"]
     assert (lat["request"], lat["response"]) == ("TAS_Torque", "ECU_MotorCmd")
@@ -84,10 +88,10 @@ def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
     assert lat["answered"] > 0
     assert lat["answered"] + lat["unanswered"] + lat["pending_at_end"] == lat["requests"]
     assert 0.0 <= lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
-    assert lat["p99_limit_ms"] == pytest.approx(1.5)  # [[timing.latency]] p99_max_ms
+    assert lat["p99_limit_ms"] == pytest.approx(1.5 / pace)  # [[timing.latency]] p99_max_ms
     assert set(bt["frames"]) >= {"TAS_Torque", "INV_Rotor", "ECU_MotorCmd"}
-    assert bt["frames"]["TAS_Torque"]["cycle_ms"] == pytest.approx(1.0)
-    assert bt["bus_load"]["limit"] == pytest.approx(0.70)
+    assert bt["frames"]["TAS_Torque"]["cycle_ms"] == pytest.approx(1.0 / pace)  # wall time
+    assert bt["bus_load"]["limit"] == pytest.approx(0.70 * pace)  # the bits of sim time
     # report=False: timing.json, but no figure
     assert (rt_run / "timing.json").is_file() and not (rt_run / "timing.png").exists()
 
@@ -95,8 +99,9 @@ def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
 def test_timing_cli_with_the_scenario_and_the_run_window_judges_as_the_run(
     rt_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    pace = realtime_pace("eps", "virtual").require()
     status = cli(["timing", str(rt_run / "bus.log"), "--scenario", "eps-standstill-sine",
-                  "--window", str(rt_run), "--out", str(tmp_path)])
+                  "--pace", repr(pace), "--window", str(rt_run), "--out", str(tmp_path)])
     capsys.readouterr()
     mine = json.loads((tmp_path / "timing.json").read_text())
     runs = json.loads((rt_run / "timing.json").read_text())
@@ -105,8 +110,8 @@ def test_timing_cli_with_the_scenario_and_the_run_window_judges_as_the_run(
     assert mine["dbc"].endswith("eps.dbc")
     # anti test: without the window the log's own span is judged (the ECU's frames
     # before the plant's first tick open it), so the frames are counted from elsewhere
-    cli(["timing", str(rt_run / "bus.log"), "--scenario", "eps-standstill-sine", "--out",
-         str(tmp_path / "nowin")])
+    cli(["timing", str(rt_run / "bus.log"), "--scenario", "eps-standstill-sine", "--pace",
+         repr(pace), "--out", str(tmp_path / "nowin")])
     capsys.readouterr()
     nowin = json.loads((tmp_path / "nowin" / "timing.json").read_text())
     assert nowin["log"]["start_timestamp"] != mine["log"]["start_timestamp"]
@@ -116,8 +121,9 @@ def test_realtime_run_without_timing_table_measures_the_latency(tmp_path: Path) 
     data = copy.deepcopy(dict(load_scenario("eps-standstill-sine").data))
     del data["timing"]
     data["scenario"]["duration_s"] = 0.3
+    pace = realtime_pace("eps", "virtual").require()
     out = run_scenario(scenario_from_dict(data), bus="virtual:bus-timing-2",
-                       mode=Mode.REALTIME, out_dir=tmp_path / "run", report=False)
+                       mode=Mode.REALTIME, pace=pace, out_dir=tmp_path / "run", report=False)
     bt = out.summary["bus_timing"]
     assert bt["evaluated"] is False and "no [timing] table" in bt["reason"]
     assert "bus_timing" not in {c["name"] for c in out.summary["criteria"]}

@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import doctest
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 import steer_sil.harness.clock
 from steer_sil.ecu.e2e import E2EMonitor
-from steer_sil.harness.clock import OwnStalls, RealtimeScheduler, try_realtime_priority
+from steer_sil.harness.clock import (
+    WORK_FACTOR_ENV,
+    OwnStalls,
+    RealtimeLoop,
+    RealtimeScheduler,
+    WorkStretch,
+    try_realtime_priority,
+    work_factor,
+)
 
 PERIOD = 1e-3
 
@@ -265,3 +274,68 @@ def test_a_suspended_monitor_times_out_only_after_the_receivers_absence() -> Non
     mon2.on_frame(0.0, 0, True)
     mon2.suspend(1.0, 0.005)
     assert not mon2.check_timeout(0.008) and mon2.check_timeout(0.0091)
+
+
+# ------------------------------------------------------------------ the work factor
+
+
+def test_work_factor_reads_the_environment_and_names_a_bad_value() -> None:
+    assert work_factor({}) == 1.0
+    assert work_factor({WORK_FACTOR_ENV: " 2.5 "}) == 2.5
+    for bad in ("abc", "0.5", "inf", "nan", "101"):
+        with pytest.raises(ValueError, match=f"{WORK_FACTOR_ENV} must be a number from 1 to "
+                           f"100 .*got '{bad}'"):
+            work_factor({WORK_FACTOR_ENV: bad})
+
+
+def test_work_stretch_spins_to_the_factor_of_the_measured_work() -> None:
+    t = [10.0]
+
+    def clock() -> float:  # each reading advances 50 us
+        t[0] += 5e-5
+        return t[0]
+
+    stretch = WorkStretch(3.0, clock=clock)
+    start = 10.0
+    t[0] = 10.0 + 2e-4  # 0.2 ms of work (plus the reading's 50 us)
+    end = stretch(start)
+    assert end - start >= 3 * 2.5e-4 - 1e-12
+    assert end - start < 3 * 2.5e-4 + 5e-5 + 1e-12  # stops at the first reading past it
+    assert stretch.added_s == pytest.approx(end - start - 2.5e-4)
+    plain = WorkStretch(1.0, clock=clock)
+    before = t[0]
+    assert plain(before) == pytest.approx(before + 5e-5) and plain.added_s == 0.0
+
+
+def test_a_realtime_loop_stretches_and_reports_the_factor(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(WORK_FACTOR_ENV, "3")
+    loop = RealtimeLoop(1e-3, 0, 16)
+    assert loop.stretch.factor == 3.0
+    with loop as rt:
+        fake = [0.0]
+
+        def clock() -> float:
+            fake[0] += 1e-4
+            return fake[0]
+
+        rt.stretch = WorkStretch(3.0, clock=clock)
+        rt.end_tick(0.0)  # one reading: 0.1 ms of work, stretched to 0.3 ms
+        assert rt.timing()["work_factor"] == 3.0
+        assert rt.timing()["work_max_us"] == pytest.approx(300.0)
+    monkeypatch.setenv(WORK_FACTOR_ENV, "x")
+    with pytest.raises(ValueError, match=WORK_FACTOR_ENV):
+        RealtimeLoop(1e-3, 0, 16)
+
+
+def test_a_bad_work_factor_is_a_usage_error_before_the_run(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from steer_sil.harness.cli import main
+
+    monkeypatch.setenv(WORK_FACTOR_ENV, "0")
+    assert main(["run", "eps-standstill-sine", "--bus", "virtual", "--out",
+                 str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {WORK_FACTOR_ENV} must be"), err
+    assert not (tmp_path / "run").exists()

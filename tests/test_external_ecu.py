@@ -17,6 +17,7 @@ from pathlib import Path
 
 import can
 import pytest
+from pace import realtime_pace
 
 from steer_sil.harness import lockstep, systems
 from steer_sil.harness.frames import SIL_FRAMES
@@ -41,10 +42,12 @@ def _scenario(tmp_path: Path, duration_s: float) -> Path:
     return path
 
 
-def _start_ecu(bus: str, mode: str, tmp_path: Path) -> subprocess.Popen[str]:
+def _start_ecu(bus: str, mode: str, tmp_path: Path,
+               pace: float = 1.0) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, str(ECU_SCRIPT), "--bus", bus, "--mode", mode, "--dbc",
-         str(ROOT / "dbc" / "eps.dbc"), "--start-timeout", "120", "--peer-timeout", "20"],
+         str(ROOT / "dbc" / "eps.dbc"), "--start-timeout", "120", "--peer-timeout", "20",
+         "--pace", repr(pace)],
         stdout=subprocess.PIPE, stderr=(tmp_path / "ecu.stderr").open("w"), text=True,
         cwd=tmp_path)
 
@@ -69,10 +72,12 @@ def _finish(*procs: subprocess.Popen[str], timeout: float = 180.0) -> list[int]:
     return codes
 
 
-def _run(scen: Path, bus: str, out: Path, mode: str) -> subprocess.Popen[str]:
+def _run(scen: Path, bus: str, out: Path, mode: str,
+         pace: float = 1.0) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [*_steer_sil(), "run", str(scen), "--ecu", "external", "--bus", bus, "--mode", mode,
-         "--out", str(out), "--no-report", "--quiet", "--peer-timeout", "20"],
+         "--pace", repr(pace), "--out", str(out), "--no-report", "--quiet",
+         "--peer-timeout", "20"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=scen.parent)
 
 
@@ -121,18 +126,20 @@ def test_external_ecu_in_realtime(tmp_path: Path, udp_bus_spec: BusSpec) -> None
 
     Stated limit: at most 5 % of the 2000 command periods with an E2E error at
     the plant (command timeouts when the ECU process is not scheduled in time).
+    Plant and ECU run at the pace this machine keeps (tests/pace.py).
     """
     bus = str(udp_bus_spec)
+    pace = realtime_pace("eps", "udp_multicast").require()
     scen = _scenario(tmp_path, 2.0)
     out = tmp_path / "run"
-    ecu = _start_ecu(bus, "realtime", tmp_path)
+    ecu = _start_ecu(bus, "realtime", tmp_path, pace)
     _wait_ready(ecu)
-    run = _run(scen, bus, out, "realtime")
+    run = _run(scen, bus, out, "realtime", pace)
     rc_run, rc_ecu = _finish(run, ecu)
     summary = json.loads((out / "summary.json").read_text())
     assert rc_run in (0, 1), summary.get("reason")
     assert rc_ecu == 0, (tmp_path / "ecu.stderr").read_text()
-    assert summary["mode"] == "realtime"
+    assert summary["mode"] == "realtime" and summary["pace"] == pace
     crit = _criteria(summary)
     assert crit["completed"]["passed"], crit["completed"]
     assert crit["ecu_alive"]["passed"], crit["ecu_alive"]

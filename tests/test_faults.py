@@ -11,6 +11,7 @@ from typing import Any
 import can
 import pytest
 from hoststall import Witnesses
+from pace import realtime_pace
 
 from steer_sil.harness import systems
 from steer_sil.harness.node import Mode
@@ -50,8 +51,8 @@ def scenario(system: str, *faults: dict[str, Any], **values: Any) -> Scenario:
 
 
 def run(tmp: Path, scen: Scenario, *, bus: str = "virtual", mode: Mode = Mode.LOCKSTEP,
-        name: str = "run") -> tuple[int, dict[str, Any]]:
-    out = run_scenario(scen, bus=bus, mode=mode, out_dir=tmp / name, report=False)
+        name: str = "run", pace: float = 1.0) -> tuple[int, dict[str, Any]]:
+    out = run_scenario(scen, bus=bus, mode=mode, out_dir=tmp / name, report=False, pace=pace)
     return out.status, out.summary
 
 
@@ -290,9 +291,11 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                                                                mode: Mode) -> None:
     f = {"kind": "kill", "target": "ECU", "start_s": 0.5, "restart_after_s": 0.2,
          "safe_state_within_cycles": 5}
+    # realtime: at the pace this machine keeps (tests/pace.py); judged in simulated time
+    pace = realtime_pace("eps", "udp_multicast").require() if mode is Mode.REALTIME else 1.0
     with Witnesses() as witnesses:
         status, s = run(tmp_path, scenario("eps", f, duration_s=3.0), bus="udp_multicast",
-                        mode=mode)
+                        mode=mode, pace=pace)
     e = fault_entry(s)
     codes = s["processes"]["exit_status"]
     assert codes["ecu.0"] == -signal.SIGKILL and codes["ecu"] == 0
@@ -303,8 +306,8 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
         t0 = next(m.timestamp for m in can.LogReader(str(tmp_path / "run" / "bus.log"))
                   if m.arbitration_id == tas)
         at = e["safe_state_at_s"] if e["safe_state_at_s"] is not None else 3.0
-        witnesses.explain(3e-3, f"safe state at {e['safe_state_at_s']} s",
-                          start=t0 + 0.45, end=t0 + max(at, hi) + 0.01)
+        witnesses.explain(3e-3 / pace, f"safe state at {e['safe_state_at_s']} s",
+                          start=t0 + 0.45 / pace, end=t0 + (max(at, hi) + 0.01) / pace)
     assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi, s["nodes"]["plant"]
     assert e["recovered"], (s["reason"], e)
     assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"]
@@ -331,9 +334,10 @@ def test_faults_act_on_the_clock_in_realtime(tmp_path: Path) -> None:
                "within_cycles": 3, "safe_state_within_cycles": 3},
               {"kind": "babble", "target": "VGW_Vehicle", "start_s": 0.8, "end_s": 0.85,
                "rate_hz": 2000.0, "within_cycles": 3})
+    pace = realtime_pace("eps", "udp_multicast").require()
     _, s = run(tmp_path, scenario("eps", *faults, duration_s=1.5,
                                   **{"criteria.overruns_max": 1000}),
-               bus="udp_multicast", mode=Mode.REALTIME)
+               bus="udp_multicast", mode=Mode.REALTIME, pace=pace)
     assert [crit(s, f"fault_{i}")["passed"] for i in (0, 1)] == [True, True], s["faults"]
     crc, babble = s["faults"]
     assert crc["dtc"] == "TAS_CRC" and babble["dtc"] == "VEHICLE_CRC"

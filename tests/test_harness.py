@@ -13,6 +13,7 @@ from pathlib import Path
 import can
 import pytest
 from hoststall import Witnesses
+from pace import realtime_pace
 
 from steer_sil.harness.cli import main
 from steer_sil.harness.node import Mode
@@ -177,9 +178,11 @@ def test_lockstep_two_processes_udp_multicast_deterministic(tmp_path: Path) -> N
 @pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
 def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mode: Mode) -> None:
     scen = _scenario(tmp_path, duration=1.5, extra=KILL_ECU.format(t=0.8))
+    # realtime: at the pace this machine keeps (tests/pace.py); judged in simulated time
+    pace = realtime_pace("eps", "udp_multicast").require() if mode is Mode.REALTIME else 1.0
     with Witnesses() as witnesses:
         out = run_scenario(scen, bus="udp_multicast", mode=mode, out_dir=tmp_path / "k",
-                           report=False)
+                           report=False, pace=pace)
     s = out.summary
     assert out.status == 1
     assert s["processes"]["exit_status"]["ecu"] == -signal.SIGKILL
@@ -187,7 +190,7 @@ def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mod
     # the first switch-off after the kill (a slow ECU may have timed out before)
     off = next((t for t in s["nodes"]["plant"]["inverter_off_s"] if t > 0.8), None)
     if mode is Mode.REALTIME and not (off is not None and 0.8 < off < 0.8 + 0.02):
-        witnesses.explain(3e-3, f"inverter off at {off} s")  # 3 cycles of silence
+        witnesses.explain(3e-3 / pace, f"inverter off at {off} s")  # 3 cycles of silence
     assert off is not None and 0.8 < off < 0.8 + 0.02  # 3 missed 1 ms cycles + tolerance
     assert s["nodes"]["plant"]["ticks"] == 1500  # the plant carried on to the end
     truth = (out.run_dir / "plant_truth.csv").read_text().splitlines()
@@ -205,7 +208,8 @@ def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mod
         # the tyre's friction. Only a host stall may explain that.
         lost = _ecu_faults_before(out.run_dir / "bus.log", 0.8)
         if lost:
-            witnesses.explain(3.5e-3, f"the ECU left assist before the kill ({lost[:3]})")
+            witnesses.explain(3.5e-3 / pace,
+                              f"the ECU left assist before the kill ({lost[:3]})")
     assert span > 1e-3, span
 
 

@@ -34,6 +34,7 @@ from typing import Any
 import can
 import pytest
 from hoststall import Witnesses
+from pace import realtime_pace
 
 from steer_sil.harness import systems
 from steer_sil.harness.cli import main
@@ -75,9 +76,10 @@ WINDOW = {"TGW_Vehicle": (0.45, 0.85)}
 FAULTS = ("crc", "freeze-counter", "counter-jump", "length", "drop", "out-of-range")
 """The input faults: bad CRC, frozen counter, counter jump, wrong length, timeout, range."""
 PACE = 0.25
-"""Simulated seconds per wall second of the ECU and the replay: a 1 ms input timeout
-(3.5 ms) stays clear of the scheduling jitter of a loaded host (the checks are in
-simulated time: the frames' stamps scaled by the pace)."""
+"""Simulated seconds per wall second of the ECU and the replay at most: a 1 ms input
+timeout (3.5 ms) stays clear of the scheduling jitter of a loaded host (the checks are in
+simulated time: the frames' stamps scaled by the pace); lower where this machine keeps
+only a lower pace for the system (tests/pace.py)."""
 AFTER_S = 0.15
 """How much of the log after the first faulty frame is played (TGW_Vehicle: 0.45 s)."""
 CASES = [(system, name, fault) for system, spec in SYSTEMS.items()
@@ -140,6 +142,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         tmp_path: Path, drives: dict[str, Path], system: str, message: str,
         fault: str) -> None:
     spec = SYSTEMS[system]
+    pace = min(PACE, realtime_pace(system, "udp_multicast").require())
     sy = systems.get(system)
     codec = systems.codec_for(sy)
     scen = load_scenario(spec["scenario"]).with_values(spec["values"])
@@ -163,7 +166,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     ecu = subprocess.Popen(
         [sys.executable, "-m", "steer_sil.harness.cli", "ecu", "--scenario", spec["scenario"],
          "--bus", bus_spec, "--mode", "realtime", "--out", str(tmp_path / "ecu"), "--ready",
-         "--lifeline", "--rt-priority", "50", "--pace", repr(PACE)],
+         "--lifeline", "--rt-priority", "50", "--pace", repr(pace)],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err.open("wb"))
     bus = open_bus(bus_spec)
     listener = _Listener(bus)
@@ -175,7 +178,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         end = first_bad + (0.45 if message == "TGW_Vehicle" else AFTER_S)
         replay = subprocess.run(
             [sys.executable, "-m", "steer_sil.harness.cli", "replay", str(faulty), "--bus",
-             bus_spec, "--rate", repr(PACE), "--rt-priority", "50", "--end", f"{end:.3f}",
+             bus_spec, "--rate", repr(pace), "--rt-priority", "50", "--end", f"{end:.3f}",
              "--dbc", system,
              "--from-node", *spec["nodes"],
              *(["--exclude-id", *spec["exclude"]] if spec["exclude"] else [])],
@@ -204,7 +207,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
               and bytes(m.data) == bytes(first.data))
 
     def sim(stamp: float) -> float:
-        return (first.timestamp - t_log0) + (stamp - t0) * PACE
+        return (first.timestamp - t_log0) + (stamp - t0) * pace
 
     t_fault = first_bad
     words, states = [], []
@@ -226,7 +229,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     fastest = min(codec.cycle_time_s(n) for n in codec.message_names
                   if codec.frame_id(n) in played)
     if not before or early:
-        witnesses.explain(2.5 * fastest / PACE, f"a DTC before the fault {early[:3]}")
+        witnesses.explain(2.5 * fastest / pace, f"a DTC before the fault {early[:3]}")
     assert before and not early, (
         f"a DTC before the fault: {early[:5]}; the ECU's own stalls {stalls}; the replay: "
         f"{replay.stdout.strip()[-600:]}")
@@ -238,7 +241,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     latency = t_dtc - t_fault
     bound = 3 * cycle + ecu_cycle + dtc_period + 0.004  # + 4 ms: the replay's lateness
     if latency > bound:
-        witnesses.explain(0.004 / PACE, f"{dtc} {latency * 1e3:.1f} ms after the fault")
+        witnesses.explain(0.004 / pace, f"{dtc} {latency * 1e3:.1f} ms after the fault")
     assert latency <= bound, (f"{dtc} {latency * 1e3:.1f} ms after the first faulty frame, "
                               f"bound {bound * 1e3:.1f} ms ({latency / cycle:.2f} cycles)")
     # the states while the log was still played: after its end every input goes silent

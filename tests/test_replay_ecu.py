@@ -12,6 +12,7 @@ from typing import Any
 
 import can
 import pytest
+from pace import realtime_pace
 
 from steer_sil.harness import systems
 from steer_sil.harness.cli import main
@@ -377,8 +378,9 @@ def test_realtime_log_without_ecu_frames_is_an_error(runs: dict[str, Path],
 @pytest.fixture(scope="module")
 def realtime_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     root = tmp_path_factory.mktemp("replay-rt")
+    pace = realtime_pace("eps", "udp_multicast").require()  # the pace this machine keeps
     yield _run(root, "rt", "eps-standstill-sine", {"duration_s": 1.0}, bus="udp_multicast",
-               mode=Mode.REALTIME)
+               mode=Mode.REALTIME, pace=pace)
 
 
 @pytest.mark.multiprocess

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 from hoststall import Witnesses
+from pace import realtime_pace
 
 from steer_sil.harness.cli import main
 from steer_sil.harness.compare import Tolerances, load_tolerances
@@ -130,14 +131,15 @@ def test_cli_replay_plant(runs: dict[str, Path], tmp_path: Path,
 
 @pytest.mark.multiprocess
 def test_realtime_run_plant_replay(tmp_path: Path) -> None:
+    pace = realtime_pace("eps", "udp_multicast").require()  # the pace this machine keeps
     with Witnesses() as witnesses:
         run = _run(tmp_path, "rt", "eps-standstill-sine", {"duration_s": 1.0},
-                   bus="udp_multicast", mode=Mode.REALTIME)
+                   bus="udp_multicast", mode=Mode.REALTIME, pace=pace)
     r = replay_plant(run)
     assert r.recording.mode is Mode.REALTIME
     why = (r.comparison.first.describe() if r.comparison.first else "") + "; " + r.note
     if r.status != 0:  # a stall of one plant tick changes when a command was read
-        witnesses.explain(1e-3, f"the replay does not settle: {why[:200]}")
+        witnesses.explain(1e-3 / pace, f"the replay does not settle: {why[:200]}")
     assert r.status == 0, why
     assert r.comparison.bit_exact, why
     assert r.ticks == json.loads((run / "plant.json").read_text())["ticks"]

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from pace import realtime_pace
 
 from steer_sil.harness.cli import main
 from steer_sil.harness.commands.bench import hogs
@@ -384,9 +385,13 @@ def test_run_prints_its_folder_first(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 @pytest.mark.multiprocess
 def test_realtime_with_two_hogs_logs_every_frame_sent(tmp_path: Path) -> None:
+    # at the pace this machine keeps with the two hogs running (tests/pace.py)
+    pace = realtime_pace("eps", "udp_multicast", background=lambda bus, pace: hogs(2),
+                         background_key="2 hogs").require()
     with hogs(2):
         out = run_scenario(_scenario(tmp_path, duration=2.0), bus="udp_multicast",
-                           mode=Mode.REALTIME, out_dir=tmp_path / "rt", report=False)
+                           mode=Mode.REALTIME, out_dir=tmp_path / "rt", report=False,
+                           pace=pace)
     s = out.summary
     crit = {c["name"]: c for c in s["criteria"]}
     assert crit["recorder_complete"]["passed"], crit["recorder_complete"]

@@ -15,9 +15,11 @@ port with a separate process on the same bus:
   counter gaps/repeats and early gaps of TAS_Torque.
 
 The pace is the one this host keeps right now (:mod:`steer_sil.harness.pacing`,
-the trivial sender and the plant alone on the same bus, as in the vcan VM):
-the product's timing criteria are judged at that pace, never loosened. The
-figures are printed (``STRESS ...``).
+the trivial sender and the plant alone on the same bus, as in the vcan VM),
+lowered to where plant and ECU do their work per tick within half their period
+with the background on (``tests/pace.py``); where no pace down to its floor is
+kept, the test is skipped with the figures. The product's timing criteria are
+judged at that pace, never loosened. The figures are printed (``STRESS ...``).
 
 A host can stall every process at once (a virtual machine's vCPUs taken away by
 its hypervisor: here several times a minute, for 1-36 ms, seen by a bare
@@ -31,6 +33,7 @@ broken gap fails the test.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import signal
@@ -38,11 +41,13 @@ import socket
 import subprocess
 import sys
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 from hoststall import Witnesses
+from pace import realtime_pace
 
 from steer_sil.harness.node import Mode
 from steer_sil.harness.pacing import choose_pace, measure_baseline, measure_plant
@@ -162,32 +167,69 @@ def _stop(proc: subprocess.Popen[str]) -> tuple[int, str]:
     return proc.returncode, out
 
 
+@contextlib.contextmanager
+def _clone(bus: str, pace: float) -> Iterator[dict[str, Any]]:
+    """A second TAS_Torque sender at 1.1 times the cycle rate at ``pace`` while inside
+    (the dict holds its exit status ``rc`` and output ``out`` after the block)."""
+    clone = subprocess.Popen(
+        [sys.executable, "-c", CLONE, bus, repr(1e-3 / pace / 1.1)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
+    result: dict[str, Any] = {}
+    try:
+        assert clone.stdout is not None
+        assert clone.stdout.readline().strip() == "READY"
+        yield result
+    finally:
+        result["rc"], result["out"] = _stop(clone)
+
+
 def _run(bus: str, pace: float, out: Path) -> dict[str, Any]:
     scen = load_scenario(SCENARIO).with_values({"duration_s": DURATION_S})
     return run_scenario(scen, bus=bus, mode=Mode.REALTIME, pace=pace, out_dir=out,
                         report=False).summary
 
 
-def test_eps_frame_timing_holds_under_50_percent_background_load(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
-    pace, baseline = _host_pace(bus)
+@contextlib.contextmanager
+def _generator(bus: str, pace: float) -> Iterator[dict[str, Any]]:
+    """``steer-sil busload --generate 50`` at ``pace`` on ``bus`` while inside.
+
+    Yields a dict that holds the generator's exit status (``rc``) and its output
+    (``out``) after the block.
+    """
     gen = subprocess.Popen(
         _steer_sil("busload", "--generate", "50", "--bus", bus, "--dbc", "eps", "--pace",
                    repr(pace), "--seed", "11"),
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    result: dict[str, Any] = {}
     try:
         assert gen.stderr is not None
         started = gen.stderr.readline()  # "generating ..." once its bus is open
         assert started.startswith("generating 50 % of 1000000 bit/s"), started
+        yield result
+    finally:
+        result["rc"], result["out"] = _stop(gen)
+        if gen.stderr is not None:
+            gen.stderr.close()
+
+
+def _pace_under(bus: str, background: Any, key: str) -> tuple[float, str]:
+    """The pace of the host baselines, lowered to where plant and ECU carry the run's work
+    with the background on (tests/pace.py); skips when no pace down to the floor is kept."""
+    pace, baseline = _host_pace(bus)
+    fit = realtime_pace("eps", bus, background=background, background_key=key)
+    return min(pace, fit.require()), f"{baseline}; {fit.describe()}"
+
+
+def test_eps_frame_timing_holds_under_50_percent_background_load(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    pace, baseline = _pace_under(bus, _generator, "busload 50 %")
+    with _generator(bus, pace) as gen:
         with Witnesses() as witnesses:
             s = _run(bus, pace, tmp_path / "run")
         stalls = witnesses.stalls
-    finally:
-        rc, gen_out = _stop(gen)
-        if gen.stderr is not None:
-            gen.stderr.close()
+    rc, gen_out = gen["rc"], gen["out"]
     bt = s["bus_timing"]
     failed = {(f["subject"], f["quantity"]): f for f in bt["failed"]}
     load = failed.get(("bus", "load_max"))
@@ -229,16 +271,10 @@ def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
-    pace, baseline = _host_pace(bus)
-    clone = subprocess.Popen(
-        [sys.executable, "-c", CLONE, bus, repr(1e-3 / pace / 1.1)],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True)
-    try:
-        assert clone.stdout is not None
-        assert clone.stdout.readline().strip() == "READY"
+    pace, baseline = _pace_under(bus, _clone, "cloned TAS_Torque")
+    with _clone(bus, pace) as clone:
         s = _run(bus, pace, tmp_path / "run")
-    finally:
-        rc, clone_out = _stop(clone)
+    rc, clone_out = clone["rc"], clone["out"]
     out = tmp_path / "timing"
     t = subprocess.run(
         _steer_sil("timing", str(tmp_path / "run" / "bus.log"), "--scenario", SCENARIO,

@@ -27,16 +27,14 @@ Checks (``phases`` in the parameters):
 ``replay``
     ``steer-sil replay`` plays the lockstep capture onto vcan0; a capture.
 ``hil``
-    A paced external ECU process (the example ECU's control software,
-    python-can + cantools only) and ``run_scenario(..., external_ecu=True)``.
-
-The module also holds that ECU's paced loop (``--hil-ecu``).
+    The example external ECU (``examples/external_ecu/ecu.py``, python-can +
+    cantools only) in realtime at the pace (its ``--pace``) and
+    ``run_scenario(..., external_ecu=True)``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import json
 import os
 import signal
@@ -44,7 +42,7 @@ import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -269,9 +267,11 @@ def hil(g: Guest, pace: float) -> None:
 
     out = g.work / "hil"
     stderr = (g.work / "hil-ecu.stderr").open("w")
+    # the example ECU (python-can + cantools only) on its own paced 1 ms schedule
     ecu = subprocess.Popen(
-        [sys.executable, __file__, "--hil-ecu", g.p["ecu_example"], g.p["eps_dbc"],
-         "socketcan:vcan0", repr(pace)],
+        [sys.executable, g.p["ecu_example"], "--bus", "socketcan:vcan0", "--mode", "realtime",
+         "--dbc", g.p["eps_dbc"], "--pace", repr(pace), "--rt-priority", "50",
+         "--start-timeout", "1200", "--peer-timeout", "600"],
         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=stderr, text=True)
     try:
         assert ecu.stdout is not None
@@ -334,71 +334,5 @@ def main(params_file: str) -> int:
     return 0
 
 
-# ------------------------------------------------------------------ the external ECU
-
-
-def _load_example(path: str) -> Any:
-    spec = importlib.util.spec_from_file_location("external_ecu_example", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def hil_ecu(example: str, dbc: str, bus_spec: str, pace: float,
-            clock: Callable[[], float] = time.monotonic) -> int:
-    """The example ECU's software on its own paced schedule (its ``run_realtime`` at pace R).
-
-    ``examples/external_ecu/ecu.py`` runs its 1 ms cycle on the wall clock; a paced
-    run's plant sends every ``1 ms / R``: this loop runs the same control
-    software (its ``Ecu`` class) with cycle ``k`` at ``start + k · 1 ms / R`` and
-    simulated time ``k · 1 ms``. python-can and cantools only.
-    """
-    mod = _load_example(example)
-    dt = mod.DT_S
-    ecu = mod.Ecu(Path(dbc), mod.Params())
-    bus = mod.open_bus(bus_spec)
-    with contextlib.suppress(OSError, AttributeError, ValueError):
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
-    print("READY", flush=True)
-    try:
-        t0 = clock()
-        while True:  # the plant's first frame starts the schedule
-            msg = bus.recv(timeout=0.5)
-            if msg is not None and ecu.is_plant_frame(msg):
-                break
-            if msg is not None and ecu.is_stop(msg):
-                return 0
-            if clock() - t0 > 1200.0:
-                print("no plant", file=sys.stderr)
-                return 1
-        start = clock()
-        ecu.feed(msg, 0.0)
-        k = 0
-        while True:
-            deadline = start + k * dt / pace
-            while (now := clock()) < deadline:
-                if deadline - now > 3e-4:
-                    time.sleep(deadline - now - 2e-4)
-            t = k * dt
-            for _ in range(64):
-                m = bus.recv(timeout=0.0)
-                if m is None:
-                    break
-                if ecu.is_plant_frame(m):
-                    ecu.feed(m, t)
-                elif ecu.is_stop(m):
-                    return 0
-            for out in ecu.cycle(t, ecu.due(k)):
-                bus.send(out)
-            late = int((clock() - start) * pace / dt) - k
-            k += 1 + max(0, late - 1)  # skipped cycles keep the grid
-    finally:
-        bus.shutdown()
-
-
 if __name__ == "__main__":
-    if len(sys.argv) == 6 and sys.argv[1] == "--hil-ecu":
-        sys.exit(hil_ecu(sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5])))
     sys.exit(main(sys.argv[1]))

@@ -373,8 +373,13 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
 
 
 def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
-                 peer_timeout_s: float) -> int:
-    """docs/protocol.md section 4: own 1 ms schedule on the monotonic clock."""
+                 peer_timeout_s: float, pace: float = 1.0) -> int:
+    """docs/protocol.md section 4: own 1 ms schedule on the monotonic clock.
+
+    At ``pace`` R (the plant's ``--pace``) a cycle of 1 ms of simulated time takes
+    1/R ms of wall time.
+    """
+    period = DT_S / pace
     t0 = time.monotonic()
     while True:  # wait for the plant's first frame
         msg = bus.recv(timeout=0.1)
@@ -390,7 +395,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
     last_rx = start
     k = 0
     while True:
-        deadline = start + k * DT_S
+        deadline = start + k * period
         while (now := time.monotonic()) < deadline:
             if deadline - now > 3e-4:
                 time.sleep(deadline - now - 2e-4)
@@ -408,7 +413,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)
             return 1
         send_all(bus, ecu.cycle(t, ecu.due(k)))
-        late = int((time.monotonic() - start) / DT_S) - k
+        late = int((time.monotonic() - start) / period) - k
         k += 1 + max(0, late - 1)  # skipped cycles keep the grid
 
 
@@ -440,7 +445,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="give up on a plant silent for S seconds")
     ap.add_argument("--rt-priority", type=int, default=50, metavar="N",
                     help="realtime: SCHED_FIFO priority when permitted (0: normal scheduler)")
+    ap.add_argument("--pace", type=float, default=1.0, metavar="R",
+                    help="realtime: simulated seconds per wall second, as the plant's "
+                    "--pace (default 1)")
     args = ap.parse_args(argv)
+    if not (0.001 <= args.pace <= 1000.0):
+        ap.error(f"--pace {args.pace!r}: expected a number from 0.001 to 1000")
     if args.mode == "realtime" and args.rt_priority > 0 and hasattr(os, "sched_setscheduler"):
         try:  # as steer-sil's own nodes do: a loaded machine must not delay the ECU
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(args.rt_priority))
@@ -452,8 +462,9 @@ def main(argv: list[str] | None = None) -> int:
     bus = open_bus(args.bus)
     print("READY", flush=True)
     try:
-        run = run_lockstep if args.mode == "lockstep" else run_realtime
-        return run(bus, ecu, args.start_timeout, args.peer_timeout)
+        if args.mode == "lockstep":
+            return run_lockstep(bus, ecu, args.start_timeout, args.peer_timeout)
+        return run_realtime(bus, ecu, args.start_timeout, args.peer_timeout, args.pace)
     except KeyboardInterrupt:
         return 130
     finally:

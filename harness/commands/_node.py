@@ -65,6 +65,9 @@ def add_node_subparser(
                    help="udp_multicast: pack several frames per datagram (only between "
                    "steer-sil nodes; used by `run` on its private port)")
     p.add_argument("--inject", default="", help=argparse.SUPPRESS)
+    p.add_argument("--wait-go", action="store_true",
+                   help="with --lifeline: after READY, wait for a GO line on stdin before "
+                   "the run (used by `run`, which starts every node at once)")
 
     def run(args: argparse.Namespace) -> int:
         from steer_sil.harness.run import node_main
@@ -90,6 +93,7 @@ def add_node_subparser(
             system_name=getattr(args, "system", None),
             ecu_class_path=getattr(args, "ecu_class", None),
             incarnation=getattr(args, "incarnation", 0),
+            wait_go=args.wait_go,
         )
 
     p.set_defaults(func=run)
