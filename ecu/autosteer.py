@@ -16,7 +16,7 @@ INIT (0)
 STANDBY (1)
     GuidanceMode OFF: 0 % duty on both coils, valve disabled.
 CLOSED_LOOP (2)
-    GuidanceMode CLOSED_LOOP: :class:`ecu.valve_control.ValveController` steers
+    GuidanceMode CLOSED_LOOP: :class:`steer_sil.ecu.valve_control.ValveController` steers
     the measured angle to TargetAngle (clamped to ±``angle_limit_deg``).
 OPEN_LOOP_TEST (3)
     GuidanceMode OPEN_LOOP_TEST: TestVoltage is forwarded as u with the duty
@@ -35,11 +35,11 @@ the state follows the mode; with mode OFF it is STANDBY. TGW_Vehicle faults are
 reported in the DTC but do not enter SAFE_STATE (the loop does not use the
 ground speed).
 
-DTCs (bit numbers from the calibration, :class:`ecu.autosteer_calibration.DtcBits`)
+DTCs (bit numbers from the calibration, :class:`steer_sil.ecu.autosteer_calibration.DtcBits`)
 ------------------------------------------------------------------------------------
-The 32-bit word of :class:`ecu.autosteer_calibration.AsDtc` (bundled layout).
-Each input has an :class:`ecu.diagnostics.InputMonitor` (E2E check + state
-machine, raised and cleared as described in :mod:`ecu.diagnostics`): CRC,
+The 32-bit word of :class:`steer_sil.ecu.autosteer_calibration.AsDtc` (bundled layout).
+Each input has an :class:`steer_sil.ecu.diagnostics.InputMonitor` (E2E check + state
+machine, raised and cleared as described in :mod:`steer_sil.ecu.diagnostics`): CRC,
 counter jump, repeated counter (3 in a row), wrong length
 (:meth:`AutosteerController.on_invalid_frame`), timeout (3 cycles, from the
 first good frame on). WAS_Angle plausibility: volts below / above
@@ -50,7 +50,7 @@ is not used), **stuck**: while |u| ≥ ``stuck_command_V`` the angle has not mov
 by more than ``stuck_noise_deg`` for ``stuck_time_s``. GUI_SetPoint: range (mode
 not 0..2, target or test voltage out of range). TGW_Vehicle: range.
 
-Safety limits (:class:`ecu.safety.DutyLimiter`, calibration ``[safety]``)
+Safety limits (:class:`steer_sil.ecu.safety.DutyLimiter`, calibration ``[safety]``)
 ------------------------------------------------------------------------
 Behind the wheel-angle loop (which has the same limits built in:
 ``u_max_V``, ``rate_limit_V_s``) an independent limiter bounds the signed duty:
@@ -135,7 +135,7 @@ class AutosteerOutput:
         Coil A (right) and coil B (left) duty, %, 0..100.
     state : AutosteerState
     dtc : int
-        The full DTC word, 32 bits (:class:`ecu.autosteer_calibration.AsDtc`).
+        The full DTC word, 32 bits (:class:`steer_sil.ecu.autosteer_calibration.AsDtc`).
     angle_deg : float
         Measured Ackermann angle (last good WAS_Angle), deg.
     set_point_deg : float
@@ -451,7 +451,7 @@ class AutosteerController:
             y = self._vc.hold(angle, self.test_voltage_V)
         else:
             y = self._vc.hold(angle, 0.0)
-        # the independent safety limiter on the signed duty (ecu.safety.DutyLimiter);
+        # the independent safety limiter on the signed duty (steer_sil.ecu.safety.DutyLimiter);
         # outside CLOSED_LOOP / OPEN_LOOP_TEST the valve is off whatever the loop says
         loop = y.duty_b - y.duty_a
         limiter = self._limiter

@@ -1,10 +1,10 @@
 """Calibration of the tractor autosteer ECU (paper 002 E/H steering), strict TOML loader.
 
 The bundled file is ``ecu/calibrations/tractor.toml``; :func:`load_tractor_calibration`
-reads it (or any path) with the same strict rules as :mod:`ecu.calibration`: every
+reads it (or any path) with the same strict rules as :mod:`steer_sil.ecu.calibration`: every
 key required, unknown keys rejected, types checked, then the frozen dataclasses
 validate their ranges; every error is one line naming the file and the key.
-(``ecu.calibration.load_calibration`` loads EPS calibrations only.)
+(``steer_sil.ecu.calibration.load_calibration`` loads EPS calibrations only.)
 
 Units: SI unless the key says otherwise (``_deg``, ``_mm``, ``_kph``, ``_V``).
 """
@@ -116,7 +116,7 @@ class AutosteerDiagnosticParams:
     target_angle_range_deg         deg     plausible set-point (lo, hi)
     test_voltage_range_V           V       plausible open-loop test voltage (lo, hi)
     e2e_window_init ...            –       E2E state machine thresholds, as
-    e2e_max_error_invalid                  :class:`ecu.calibration.DiagnosticParams`
+    e2e_max_error_invalid                  :class:`steer_sil.ecu.calibration.DiagnosticParams`
     =============================  ======  ============================================
 
     ``recovery_frames`` is also the state machine's WindowSizeInvalid and
@@ -310,12 +310,12 @@ class AutosteerCalibration:
     ----------
     name : str
     control : ValveControlParams
-        Wheel-angle loop (:mod:`ecu.valve_control`).
+        Wheel-angle loop (:mod:`steer_sil.ecu.valve_control`).
     sensor : SensorCalibration
     diagnostics : AutosteerDiagnosticParams
     dtc_bits : DtcBits
     safety : DutySafetyParams
-        Duty, duty-step and wheel-angle-rate limits (:mod:`ecu.safety`); the
+        Duty, duty-step and wheel-angle-rate limits (:mod:`steer_sil.ecu.safety`); the
         control's own limits must lie within them.
     """
 

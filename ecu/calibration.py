@@ -1,7 +1,7 @@
 """ECU calibration: motor, field-oriented control, diagnostics, gear, safety limits, support map.
 
 A calibration is one :class:`EpsCalibration` built from a strict TOML file (the
-bundled ones live in the package ``ecu.calibrations``, e.g. ``eps.toml``).
+bundled ones live in the package ``steer_sil.ecu.calibrations``, e.g. ``eps.toml``).
 Every key of the file is required, unknown keys are rejected, and each value is
 type-checked before the frozen dataclasses validate their ranges, so a misspelt
 key raises a :class:`CalibrationError` instead of silently doing nothing.
@@ -69,7 +69,7 @@ def _check_pair(cls: str, name: str, pair: tuple[float, float], unit: str) -> No
 
 
 def sm_config_of(p: Any) -> SmConfig:
-    """:class:`ecu.e2e.SmConfig` of a diagnostics parameter set with the ``e2e_*`` fields.
+    """:class:`steer_sil.ecu.e2e.SmConfig` of a diagnostics parameter set with the ``e2e_*`` fields.
 
     WindowSizeInvalid and MinOkStateInvalid are ``recovery_frames``.
     """
@@ -223,7 +223,7 @@ class DiagnosticParams:
     e2e_max_error_invalid           –       MaxErrorStateInvalid
     ==============================  ======  ==========================================
 
-    The E2E state machine (:class:`ecu.e2e.E2EStateMachine`) of each input uses
+    The E2E state machine (:class:`steer_sil.ecu.e2e.E2EStateMachine`) of each input uses
     ``recovery_frames`` as WindowSizeInvalid and MinOkStateInvalid: a faulty
     input is VALID again after that many consecutive OK frames
     (:meth:`sm_config`). With the defaults a VALID input tolerates two
@@ -341,7 +341,7 @@ class EpsCalibration:
     diagnostics : DiagnosticParams
     gear : GearParams
     compensation : CompensationParams
-        Torque-derivative (lead) compensation before the map (ecu.compensation).
+        Torque-derivative (lead) compensation before the map (steer_sil.ecu.compensation).
     support_map : SupportMap
         M*_E(M_H, v) at the steering pinion, N·m.
     intended_hand_torque_Nm : tuple of float
@@ -349,7 +349,7 @@ class EpsCalibration:
         parking, N·m; 0 < lo < hi <= the plausible hand-torque limit.
     safety : EpsSafetyParams
         Torque, rate and driver-override limits and the rotor plausibility
-        check (:mod:`ecu.safety`); default: the ``eps`` values.
+        check (:mod:`steer_sil.ecu.safety`); default: the ``eps`` values.
     """
 
     name: str
@@ -523,7 +523,7 @@ def _schema_of(cls: type[Any]) -> dict[str, Any]:
 
 
 def bundled_calibrations() -> tuple[str, ...]:
-    """Names of the calibrations bundled in ``ecu.calibrations``.
+    """Names of the calibrations bundled in ``steer_sil.ecu.calibrations``.
 
     >>> "eps" in bundled_calibrations()
     True

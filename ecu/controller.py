@@ -7,9 +7,9 @@ ECU without any I/O: ``ecu/process.py`` decodes the CAN frames, calls the
 
 Per cycle (paper 000, Fig. 9): M*_E = SupportMap(M_H, v) (N·m at the pinion);
 m*_E = i·M*_E·(assist factor) at the rotor (i = 1/20, servo gear efficiency not
-compensated); the safety limits of :class:`ecu.safety.TorqueLimiter` bound m*_E
+compensated); the safety limits of :class:`steer_sil.ecu.safety.TorqueLimiter` bound m*_E
 (magnitude, no torque against a driver who steers beyond the override
-threshold, rate up/down per cycle); :func:`ecu.foc.step` turns m*_E and ω_rm
+threshold, rate up/down per cycle); :func:`steer_sil.ecu.foc.step` turns m*_E and ω_rm
 into i*_ds, i*_qs, θ*_e, ω*_e (eqs. 24–26). Signs: a positive hand torque gives
 a positive M*_E and m*_E (same direction of rotation as the driver's torque
 through the gear).
@@ -46,13 +46,13 @@ flux is not established) and the assist factor ramps back up.
 
 Every value used is the last one from a good frame: frames with a bad CRC, a
 wrong length, a wrong or repeated counter, or implausible values never update
-the inputs (:mod:`ecu.diagnostics` gives the DTC word and when each bit is set).
+the inputs (:mod:`steer_sil.ecu.diagnostics` gives the DTC word and when each bit is set).
 
 Node-loop interface
 -------------------
 ``on_hand_torque``, ``on_rotor``, ``on_vehicle``, ``on_inverter_status`` for each
 decoded frame (alive counter and CRC result included); :meth:`EpsController.on_invalid_frame`
-for a frame of a supervised input (:data:`ecu.diagnostics.INPUT_NAMES`) that
+for a frame of a supervised input (:data:`steer_sil.ecu.diagnostics.INPUT_NAMES`) that
 could not be decoded because of its length; :meth:`EpsController.step` once per
 cycle; :meth:`EpsController.stats` at the end.
 
@@ -120,14 +120,14 @@ class EcuOutput:
         ω*_e, rad/s electrical.
     state : EcuState
     dtc : int
-        The full DTC word, 32 bits (see :class:`ecu.diagnostics.Dtc`).
+        The full DTC word, 32 bits (see :class:`steer_sil.ecu.diagnostics.Dtc`).
     support_torque_ref_Nm : float
         M*_E at the steering pinion after the assist factor (the request), N·m.
     motor_torque_ref_Nm : float
         m*_E at the rotor as commanded after the safety limits and the FOC
         torque/current limits, N·m (= i·M*_E within the limits).
     torque_limited, rate_limited : bool
-        The magnitude / the rate limit of :class:`ecu.safety.TorqueLimiter`
+        The magnitude / the rate limit of :class:`steer_sil.ecu.safety.TorqueLimiter`
         changed m*_E this cycle.
     driver_override : bool
         |M_H| >= ``safety.driver_override_Nm``: no torque against the driver.

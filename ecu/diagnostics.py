@@ -1,9 +1,9 @@
 """Input monitoring of the EPS ECU: E2E checks, state machines, range checks, the DTC word.
 
 Four received frames are supervised, each by an :class:`InputMonitor`: the
-Profile 2 receiver check (:class:`ecu.e2e.E2EMonitor`: CRC result, length,
+Profile 2 receiver check (:class:`steer_sil.ecu.e2e.E2EMonitor`: CRC result, length,
 alive counter, no new data, timeout), the E2E state machine
-(:class:`ecu.e2e.E2EStateMachine`) and a plausibility check of its values:
+(:class:`steer_sil.ecu.e2e.E2EStateMachine`) and a plausibility check of its values:
 
 =============  =======  =============================================  =================
 input          cycle    plausibility ("range")                         DTC bits
@@ -43,7 +43,7 @@ bit    name                   set when
 22     INV_STATUS_REPEATED    INV_Status repeated counter (3 in a row)
 23     INV_STATUS_LENGTH      INV_Status of the wrong length
 24     ROTOR_PLAUSIBILITY     rotor speed does not match the steering-wheel rate
-                              (:class:`ecu.safety.RotorPlausibility`); latched
+                              (:class:`steer_sil.ecu.safety.RotorPlausibility`); latched
                               until the controller restarts
 25-31  –                      reserved (0)
 =====  =====================  ===================================================
@@ -57,12 +57,12 @@ When a bit is raised
 --------------------
 Every check status goes into the input's state machine. A non-OK status
 raises the DTC bits of the non-OK statuses in the VALID window whenever the
-VALID condition fails after it (:attr:`ecu.e2e.E2EStateMachine.valid_holds`),
+VALID condition fails after it (:attr:`steer_sil.ecu.e2e.E2EStateMachine.valid_holds`),
 in any state. With the default thresholds (window 3, one OK, no error): a CRC,
 length or counter-jump error raises its bit with the frame itself; repeated
 frames and cycles without a frame are tolerated twice in a row, the third in a
 row raises REPEATED or TIMEOUT (two cycles after the fault's start). The
-timeout of :class:`ecu.e2e.E2EMonitor` (no *usable* frame for 3.5 cycles) sets
+timeout of :class:`steer_sil.ecu.e2e.E2EMonitor` (no *usable* frame for 3.5 cycles) sets
 TIMEOUT as well, so a stream of corrupted frames also times out, as before.
 A frame whose values fail the plausibility check raises the range bit.
 
@@ -208,7 +208,7 @@ class InputMonitor:
         DTC bits of a repeated counter and of a wrong length (default: the
         counter bit and the CRC bit).
     sm : SmConfig, optional
-        State machine thresholds (default: :class:`ecu.e2e.SmConfig` with
+        State machine thresholds (default: :class:`steer_sil.ecu.e2e.SmConfig` with
         ``recovery_frames`` as WindowSizeInvalid and MinOkStateInvalid).
 
     Attributes
@@ -391,7 +391,7 @@ class Diagnostics:
     ----------
     p : DiagnosticParams
     plausibility : RotorPlausibility, optional
-        The rotor-speed plausibility check (:mod:`ecu.safety`); None: not checked.
+        The rotor-speed plausibility check (:mod:`steer_sil.ecu.safety`); None: not checked.
 
     Attributes
     ----------

@@ -546,7 +546,7 @@ class E2EStateMachine:
     valid_holds : bool
         The VALID state's condition (errors <= ``max_error_state_valid`` and OK
         >= ``min_ok_state_valid`` in the VALID window) after the last status,
-        evaluated in every state: :mod:`ecu.diagnostics` raises a DTC when it
+        evaluated in every state: :mod:`steer_sil.ecu.diagnostics` raises a DTC when it
         fails, whatever the state.
 
     Examples

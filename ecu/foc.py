@@ -120,7 +120,7 @@ def foc_constants(motor: MotorParams, foc: FocParams) -> FocConstants:
 
     Examples
     --------
-    >>> from ecu.calibration import EPS_MOTOR, FocParams
+    >>> from steer_sil.ecu.calibration import EPS_MOTOR, FocParams
     >>> c = foc_constants(EPS_MOTOR, FocParams())
     >>> round(c.k_ids * c.rated_flux, 6)  # rated i_ds, A
     40.0
@@ -247,7 +247,7 @@ def step(state: FocState, u: FocInput, dt: float, c: FocConstants) -> tuple[FocS
 
     Examples
     --------
-    >>> from ecu.calibration import EPS_MOTOR, FocParams
+    >>> from steer_sil.ecu.calibration import EPS_MOTOR, FocParams
     >>> c = foc_constants(EPS_MOTOR, FocParams())
     >>> s = FocState(c.ramp_time, 0.0, 0.0)           # flux built, standstill
     >>> s, y = step(s, FocInput(True, 1.0, 0.0), 1e-3, c)
@@ -365,7 +365,7 @@ def steady_state_torque(
 
     Examples
     --------
-    >>> from ecu.calibration import EPS_MOTOR
+    >>> from steer_sil.ecu.calibration import EPS_MOTOR
     >>> round(steady_state_torque(40.0, 17.5, 7.5, EPS_MOTOR), 6)
     1.0
     """

@@ -8,7 +8,7 @@ calibration (section ``[safety]``), so that a fault of the control software
 (a wrong map, a sensor spike, a stale value) cannot command more than these
 bounds:
 
-:class:`TorqueLimiter` (EPS and e-bus ECU, :class:`ecu.controller.EpsController`)
+:class:`TorqueLimiter` (EPS and e-bus ECU, :class:`steer_sil.ecu.controller.EpsController`)
     on the motor torque reference m*_E at the rotor, per 1 ms cycle:
 
     1. magnitude: ``|m*_E| <= max_motor_torque_Nm``;
@@ -48,7 +48,7 @@ bounds:
     interval resets it. So a rotor speed far off (stuck, or of the wrong sign at
     speed) is found in two intervals, a marginal error only in three in a row.
 
-:class:`DutyLimiter` (tractor ECU, :class:`ecu.autosteer.AutosteerController`)
+:class:`DutyLimiter` (tractor ECU, :class:`steer_sil.ecu.autosteer.AutosteerController`)
     on the signed valve duty d = duty_B − duty_A: ``|d| <= max_duty`` in every
     mode; ``|Δd| <= max_duty_step`` per cycle in closed loop (the open-loop test
     is a step by definition, paper 002 Figs 8–11; switching the valve off is

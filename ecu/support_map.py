@@ -4,7 +4,7 @@ The support map gives the desired support torque M*_E at the steering pinion
 (N·m) from the driver's hand torque M_H at the torsion bar (N·m) and the vehicle
 speed v (km/h), as in paper 000, section 2.5 and Fig. 6: the assist rises with
 the hand torque and falls with the vehicle speed. The motor torque reference is
-then m*_E = i·M*_E (see :mod:`ecu.calibration`).
+then m*_E = i·M*_E (see :mod:`steer_sil.ecu.calibration`).
 
 The table is stored for M_H >= 0 only and applied odd-symmetric in M_H,
 M*_E(-M_H, v) = -M*_E(M_H, v). Between breakpoints it is interpolated

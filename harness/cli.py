@@ -1,4 +1,4 @@
-"""``steer-sil`` command line: one module per subcommand under ``harness.commands``.
+"""``steer-sil`` command line: one module per subcommand under ``steer_sil.harness.commands``.
 
 Errors in usage or configuration print ``error: <one line>`` and exit with
 status 2; ``--debug`` shows the traceback instead (as cantools' ``_main``).

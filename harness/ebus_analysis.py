@@ -1,7 +1,7 @@
 """Headline numbers of paper 001 (Electron E19101 steering drive) against a run.
 
 :func:`headline_table` compares a plant-truth record (columns of
-:class:`plant.ebus.EbusTruth` as numpy arrays) with the numbers the paper's
+:class:`steer_sil.plant.ebus.EbusTruth` as numpy arrays) with the numbers the paper's
 results section states for its turn-in-place manoeuvre (T_k = 20 N·m from
 rest). Time zero of the manoeuvre is the first sample with a driver torque; peaks are
 taken over the paper's window, from time zero to the paper's turn time.
@@ -131,7 +131,7 @@ def turn_in_place(
     Returns
     -------
     dict of str to ndarray
-        Every :class:`plant.ebus.EbusTruth` field per tick, shape ``(n,)``.
+        Every :class:`steer_sil.plant.ebus.EbusTruth` field per tick, shape ``(n,)``.
     """
     law = law or AssistLaw()
     p = (params or E19101).with_gear(gear)
@@ -179,7 +179,7 @@ def headline_table(truth: dict[str, np.ndarray], gear: str) -> list[dict[str, An
     Parameters
     ----------
     truth : dict of str to ndarray
-        Plant-truth columns (:class:`plant.ebus.EbusTruth` names).
+        Plant-truth columns (:class:`steer_sil.plant.ebus.EbusTruth` names).
     gear : {"12x4", "8x6", "8x5"}
         Gear split the run used.
 

@@ -3,15 +3,15 @@
 Paper 000 puts the steering system into a full vehicle driven by its driver
 model. Here the pieces are:
 
-* :mod:`plant.vehicle` — nonlinear single-track model with Magic-Formula
+* :mod:`steer_sil.plant.vehicle` — nonlinear single-track model with Magic-Formula
   tyres and relaxation lengths (VW Touran preset);
-* :mod:`plant.driver` — the preview trace controller (eqs 3–5) that sets the
+* :mod:`steer_sil.plant.driver` — the preview trace controller (eqs 3–5) that sets the
   steering-wheel angle Θ_s the driver's hand then tracks (the torque-limited
   PD arm of the EPS plant, which produces the hand torque through the torsion
   bar), and the speed controller M_A = k_A(v_soll − v_x) (eq. 6);
-* :mod:`plant.steering_load` — the rack force from the aligning moments
+* :mod:`steer_sil.plant.steering_load` — the rack force from the aligning moments
   (pneumatic + caster trail, kingpin geometry), blended continuously with the
-  parking (bore) torque of :mod:`plant.tyre` as the speed falls to zero.
+  parking (bore) torque of :mod:`steer_sil.plant.tyre` as the speed falls to zero.
 
 Coupling (a co-simulation with the 1 ms tick as macro step): at tick k the
 EPS plant takes the road load and the hand's target from the car state at
@@ -70,7 +70,7 @@ class CarParams:
 class HeldAngle:
     """Steering-wheel angle target held over a tick with its rate (first-order hold).
 
-    Called by the plant's integrator as an :class:`plant.driver.AngleReference`:
+    Called by the plant's integrator as an :class:`steer_sil.plant.driver.AngleReference`:
     ``θ(t) = θ_k + ω_k (t − t_k)``.
     """
 

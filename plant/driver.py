@@ -289,7 +289,7 @@ def preview_driver_rhs(
 
     Notes
     -----
-    With the left normal e_n of :class:`~plant.track.TargetTrace`, the signed
+    With the left normal e_n of :class:`~steer_sil.plant.track.TargetTrace`, the signed
     curvature κ = 1/ρ (+ left turn) and d along e_n (+ left)::
 
         ṡ   = v·e_t / (1 − κ d)                                    (3')
@@ -341,7 +341,7 @@ def preview_driver_sync(state: DriverState, x: float, y: float, trace: TargetTra
     """Re-project s and recompute d geometrically from the reference point (x, y) (m).
 
     s is the foot of the perpendicular from (x, y) on the trace near the old s
-    (:meth:`~plant.track.TargetTrace.project`), d = (r − C_t(s))·e_n(s) (m, + left).
+    (:meth:`~steer_sil.plant.track.TargetTrace.project`), d = (r − C_t(s))·e_n(s) (m, + left).
     Integrating eqs 3–4 accumulates the integrator's error and, once the car
     is farther than ρ from the trace, is singular; re-projecting every tick is
     drift-free and costs one local search (4.2 µs per call). Θ_s is unchanged.

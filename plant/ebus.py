@@ -7,9 +7,9 @@ the elastic, dissipative links c1/β1 (upper steering shaft with the torque
 sensor, J1–J2), c2/β2 (driven part of the steering shaft, steering gear and
 linkage, J2–J3) and c3/β3 (shaft from the motor to the gearbox, J4–J2 through
 the reducer). The amplifier motor is the 100 HP, 575 V induction machine
-(:data:`plant.induction_machine.BUS_100HP_575V`) fed by the average-value
-inverter of :mod:`plant.inverter` (:data:`plant.inverter.BUS_575V_INVERTER`),
-with the same field-frame state and command handling as :class:`plant.eps.EpsPlant`.
+(:data:`steer_sil.plant.induction_machine.BUS_100HP_575V`) fed by the average-value
+inverter of :mod:`steer_sil.plant.inverter` (:data:`steer_sil.plant.inverter.BUS_575V_INVERTER`),
+with the same field-frame state and command handling as :class:`steer_sil.plant.eps.EpsPlant`.
 
 Gear ratios
 -----------
@@ -105,7 +105,7 @@ by 3.3 % (4.2 % at 0.30 × 0.23 m; within 1 % only for patches ≲ 0.1 m, and
     y  = r_k tan β_sh                = 0.0209 m                    (9)
 
 *Beyond 13° and on reversal.* The law is applied to the tyre's *twist* z, not
-to θ itself (an elasto-plastic element as in :mod:`plant.tyre`): z follows θ
+to θ itself (an elasto-plastic element as in :mod:`steer_sil.plant.tyre`): z follows θ
 while the patch sticks and stops growing once it slides (|z| > θ_B, a band of
 0.1°), so beyond 13° the resistance stays at the plateau M_φmax for any θ; on
 reversal the patch sticks again and the torque falls along the elastic law
@@ -121,7 +121,7 @@ State vector ``x`` (indices in :data:`IDX`)::
 
 Integration: fixed-step RK4 (``substeps`` per tick, commands held over the
 tick) or ``solver="radau"`` (``solve_ivp``, the reference), like EpsPlant; the
-RK4 tick is generated (:mod:`plant.kernel`) from the kernel statements
+RK4 tick is generated (:mod:`steer_sil.plant.kernel`) from the kernel statements
 :data:`_BODY`, which the tests hold to the composed :func:`_eval`.
 
 Pure: no I/O.
@@ -553,7 +553,7 @@ E19101 = EbusPlantParams(
         n_resisting_wheels=1,  # paper 001: eq. 6 for one wheel load (T2 ≈ M_φmax/i_k)
     ),
     machine=im.BUS_100HP_575V,  # REFERENCE.md: derived 575 V set
-    inverter=inv.BUS_575V_INVERTER,  # estimate: see plant.inverter
+    inverter=inv.BUS_575V_INVERTER,  # estimate: see steer_sil.plant.inverter
 )
 """Electron E19101, gear split 12x4; other splits via :meth:`EbusPlantParams.with_gear`."""
 
@@ -714,7 +714,7 @@ def _eval(
         d_psi = im.derivative((psi_qs, psi_ds, psi_qr, psi_dr), u_q, u_d, omega, omega_r, m)
         m_e = im.torque(psi_qr, psi_dr, i_qr, i_dr, m.pole_pairs)
     else:
-        # open stator, as plant.eps: i_s = 0, the rotor flux decays through r'_r
+        # open stator, as steer_sil.plant.eps: i_s = 0, the rotor flux decays through r'_r
         inv_lr = 1.0 / m.L_r_H
         i_qs = i_ds = 0.0
         i_qr = psi_qr * inv_lr
@@ -768,8 +768,8 @@ t1 = c1 * (p1 - p2) + b1 * (w1 - w2)
 t2 = c2 * (p2 - p3) + b2 * (w2 - w3)
 t3 = c3 * (p4 - ir * p2) + b3 * (w4 - ir * w2)
 """
-"""Kernel statements of :func:`_eval` (:mod:`plant.kernel`); ``{drive}`` is
-:data:`plant.inverter.DRIVE_BODY`."""
+"""Kernel statements of :func:`_eval` (:mod:`steer_sil.plant.kernel`); ``{drive}`` is
+:data:`steer_sil.plant.inverter.DRIVE_BODY`."""
 
 _STATES = ("p1", "w1", "p2", "w2", "p3", "w3", "p4", "w4", "z",
            "psi_qs", "psi_ds", "psi_qr", "psi_dr", "zq", "zd")
@@ -782,7 +782,7 @@ _AUX = ("T_k", "t1", "M_w", "T_O", "m_e", "i_qs", "i_ds", "i_qr", "i_dr", "uq", 
 
 
 def _kernel(c: _Const, driver: Callable[[float], float]) -> Kernel:
-    """The right-hand side of :func:`_eval` as a :class:`plant.kernel.Kernel`.
+    """The right-hand side of :func:`_eval` as a :class:`steer_sil.plant.kernel.Kernel`.
 
     Held to :func:`_eval` by the tests.
     """
@@ -820,7 +820,9 @@ def _no_torque(t: float) -> float:
 
 @dataclass
 class EbusPlant:
-    """Stateful bus steering plant in fixed ticks, with the API of :class:`plant.eps.EpsPlant`.
+    """Stateful bus steering plant in fixed ticks.
+
+    Its API is that of :class:`steer_sil.plant.eps.EpsPlant`.
 
     Parameters
     ----------
@@ -868,10 +870,10 @@ class EbusPlant:
     def apply_command(self, cmd: EpsCommand | None, *, fault_bits: int = 0) -> None:
         """Latch a motor command for the following tick(s) (zero-order hold).
 
-        As :meth:`plant.eps.EpsPlant.apply_command`: ``None`` or ``enable=False``
+        As :meth:`steer_sil.plant.eps.EpsPlant.apply_command`: ``None`` or ``enable=False``
         switches the bridge off; a new field angle re-expresses the electrical
         state in the new frame; an overcurrent trip is latched as described in
-        :class:`plant.inverter.CommandLatch`.
+        :class:`steer_sil.plant.inverter.CommandLatch`.
         """
         self.drive.apply(
             self.x, IDX.psi_qs, self.params.machine,
@@ -889,7 +891,7 @@ class EbusPlant:
 
     @property
     def inverter_state(self) -> int:
-        """:class:`plant.inverter.InverterState` of the bridge."""
+        """:class:`steer_sil.plant.inverter.InverterState` of the bridge."""
         return self.drive.state
 
     @property
@@ -955,7 +957,7 @@ class EbusPlant:
         return self.x[IDX.phi4] % TWO_PI
 
     def sensors(self) -> EpsSensors:
-        """Sensor values at the current tick (the :class:`plant.eps.EpsSensors` record)."""
+        """Sensor values at the current tick (an :class:`steer_sil.plant.eps.EpsSensors`)."""
         aux = self._aux
         assert aux is not None
         bits = self.fault_bits | (0x10 if aux.limited else 0)

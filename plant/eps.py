@@ -1,11 +1,11 @@
 """The passenger-car EPS plant: mechanics + induction servo motor + inverter.
 
 Composes the subsystem models (constructor injection, as gym-electric-motor's
-``SCMLSystem``): :mod:`plant.rack` (steering wheel, torsion bar, double-pinion
-rack, servo gear), :mod:`plant.tyre` (parking torque of the two front wheels),
-:mod:`plant.induction_machine` (q–d–0 machine, paper 000 eqs 13–16),
-:mod:`plant.inverter` (average-value inverter with PI current regulation) and
-:mod:`plant.driver` (the hand that tracks a prescribed steering-wheel angle).
+``SCMLSystem``): :mod:`steer_sil.plant.rack` (steering wheel, torsion bar, double-pinion
+rack, servo gear), :mod:`steer_sil.plant.tyre` (parking torque of the two front wheels),
+:mod:`steer_sil.plant.induction_machine` (q–d–0 machine, paper 000 eqs 13–16),
+:mod:`steer_sil.plant.inverter` (average-value inverter with PI current regulation) and
+:mod:`steer_sil.plant.driver` (the hand that tracks a prescribed steering-wheel angle).
 
 State vector ``x`` (indices in :data:`IDX`)::
 
@@ -16,7 +16,7 @@ The machine and regulator states live in the inverter's field frame, which
 rotates at the commanded ω*_e; the frame angle itself is kept outside the ODE
 (:attr:`EpsPlant.field_angle_rad`). When a new command carries a field angle
 that differs from the extrapolated one, the electrical state is re-expressed
-in the new frame (:func:`plant.induction_machine.rotate_frame`): the physical
+in the new frame (:func:`steer_sil.plant.induction_machine.rotate_frame`): the physical
 (stationary) quantities stay continuous.
 
 Integration: classical fixed-step RK4 over the whole state with
@@ -27,11 +27,11 @@ against ``scipy.integrate.solve_ivp`` (Radau) with the same right-hand side
 
 Two forms of the right-hand side: :func:`_eval` composes the subsystem
 functions (readable; the reference that Radau integrates), and the kernel
-statements :data:`_BODY` (+ :data:`plant.inverter.DRIVE_BODY`) are the same
-equations with the parameters as literals, from which :mod:`plant.kernel`
+statements :data:`_BODY` (+ :data:`steer_sil.plant.inverter.DRIVE_BODY`) are the same
+equations with the parameters as literals, from which :mod:`steer_sil.plant.kernel`
 generates the loop's whole RK4 tick (the state in locals, no call per stage).
 The tests hold the generated functions to :func:`_eval`, and the tick to
-:func:`plant.integrate.rk4_steps` bit for bit.
+:func:`steer_sil.plant.integrate.rk4_steps` bit for bit.
 
 Pure: no I/O.
 """
@@ -87,12 +87,12 @@ Held = tuple[float, float, float, bool, float, float]
 """Inputs held over one tick (zero-order hold): ``(i*_ds A, i*_qs A, ω_frame rad/s,
 bridge enabled, w_bore, F_road N)``. ``w_bore`` ∈ [0, 1] weighs the parking
 (bore) torque of the tyres against the rolling load ``F_road`` from the
-vehicle (plant.steering_load): rack load = w·F_bore + (1 − w)·F_road."""
+vehicle (steer_sil.plant.steering_load): rack load = w·F_bore + (1 − w)·F_road."""
 N_STATES = 11
 
 
 InverterState = inv.InverterState
-"""Re-exported from :mod:`plant.inverter`."""
+"""Re-exported from :mod:`steer_sil.plant.inverter`."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -327,7 +327,7 @@ if m_drv > mlim:
 elif m_drv < -mlim:
     m_drv = -mlim
 m_h = k_tb * (th_sw - xr * inv_r1) + d_tb * (w_sw - vr * inv_r1)
-# tyre twist (plant.tyre.twist_rate / bore_torque)
+# tyre twist (steer_sil.plant.tyre.twist_rate / bore_torque)
 d_rate = vr * inv_arm
 az = z if z >= 0.0 else -z  # abs(z) without a call (the same value downstream, ±0 too)
 dz = d_rate
@@ -348,14 +348,14 @@ f_load = w_load * (copysign(mt, z) + dtyre * dz) + f_roll
 omega_rm = k_rotor * vr
 omega_r = pp * omega_rm
 {drive}
-# rack forces (plant.rack.rack_forces)
+# rack forces (steer_sil.plant.rack.rack_forces)
 f_servo = k_servo * exp(ln_eff * tanh(m_e * omega_rm * inv_P)) * m_e
 f_fric = Fc * tanh(vr * inv_vs) + cv * vr
 over = (xr if xr >= 0.0 else -xr) - x_stop
 f_stop = copysign(k_stop * over, xr) + d_stop * vr if over > 0.0 else 0.0
 """
-"""Kernel statements of :func:`_eval` (:mod:`plant.kernel`); ``{drive}`` is
-:data:`plant.inverter.DRIVE_BODY`."""
+"""Kernel statements of :func:`_eval` (:mod:`steer_sil.plant.kernel`); ``{drive}`` is
+:data:`steer_sil.plant.inverter.DRIVE_BODY`."""
 
 _PRELUDE = """
 w_load = w_bore * load_k
@@ -374,7 +374,7 @@ _AUX = ("m_h", "m_drv", "th_ref", "f_load", "m_e", "i_qs", "i_ds", "i_qr", "i_dr
 
 
 def _kernel(c: _Const, ref: drv.AngleReference) -> Kernel:
-    """The right-hand side of :func:`_eval` as a :class:`plant.kernel.Kernel`.
+    """The right-hand side of :func:`_eval` as a :class:`steer_sil.plant.kernel.Kernel`.
 
     Every subsystem function of :func:`_eval` is expanded with its parameters as
     constants; the tests hold the generated functions to :func:`_eval`.
@@ -460,7 +460,7 @@ class EpsPlant:
         Vehicle speed reported by the gateway (standstill: 0). Ignored with a
         ``car``: then the gateway reports the car's speed.
     car : MovingCar, optional
-        The vehicle, driver and road load around the steering (plant.car).
+        The vehicle, driver and road load around the steering (steer_sil.plant.car).
         With a car, the hand tracks the preview driver's steering-wheel angle
         (``reference`` is replaced) and the rack load blends the bore torque
         with the rolling load from the tyres; without one the car is parked.
@@ -508,7 +508,7 @@ class EpsPlant:
         ``fault_bits`` are the inverter's receive-side fault flags
         (``INV_Status.InverterFault``) to report. An overcurrent trip
         (|i_s| > ``overcurrent_A``) opens the bridge and is latched
-        (:class:`plant.inverter.CommandLatch`).
+        (:class:`steer_sil.plant.inverter.CommandLatch`).
         """
         self.drive.apply(
             self.x, IDX.psi_qs, self.params.machine,
@@ -526,7 +526,7 @@ class EpsPlant:
 
     @property
     def inverter_state(self) -> int:
-        """:class:`plant.inverter.InverterState` of the bridge."""
+        """:class:`steer_sil.plant.inverter.InverterState` of the bridge."""
         return self.drive.state
 
     @property
@@ -558,7 +558,7 @@ class EpsPlant:
 
         With a car: the road load and the hand's target are taken from the car
         at the start of the tick and held; the car then advances over the tick
-        with the tick's mean steer angle (see :mod:`plant.car`).
+        with the tick's mean steer angle (see :mod:`steer_sil.plant.car`).
         """
         car = self.car
         if car is not None:

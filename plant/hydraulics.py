@@ -22,13 +22,13 @@ Line **B** (pressurised by coil B, steer LEFT) feeds the head chambers of both
 steering cylinders, line **A** (coil A, steer RIGHT) their rod chambers; both
 cylinders are mounted on the same side of their steering arms, so a left turn
 extends both and a right turn retracts both (``s`` = sum of the two extensions,
-``ṡ`` its rate, supplied by the linkage of :mod:`plant.tractor`). With the
+``ṡ`` its rate, supplied by the linkage of :mod:`steer_sil.plant.tractor`). With the
 paper's mirror mounting and cross-connection (eq. 22: one extends while the
 other retracts) each line sees A_head + A_rod in both directions and no area
 asymmetry can arise; the asymmetric flow gain 1.18 of the linear model (on the
-left, :mod:`plant.tractor_linear`) needs the same-sense mounting used here.
+left, :mod:`steer_sil.plant.tractor_linear`) needs the same-sense mounting used here.
 
-Dynamics (tuning, see :mod:`plant.tractor`): the coil (τ = L/R = 4 ms) and
+Dynamics (tuning, see :mod:`steer_sil.plant.tractor`): the coil (τ = L/R = 4 ms) and
 the spool (ω_n = √(k/m) = 50 rad/s, ζ = 0.7, paper Fig. 7) form the valve; the
 12 rad/s lag of Fig. 7 is the linkage inertia against the orifices'
 pressure–flow damping (T = J_eq / (b_orifice + C_eq), paper eq. 23's T); the
@@ -413,7 +413,7 @@ MAGNUM_8920_HYDRAULICS = HydraulicParams(
         F_f_N=0.5,  # estimate: spool friction with PWM dither, ≈ 1 % of the solenoid force
         v_f_m_s=5e-3,  # estimate: tanh smoothing velocity (stable at the plant's 0.5 ms RK4)
         x_overlap_m=0.2e-3,  # tuned: = steady spool travel at 0.5 V (the linear
-        # model's 0.5 V dead zone, plant.tractor_linear); 0.2 mm is a typical overlap
+        # model's 0.5 V dead zone, steer_sil.plant.tractor_linear); 0.2 mm is a typical overlap
         x_full_m=4.0e-3,  # tuned: full opening at 10 V = U_FULL (the linear saturation)
         w_m=3.0e-3,  # tuned: flow gain 7.833 (deg/s)/V of Fig. 7 (right turn)
         Cd=0.61,  # sourced: sharp-edged orifice, Merritt 1967 §3.2
@@ -438,7 +438,7 @@ MAGNUM_8920_HYDRAULICS = HydraulicParams(
     driver=MAGNUM_8920_PWM_DRIVER,  # estimate: see MAGNUM_8920_PWM_DRIVER
 )
 """Magnum 8920 E/H steering circuit: sources per value; "tuned" values reproduce
-the linear model of paper 002 Fig. 7 (see :mod:`plant.tractor`)."""
+the linear model of paper 002 Fig. 7 (see :mod:`steer_sil.plant.tractor`)."""
 
 
 class HydraulicState(NamedTuple):

@@ -232,7 +232,7 @@ class CommandLatch:
     plant's state vector: ``x[i0:i0+4]`` the flux linkages (Ψ_qs, Ψ_ds, Ψ_qr,
     Ψ_dr) and ``x[i0+4:i0+6]`` the two PI integrators, all in the field frame.
     Shared by the plants that drive an induction machine through this inverter
-    (:mod:`plant.eps`, :mod:`plant.ebus`).
+    (:mod:`steer_sil.plant.eps`, :mod:`steer_sil.plant.ebus`).
 
     **Overcurrent trip**: when the current magnitude at the end of a tick
     exceeds ``overcurrent_A`` the bridge opens (no torque), the state becomes
@@ -296,7 +296,7 @@ class CommandLatch:
         ``None`` (command lost) or ``enable`` False switch the bridge off. A new
         field angle that differs from the extrapolated one re-expresses the
         electrical state in the new frame
-        (:func:`plant.induction_machine.rotate_frame`), so the stationary
+        (:func:`steer_sil.plant.induction_machine.rotate_frame`), so the stationary
         quantities stay continuous. After an overcurrent trip the bridge stays
         off until the trip is cleared (class docstring). ``fault_bits``: the
         receive-side flags to report (the overcurrent bit is kept).
@@ -406,7 +406,7 @@ else:
     d_zq = -zq * 1e3
     d_zd = -zd * 1e3
 """
-"""Kernel statements (:mod:`plant.kernel`) of the machine, eqs 13–16, fed by the
+"""Kernel statements (:mod:`steer_sil.plant.kernel`) of the machine, eqs 13–16, fed by the
 current regulators of :func:`voltage`, in the field frame.
 
 Reads the flux linkages ``psi_qs psi_ds psi_qr psi_dr`` and integrators ``zq zd``,
@@ -427,7 +427,7 @@ w_sLs = omega * gsLs
 def drive_kernel(m: MachineParams, g: PiGains, u_max: float) -> KernelPart:
     """The constants of :data:`DRIVE_BODY` for machine ``m``, gains ``g`` and limit ``u_max``.
 
-    The same arithmetic as :func:`plant.induction_machine.derivative` fed by
+    The same arithmetic as :func:`steer_sil.plant.induction_machine.derivative` fed by
     :func:`voltage` with the currents written ``i_s = a_s Ψ_s − b_s Ψ_r``,
     ``i_r = a_r Ψ_r − b_s Ψ_s``; the tests hold the two to each other.
     """
@@ -447,7 +447,7 @@ def make_drive_rhs(m: MachineParams, g: PiGains, u_max: float) -> DriveRhs:
     """Machine (eqs 13–16) + current regulators (:func:`voltage`) as one generated function.
 
     :data:`DRIVE_BODY` compiled with the constants of :func:`drive_kernel`; the
-    plants inline the same statements into their whole RK4 tick (:mod:`plant.kernel`).
+    plants inline the same statements into their whole RK4 tick (:mod:`steer_sil.plant.kernel`).
     """
     part = drive_kernel(m, g, u_max)
     args = ("psi_qs, psi_ds, psi_qr, psi_dr, zq, zd, ids_ref, iqs_ref, omega, omega_r, "

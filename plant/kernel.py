@@ -1,16 +1,16 @@
 """Plant right-hand sides generated as straight-line Python, and whole RK4 ticks over them.
 
 Each plant writes its equations twice. The **readable** form composes the subsystem
-functions (``plant.induction_machine``, ``plant.rack``, ``plant.tyre``, ...): it is the
-reference, integrated by the Radau solver and used by the tests. The **kernel** form
-is the same right-hand side as one block of assignments over named scalars, with the
+functions (``steer_sil.plant.induction_machine``, ``steer_sil.plant.rack``,
+``steer_sil.plant.tyre``, ...): it is the reference, integrated by the Radau solver
+and used by the tests. The **kernel** form is the same right-hand side as one block of assignments over named scalars, with the
 parameters as names that the generator replaces by literals (the spirit of the codec's
 per-message code and of cantools' ``generate_c_source``: every parameter is a literal
 of the generated source, ``exec``-ed once). From one :class:`Kernel` three functions
 are generated (:func:`compile_kernel`):
 
 * ``rhs(t, x, u) -> list``: ``dx/dt`` (the python-control convention), for tests and
-  for :func:`plant.integrate.rk4_steps`;
+  for :func:`steer_sil.plant.integrate.rk4_steps`;
 * ``tick(t, h, n, x, u) -> list``: ``n`` classical RK4 steps of size ``h`` with the
   inputs ``u`` held, the whole state in local variables: no list, tuple or call per
   stage. Bit-identical to ``rk4_steps(rhs, t, x, u, h, n)`` (the same floating-point
@@ -99,7 +99,7 @@ def fast_callable(fn: Callable[..., Any]) -> Callable[..., Any]:
     """``fn`` in the form CPython calls fastest from generated code.
 
     An instance with a Python ``__call__`` (a dataclass such as
-    :class:`plant.driver.SineReference`) is called through its bound ``__call__``:
+    :class:`steer_sil.plant.driver.SineReference`) is called through its bound ``__call__``:
     CPython 3.11 specialises calls of bound Python methods, not of callable instances.
     Functions, builtins and anything else are returned as they are.
     """
@@ -287,7 +287,7 @@ class Kernel:
     def tick_source(self) -> str:
         """Source of ``tick(t, h, n, x, u) -> list``: n RK4 steps (see module doc).
 
-        The same operations as :func:`plant.integrate.rk4_steps`: stage inputs
+        The same operations as :func:`steer_sil.plant.integrate.rk4_steps`: stage inputs
         ``x + (h/2) k``, ``x + h k``, the update ``x + (h/6)(k1 + 2 k2 + 2 k3 + k4)``,
         stage times ``t + h/2`` and ``t + h`` from the running step time.
         """

@@ -7,8 +7,8 @@ the two wheels, each with the same trails; the sum is the axle value)::
     F_rack = −M_kp / l_arm
 
 * ``M_z = −t_p F_y``: the tyre's self-aligning torque from the pneumatic trail
-  (:func:`plant.tyre.aligning_torque`, via
-  :func:`plant.vehicle.front_axle_forces`);
+  (:func:`steer_sil.plant.tyre.aligning_torque`, via
+  :func:`steer_sil.plant.vehicle.front_axle_forces`);
 * ``−t_c F_y``: the side force acting the mechanical (caster) trail t_c behind
   the point where the kingpin axis meets the ground;
 * ``−F_z r_s sin σ_k sin δ``: the lifting moment of the kingpin inclination σ_k
@@ -20,12 +20,12 @@ the two wheels, each with the same trails; the sum is the axle value)::
   compliance and camber torques). It is small: ≈ 1 N·m at δ = 3°.
 
 Signs: the moments are about the upward axis (positive turns the wheels to the
-left); the rack load ``F_rack`` has the sign of :mod:`plant.eps`'s ``F_load``:
+left); the rack load ``F_rack`` has the sign of :mod:`steer_sil.plant.eps`'s ``F_load``:
 positive resists positive rack travel (wheels to the left). In a steady left
 turn F_y > 0, M_kp < 0 (it centres the wheels) and F_rack > 0.
 
 Below :attr:`SteeringGeometryParams.blend_speed_m_s` the parking model of
-:mod:`plant.tyre` takes over: ``F = w F_bore + (1 − w) F_rolling`` with a C¹
+:mod:`steer_sil.plant.tyre` takes over: ``F = w F_bore + (1 − w) F_rolling`` with a C¹
 smoothstep weight w(v) that is exactly 1 at standstill and exactly 0 from the
 blend speed up, so the load is continuous as the car starts or stops.
 
@@ -62,7 +62,7 @@ class SteeringGeometryParams:
         ground (m), in [−0.1, 0.1]; positive: axis inboard of the contact centre.
     steering_arm_m : float
         Lever from the rack (tie rod) to the kingpin axis (m), in [0.01, 1];
-        as :attr:`plant.eps.EpsPlantParams.steering_arm_m`, δ = x_rack/l_arm.
+        as :attr:`steer_sil.plant.eps.EpsPlantParams.steering_arm_m`, δ = x_rack/l_arm.
     blend_speed_m_s : float
         Speed from which the rolling load alone acts (m/s), in (0, 20]; below it
         the parking (bore) load is blended in, alone at standstill.
@@ -109,7 +109,7 @@ PASSENGER_CAR_STEERING = SteeringGeometryParams(
     steering_arm_m=15.6 * 7.1e-3,
     blend_speed_m_s=1.5,  # estimate: tyre fully rolling after ≈ 3 relaxation lengths
 )
-"""Compact-car front axle (estimates, cited per field; lever as plant.eps)."""
+"""Compact-car front axle (estimates, cited per field; lever as steer_sil.plant.eps)."""
 
 
 def kingpin_moment(
@@ -143,7 +143,7 @@ def rolling_rack_force(
     ----------
     Fy_front_N, Mz_front_Nm, Fz_front_N : float
         Front-axle side force (N), aligning torque (N·m) and load (N), as
-        returned by :func:`plant.vehicle.front_axle_forces`.
+        returned by :func:`steer_sil.plant.vehicle.front_axle_forces`.
     delta_rad : float
         Front steer angle δ (rad, positive = left).
     p : SteeringGeometryParams

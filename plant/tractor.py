@@ -1,7 +1,7 @@
 """The E/H tractor steering plant (paper 002): valve + cylinders + linkage + wheel load.
 
-Composes :mod:`plant.hydraulics` (PWM driver, coils, spool, orifices, the two
-cylinders, eqs 11–20), :mod:`plant.linkage` (kinematics, eqs 6–10) and the
+Composes :mod:`steer_sil.plant.hydraulics` (PWM driver, coils, spool, orifices, the two
+cylinders, eqs 11–20), :mod:`steer_sil.plant.linkage` (kinematics, eqs 6–10) and the
 steering-linkage dynamics of paper 002 eqs 21–22::
 
     J_eq θ̈ + C_eq θ̇ = Σ_i (p_B A_head − p_A A_rod − F_fc tanh(ė_i/v_c)) a_i(θ) − M_L − M_stop
@@ -15,9 +15,9 @@ arms are ≈ 0.172 m/rad at θ = 0; their sum varies only to second order in θ
 (+3 % at ±15°, +14 % at ±30°), which is why the linear model holds within ±15°.
 
 The potentiometer gives the right actuator's L through eq. 10
-(:func:`plant.linkage.mm_to_pot`), clipped to the sensor's 0..5 V.
+(:func:`steer_sil.plant.linkage.mm_to_pot`), clipped to the sensor's 0..5 V.
 
-The PWM driver card (:class:`plant.hydraulics.PwmDriver`) saturates each duty at
+The PWM driver card (:class:`steer_sil.plant.hydraulics.PwmDriver`) saturates each duty at
 its maximum (90 %) and trips on over-duty: a command above the maximum for
 0.1 s switches both coils off at once (the dead-time line is emptied) and sets
 ``valve_fault`` in the sensors and the truth, until a command disables the valve.
@@ -38,13 +38,13 @@ of the kind described by Pacejka, *Tire and Vehicle Dynamics*, 2012, §9.3
 
 Integration: classical RK4 with ``substeps`` steps per 1 ms tick over the
 8-state ODE :func:`rhs` (commands held over the tick); states in :data:`IDX`.
-The duty commands pass the dead time of :class:`plant.hydraulics.TransportDelay`
+The duty commands pass the dead time of :class:`steer_sil.plant.hydraulics.TransportDelay`
 before the coils. Tested against ``scipy.integrate.solve_ivp`` (Radau) on the
 same right-hand side. The right-hand side and the whole RK4 tick are generated
-(:mod:`plant.kernel`) from the kernel statements :data:`_BODY`; the tests hold
+(:mod:`steer_sil.plant.kernel`) from the kernel statements :data:`_BODY`; the tests hold
 them to :func:`reference_rhs`, composed of the readable subsystem functions.
 
-Tuning (defaults vs the linear model of :mod:`plant.tractor_linear`)
+Tuning (defaults vs the linear model of :mod:`steer_sil.plant.tractor_linear`)
 --------------------------------------------------------------------
 Step responses from θ = 0 at u = ±4 V and ±5 V: valve mode ω_n = √(k/m) = 50 rad/s,
 ζ = c/(2√(km)) = 0.7 (Fig. 7); the 12 rad/s lag is paper eq. 23's
@@ -206,7 +206,7 @@ class TractorPlantParams:
     Parameters
     ----------
     hydraulics : HydraulicParams
-        Valve, cylinders, supply, oil (:data:`plant.hydraulics.MAGNUM_8920_HYDRAULICS`).
+        Valve, cylinders, supply, oil (:data:`steer_sil.plant.hydraulics.MAGNUM_8920_HYDRAULICS`).
     J_eq_kgm2 : float
         Equivalent inertia about the Ackermann coordinate (kg·m²), eq. 21.
     C_eq_Nms : float
@@ -360,7 +360,7 @@ m_h = f_p * a_sum - Fc * (tanh(a_r * om * inv_vc) * a_r + tanh(a_l * om * inv_vc
 over = (th if th > 0.0 else -th) - th_stop
 m_stop = (k_stop * over * (1.0 if th > 0.0 else -1.0) + d_stop * om) if over > 0.0 else 0.0
 """
-"""Kernel statements of the plant ODE (:mod:`plant.kernel`); ``{load}`` sets ``m_l``
+"""Kernel statements of the plant ODE (:mod:`steer_sil.plant.kernel`); ``{load}`` sets ``m_l``
 (:func:`_load_part`). The readable composition is :func:`reference_rhs`."""
 
 _PRELUDE = """
@@ -392,7 +392,7 @@ L_align_v = L_align * L_v / (L_v + L_align_half)
 
 
 def _kernel(p: TractorPlantParams, load: WheelLoadSpec) -> Kernel:
-    """The plant ODE as a :class:`plant.kernel.Kernel` (held to :func:`reference_rhs`)."""
+    """The plant ODE as a :class:`steer_sil.plant.kernel.Kernel` (held to :func:`reference_rhs`)."""
     hp = p.hydraulics
     v = hp.valve
     cyl = hp.cylinder
@@ -448,7 +448,7 @@ def reference_rhs(
 ) -> list[float]:
     """:func:`rhs` composed from the readable subsystem functions (the tests' reference).
 
-    :func:`plant.hydraulics.hydraulic_rhs` for the valve and the lines, :func:`_kin`
+    :func:`steer_sil.plant.hydraulics.hydraulic_rhs` for the valve and the lines, :func:`_kin`
     for the linkage, :meth:`WheelLoadSpec.moment_Nm` for the load, eqs 21–22 for the
     linkage dynamics with the end stops.
     """
@@ -509,7 +509,7 @@ class TractorPlant:
         Plant parameters.
     model : {"nonlinear", "linear"}
         ``"nonlinear"``: the physical model of this module; ``"linear"``: the
-        Fig. 7 model (:class:`plant.tractor_linear.LinearEhModel`) driven by the
+        Fig. 7 model (:class:`steer_sil.plant.tractor_linear.LinearEhModel`) driven by the
         equivalent input voltage ``u = U_FULL (duty_B − duty_A)``.
     dt_s : float
         Tick (s), 1 ms.
@@ -562,7 +562,7 @@ class TractorPlant:
 
         ``enable = False`` switches both coils off (the valve driver's safe state)
         and resets an over-duty trip; the driver card applies at most its
-        ``max_duty`` (:class:`plant.hydraulics.PwmDriver`).
+        ``max_duty`` (:class:`steer_sil.plant.hydraulics.PwmDriver`).
         """
         if not (math.isfinite(duty_a) and math.isfinite(duty_b)):
             raise ValueError(f"TractorPlant duties must be finite, got {duty_a!r}, {duty_b!r}")

@@ -12,16 +12,16 @@ steered wheel). Equations (``F_xf = s F_x``, ``F_xr = (1 − s) F_x``)::
     m (v̇_y + v_x r) = F_xf sin δ + F_yf cos δ + F_yr
     I_z ṙ           = a (F_xf sin δ + F_yf cos δ) − b F_yr
     Ẋ = v_x cos ψ − v_y sin ψ,   Ẏ = v_x sin ψ + v_y cos ψ,   ψ̇ = r
-    σ_f α̇_f = −(v_wy,f cos α_f + |v_wx,f| sin α_f)       (plant.tyre.slip_angle_rate)
+    σ_f α̇_f = −(v_wy,f cos α_f + |v_wx,f| sin α_f)       (steer_sil.plant.tyre.slip_angle_rate)
     σ_r α̇_r = −((v_y − b r) cos α_r + |v_x| sin α_r)
 
 with the front wheel-centre velocity in wheel axes
 ``v_wx,f = v_x cos δ + (v_y + a r) sin δ``, ``v_wy,f = −v_x sin δ + (v_y + a r) cos δ``.
 In steady state the relaxed slips equal the kinematic ones,
 ``α_f = δ − atan((v_y + a r)/v_x)`` and ``α_r = −atan((v_y − b r)/v_x)``; the
-axle side forces are the Magic Formula of :mod:`plant.tyre` for the whole axle,
+axle side forces are the Magic Formula of :mod:`steer_sil.plant.tyre` for the whole axle,
 ``F_y = lateral_force(α, F_z)`` (positive α → positive, leftward F_y: the sign
-convention of :mod:`plant.tyre`). Resistances: ``F_drag = ½ ρ C_d A v_x |v_x|``,
+convention of :mod:`steer_sil.plant.tyre`). Resistances: ``F_drag = ½ ρ C_d A v_x |v_x|``,
 ``F_roll = f_r m g tanh(v_x / v_c)`` (a smoothed sign, zero at standstill).
 
 Modelled: nonlinear (saturating) axle side forces with load sensitivity
@@ -88,7 +88,7 @@ class VehicleState(NamedTuple):
         Yaw rate, positive = turning left (rad/s).
     alpha_f_rad, alpha_r_rad : float
         Relaxed slip angles of the front and rear axle (rad, convention of
-        :mod:`plant.tyre`: positive gives a leftward side force).
+        :mod:`steer_sil.plant.tyre`: positive gives a leftward side force).
     """
 
     x_m: float = 0.0
@@ -140,7 +140,7 @@ TOURAN_FRONT_AXLE_MF = ty.MagicFormulaParams.for_cornering_stiffness(
     200e3,  # docs/model-reference.md: front axle C_α ≈ 200 kN/rad (at the static load)
     _FZF0,  # derived: m g b/L
     C=1.3,  # Pacejka 2012 §4.3.2: C ≈ 1.3 for the side force
-    D_mu=1.0,  # estimate: dry asphalt (as plant.tyre.PASSENGER_CAR_BORE, docs/model-reference.md)
+    D_mu=1.0,  # estimate: dry asphalt (as steer_sil.plant.tyre.PASSENGER_CAR_BORE)
     E=-0.5,  # estimate: within Pacejka 2012 ch. 4 passenger-car side-force fits (E ≈ −1…0.5)
     pneumatic_trail_m=0.03,  # estimate: brush model t = a/3 (Pacejka 2012 §3.2), a ≈ 0.09 m
     relaxation_length_m=0.5,  # estimate: σ ≈ C_α/C_y (Pacejka 2012 §7.2), 0.4–0.6 m
@@ -347,7 +347,7 @@ def derivative(
     Notes
     -----
     The Magic Formula, the load transfer and the relaxation of
-    :mod:`plant.tyre` are inlined (the tests hold them to the module
+    :mod:`steer_sil.plant.tyre` are inlined (the tests hold them to the module
     functions). ≈ 1.3 µs per call (CPython 3.11, timeit on the build host).
     """
     _, _, psi, vx, vy, r, af, ar = s
@@ -362,7 +362,7 @@ def derivative(
     elif fzf > m_g:
         fzf = m_g
     fzr = m_g - fzf
-    # axle side forces (plant.tyre.lateral_force)
+    # axle side forces (steer_sil.plant.tyre.lateral_force)
     x = k.Bf * af
     fyf = k.muf * fzf * sin(k.Cf * atan(x - k.Ef * (x - atan(x))))
     x = k.Br * ar
@@ -380,7 +380,7 @@ def derivative(
     dr = (a * f_lat_f - b * fyr) * k.inv_Iz
     cp = cos(psi)
     sp = sin(psi)
-    # slip relaxation (plant.tyre.slip_angle_rate), wheel-centre velocities
+    # slip relaxation (steer_sil.plant.tyre.slip_angle_rate), wheel-centre velocities
     vfy = vy + a * r
     vwx = vx * cd + vfy * sd
     vwy = vfy * cd - vx * sd
@@ -398,7 +398,7 @@ if fzf < 0.0:
 elif fzf > m_g:
     fzf = m_g
 fzr = m_g - fzf
-# axle side forces (plant.tyre.lateral_force)
+# axle side forces (steer_sil.plant.tyre.lateral_force)
 xf = Bf * af
 fyf = muf * fzf * sin(Cf * atan(xf - Ef * (xf - atan(xf))))
 xr_ = Br * ar
@@ -409,14 +409,14 @@ dvy = (f_lat_f + fyr) * inv_m - vx * r
 dr = (a * f_lat_f - b * fyr) * inv_Iz
 cp = cos(psi)
 sp = sin(psi)
-# slip relaxation (plant.tyre.slip_angle_rate), wheel-centre velocities
+# slip relaxation (steer_sil.plant.tyre.slip_angle_rate), wheel-centre velocities
 vfy = vy + a * r
 vwx = vx * cd + vfy * sd
 vwy = vfy * cd - vx * sd
 daf = -(vwy * cos(af) + abs(vwx) * sin(af)) * inv_sigf
 dar = -((vy - b * r) * cos(ar) + abs(vx) * sin(ar)) * inv_sigr
 """
-"""Kernel statements of :func:`derivative` (:mod:`plant.kernel`)."""
+"""Kernel statements of :func:`derivative` (:mod:`steer_sil.plant.kernel`)."""
 
 _PRELUDE = """
 fxf = (s_drive if fx_N >= 0.0 else s_brake) * fx_N
@@ -431,11 +431,11 @@ fx_rear = fx_N - fxf
 
 @functools.lru_cache(maxsize=16)
 def kernel_functions(p: VehicleParams) -> KernelFunctions:
-    """:func:`derivative` and one RK4 step generated for ``p`` (:mod:`plant.kernel`).
+    """:func:`derivative` and one RK4 step generated for ``p`` (:mod:`steer_sil.plant.kernel`).
 
     ``tick(0.0, dt, 1, s, (δ, F_x))`` is :func:`step` (the same floating-point
     operations; the tests compare them bit for bit) and ``aux(0.0, s, (δ, F_x))``
-    gives ``(dv_y/dt,)``. Used by :class:`plant.car.MovingCar` every tick.
+    gives ``(dv_y/dt,)``. Used by :class:`steer_sil.plant.car.MovingCar` every tick.
     """
     k = p._k
     return compile_kernel(Kernel(

@@ -2,7 +2,7 @@
 
 Autouse guard ``_no_leaks``: a test fails (at teardown) if it leaves behind
 
-* a bus opened with :func:`harness.transport.open_bus` and not shut down, or a
+* a bus opened with :func:`steer_sil.harness.transport.open_bus` and not shut down, or a
   python-can ``virtual`` channel it opened and left open,
 * a thread it started that is still alive (after a bounded join),
 * a child process (``multiprocessing.active_children()`` or, on Linux, any direct

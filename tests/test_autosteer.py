@@ -1,4 +1,4 @@
-"""Tests of ecu.autosteer (states, faults → safe state, recovery, open loop) and its loader."""
+"""Tests of steer_sil.ecu.autosteer (states, faults → safe state, recovery, open loop) and its loader."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of ecu.calibration: bundled eps.toml, strict loader errors, parameter checks."""
+"""Tests of steer_sil.ecu.calibration: bundled eps.toml, strict loader errors, parameter checks."""
 
 from __future__ import annotations
 

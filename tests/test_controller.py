@@ -1,4 +1,4 @@
-"""Tests of ecu.controller.EpsController: states, faults, recovery, field angle, cost."""
+"""Tests of steer_sil.ecu.controller.EpsController: states, faults, recovery, field angle, cost."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of ecu.diagnostics: DTC bits, latching and recovery, timeouts, range checks."""
+"""Tests of steer_sil.ecu.diagnostics: DTC bits, latching and recovery, timeouts, range checks."""
 
 from __future__ import annotations
 

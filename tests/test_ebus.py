@@ -29,7 +29,7 @@ def _lagrange_accelerations(
 ) -> np.ndarray:
     """Eq. (1) applied to the energy expressions (2)-(4), differentiated numerically.
 
-    Written independently of plant.ebus: T is diagonal, so d/dt ∂T/∂q̇ = J q̈ and
+    Written independently of steer_sil.plant.ebus: T is diagonal, so d/dt ∂T/∂q̇ = J q̈ and
     ∂T/∂q = 0; ∂Π/∂q and ∂Φ/∂q̇ by central differences (exact for quadratics up
     to rounding).
     """

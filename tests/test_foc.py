@@ -1,4 +1,4 @@
-"""Tests of ecu.foc: eqs. (24)–(26), flux build-up, flux weakening, limits, steady torque."""
+"""Tests of steer_sil.ecu.foc: eqs. (24)–(26), flux build-up, flux weakening, limits, steady torque."""
 
 from __future__ import annotations
 

@@ -1,10 +1,10 @@
-"""Generated right-hand sides and RK4 ticks (plant.kernel) against the readable plants.
+"""Generated right-hand sides and RK4 ticks (steer_sil.plant.kernel) against the readable plants.
 
 The fast path of every plant is generated from its kernel statements; the readable
 composition of the subsystem functions stays the reference. Here the generated
 ``rhs`` and ``aux`` are held to the readable ones at random states and inputs (every
 branch: bridge on and off, voltage limit, tyre stick/slide/plateau, end stops, loads),
-and the generated ``tick`` to :func:`plant.integrate.rk4_steps` over the generated
+and the generated ``tick`` to :func:`steer_sil.plant.integrate.rk4_steps` over the generated
 ``rhs``, bit for bit.
 """
 

@@ -54,7 +54,7 @@ def _step(obj: Any, name: str) -> Any:
 
 
 def resolve(ref: str) -> Any:
-    """``module:NAME.attr...`` below steer_sil, or ``ecu/calibrations/FILE.toml:table.key``."""
+    """``steer_sil.module:NAME.attr...``, or ``ecu/calibrations/FILE.toml:table.key``."""
     where, _, path = ref.partition(":")
     parts = path.split(".")
     if where.endswith(".toml"):
@@ -63,7 +63,7 @@ def resolve(ref: str) -> Any:
             .read_text(encoding="utf-8")
         obj: Any = tomllib.loads(text)
     else:
-        obj = importlib.import_module(f"steer_sil.{where}")
+        obj = importlib.import_module(where)
     for part in parts:
         obj = _step(obj, part)
     return obj
@@ -98,6 +98,6 @@ def test_quoted_value_is_the_codes(ref: str, cell: str) -> None:
 def test_a_wrong_value_is_caught() -> None:
     """Anti test: the comparison fails for a value that is not the code's."""
     with pytest.raises(AssertionError):
-        test_quoted_value_is_the_codes("plant.rack:PASSENGER_CAR_RACK.m_rack_kg", "33.0")
+        test_quoted_value_is_the_codes("steer_sil.plant.rack:PASSENGER_CAR_RACK.m_rack_kg", "33.0")
     with pytest.raises(AttributeError):
-        resolve("plant.rack:PASSENGER_CAR_RACK.no_such_field")
+        resolve("steer_sil.plant.rack:PASSENGER_CAR_RACK.no_such_field")

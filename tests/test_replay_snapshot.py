@@ -1,4 +1,4 @@
-"""harness.snapshot: copies of a node core keep no link to the original through functions."""
+"""steer_sil.harness.snapshot: copies of a node core keep no link to the original through functions."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of ecu.safety: torque limiter (panda-style), rotor plausibility, duty limiter."""
+"""Tests of steer_sil.ecu.safety: torque limiter (panda-style), rotor plausibility, duty limiter."""
 
 from __future__ import annotations
 
@@ -231,7 +231,7 @@ def test_doctests() -> None:
 
 @pytest.mark.parametrize(
     "module",
-    ["steer_sil.ecu.calibration", "steer_sil.ecu.autosteer_calibration",
+    ["ecu.calibration", "steer_sil.ecu.autosteer_calibration",
      "steer_sil.ecu.controller", "steer_sil.ecu.autosteer", "steer_sil.ecu.valve_control",
      "steer_sil.plant.hydraulics"],
 )  # fmt: skip

@@ -1,4 +1,4 @@
-"""Rack load from the road (plant.steering_load), with the vehicle and the tyre."""
+"""Rack load from the road (steer_sil.plant.steering_load), with the vehicle and the tyre."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of ecu.support_map: bilinear interpolation, symmetry, clamping, validation."""
+"""Tests of steer_sil.ecu.support_map: bilinear interpolation, symmetry, clamping, validation."""
 
 from __future__ import annotations
 

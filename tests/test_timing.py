@@ -1,4 +1,4 @@
-"""Bus timing analyser (``harness.timing``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
+"""Bus timing analyser (``steer_sil.harness.timing``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
 
 The synthetic log has integer-microsecond timestamps with known gaps, a burst,
 boundary gaps, a timeout, counter skips and repeats, a CRC failure, unknown

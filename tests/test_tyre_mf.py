@@ -1,4 +1,4 @@
-"""Magic Formula side force, aligning torque and slip relaxation (plant.tyre)."""
+"""Magic Formula side force, aligning torque and slip relaxation (steer_sil.plant.tyre)."""
 
 from __future__ import annotations
 

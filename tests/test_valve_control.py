@@ -1,4 +1,4 @@
-"""Tests of ecu.valve_control: limits, anti-windup, compensations, Smith predictor benefit.
+"""Tests of steer_sil.ecu.valve_control: limits, anti-windup, compensations, Smith predictor benefit.
 
 The reference plant is an in-test discrete model of paper 002 Fig. 7 (no plant code):
 saturation ±10 V → dead zone ±0.5 V → ×1.18 for u > 0 (left) → 0.1 s delay →

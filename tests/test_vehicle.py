@@ -1,4 +1,4 @@
-"""Nonlinear single-track vehicle (plant.vehicle) against the linear theory and solve_ivp."""
+"""Nonlinear single-track vehicle (steer_sil.plant.vehicle) against the linear theory and solve_ivp."""
 
 from __future__ import annotations
 
