@@ -2,12 +2,12 @@
 
 Each plant writes its equations twice. The **readable** form composes the subsystem
 functions (``steer_sil.plant.induction_machine``, ``steer_sil.plant.rack``,
-``steer_sil.plant.tyre``, ...): it is the reference, integrated by the Radau solver
-and used by the tests. The **kernel** form is the same right-hand side as one block
-of assignments over named scalars, with the parameters as names that the generator replaces by literals (the spirit of the codec's
-per-message code and of cantools' ``generate_c_source``: every parameter is a literal
-of the generated source, ``exec``-ed once). From one :class:`Kernel` three functions
-are generated (:func:`compile_kernel`):
+``steer_sil.plant.tyre``, ...): it is the reference, integrated by the Radau solver and
+used by the tests. The **kernel** form is the same right-hand side as one block of
+assignments over named scalars, with the parameters as names that the generator replaces
+by literals (the spirit of the codec's per-message code and of cantools'
+``generate_c_source``: every parameter is a literal of the generated source, ``exec``-ed
+once). From one :class:`Kernel` three functions are generated (:func:`compile_kernel`):
 
 * ``rhs(t, x, u) -> list``: ``dx/dt`` (the python-control convention), for tests and
   for :func:`steer_sil.plant.integrate.rk4_steps`;
