@@ -6,6 +6,9 @@ and load the same way from an installed package and from a checkout.
 
 from __future__ import annotations
 
+if __name__ != "steer_sil.dbc":  # the folder imported by its bare name, e.g. from a checkout
+    raise ImportError(f"import steer_sil.dbc, not {__name__}: this folder is part of steer_sil")
+
 from importlib import resources
 from pathlib import Path
 

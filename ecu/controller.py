@@ -1,7 +1,7 @@
 """EPS ECU control function: support map → motor torque → field-oriented control.
 
 :class:`EpsController` is the whole per-cycle control software of the ``eps``
-ECU without any I/O: ``ecu/process.py`` decodes the CAN frames, calls the
+ECU without any I/O: ``harness/nodes/ecu.py`` decodes the CAN frames, calls the
 ``on_*`` methods with plain values, calls :meth:`EpsController.step` once per
 1 ms cycle and encodes the returned :class:`EcuOutput`.
 

@@ -1,1 +1,4 @@
-"""Harness: transports, clocks, launch, recording, scenarios and the CLI."""
+"""Harness: everything that touches the bus, time, files and the user."""
+
+if __name__ != "steer_sil.harness":  # the folder imported by its bare name, e.g. from a checkout
+    raise ImportError(f"import steer_sil.harness, not {__name__}: this folder is part of steer_sil")

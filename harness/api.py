@@ -16,13 +16,13 @@ Scenario keys are overridden by a mapping of dotted keys
 (``{"driver.amplitude_deg": 90}``), by keyword arguments for ``[scenario]`` keys
 (``duration_s=2.0``), or by keyword arguments with ``__`` for the dot
 (``driver__amplitude_deg=90``); every override is validated like a scenario
-file (a misspelt key is a :class:`~steer_sil.harness.scenario.ScenarioError`).
-:func:`scenario` builds a :class:`~steer_sil.harness.scenario.Scenario` the same
+file (a misspelt key is a :class:`~steer_sil.harness.scenario.model.ScenarioError`).
+:func:`scenario` builds a :class:`~steer_sil.harness.scenario.model.Scenario` the same
 way, from TOML-shaped tables built in code or from a bundled one.
 
 The result (:class:`RunResult`) carries the summary (the dict of
 ``summary.json``), ``passed``, ``status`` (the CLI's exit status), the run
-folder, the criteria as :class:`~steer_sil.harness.system.Criterion` objects by
+folder, the criteria as :class:`~steer_sil.harness.systems.base.Criterion` objects by
 name, and, read from the run folder when first asked for, the decoded signals
 (``decoded_signals.csv``: one float array per ``Message.Signal`` column plus
 ``t_s``, NaN before a message's first frame) and the plant truth
@@ -37,14 +37,14 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario
+from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario
 
 if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
 
-    from steer_sil.harness.run import Progress
-    from steer_sil.harness.system import Criterion
+    from steer_sil.harness.run.launcher import Progress
+    from steer_sil.harness.systems.base import Criterion
 
     Array = npt.NDArray[np.float64]
 
@@ -145,7 +145,7 @@ class RunResult:
     @property
     def criteria(self) -> dict[str, Criterion]:
         """The criteria of the run by name, in the summary's order."""
-        from steer_sil.harness.system import Criterion
+        from steer_sil.harness.systems.base import Criterion
 
         return {c["name"]: Criterion(c["name"], c["description"], c["value"], c["limit"],
                                      bool(c["passed"]), c.get("note", ""))
@@ -174,7 +174,7 @@ class RunResult:
     @cached_property
     def truth(self) -> dict[str, Array]:
         """``plant_truth.csv``: the plant's internal states, one array per column (SI)."""
-        from steer_sil.harness.analysis import load_truth
+        from steer_sil.harness.run.analysis import load_truth
 
         return load_truth(self.run_dir / "plant_truth.csv")
 
@@ -276,9 +276,9 @@ def run(
     BusSpecError, TransportError, RunError
         The bus or a node could not be started.
     """
-    from steer_sil.ecu.process import load_ecu_class
-    from steer_sil.harness.node import Mode
-    from steer_sil.harness.run import run_scenario
+    from steer_sil.harness.nodes.ecu import load_ecu_class
+    from steer_sil.harness.nodes.node import Mode
+    from steer_sil.harness.run.launcher import run_scenario
 
     try:
         time_mode = Mode(mode)
@@ -291,7 +291,7 @@ def run(
         tempfile.mkdtemp(prefix=f"steer-sil-{scen.name}-"))
     line: Any = None
     if progress is None and not quiet:
-        from steer_sil.harness.commands.run import ProgressLine
+        from steer_sil.harness.cli.commands.run import ProgressLine
 
         line = ProgressLine()
         progress = line

@@ -32,7 +32,7 @@ import pytest
 
 if TYPE_CHECKING:
     from steer_sil.harness.api import RunResult
-    from steer_sil.harness.scenario import Scenario
+    from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["SilRunner", "pytest_addoption", "pytest_runtest_makereport", "sil"]
 

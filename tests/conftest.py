@@ -2,7 +2,7 @@
 
 Autouse guard ``_no_leaks``: a test fails (at teardown) if it leaves behind
 
-* a bus opened with :func:`steer_sil.harness.transport.open_bus` and not shut down, or a
+* a bus opened with :func:`steer_sil.harness.transport.bus.open_bus` and not shut down, or a
   python-can ``virtual`` channel it opened and left open,
 * a thread it started that is still alive (after a bounded join),
 * a child process (``multiprocessing.active_children()`` or, on Linux, any direct
@@ -28,7 +28,7 @@ from pathlib import Path
 import can.interfaces.virtual
 import pytest
 
-from steer_sil.harness import transport
+from steer_sil.harness.transport import bus as transport
 
 #: Bounded wait for threads that are shutting down (e.g. a stopped Notifier), s.
 _THREAD_JOIN_S = 2.0
@@ -138,7 +138,7 @@ def _check_summaries(root: Path) -> list[str]:
 
     import jsonschema
 
-    from steer_sil.harness.run import summary_schema
+    from steer_sil.harness.run.launcher import summary_schema
 
     schema = summary_schema()
     problems = []

@@ -22,7 +22,7 @@ Where no pace down to :data:`FLOOR` is kept, :meth:`PaceFit.require` skips the
 test with the measured figures: it never passes, and never fails, because the
 machine is slow. Every other failure of the test stands.
 
-``STEER_SIL_WORK_FACTOR=3`` (:data:`steer_sil.harness.clock.WORK_FACTOR_ENV`)
+``STEER_SIL_WORK_FACTOR=3`` (:data:`steer_sil.harness.nodes.clock.WORK_FACTOR_ENV`)
 stretches every plant and ECU tick's work to three times its measured duration:
 the suite run that way shows what a machine three times slower does to these
 tests (docs/testing.md).
@@ -41,9 +41,9 @@ from typing import Any
 
 import pytest
 
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
 
 #: Paces tried, largest first.
 LADDER = (1.0, 0.5, 0.2, 0.1, 0.05)

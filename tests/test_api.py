@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import steer_sil
-from steer_sil.ecu.process import EcuConfigError
 from steer_sil.harness.api import RUN_OPTIONS, RunResult
-from steer_sil.harness.scenario import Scenario, ScenarioError
-from steer_sil.harness.system import Criterion
+from steer_sil.harness.nodes.ecu import EcuConfigError
+from steer_sil.harness.scenario.model import Scenario, ScenarioError
+from steer_sil.harness.systems.base import Criterion
 
 EXAMPLE_ECU = (Path(__file__).resolve().parents[1] / "examples" / "user_ecu"
                / "p_lead_ecu.py")

@@ -12,12 +12,12 @@ import cantools
 import pytest
 from pace import realtime_pace
 
-from steer_sil.harness.cli import main as cli
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario, scenario_from_dict
-from steer_sil.harness.timing import analyse, build_spec
-from steer_sil.harness.timing_limits import limits_from_dict
+from steer_sil.harness.cli.main import main as cli
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario, scenario_from_dict
+from steer_sil.harness.timing.analyse import analyse, build_spec
+from steer_sil.harness.timing.limits import limits_from_dict
 
 DBC = """VERSION ""
 BS_:

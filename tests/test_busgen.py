@@ -10,11 +10,11 @@ import can
 import numpy as np
 import pytest
 
-from steer_sil.harness.busgen import LoadGenerator, LoadPlan, id_bands
-from steer_sil.harness.busload import frame_bits
-from steer_sil.harness.codec import load_database
-from steer_sil.harness.commands import busload as busload_cmd
-from steer_sil.harness.transport import open_bus
+from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
+from steer_sil.harness.can.busload import frame_bits
+from steer_sil.harness.can.codec import load_database
+from steer_sil.harness.cli.commands import busload as busload_cmd
+from steer_sil.harness.transport.bus import open_bus
 
 EPS_IDS = {0x090, 0x098, 0x0A0, 0x0A8, 0x0B0, 0x0C0, 0x7F0, 0x7F1, 0x7F2, 0x7F3}
 EPS_SYSTEM = {0x090, 0x098, 0x0A0, 0x0A8, 0x0B0, 0x0C0}
@@ -159,7 +159,7 @@ def test_plan_rejects_bad_values(kwargs: dict[str, object], message: str) -> Non
 
 
 def run_cli(argv: list[str]) -> int:
-    from steer_sil.harness.cli import main
+    from steer_sil.harness.cli.main import main
 
     return main(argv)
 
@@ -215,6 +215,6 @@ def test_cli_report_still_works_with_the_dbc_option(
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.busgen
+    import steer_sil.harness.can.busgen
 
-    assert doctest.testmod(steer_sil.harness.busgen).failed == 0
+    assert doctest.testmod(steer_sil.harness.can.busgen).failed == 0

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness.busload import BusLoadError, bus_load, frame_bits
-from steer_sil.harness.codec import load_database
-from steer_sil.harness.commands import busload as busload_cmd
+from steer_sil.harness.can.busload import BusLoadError, bus_load, frame_bits
+from steer_sil.harness.can.codec import load_database
+from steer_sil.harness.cli.commands import busload as busload_cmd
 
 
 @pytest.mark.parametrize(
@@ -145,6 +145,6 @@ def test_cli_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.busload
+    import steer_sil.harness.can.busload
 
-    assert doctest.testmod(steer_sil.harness.busload).failed == 0
+    assert doctest.testmod(steer_sil.harness.can.busload).failed == 0

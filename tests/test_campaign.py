@@ -1,4 +1,4 @@
-"""Campaigns (harness/campaign.py, ``steer-sil campaign``): spec, variants, executors,
+"""Campaigns (harness/campaign/run.py, ``steer-sil campaign``): spec, variants, executors,
 table, resume, fault aggregation and verdict.
 
 The runs are tiny (0.3 s of the EPS standstill sine on the in-process virtual bus);
@@ -19,8 +19,8 @@ from typing import Any
 
 import pytest
 
-from steer_sil.harness import campaign as cp
-from steer_sil.harness.campaign import (
+from steer_sil.harness.campaign import run as cp
+from steer_sil.harness.campaign.run import (
     CampaignError,
     LocalExecutor,
     VariantResult,
@@ -35,7 +35,7 @@ from steer_sil.harness.campaign import (
     run_campaign,
     variant_id,
 )
-from steer_sil.harness.cli import main
+from steer_sil.harness.cli.main import main
 
 # A 0.3 s EPS run that passes (the hand-torque range is not judged on so short a sine);
 # the campaign grid makes one of four variants fail through the tracking limit.
@@ -422,7 +422,7 @@ def test_resume_skips_valid_run_folders_and_reruns_the_rest(
 def test_a_crashed_variant_is_a_row_with_its_error_and_runs_again(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import steer_sil.harness.run as run_mod
+    import steer_sil.harness.run.launcher as run_mod
 
     real = run_mod.run_scenario
 
@@ -513,7 +513,7 @@ def test_process_pool_gives_the_same_table(serial: cp.CampaignOutcome, tmp_path:
 DASK_SCRIPT = """\
 import sys
 from distributed import LocalCluster
-from steer_sil.harness.cli import main
+from steer_sil.harness.cli.main import main
 
 if __name__ == "__main__":
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
@@ -758,7 +758,7 @@ def test_bundled_fault_campaign_sample_same_table_on_pool_and_dask(tmp_path: Pat
     pytest.importorskip("distributed", reason="the dask extra (in the test extra) is missing")
     import re
 
-    from steer_sil.harness import campaigns as bundled_specs
+    from steer_sil.harness.campaign import bundled as bundled_specs
 
     bundled = Path(bundled_specs.__file__).resolve().parent / "fault-injection.toml"
     text, n = re.subn(r"(?m)^samples = \d+", "samples = 2", bundled.read_text("utf-8"))

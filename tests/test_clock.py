@@ -9,9 +9,9 @@ from typing import Any
 
 import pytest
 
-import steer_sil.harness.clock
+import steer_sil.harness.nodes.clock
 from steer_sil.ecu.e2e import E2EMonitor
-from steer_sil.harness.clock import (
+from steer_sil.harness.nodes.clock import (
     WORK_FACTOR_ENV,
     OwnStalls,
     RealtimeLoop,
@@ -229,7 +229,7 @@ def test_try_realtime_priority_rejects_bad_priority() -> None:
 
 
 def test_clock_doctests() -> None:
-    assert doctest.testmod(steer_sil.harness.clock).failed == 0
+    assert doctest.testmod(steer_sil.harness.nodes.clock).failed == 0
 
 
 def test_own_stalls_count_absence_not_slow_work_nor_planned_sleep() -> None:
@@ -331,7 +331,7 @@ def test_a_realtime_loop_stretches_and_reports_the_factor(
 def test_a_bad_work_factor_is_a_usage_error_before_the_run(
         monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from steer_sil.harness.cli import main
+    from steer_sil.harness.cli.main import main
 
     monkeypatch.setenv(WORK_FACTOR_ENV, "0")
     assert main(["run", "eps-standstill-sine", "--bus", "virtual", "--out",

@@ -12,7 +12,7 @@ import pytest
 from cantools.autosar import compute_profile2_crc
 from crccheck.crc import Crc8Autosar
 
-from steer_sil.harness.codec import (
+from steer_sil.harness.can.codec import (
     Codec,
     CodecError,
     EcuStatus,
@@ -387,6 +387,6 @@ def test_frames_are_frozen() -> None:
 def test_module_doctest() -> None:
     import doctest
 
-    import steer_sil.harness.codec
+    import steer_sil.harness.can.codec
 
-    assert doctest.testmod(steer_sil.harness.codec).failed == 0
+    assert doctest.testmod(steer_sil.harness.can.codec).failed == 0

@@ -17,7 +17,8 @@ import can
 import cantools
 import pytest
 
-from steer_sil.harness.codec import (
+from steer_sil.harness.can.bench import bench_codec
+from steer_sil.harness.can.codec import (
     Codec,
     CodecError,
     DecodedMessage,
@@ -27,8 +28,7 @@ from steer_sil.harness.codec import (
     MessageCodec,
     profile2_crc,
 )
-from steer_sil.harness.codec_bench import bench_codec
-from steer_sil.harness.frames import (
+from steer_sil.harness.can.frames import (
     DEFAULT_FRAMES,
     EPS_FRAMES,
     NO_TICK,
@@ -857,8 +857,8 @@ def test_bench_codec_figures() -> None:
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.codec_bench
-    import steer_sil.harness.frames
+    import steer_sil.harness.can.bench
+    import steer_sil.harness.can.frames
 
-    assert doctest.testmod(steer_sil.harness.frames).failed == 0
-    assert doctest.testmod(steer_sil.harness.codec_bench).failed == 0
+    assert doctest.testmod(steer_sil.harness.can.frames).failed == 0
+    assert doctest.testmod(steer_sil.harness.can.bench).failed == 0

@@ -28,8 +28,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 
-from steer_sil.harness.codec import Codec, CodecError, Matrix, MessageCodec, profile2_crc
-from steer_sil.harness.frames import DEFAULT_FRAMES
+from steer_sil.harness.can.codec import Codec, CodecError, Matrix, MessageCodec, profile2_crc
+from steer_sil.harness.can.frames import DEFAULT_FRAMES
 
 _HYPOTHESIS_HOME = tempfile.TemporaryDirectory(prefix="steer-sil-hypothesis-")
 set_hypothesis_home_dir(_HYPOTHESIS_HOME.name)

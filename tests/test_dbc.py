@@ -49,7 +49,8 @@ def test_found_via_dbc_path() -> None:
 def test_listed_in_package_data() -> None:
     config = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
     assert "*.dbc" in config["tool"]["setuptools"]["package-data"]["steer_sil.dbc"]
-    assert "steer_sil.dbc" in config["tool"]["setuptools"]["packages"]
+    assert config["tool"]["setuptools"]["packages"]["find"]["where"] == ["src"]
+    assert (REPO / "src" / "steer_sil" / "dbc").resolve() == (REPO / "dbc").resolve()
 
 
 def test_bus_attributes(db: Any) -> None:

@@ -11,7 +11,7 @@ from scipy.integrate import dblquad, solve_ivp
 from scipy.linalg import eigh
 from scipy.optimize import brentq
 
-from steer_sil.harness.ebus_analysis import AssistLaw, headline_table, turn_in_place
+from steer_sil.harness.systems.ebus.analysis import AssistLaw, headline_table, turn_in_place
 from steer_sil.plant import ebus
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv

@@ -11,7 +11,7 @@ from steer_sil import dbc
 from steer_sil.ecu import foc
 from steer_sil.ecu.calibration import EpsCalibration, bundled_calibrations, load_calibration
 from steer_sil.ecu.controller import EcuOutput, EcuState, EpsController
-from steer_sil.harness.codec import Codec, EcuStatus, MotorCmd, load_database
+from steer_sil.harness.can.codec import Codec, EcuStatus, MotorCmd, load_database
 
 # name: (i_r reducer motor : steering shaft, i_k steering gear shaft : wheel)
 VARIANTS = {"ebus": (12, 4), "ebus-8x6": (8, 6), "ebus-8x5": (8, 5)}

@@ -9,8 +9,8 @@ import cantools
 import pytest
 
 from steer_sil import dbc
-from steer_sil.harness.busload import bus_load
-from steer_sil.harness.codec import (
+from steer_sil.harness.can.busload import bus_load
+from steer_sil.harness.can.codec import (
     Codec,
     CodecError,
     EcuStatus,

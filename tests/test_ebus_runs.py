@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness.run import run_scenario
+from steer_sil.harness.run.launcher import run_scenario
 
 
 @pytest.mark.parametrize("gear", ["12x4", "8x6", "8x5"])

@@ -19,11 +19,12 @@ import can
 import pytest
 from pace import realtime_pace
 
-from steer_sil.harness import lockstep, systems
-from steer_sil.harness.frames import SIL_FRAMES
-from steer_sil.harness.scenario import load_scenario, to_toml
-from steer_sil.harness.transport import BusSpec
-from steer_sil.plant.process import COMMAND_TIMEOUT_CYCLES
+from steer_sil.harness import systems
+from steer_sil.harness.can.frames import SIL_FRAMES
+from steer_sil.harness.nodes import lockstep
+from steer_sil.harness.nodes.plant import COMMAND_TIMEOUT_CYCLES
+from steer_sil.harness.scenario.model import load_scenario, to_toml
+from steer_sil.harness.transport.bus import BusSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 ECU_SCRIPT = ROOT / "examples" / "external_ecu" / "ecu.py"

@@ -14,10 +14,10 @@ from hoststall import Witnesses
 from pace import realtime_pace
 
 from steer_sil.harness import systems
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import Scenario, ScenarioError, load_scenario
-from steer_sil.plant.process import MAX_LISTED_TIMES
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.nodes.plant import MAX_LISTED_TIMES
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario
 
 #: EPS standstill sine, short: ASSIST from 0.2 s, the wheel moving from 0.3 s; a driver who
 #: gives up at 12 N·m (so that a lost assist does not drive the hand torque out of the

@@ -34,8 +34,8 @@ import pytest
 from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.harness import systems
-from steer_sil.harness.codec import Codec
-from steer_sil.harness.frames import (
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.frames import (
     GuidanceSetPoint,
     InvRotor,
     InvStatus,
@@ -48,8 +48,8 @@ from steer_sil.harness.frames import (
     VgwVehicle,
     WasAngle,
 )
-from steer_sil.harness.lockstep import NO_TICK, TICK_ANSWER, frame_key
-from steer_sil.harness.transport import DEFAULT_UDP_GROUP, Waiter, open_bus, send_frames
+from steer_sil.harness.nodes.lockstep import NO_TICK, TICK_ANSWER, frame_key
+from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, Waiter, open_bus, send_frames
 
 pytestmark = [pytest.mark.slow, pytest.mark.multiprocess]
 

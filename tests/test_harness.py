@@ -15,10 +15,10 @@ import pytest
 from hoststall import Witnesses
 from pace import realtime_pace
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import ScenarioError, load_scenario
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import ScenarioError, load_scenario
 
 BASE = """
 [scenario]
@@ -53,7 +53,7 @@ def _scenario(tmp_path: Path, name: str = "t", duration: float = 1.0, extra: str
 
 
 def test_bundled_scenario_loads() -> None:
-    from steer_sil.harness.systems.eps import DriverSpec, PlantSpec
+    from steer_sil.harness.systems.eps.system import DriverSpec, PlantSpec
 
     s = load_scenario("eps-standstill-sine")
     assert s.duration_s == 10.0
@@ -82,7 +82,7 @@ def test_bad_value_is_one_line_error(tmp_path: Path) -> None:
 def test_cli_config_error_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["run", "no-such-scenario", "--bus", "virtual"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    from steer_sil.harness.scenario import bundled_scenarios
+    from steer_sil.harness.scenario.model import bundled_scenarios
 
     names = ", ".join(sorted(bundled_scenarios()))
     assert err == [

@@ -37,12 +37,12 @@ from hoststall import Witnesses
 from pace import realtime_pace
 
 from steer_sil.harness import systems
-from steer_sil.harness.cli import main
-from steer_sil.harness.faults import CHECK_OF_KIND, diagnosis_of
-from steer_sil.harness.frames import SilControl
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
-from steer_sil.harness.transport import DEFAULT_UDP_GROUP, open_bus, recv_ready, send_frames
+from steer_sil.harness.can.frames import SilControl
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.faults.inject import CHECK_OF_KIND, diagnosis_of
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
+from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, open_bus, recv_ready, send_frames
 
 pytestmark = pytest.mark.multiprocess
 

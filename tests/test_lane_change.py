@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
 
 
 def _criteria(summary: dict) -> dict[str, dict]:
@@ -47,7 +47,7 @@ def test_no_assist_lane_change_follows_the_lanes_and_reports_both_peaks(tmp_path
 
 def test_a_sluggish_driver_hits_cones_and_fails(tmp_path: Path) -> None:
     """Anti test: the cone criterion can fail."""
-    text = (resources.files("steer_sil.harness.scenarios") / "eps-iso-lane-change.toml").read_text()
+    text = (resources.files("steer_sil.harness.scenario.bundled") / "eps-iso-lane-change.toml").read_text()
     text = text.replace("t_theta_s = 0.1", "t_theta_s = 0.45")
     scen = tmp_path / "sluggish.toml"
     scen.write_text(text)

@@ -7,9 +7,9 @@ from pathlib import Path
 import can
 import pytest
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.run import LOG_FORMATS, run_scenario
-from steer_sil.harness.scenario import load_scenario
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.run.launcher import LOG_FORMATS, run_scenario
+from steer_sil.harness.scenario.model import load_scenario
 
 
 def _frames(path: Path) -> list[tuple[int, bool, bytes]]:

@@ -11,9 +11,9 @@ from typing import Any
 import can
 import pytest
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.codec import Matrix
-from steer_sil.harness.logtools import (
+from steer_sil.harness.can.codec import Matrix
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.logs.tools import (
     FaultSpec,
     FaultSpecError,
     load_faults,

@@ -10,8 +10,8 @@ from typing import Any
 import can
 import pytest
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.logtools import (
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.logs.tools import (
     FrameSelection,
     LogFormatError,
     ReadStats,
@@ -258,7 +258,8 @@ def test_convert_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 def test_doctests() -> None:
     import doctest
 
-    from steer_sil.harness import logtools, replay
+    from steer_sil.harness.logs import tools as logtools
+    from steer_sil.harness.replay import player as replay
 
     assert doctest.testmod(logtools).failed == 0
     assert doctest.testmod(replay).failed == 0

@@ -8,8 +8,8 @@ import can
 import pytest
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
-from steer_sil.harness.codec import Matrix
-from steer_sil.harness.logtools import FaultSpecError, mutate_log, parse_fault, read_log
+from steer_sil.harness.can.codec import Matrix
+from steer_sil.harness.logs.tools import FaultSpecError, mutate_log, parse_fault, read_log
 
 
 @pytest.fixture(scope="module")

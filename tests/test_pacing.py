@@ -7,7 +7,7 @@ import collections
 import can
 import pytest
 
-from steer_sil.harness.pacing import (
+from steer_sil.harness.timing.pacing import (
     PACE_LADDER,
     GapCheck,
     check_gaps,
@@ -16,7 +16,7 @@ from steer_sil.harness.pacing import (
     measure_baseline,
     measure_plant,
 )
-from steer_sil.harness.transport import open_bus
+from steer_sil.harness.transport.bus import open_bus
 
 
 class FakeClock:
@@ -119,6 +119,6 @@ def test_plant_alone_sends_its_sensor_frames_at_the_paced_cycle(pace: float) -> 
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.pacing
+    import steer_sil.harness.timing.pacing
 
-    assert doctest.testmod(steer_sil.harness.pacing).failed == 0
+    assert doctest.testmod(steer_sil.harness.timing.pacing).failed == 0

@@ -202,7 +202,7 @@ def test_rk4_plant_agrees_with_radau_over_the_whole_scenario() -> None:
     from steer_sil.ecu.calibration import load_calibration
     from steer_sil.ecu.controller import EpsController
     from steer_sil.harness import systems
-    from steer_sil.harness.scenario import load_scenario
+    from steer_sil.harness.scenario.model import load_scenario
 
     scen = load_scenario("eps-standstill-sine")
     eps = systems.get("eps")

@@ -14,12 +14,12 @@ from typing import Any
 import can
 import pytest
 
-import steer_sil.plant.process as plant_process
+import steer_sil.harness.nodes.plant as plant_process
 from steer_sil.harness import systems
-from steer_sil.harness.clock import RealtimeLoop, RealtimeScheduler
-from steer_sil.harness.node import Mode, StopFlag
-from steer_sil.harness.scenario import load_scenario
-from steer_sil.plant.process import PlantNode
+from steer_sil.harness.nodes.clock import RealtimeLoop, RealtimeScheduler
+from steer_sil.harness.nodes.node import Mode, StopFlag
+from steer_sil.harness.nodes.plant import PlantNode
+from steer_sil.harness.scenario.model import load_scenario
 
 
 class _SimClock:

@@ -55,9 +55,9 @@ def _frame_of(cls: type, values: Sequence[float]) -> Any:
 
 def _setup(scenario: str, overrides: dict[str, Any] | None = None) -> tuple[Any, ...]:
     from steer_sil.harness import systems
-    from steer_sil.harness.node import Periodic
-    from steer_sil.harness.scenario import load_scenario
-    from steer_sil.plant.process import plant_outputs
+    from steer_sil.harness.nodes.node import Periodic
+    from steer_sil.harness.nodes.plant import plant_outputs
+    from steer_sil.harness.scenario.model import load_scenario
 
     scen = load_scenario(scenario)
     if overrides:
@@ -72,9 +72,9 @@ def _setup(scenario: str, overrides: dict[str, Any] | None = None) -> tuple[Any,
 
 def record(scenario: str) -> dict[str, np.ndarray]:
     """Closed loop in process (the bench loop): commands of every tick, truth every 10th."""
-    from steer_sil.ecu.process import make_ecu
-    from steer_sil.harness.codec import Decoded
-    from steer_sil.harness.node import Periodic
+    from steer_sil.harness.can.codec import Decoded
+    from steer_sil.harness.nodes.ecu import make_ecu
+    from steer_sil.harness.nodes.node import Periodic
 
     scen, system, codec, plant, sched = _setup(scenario)
     ecu = make_ecu(system, scen, codec)

@@ -18,12 +18,12 @@ import can
 import pytest
 
 from steer_sil.harness import systems
-from steer_sil.harness.node import Mode, StopFlag
-from steer_sil.harness.recorder import Recorder
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
-from steer_sil.harness.transport import open_bus
-from steer_sil.plant.process import plant_outputs
+from steer_sil.harness.nodes.node import Mode, StopFlag
+from steer_sil.harness.nodes.plant import plant_outputs
+from steer_sil.harness.nodes.recorder import Recorder
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
+from steer_sil.harness.transport.bus import open_bus
 
 
 @pytest.fixture(scope="module")

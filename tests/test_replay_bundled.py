@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 
 from steer_sil.harness import systems
-from steer_sil.harness.replay_ecu import replay_ecu
-from steer_sil.harness.replay_plant import replay_plant
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import bundled_scenarios, load_scenario
+from steer_sil.harness.replay.ecu import replay_ecu
+from steer_sil.harness.replay.plant import replay_plant
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import bundled_scenarios, load_scenario
 
 #: A calibration change per system that shows from the first cycles on: the flux ramp of
 #: the EPS ECU (both eps and ebus), the potentiometer offset of the autosteer ECU.

@@ -15,20 +15,15 @@ import pytest
 from pace import realtime_pace
 
 from steer_sil.harness import systems
-from steer_sil.harness.cli import main
-from steer_sil.harness.compare import Tolerances
-from steer_sil.harness.lockstep import TICK_ANSWER
-from steer_sil.harness.logtools import mutate_log, parse_fault
-from steer_sil.harness.node import Mode
-from steer_sil.harness.recording import RecordingError, load_recording, lockstep_ticks
-from steer_sil.harness.replay_ecu import (
-    REASON_CYCLE,
-    default_out_dir,
-    replay_ecu,
-    write_verdict,
-)
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.logs.tools import mutate_log, parse_fault
+from steer_sil.harness.nodes.lockstep import TICK_ANSWER
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.replay.compare import Tolerances
+from steer_sil.harness.replay.ecu import REASON_CYCLE, default_out_dir, replay_ecu, write_verdict
+from steer_sil.harness.replay.recording import RecordingError, load_recording, lockstep_ticks
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
 
 EPS_S = 1.0  # the hand starts at 0.5 s (fade-in 0.5 s): the inputs decide the outputs
 TRACTOR_S = 1.0
@@ -169,7 +164,7 @@ def test_tolerance_overrides_decide_the_verdict(runs: dict[str, Path], tmp_path:
     cal = _calibration_copy(tmp_path, "eps", "lead_time_s = 0.01", "lead_time_s = 0.02")
     loose = tmp_path / "loose.toml"
     loose.write_text('[signals]\n"ECU_*" = 1e6\n', encoding="utf-8")
-    from steer_sil.harness.compare import load_tolerances
+    from steer_sil.harness.replay.compare import load_tolerances
 
     r = replay_ecu(runs["eps"], calibration=str(cal), tolerances=load_tolerances(loose))
     assert r.status == 0 and r.comparison.same and not r.comparison.bit_exact
@@ -218,7 +213,7 @@ def test_candump_of_a_lockstep_run_with_repeats(runs: dict[str, Path], tmp_path:
 
 @pytest.mark.parametrize("suffix", [".asc", ".blf", ".csv"])
 def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -> None:
-    from steer_sil.harness.logtools import convert_log
+    from steer_sil.harness.logs.tools import convert_log
 
     log = tmp_path / f"bus{suffix}"
     convert_log(runs["tractor"] / "bus.log", log)
@@ -478,7 +473,7 @@ def test_tolerance_file_errors_are_one_line(
 
 
 def test_discrete_signals_are_exact_by_default() -> None:
-    from steer_sil.harness.compare import Comparator
+    from steer_sil.harness.replay.compare import Comparator
 
     comp = Comparator(systems.codec_for(systems.get("eps")).matrix)
     tol = {n: comp.tolerance_of(n) for n in comp.signal_names()}

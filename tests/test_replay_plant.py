@@ -11,14 +11,14 @@ import pytest
 from hoststall import Witnesses
 from pace import realtime_pace
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.compare import Tolerances, load_tolerances
-from steer_sil.harness.logtools import mutate_log, parse_fault
-from steer_sil.harness.node import Mode
-from steer_sil.harness.recording import RecordingError
-from steer_sil.harness.replay_plant import replay_plant, write_plant_verdict
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.logs.tools import mutate_log, parse_fault
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.replay.compare import Tolerances, load_tolerances
+from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict
+from steer_sil.harness.replay.recording import RecordingError
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
 
 
 def _run(root: Path, name: str, scenario: str, values: dict[str, Any], **kw: Any) -> Path:

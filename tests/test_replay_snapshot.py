@@ -1,4 +1,4 @@
-"""steer_sil.harness.snapshot: copies of a node core keep no link to the original through functions."""
+"""steer_sil.harness.replay.snapshot: copies of a node core keep no link to the original through functions."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import copy
 import threading
 from typing import Any
 
-from steer_sil.harness.snapshot import snapshot
+from steer_sil.harness.replay.snapshot import snapshot
 
 
 class Target:

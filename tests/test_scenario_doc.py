@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness import scenario as sc
-from steer_sil.harness.cli import main
-from steer_sil.harness.scenario_doc import (
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.scenario import model as sc
+from steer_sil.harness.scenario.doc import (
     COMMAND,
     ScenarioDocError,
     field_docs,
@@ -86,7 +86,7 @@ def test_the_harness_dataclasses_are_documented_key_by_key() -> None:
     assert keys["faults"] == {f.name for f in dataclasses.fields(sc.FaultSpec)}
     assert keys["criteria"] >= {f.name for f in dataclasses.fields(sc.Criteria)}
     assert keys["compare"] == {"scenario"}
-    from steer_sil.harness import timing_limits as tl
+    from steer_sil.harness.timing import limits as tl
 
     assert keys["timing.defaults"] == {f.name for f in dataclasses.fields(tl.DefaultLimits)}
     assert keys["timing.latency"] == {f.name for f in dataclasses.fields(tl.LatencyLimits)}
@@ -153,8 +153,8 @@ def test_a_harness_table_without_a_dataclass_is_an_error() -> None:
 
 
 def test_numpydoc_entries_with_several_names_share_their_description() -> None:
-    from steer_sil.harness.systems.tractor import TractorCriteria
-    from steer_sil.harness.timing_limits import DefaultLimits
+    from steer_sil.harness.systems.tractor.system import TractorCriteria
+    from steer_sil.harness.timing.limits import DefaultLimits
 
     d = field_docs(DefaultLimits)
     assert d["max_crc_failures_per_id"] == d["max_violations_per_id"] != ""
@@ -183,11 +183,11 @@ def test_cli_refuses_an_unwritable_file(tmp_path: Path,
 
 
 def test_optional_and_array_types_are_written_as_toml_types() -> None:
-    from steer_sil.harness.systems.tractor import GuidanceSpec
+    from steer_sil.harness.systems.tractor.system import GuidanceSpec
 
     rows = {k.key: k for k in table_docs("faults")[0].keys}
     assert rows["restart_after_s"].type == "float" and rows["restart_after_s"].default == "not set"
-    from steer_sil.harness.scenario_doc import _key_rows
+    from steer_sil.harness.scenario.doc import _key_rows
 
     g = {k.key: k for k in _key_rows(GuidanceSpec)[0]}
     assert g["set_points"].type == "array of arrays of floats"

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness.node import StopFlag, install_stop_handlers
+from steer_sil.harness.nodes.node import StopFlag, install_stop_handlers
 
 
 class _SignalInside:
@@ -53,7 +53,7 @@ CHILD = """
 import os, signal, sys, threading
 sys.path.insert(0, sys.argv[1])
 from test_stop_flag import _SignalInside
-from steer_sil.harness.node import StopFlag, install_stop_handlers
+from steer_sil.harness.nodes.node import StopFlag, install_stop_handlers
 flag = StopFlag()
 install_stop_handlers(flag)
 flag._lock = _SignalInside(flag._lock)

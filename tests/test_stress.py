@@ -14,7 +14,7 @@ port with a separate process on the same bus:
   counter DTCs (``metrics.dtc_ever``) and ``steer-sil timing`` must report the
   counter gaps/repeats and early gaps of TAS_Torque.
 
-The pace is the one this host keeps right now (:mod:`steer_sil.harness.pacing`,
+The pace is the one this host keeps right now (:mod:`steer_sil.harness.timing.pacing`,
 the trivial sender and the plant alone on the same bus, as in the vcan VM),
 lowered to where plant and ECU do their work per tick within half their period
 with the background on (``tests/pace.py``); where no pace down to its floor is
@@ -49,11 +49,11 @@ import pytest
 from hoststall import Witnesses
 from pace import realtime_pace
 
-from steer_sil.harness.node import Mode
-from steer_sil.harness.pacing import choose_pace, measure_baseline, measure_plant
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
-from steer_sil.harness.transport import DEFAULT_UDP_GROUP, open_bus
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
+from steer_sil.harness.timing.pacing import choose_pace, measure_baseline, measure_plant
+from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, open_bus
 
 pytestmark = pytest.mark.multiprocess
 
@@ -96,8 +96,8 @@ def _host_stall_near(stalls: list[tuple[float, float]], a: float, b: float,
 CLONE = """\
 import signal, sys, time
 from steer_sil.harness import systems
-from steer_sil.harness.frames import TasTorque
-from steer_sil.harness.transport import open_bus
+from steer_sil.harness.can.frames import TasTorque
+from steer_sil.harness.transport.bus import open_bus
 
 codec = systems.codec_for(systems.get("eps"))
 modulus = codec.counter_modulus("TAS_Torque")

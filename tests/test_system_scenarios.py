@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 
 from steer_sil.harness import systems
-from steer_sil.harness.cli import main
-from steer_sil.harness.scenario import ScenarioError, load_scenario, system_scenarios
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.scenario.model import ScenarioError, load_scenario, system_scenarios
 
 NAME = "eps-with-files"
 

@@ -1,4 +1,4 @@
-"""Bus timing analyser (``steer_sil.harness.timing``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
+"""Bus timing analyser (``steer_sil.harness.timing.analyse``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
 
 The synthetic log has integer-microsecond timestamps with known gaps, a burst,
 boundary gaps, a timeout, counter skips and repeats, a CRC failure, unknown
@@ -18,20 +18,15 @@ import cantools
 import numpy as np
 import pytest
 
-from steer_sil.harness.cli import main
-from steer_sil.harness.timing import (
-    TimingConfigError,
-    TimingResult,
-    analyse,
-    build_spec,
-)
-from steer_sil.harness.timing_limits import (
+from steer_sil.harness.cli.main import main
+from steer_sil.harness.timing.analyse import TimingConfigError, TimingResult, analyse, build_spec
+from steer_sil.harness.timing.limits import (
     TimingLimits,
     TimingLimitsError,
     limits_from_dict,
     load_limits,
 )
-from steer_sil.harness.timing_report import format_report, timing_to_dict, write_outputs
+from steer_sil.harness.timing.report import format_report, timing_to_dict, write_outputs
 
 DATA = Path(__file__).parent / "data" / "timing"
 
@@ -681,9 +676,9 @@ def test_report_text_lists_every_limit(tmp_path: Path, db: cantools.database.can
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.timing
-    import steer_sil.harness.timing_limits
+    import steer_sil.harness.timing.analyse
+    import steer_sil.harness.timing.limits
 
-    for module in (steer_sil.harness.timing, steer_sil.harness.timing_limits):
+    for module in (steer_sil.harness.timing.analyse, steer_sil.harness.timing.limits):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module.__name__

@@ -13,8 +13,8 @@ import pytest
 from crccheck.crc import Crc8Autosar
 
 from steer_sil import dbc
-from steer_sil.harness.busload import bus_load
-from steer_sil.harness.codec import (
+from steer_sil.harness.can.busload import bus_load
+from steer_sil.harness.can.codec import (
     TRACTOR_FRAMES,
     AutosteerStatus,
     Codec,
@@ -32,8 +32,8 @@ from steer_sil.harness.codec import (
     WasAngle,
     load_database,
 )
-from steer_sil.harness.commands import busload as busload_cmd
-from steer_sil.harness.frames import AutosteerDiag
+from steer_sil.harness.can.frames import AutosteerDiag
+from steer_sil.harness.cli.commands import busload as busload_cmd
 
 # name: (id, sender, receivers of the first signal, length, cycle ms, protected)
 EXPECTED = {

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.harness.node import Mode
-from steer_sil.harness.run import run_scenario
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
 
 STEPS = ["tractor-step-right-4v", "tractor-step-right-5v", "tractor-step-left-4v",
          "tractor-step-left-5v"]
@@ -33,7 +33,7 @@ def test_open_loop_step_matches_the_linearised_model(tmp_path: Path, name: str) 
 
 
 def test_linear_plant_option_reproduces_the_reference_exactly(tmp_path: Path) -> None:
-    text = (resources.files("steer_sil.harness.scenarios") / "tractor-step-left-5v.toml").read_text()
+    text = (resources.files("steer_sil.harness.scenario.bundled") / "tractor-step-left-5v.toml").read_text()
     scen = tmp_path / "linear.toml"
     scen.write_text(text.replace('model = "nonlinear"', 'model = "linear"'))
     out = run_scenario(scen, bus="virtual", out_dir=tmp_path / "lin", report=False)

@@ -9,8 +9,8 @@ from pathlib import Path
 import can
 import pytest
 
-from steer_sil.harness import transport
-from steer_sil.harness.transport import (
+from steer_sil.harness.transport import bus as transport
+from steer_sil.harness.transport.bus import (
     BusSpec,
     BusSpecError,
     add_bus_argument,

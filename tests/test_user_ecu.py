@@ -13,18 +13,18 @@ from pathlib import Path
 
 import pytest
 
-from steer_sil.ecu.process import (
+from steer_sil.harness import systems
+from steer_sil.harness.can.frames import MotorCmd
+from steer_sil.harness.nodes.ecu import (
     EcuConfigError,
     EcuCore,
     ecu_class_spec,
     load_ecu_class,
     make_ecu,
 )
-from steer_sil.harness import systems
-from steer_sil.harness.frames import MotorCmd
-from steer_sil.harness.run import run_scenario
-from steer_sil.harness.scenario import load_scenario
-from steer_sil.harness.system import EcuBase
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import load_scenario
+from steer_sil.harness.systems.base import EcuBase
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "user_ecu"
 EXAMPLE_SPEC = f"{EXAMPLE / 'p_lead_ecu.py'}:PLeadAssistEcu"

@@ -13,7 +13,7 @@ What is checked:
 
 * a 1000-frame round trip through ``open_bus("socketcan:vcan0")``;
 * ``eps-standstill-sine`` and ``tractor-track`` (shortened to fit the CI's time,
-  :data:`OVERRIDES`) in realtime on socketcan:vcan0 at a pace chosen in the same boot (:mod:`steer_sil.harness.pacing`: the
+  :data:`OVERRIDES`) in realtime on socketcan:vcan0 at a pace chosen in the same boot (:mod:`steer_sil.harness.timing.pacing`: the
   largest pace of the ladder at which a trivial sender at the scaled rate of
   the DBC's fastest cycle, and the plant node alone, keep their gaps by the
   1.5x / 0.5x rule; the lowest when none is kept), captured by an independent
@@ -59,7 +59,7 @@ from typing import Any
 import can
 import pytest
 
-from steer_sil.harness.clock import WORK_FACTOR_ENV
+from steer_sil.harness.nodes.clock import WORK_FACTOR_ENV
 
 pytestmark = pytest.mark.vcan
 
@@ -168,8 +168,8 @@ def _steer_sil(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def vm(tmp_path_factory: pytest.TempPathFactory) -> Vm:
     """Boot the VM once, run every check of ``vcan_guest.py`` in it, collect the results."""
-    from steer_sil.harness.run import run_scenario
-    from steer_sil.harness.scenario import load_scenario, to_toml
+    from steer_sil.harness.run.launcher import run_scenario
+    from steer_sil.harness.scenario.model import load_scenario, to_toml
 
     missing = _missing_tools()
     if missing:

@@ -10,9 +10,9 @@ to the host, which is many times faster than the emulated VM.
 Checks (``phases`` in the parameters):
 
 ``round_trip``
-    1000 frames through :func:`~steer_sil.harness.transport.open_bus` on vcan0.
+    1000 frames through :func:`~steer_sil.harness.transport.bus.open_bus` on vcan0.
 ``pace``
-    Per realtime scenario: the pace ladder (:mod:`steer_sil.harness.pacing`);
+    Per realtime scenario: the pace ladder (:mod:`steer_sil.harness.timing.pacing`);
     at each pace the trivial sender at the scaled rate of the DBC's fastest
     cycle and the plant node alone; the chosen pace is the largest at which
     both keep their gaps (and the plant does not overrun).
@@ -131,7 +131,7 @@ class Candump:
 def round_trip(g: Guest) -> None:
     import can
 
-    from steer_sil.harness.transport import open_bus, parse_bus_spec
+    from steer_sil.harness.transport.bus import open_bus, parse_bus_spec
 
     n = int(g.p.get("round_trip_frames", 1000))
     with open_bus("socketcan:vcan0") as tx, open_bus("socketcan:vcan0") as rx:
@@ -150,15 +150,15 @@ def round_trip(g: Guest) -> None:
 
 def choose(g: Guest, scenario: str) -> float | None:
     from steer_sil.harness import systems
-    from steer_sil.harness.pacing import (
+    from steer_sil.harness.scenario.model import load_scenario
+    from steer_sil.harness.timing.pacing import (
         PaceChoice,
         choose_pace,
         fastest_rate_hz,
         measure_baseline,
         measure_plant,
     )
-    from steer_sil.harness.scenario import load_scenario
-    from steer_sil.harness.transport import open_bus
+    from steer_sil.harness.transport.bus import open_bus
 
     scen = load_scenario(scenario)
     codec = systems.codec_for(systems.get(scen.system))
@@ -195,9 +195,9 @@ def choose(g: Guest, scenario: str) -> float | None:
 
 
 def realtime(g: Guest, scenario: str, pace: float) -> None:
-    from steer_sil.harness.node import Mode
-    from steer_sil.harness.run import run_scenario
-    from steer_sil.harness.scenario import load_scenario
+    from steer_sil.harness.nodes.node import Mode
+    from steer_sil.harness.run.launcher import run_scenario
+    from steer_sil.harness.scenario.model import load_scenario
 
     stem = Path(scenario).stem
     out = g.work / f"rt-{stem}"
@@ -220,7 +220,7 @@ def realtime(g: Guest, scenario: str, pace: float) -> None:
 
 
 def lockstep(g: Guest) -> None:
-    from steer_sil.harness.run import run_scenario
+    from steer_sil.harness.run.launcher import run_scenario
 
     out = g.work / "vm"
     cap = Candump(g.work / "cap-lockstep", float(g.p["start_timeout_s"]))
@@ -262,8 +262,8 @@ def replay(g: Guest) -> None:
 
 
 def hil(g: Guest, pace: float) -> None:
-    from steer_sil.harness.node import Mode
-    from steer_sil.harness.run import run_scenario
+    from steer_sil.harness.nodes.node import Mode
+    from steer_sil.harness.run.launcher import run_scenario
 
     out = g.work / "hil"
     stderr = (g.work / "hil-ecu.stderr").open("w")

@@ -9,7 +9,7 @@ and module, and third-party systems register through the entry-point group
     [project.entry-points."steer_sil.systems"]
     dc-column = "my_package.system:SYSTEM"
 
-The entry point names an object implementing :class:`steer_sil.harness.system.System`
+The entry point names an object implementing :class:`steer_sil.harness.systems.base.System`
 (or a zero-argument callable returning one). Systems are loaded when first
 asked for. :func:`register` adds one in code (tests, notebooks).
 
@@ -25,10 +25,10 @@ import importlib
 from importlib import metadata
 from typing import TYPE_CHECKING, Any
 
-from steer_sil.harness.system import System
+from steer_sil.harness.systems.base import System
 
 if TYPE_CHECKING:
-    from steer_sil.harness.codec import Codec
+    from steer_sil.harness.can.codec import Codec
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -42,9 +42,9 @@ __all__ = [
 ENTRY_POINT_GROUP = "steer_sil.systems"
 
 BUILTIN: dict[str, str] = {
-    "eps": "steer_sil.harness.systems.eps:EPS",
-    "ebus": "steer_sil.harness.systems.ebus:EBUS",
-    "tractor": "steer_sil.harness.systems.tractor:TRACTOR",
+    "eps": "steer_sil.harness.systems.eps.system:EPS",
+    "ebus": "steer_sil.harness.systems.ebus.system:EBUS",
+    "tractor": "steer_sil.harness.systems.tractor.system:TRACTOR",
 }
 """Built-in systems: name → ``module:attribute``."""
 
@@ -157,8 +157,8 @@ def codec_for(system: System) -> Codec:
         The DBC and the system's frame mapping do not fit (one line naming the
         message or signal).
     """
-    from steer_sil.harness.codec import Codec
-    from steer_sil.harness.frames import SIL_FRAMES
+    from steer_sil.harness.can.codec import Codec
+    from steer_sil.harness.can.frames import SIL_FRAMES
 
     key = f"{system.name}:{system.dbc}"
     codec = _codecs.get(key)

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from steer_sil.harness.codec import FrameSpec
-from steer_sil.harness.frames import saturating
+from steer_sil.harness.can.codec import FrameSpec
+from steer_sil.harness.can.frames import saturating
 
 __all__ = ["FRAMES", "CurrentCmd", "EcuStatus", "HandTorque", "MotorFeedback"]
 

@@ -1,0 +1,1 @@
+"""Campaigns: many runs of scenario variants, one table."""

@@ -1,4 +1,0 @@
-"""Bundled campaign specs (``*.toml``), run by name with ``steer-sil campaign NAME``.
-
-See :mod:`steer_sil.harness.campaign` and docs/campaigns.md for the format.
-"""

@@ -1,0 +1,1 @@
+"""The command line: ``steer-sil`` and its subcommands."""

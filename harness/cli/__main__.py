@@ -1,0 +1,7 @@
+"""``python -m steer_sil.harness.cli``: the ``steer-sil`` command."""
+
+import sys
+
+from steer_sil.harness.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,100 @@
+"""What ``steer-sil plant``, ``ecu`` and ``record`` share: one node alone on a bus."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from steer_sil.harness.cli.commands.run import (
+    _rt_priority,
+    add_mode_argument,
+    add_pace_argument,
+    add_rt_priority_argument,
+)
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.transport.bus import add_bus_argument
+
+__all__ = ["add_node_subparser"]
+
+
+def add_node_subparser(
+    subparsers: Any, role: str, help_text: str, description: str
+) -> argparse.ArgumentParser:
+    """Register the subcommand of node ``role`` (``plant``, ``ecu`` or ``record``)."""
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        role, help=help_text, description=description
+    )
+    p.add_argument("--scenario", required=role != "record", metavar="SCENARIO",
+                   help="bundled scenario name or .toml path"
+                   + (" (record: tells the system's frames apart in lockstep)"
+                      if role == "record" else ""))
+    add_bus_argument(p)
+    add_mode_argument(p)
+    add_rt_priority_argument(p)
+    add_pace_argument(p)
+    p.add_argument("--out", type=Path, default=Path("."), help="output folder (default .)")
+    if role == "record":
+        p.add_argument("--log", type=Path, default=None,
+                       help="log file (default <out>/bus.log); the suffix selects the format "
+                       "(.log candump, .asc, .blf, ...)")
+        p.add_argument("--also", type=Path, action="append", default=[], metavar="PATH",
+                       help="a further log of the same frames (repeatable; the suffix selects "
+                       "the format)")
+        p.add_argument("--system", default=None,
+                       help="the system, when no --scenario is given (lockstep)")
+        p.add_argument("--no-stop-on-control", action="store_true",
+                       help="do not stop on the plant's SIL_Control stop frame (the launcher "
+                       "stops the recorder itself)")
+    if role == "plant":
+        p.add_argument("--peer-pid", type=int, default=None,
+                       help="lockstep: the ECU's process id (its end is noticed at once)")
+        p.add_argument("--progress", action="store_true",
+                       help="print PROGRESS lines (JSON) on stdout")
+    if role == "ecu":
+        p.add_argument("--ecu-class", default=None, metavar="MODULE:CLASS",
+                       help="a Python ECU class instead of the scenario's ECU")
+        p.add_argument("--incarnation", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--peer-timeout", type=float, default=None, metavar="S",
+                   help="lockstep liveness timeout (default 60 s)")
+    p.add_argument("--ready", action="store_true",
+                   help="print READY on stdout once the bus is open (used by `run`)")
+    p.add_argument("--lifeline", action="store_true",
+                   help="stop when stdin ends (the launcher's pipe; used by `run`)")
+    p.add_argument("--batch", action="store_true",
+                   help="udp_multicast: pack several frames per datagram (only between "
+                   "steer-sil nodes; used by `run` on its private port)")
+    p.add_argument("--inject", default="", help=argparse.SUPPRESS)
+    p.add_argument("--wait-go", action="store_true",
+                   help="with --lifeline: after READY, wait for a GO line on stdin before "
+                   "the run (used by `run`, which starts every node at once)")
+
+    def run(args: argparse.Namespace) -> int:
+        from steer_sil.harness.run.launcher import node_main
+
+        return node_main(
+            role,
+            scenario=args.scenario,
+            bus=str(args.bus),
+            mode=Mode(args.mode),
+            out_dir=args.out,
+            ready=args.ready,
+            log_path=getattr(args, "log", None),
+            also_logs=tuple(getattr(args, "also", ())),
+            rt_priority=_rt_priority(args.rt_priority),
+            pace=args.pace,
+            peer_pid=getattr(args, "peer_pid", None),
+            peer_timeout_s=args.peer_timeout,
+            lifeline=args.lifeline,
+            batch=args.batch,
+            progress=getattr(args, "progress", False),
+            inject=args.inject,
+            stop_on_control=not getattr(args, "no_stop_on_control", False),
+            system_name=getattr(args, "system", None),
+            ecu_class_path=getattr(args, "ecu_class", None),
+            incarnation=getattr(args, "incarnation", 0),
+            wait_go=args.wait_go,
+        )
+
+    p.set_defaults(func=run)
+    return p

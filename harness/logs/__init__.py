@@ -1,0 +1,1 @@
+"""CAN logs: reading any python-can format, selecting, inspecting, cutting, converting."""

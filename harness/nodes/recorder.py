@@ -1,0 +1,456 @@
+"""The recorder: every frame on the bus into a python-can log file, each frame once.
+
+The log is written with python-can's writers (``can.Logger`` picks the format
+from the suffix): the default ``bus.log`` is the can-utils ``candump -l``
+format, readable by ``canplayer``, ``can.LogReader`` and ``cantools decode``;
+``.asc`` and ``.blf`` work the same way. The channel written is the bus's
+interface name on SocketCAN (``vcan0``) and the logical name ``can0`` on the
+other transports, never a multicast address.
+
+**Lockstep.** Frames are stamped with *simulated* time and logged in the order
+of their original transmission, each once: the plant's frames of tick k (the
+segment that ``SIL_Tick(k)`` closes) and ``SIL_Tick(k)`` at ``t = k·dt``, then
+the ECU's answer and ``SIL_Ack(k)`` at the same time. Copies sent again on
+request and duplicated datagrams are recognised by content within their
+segment and written to ``retransmissions.log`` instead, together with the
+protocol's requests (``SIL_Request``), so two lockstep runs give identical logs
+whatever was lost or repeated on the way. Telling the plant's frames from the
+ECU's needs the system (its plant nodes in the DBC); without one the recorder
+logs every frame as it comes (and says so in its report).
+
+**Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
+the epoch) and are logged as they come.
+
+**Killed.** A scenario's ``kill`` of the recorder (``[[faults]]``, docs/faults.md)
+ends the process with SIGKILL at that run time (lockstep: from the ticks;
+realtime: from the plant's first frame), without flushing the log: the run's
+recorder check then finds frames missing. In a thread (``virtual`` bus) the
+recorder stops recording there instead.
+
+**Stopping.** Started by ``steer-sil run``, the recorder runs until the launcher
+asks it to stop, which happens after the plant and the ECU have exited: it then
+drains everything the bus still holds (until it has been quiet for
+``quiet_s``; frames of ids the system's DBC does not have, background traffic
+on a shared bus, do not count, and ``max_drain_s`` caps it), so no frame is cut
+off. Started by hand it also stops after the
+plant's ``SIL_Control`` stop frame (draining the same way). The log is flushed
+and closed in every case; the report counts frames per message so that the
+summary can compare them with what the nodes say they sent.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from steer_sil.harness.can.codec import Codec, CodecError
+from steer_sil.harness.can.frames import SilAck, SilTick
+from steer_sil.harness.nodes.lockstep import Segment, frame_key
+from steer_sil.harness.nodes.node import Mode, StopFlag
+from steer_sil.harness.transport.bus import recv_ready
+
+__all__ = ["LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
+
+LOGICAL_CHANNEL = "can0"
+"""Channel name written for transports without an interface name."""
+
+
+@dataclass
+class RecorderResult:
+    """What the recorder reports (``recorder.json``)."""
+
+    frames: int = 0
+    frames_by_message: dict[str, int] = field(default_factory=dict)
+    repeats: int = 0
+    protocol_frames: int = 0
+    missing_in_segments: int = 0
+    first_timestamp: float | None = None
+    last_timestamp: float | None = None
+    drained_after_stop: int = 0
+    canonical: bool = False
+    end_reason: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return dict(self.__dict__)
+
+
+class Recorder:
+    """Write every frame of ``bus`` to ``path`` (see the module docstring).
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Open bus (not closed here).
+    path : Path
+        Log file; the suffix selects the python-can writer (``.log``, ``.asc``,
+        ``.blf``, ``.csv``, ...).
+    mode : Mode
+        Lockstep: simulated time stamps, each frame once.
+    stop : StopFlag
+        Stop request; ``"stop requested by the launcher"`` drains first.
+    dt_s : float
+        Base tick, s (simulated time stamps).
+    codec : Codec
+        The system's codec (frame ids, SIL frames).
+    plant_ids : collection of int, optional
+        Ids the plant process sends (lockstep: tells segments apart). None: the
+        recorder logs frames as they come.
+    channel : str
+        Channel name written into the log.
+    stop_on_control : bool
+        Also stop (after draining) on the plant's ``SIL_Control`` stop frame.
+    quiet_s : float
+        Draining ends after this long without a frame of the system's DBC, s
+        (frames of other ids, background traffic on a shared bus, are logged
+        but do not keep the drain going).
+    max_drain_s : float
+        Draining ends after this long in any case, s.
+    poll_s : float
+        Sleep between polls of an empty receive queue, s (polling instead of
+        blocking spares the senders a wake-up of this process per frame).
+    retransmissions_path : Path, optional
+        Where copies and protocol requests go (lockstep; default beside ``path``).
+    kill_at_s : float, optional
+        Run time (s) at which the recorder is killed (the scenario's fault).
+    allow_self_kill : bool
+        SIGKILL of this process at ``kill_at_s`` (False in a thread: it stops).
+    pace : float
+        Realtime: simulated seconds per wall second (for ``kill_at_s``).
+    also : sequence of Path
+        Further logs written with the same frames (the suffix selects the format,
+        as in ``can.Logger``: ``.asc``, ``.blf``, ``.trc``, ``.csv``, ...).
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        path: Path,
+        mode: Mode,
+        stop: StopFlag,
+        *,
+        dt_s: float = 1e-3,
+        codec: Codec,
+        plant_ids: set[int] | frozenset[int] | None = None,
+        channel: str = LOGICAL_CHANNEL,
+        stop_on_control: bool = True,
+        quiet_s: float = 0.2,
+        max_drain_s: float = 10.0,
+        poll_s: float = 2e-3,
+        retransmissions_path: Path | None = None,
+        kill_at_s: float | None = None,
+        allow_self_kill: bool = True,
+        pace: float = 1.0,
+        also: Sequence[Path] = (),
+    ) -> None:
+        self.bus = bus
+        self.path = path
+        self.mode = mode
+        self.stop = stop
+        self.dt_s = dt_s
+        self.codec = codec
+        self.plant_ids = plant_ids
+        self.channel = channel
+        self.stop_on_control = stop_on_control
+        self.quiet_s = quiet_s
+        self.max_drain_s = max_drain_s
+        self.poll_s = poll_s
+        self.retx_path = retransmissions_path or path.with_name("retransmissions.log")
+        self.result = RecorderResult()
+        self.kill_at_s = kill_at_s
+        self.allow_self_kill = allow_self_kill
+        self.pace = pace
+        self.also = tuple(also)
+        self._extra: list[Any] = []
+        self._first_plant_ts: float | None = None
+        self._killed = False
+        self._tick = codec.frame_id("SIL_Tick")
+        self._ack = codec.frame_id("SIL_Ack")
+        self._ctrl = codec.frame_id("SIL_Control")
+        self._req = codec.frame_id("SIL_Request")
+        self._names: dict[int, str] = {codec.frame_id(n): n for n in codec.message_names}
+        self._counts: Counter[str] = Counter()
+        self._writer: Any = None
+        self._retx: Any = None
+        self._sim_t = 0.0
+        self._last_tick = -1
+        self._last_ack = -1
+        self._plant_seg = Segment()
+        self._ecu_seg = Segment()
+        self._pending_plant: _Held | None = None
+        self._pending_ecu: _Held | None = None
+
+    # -- writing -----------------------------------------------------------------
+    def _write(self, msg: can.Message, t: float | None = None) -> None:
+        if t is not None:
+            msg.timestamp = t
+        msg.channel = self.channel
+        self._writer.on_message_received(msg)
+        for w in self._extra:
+            w.on_message_received(msg)
+        r = self.result
+        r.frames += 1
+        if r.first_timestamp is None:
+            r.first_timestamp = msg.timestamp
+        r.last_timestamp = msg.timestamp
+        name = None if msg.is_extended_id else self._names.get(msg.arbitration_id)
+        self._counts[name or "<unknown>"] += 1
+
+    def _write_copy(self, msg: can.Message, *, protocol: bool = False) -> None:
+        if self._retx is None:
+            self._retx = can.Logger(str(self.retx_path))
+        msg.channel = self.channel
+        msg.timestamp = self._sim_t
+        self._retx.on_message_received(msg)
+        if protocol:
+            self.result.protocol_frames += 1
+        else:
+            self.result.repeats += 1
+
+    def _marker(self, msg: can.Message) -> SilTick | SilAck | None:
+        try:
+            frame = self.codec.decode(msg).frame
+        except CodecError:
+            return None
+        return frame if isinstance(frame, (SilTick, SilAck)) else None
+
+    def _lockstep(self, msg: can.Message) -> None:
+        aid = -1 if msg.is_extended_id else msg.arbitration_id
+        if aid == self._req:
+            self._write_copy(msg, protocol=True)
+            return
+        if aid == self._ctrl:
+            self._flush_pending()
+            self._write(msg, self._sim_t)
+            return
+        if aid in (self._tick, self._ack):
+            mark = self._marker(msg)
+            if mark is None:
+                self._write(msg, self._sim_t)
+                return
+            if isinstance(mark, SilTick):
+                self._maybe_die(mark.tick * self.dt_s)
+                self._close(msg, mark.tick, mark.count, plant=True)
+            else:
+                self._close(msg, mark.tick, mark.count, plant=False)
+            return
+        assert self.plant_ids is not None
+        seg = self._plant_seg if aid in self.plant_ids else self._ecu_seg
+        if not seg.add(msg):
+            self._write_copy(msg)
+
+    def _close(self, marker: can.Message, tick: int, count: int, *, plant: bool) -> None:
+        """A segment's closing marker: log it, hold it for a resend, or take it as a copy.
+
+        A segment that arrived incomplete is held until its resend completes it, or
+        until the run has moved on (the other side's marker of that tick, or a later
+        tick): the peer got it whole then, and what this recorder missed is counted.
+        The ECU's answer to tick k is logged after the plant's segment k, also when
+        it reached this socket first.
+        """
+        seg = self._plant_seg if plant else self._ecu_seg
+        frames = seg.take()
+        pending = self._pending_plant if plant else self._pending_ecu
+        last = self._last_tick if plant else self._last_ack
+        if pending is not None and pending.tick == tick:  # the resend of a held segment
+            # the resend carries the whole segment in its original order: log that order
+            had = {frame_key(m) for m in pending.segment.frames}
+            merged = Segment()
+            for m in frames:
+                merged.add(m)
+                if frame_key(m) in had:
+                    self._write_copy(m)
+            merged.extend(pending.segment.frames)
+            pending.segment = merged
+            self._write_copy(marker)
+            if pending.complete:
+                self._flush(plant)
+            return
+        if tick <= last:  # a copy of a logged segment (or the plant asking for an answer)
+            for m in frames:
+                self._write_copy(m)
+            self._write_copy(marker)
+            return
+        held = _Held(tick, count, marker)
+        held.segment.extend(frames)
+        if plant:
+            self._flush(True)
+            answer = self._pending_ecu
+            if answer is not None and answer.tick < tick:
+                self._flush(False)
+                answer = None
+            self._pending_plant = held
+            if held.complete or answer is not None:
+                # complete; or the ECU's answer to this tick came first and waits
+                # for it (so the ECU got the segment: what this recorder missed is gone)
+                self._flush(True)
+                if answer is not None and answer.complete:
+                    self._flush(False)
+            return
+        waiting = self._pending_plant
+        if waiting is not None and waiting.tick <= tick:
+            self._flush(True)  # the ECU answered tick k: the plant's segment k is over
+        self._flush(False)
+        self._pending_ecu = held
+        # the answer is logged after the plant's segment of its tick: two senders'
+        # datagrams can reach this socket out of order (one delivered to its
+        # backlog while it was being read), so an answer that comes before the
+        # plant's segment waits for it (or for a later tick of the plant's)
+        if held.complete and self._last_tick >= tick:
+            self._flush(False)
+
+    def _flush(self, plant: bool) -> None:
+        held = self._pending_plant if plant else self._pending_ecu
+        if held is None:
+            return
+        frames = held.segment.take()
+        if len(frames) < held.count:
+            self.result.missing_in_segments += held.count - len(frames)
+        t = held.tick * self.dt_s
+        if plant:
+            self._last_tick = held.tick
+            self._sim_t = t
+            self._pending_plant = None
+        else:
+            self._last_ack = held.tick
+            self._pending_ecu = None
+        for m in frames:
+            self._write(m, t)
+        self._write(held.marker, t)
+
+    def _flush_pending(self) -> None:
+        self._flush(True)
+        self._flush(False)
+
+    def _realtime(self, msg: can.Message) -> None:
+        if self.kill_at_s is not None and self.plant_ids is not None \
+                and not msg.is_extended_id and msg.arbitration_id in self.plant_ids:
+            if self._first_plant_ts is None:
+                self._first_plant_ts = float(msg.timestamp)
+            self._maybe_die((float(msg.timestamp) - self._first_plant_ts) * self.pace)
+        self._write(msg)
+
+    def _maybe_die(self, t: float) -> None:
+        """The scenario's kill of the recorder at run time ``t`` (s)."""
+        if self.kill_at_s is None or t < self.kill_at_s - 1e-9:
+            return
+        if self.allow_self_kill:
+            import os
+            import signal
+
+            os.kill(os.getpid(), signal.SIGKILL)  # a crashed recorder: no flush
+        raise _StoppedError(f"killed by the scenario at t = {t:.3f} s (the recorder thread stops)")
+
+    # -- run -------------------------------------------------------------------
+    def run(self) -> RecorderResult:
+        """Record until the run ends; returns the counts."""
+        self._writer = can.Logger(str(self.path))
+        self._extra = [can.Logger(str(p)) for p in self.also]
+        canonical = self.mode is Mode.LOCKSTEP and self.plant_ids is not None
+        self.result.canonical = canonical
+        if self.mode is Mode.LOCKSTEP and not canonical:
+            handle = self._raw_lockstep
+        else:
+            handle = self._lockstep if canonical else self._realtime
+        draining_since: float | None = None
+        quiet_from = time.monotonic()
+        try:
+            while True:
+                msgs = recv_ready(self.bus, 4096)
+                now = time.monotonic()
+                if draining_since is not None and now - draining_since >= self.max_drain_s:
+                    with contextlib.suppress(_StoppedError):  # what was read is logged
+                        for m in msgs:
+                            handle(m)
+                            self.result.drained_after_stop += 1
+                    break
+                if msgs:
+                    names = self._names
+                    if draining_since is None or any(
+                            m.arbitration_id in names and not m.is_extended_id for m in msgs):
+                        quiet_from = now  # the run's own frames: not quiet yet
+                    for m in msgs:
+                        if self.kill_at_s is not None and self._killed:
+                            break
+                        if (self.stop_on_control and draining_since is None
+                                and not m.is_extended_id and m.arbitration_id == self._ctrl
+                                and len(m.data) >= 1 and m.data[0] in (2, 3)):
+                            self.result.end_reason = "SIL_Control stop received"
+                            draining_since = now
+                        try:
+                            handle(m)
+                        except _StoppedError as e:
+                            self._killed = True
+                            self.result.end_reason = str(e)
+                            break
+                        if draining_since is not None:
+                            self.result.drained_after_stop += 1
+                    if self._killed:
+                        break
+                    continue
+                if draining_since is None and self.stop.is_set():
+                    self.result.end_reason = self.stop.reason or "stop requested"
+                    if self.stop.reason == "launcher gone":
+                        break
+                    draining_since = now
+                    quiet_from = now
+                if draining_since is not None and now - quiet_from >= self.quiet_s:
+                    break
+                time.sleep(self.poll_s)
+        finally:
+            if canonical:
+                self._flush_pending()
+            # segments never closed (an interrupted run): the frames were on the bus
+            for seg in (self._plant_seg, self._ecu_seg):
+                for m in seg.take():
+                    self._write(m, self._sim_t)
+            self._writer.stop()
+            for w in self._extra:
+                w.stop()
+            if self._retx is not None:
+                self._retx.stop()
+            self.result.frames_by_message = dict(sorted(self._counts.items()))
+        return self.result
+
+    def _raw_lockstep(self, msg: can.Message) -> None:
+        """Lockstep without the system: simulated time from SIL_Tick, frames as they come."""
+        if not msg.is_extended_id and msg.arbitration_id == self._tick:
+            mark = self._marker(msg)
+            if isinstance(mark, SilTick):
+                self._sim_t = mark.tick * self.dt_s
+        self._write(msg, self._sim_t)
+
+
+class _StoppedError(Exception):
+    """The recorder's kill where it cannot kill its process (a thread)."""
+
+
+class _Held:
+    """A closed segment waiting to be logged: its frames, marker and expected count."""
+
+    __slots__ = ("count", "marker", "segment", "tick")
+
+    def __init__(self, tick: int, count: int, marker: can.Message) -> None:
+        self.tick = tick
+        self.count = count
+        self.marker = marker
+        self.segment = Segment()
+
+    @property
+    def complete(self) -> bool:
+        return len(self.segment) >= self.count
+
+
+def channel_name(bus: can.BusABC, interface: str, channel: str) -> str:
+    """The channel to write: the SocketCAN interface, else :data:`LOGICAL_CHANNEL`."""
+    return channel if interface == "socketcan" else LOGICAL_CHANNEL
+
+
+__all__ += ["channel_name"]

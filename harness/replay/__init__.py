@@ -1,0 +1,1 @@
+"""Replays: a log onto a bus, a recording into a fresh ECU or plant, compared."""

@@ -1,0 +1,925 @@
+"""``steer-sil run``: plant and ECU side by side, a recorder, and the run folder.
+
+On ``socketcan`` and ``udp_multicast`` the plant, the ECU and the recorder are
+three OS processes (``steer-sil plant|ecu|record``, started with this Python);
+on ``virtual`` they are threads of this process (python-can's virtual bus only
+connects buses of one process). With ``ecu="external"`` no ECU is started: the
+plant waits for any ECU on the bus (docs/protocol.md).
+
+Start-up: the recorder, then the ECU, then the plant, each after the previous
+one has reported its bus open (``READY`` on its stdout); each wait ends at once
+when the child has exited (its stderr's last lines are shown) and otherwise
+after ``start_timeout_s``, which is long enough for a slow VM. The plant reports
+its progress on its stdout; the launcher shows one refreshing line on a
+terminal (every few seconds otherwise). When the plant has ended, the ECU ends
+on the plant's stop frame; then the recorder is asked to stop and drains what
+the bus still holds; then the run folder is analysed (docs/architecture.md, "Run
+folder")::
+
+    scenario.toml          the scenario as run
+    bus.log                every frame once (candump format by default)
+    retransmissions.log    lockstep: frames sent again and protocol requests
+    decoded_signals.csv    every signal, one row per cycle
+    plant_truth.csv        plant internal states, one row per tick
+    plant.json ecu.json recorder.json   node reports (counts, timing)
+    *.stderr.log           each process's stderr
+    summary.json           strict JSON, versioned (schema: summary.schema.json)
+    report.png             the system's panels
+
+No orphans: every child reads a pipe from the launcher on its stdin and stops
+(closing its files) when the pipe ends, so a launcher killed by SIGKILL leaves
+nothing behind; ``steer-sil report RUN_DIR`` then rebuilds the summary.
+Ctrl-C or SIGTERM: the children are stopped and reaped; the summary records
+the interruption. Exit status: 0 pass, 1 fail, 2 usage/configuration/
+environment error, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import dataclasses
+import datetime as _dt
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from types import FrameType
+from typing import IO, Any
+
+from steer_sil.harness.nodes.clock import work_factor
+from steer_sil.harness.nodes.node import (
+    Lifeline,
+    Mode,
+    StopFlag,
+    announce_ready,
+    install_stop_handlers,
+)
+from steer_sil.harness.run.analysis import RunData
+from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario, to_toml
+from steer_sil.harness.transport.bus import (
+    DEFAULT_UDP_PORT,
+    BusSpec,
+    TransportFaults,
+    check_bus,
+    open_bus,
+    parse_bus_spec,
+    recv_ready,
+)
+
+__all__ = [
+    "DEFAULT_START_TIMEOUT_S",
+    "LOG_FORMATS",
+    "SCHEMA_VERSION",
+    "RunError",
+    "RunOutDirError",
+    "RunOutcome",
+    "build_summary",
+    "default_run_dir",
+    "node_main",
+    "prepare_out_dir",
+    "run_scenario",
+    "summary_schema",
+    "write_outputs",
+]
+
+DT_S = 1e-3
+DEFAULT_START_TIMEOUT_S = 120.0
+"""How long a child may take to open its bus (a software-emulated VM needs tens of s)."""
+RT_PRIORITY = 50
+"""Default SCHED_FIFO priority of plant and ECU in realtime mode (asked for, if permitted)."""
+SCHEMA_VERSION = "2.1"
+"""Version of ``summary.json`` (``steer_sil/harness/summary.schema.json``)."""
+
+Progress = Callable[[Mapping[str, Any]], None]
+
+
+class RunError(RuntimeError):
+    """A run could not be carried out (a node failed to start, ...): exit status 2."""
+
+
+def _check_work_factor() -> None:
+    """A bad ``STEER_SIL_WORK_FACTOR`` (the nodes' test switch) is a usage error: exit 2."""
+    try:
+        work_factor()
+    except ValueError as e:
+        raise RunError(str(e)) from None
+
+
+class RunOutDirError(RunError, ValueError):
+    """``--out`` names a file, an unwritable folder, or a non-empty one without overwrite."""
+
+
+class RunOutcome:
+    """Result of :func:`run_scenario`: exit status, run folder and summary."""
+
+    def __init__(self, status: int, run_dir: Path, summary: dict[str, Any]) -> None:
+        self.status = status
+        self.run_dir = run_dir
+        self.summary = summary
+
+
+def _free_udp_port() -> int:
+    """A UDP port that is free on this host right now (the kernel's pick)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+def default_run_dir(scen: Scenario, root: Path = Path("runs")) -> Path:
+    """``runs/<scenario>-<UTC timestamp>/`` (unique)."""
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    base = root / f"{scen.name}-{stamp}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = Path(f"{base}-{n}")
+    return path
+
+
+def prepare_out_dir(path: Path, *, overwrite: bool = False) -> Path:
+    """Create the run folder, refusing what would mix or lose runs.
+
+    Raises
+    ------
+    RunOutDirError
+        ``path`` is a file; cannot be created or written; or is a non-empty
+        folder and ``overwrite`` is False (with ``overwrite`` it is emptied).
+    """
+    if path.exists() and not path.is_dir():
+        raise RunOutDirError(f"--out {str(path)!r} is a file; expected a folder for the run")
+    if path.is_dir() and any(path.iterdir()):
+        if not overwrite:
+            raise RunOutDirError(
+                f"--out {str(path)!r} is not empty; expected a new or empty folder "
+                "(--overwrite empties it first)")
+        for entry in path.iterdir():
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".steer-sil-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise RunOutDirError(
+            f"--out {str(path)!r} cannot be written: {e.strerror or e}; expected a "
+            "writable folder") from None
+    return path
+
+
+#: Formats of the bus log besides candump ``bus.log`` (``run --log-format``): the
+#: suffixes python-can's ``can.Logger`` writes without extra packages.
+LOG_FORMATS = ("asc", "blf", "trc", "csv")
+
+# ---------------------------------------------------------------------------- nodes
+
+
+def _die_with_parent() -> None:
+    """Linux: get SIGTERM when the launcher dies (besides the stdin lifeline)."""
+    if sys.platform != "linux":
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+
+
+def node_main(
+    role: str,
+    *,
+    scenario: str | None,
+    bus: str | None,
+    mode: Mode,
+    out_dir: Path,
+    ready: bool,
+    log_path: Path | None = None,
+    also_logs: Sequence[Path] = (),
+    rt_priority: int = RT_PRIORITY,
+    pace: float = 1.0,
+    peer_pid: int | None = None,
+    peer_timeout_s: float | None = None,
+    lifeline: bool = False,
+    batch: bool = False,
+    progress: bool = False,
+    inject: str = "",
+    stop_on_control: bool = True,
+    system_name: str | None = None,
+    ecu_class_path: str | None = None,
+    incarnation: int = 0,
+    wait_go: bool = False,
+) -> int:
+    """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
+
+    With ``wait_go`` (and ``lifeline``) the node opens its bus, says READY and
+    waits for the launcher's ``GO`` line before it runs: the launcher starts
+    every node at once and lets the plant go once the others are ready.
+
+    Returns the process exit status: 0 normal end, 1 the run ended abnormally
+    (peer lost), 130 interrupted (signal, or the launcher gone).
+    """
+    from steer_sil.harness import systems
+    from steer_sil.harness.nodes.ecu import EcuNode
+    from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
+    from steer_sil.harness.nodes.node import write_json
+    from steer_sil.harness.nodes.plant import PlantNode, plant_outputs
+    from steer_sil.harness.nodes.recorder import Recorder, channel_name
+
+    if lifeline:
+        _die_with_parent()
+    _check_work_factor()
+    scen = load_scenario(scenario) if scenario is not None else None
+    spec = parse_bus_spec(bus)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stop = StopFlag()
+    install_stop_handlers(stop)
+    watch = Lifeline(stop).start() if lifeline else None
+    faults = TransportFaults(inject)
+    timeout = PEER_TIMEOUT_S if peer_timeout_s is None else peer_timeout_s
+    name = scen.system if scen is not None else system_name
+    system = systems.get(name) if name is not None else None
+    codec = systems.codec_for(system) if system is not None else None
+    b = open_bus(spec, batch=batch)
+    status = 0
+    try:
+        node: Any
+        if role == "plant":
+            assert scen is not None and system is not None
+            if not (out_dir / "scenario.toml").exists():
+                (out_dir / "scenario.toml").write_text(to_toml(scen.data), encoding="utf-8")
+
+            def report(p: Mapping[str, Any]) -> None:
+                sys.stdout.write("PROGRESS " + json.dumps(p) + "\n")
+                sys.stdout.flush()
+
+            node = PlantNode(b, scen, mode, out_dir, stop, dt_s=DT_S, system=system,
+                             codec=codec, peer_pid=peer_pid, peer_timeout_s=timeout,
+                             rt_priority=rt_priority, pace=pace,
+                             progress=report if progress else None, faults=faults)
+        elif role == "ecu":
+            assert scen is not None and system is not None
+            from steer_sil.harness.nodes.ecu import load_ecu_class
+
+            cls = load_ecu_class(ecu_class_path) if ecu_class_path else None
+            node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
+                           ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
+                           pace=pace, faults=faults, incarnation=incarnation)
+        elif role == "record":
+            if codec is None:
+                from steer_sil.harness.can.codec import Codec
+                from steer_sil.harness.can.frames import DEFAULT_FRAMES
+
+                codec = Codec("eps", DEFAULT_FRAMES["eps"])
+            plant_ids = None
+            if system is not None:
+                sil_plant = {codec.frame_id(n) for n in ("SIL_Tick", "SIL_Control")}
+                plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | sil_plant
+            if mode is Mode.REALTIME and rt_priority:
+                from steer_sil.harness.nodes.clock import try_realtime_priority
+
+                try_realtime_priority(max(1, rt_priority - 10))
+            from steer_sil.harness.faults.inject import recorder_kill
+
+            kill = recorder_kill(scen) if scen is not None else None
+            node = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S,
+                            codec=codec, plant_ids=plant_ids,
+                            channel=channel_name(b, spec.interface, spec.channel),
+                            stop_on_control=stop_on_control,
+                            kill_at_s=kill.start_s if kill is not None else None, pace=pace,
+                            also=also_logs)
+        else:  # pragma: no cover - guarded by argparse choices
+            raise ValueError(f"unknown node role {role!r}")
+        if ready:
+            announce_ready(role)
+        if wait_go and watch is not None and not watch.wait_go():
+            return 130  # stopped before the run began: nothing was sent
+        res = node.run()
+        data = res.to_dict()
+        if role == "plant":
+            assert system is not None
+            data.update(mode=mode.value, dt_s=DT_S, pace=pace, bus=str(spec), system=system.name)
+            status = 0 if res.end_reason == "end of scenario" else 1
+        write_json(out_dir / f"{'recorder' if role == 'record' else role}.json", data)
+    finally:
+        b.shutdown()
+    if stop.reason in ("SIGINT", "SIGTERM", "launcher gone"):
+        return 130
+    return status
+
+
+# ---------------------------------------------------------------------------- launcher
+
+
+def _tail(path: Path, lines: int = 6) -> str:
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace").strip().splitlines()
+    except OSError:
+        return ""
+    return " | ".join(line.strip() for line in text[-lines:] if line.strip())
+
+
+class _Child:
+    """One node process, with a lifeline on its stdin and its stdout read by a thread."""
+
+    def __init__(self, name: str, argv: Sequence[str], run_dir: Path,
+                 on_line: Callable[[str], None] | None = None, log_name: str | None = None
+                 ) -> None:
+        self.name = name
+        self.stderr_path = run_dir / f"{log_name or name}.stderr.log"
+        self.stderr: IO[bytes] = self.stderr_path.open("wb")
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        # the child imports what this process imports (user ECU classes, test modules)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        self.proc = subprocess.Popen(
+            list(argv), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr,
+            env=env,
+        )
+        self.ready = threading.Event()
+        self._on_line = on_line
+        self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for raw in self.proc.stdout:
+            line = raw.decode("utf-8", "replace").strip()
+            if line.startswith("READY"):
+                self.ready.set()
+            elif self._on_line is not None:
+                self._on_line(line)
+
+    def wait_ready(self, timeout: float) -> None:
+        """Until the child has opened its bus; RunError at once if it exits first."""
+        deadline = time.monotonic() + timeout
+        while not self.ready.wait(0.05):
+            rc = self.proc.poll()
+            if rc is not None:
+                self.ready.wait(0.2)
+                if self.ready.is_set():
+                    return
+                self.stderr.flush()
+                tail = _tail(self.stderr_path)
+                raise RunError(f"{self.name} did not start (exit status {rc})"
+                               + (f": {tail}" if tail else "")
+                               + f"; see {self.stderr_path}")
+            if time.monotonic() > deadline:
+                raise RunError(f"{self.name} did not open its bus within {timeout:g} s "
+                               f"(--start-timeout); see {self.stderr_path}")
+
+    def tell(self, line: str) -> None:
+        """Write a line to the child's lifeline (``STOP``)."""
+        if self.proc.stdin is not None and self.proc.poll() is None:
+            with contextlib.suppress(OSError, ValueError):
+                self.proc.stdin.write((line + "\n").encode())
+                self.proc.stdin.flush()
+
+    def terminate(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+
+    def reap(self, timeout: float) -> int:
+        """Wait for the exit (SIGTERM, then SIGKILL after ``timeout`` each)."""
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.terminate()
+            try:
+                rc = self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                rc = self.proc.wait()
+        self._reader.join(2.0)
+        for fh in (self.proc.stdin, self.proc.stdout):
+            if fh is not None:
+                with contextlib.suppress(OSError):
+                    fh.close()
+        self.stderr.close()
+        return rc
+
+
+@dataclasses.dataclass
+class _Launch:
+    spec: BusSpec
+    mode: Mode
+    run_dir: Path
+    rt_priority: int
+    pace: float
+    start_timeout_s: float
+    peer_timeout_s: float | None
+    external_ecu: bool
+    batch: bool
+    inject: Mapping[str, str]
+    ecu_class: type | None
+    ecu_restart_after_s: float | None = None
+    log_formats: tuple[str, ...] = ()
+
+    def also_logs(self) -> list[Path]:
+        """The logs written beside bus.log (``--log-format``)."""
+        return [self.run_dir / f"bus.{fmt}" for fmt in self.log_formats]
+
+
+def _run_processes(
+    launch: _Launch, scen_file: Path, interrupted: StopFlag, progress: Progress | None
+) -> dict[str, int]:
+    base = [sys.executable, "-m", "steer_sil.harness.cli"]
+    lau = launch
+    common = ["--bus", str(lau.spec), "--mode", lau.mode.value, "--out", str(lau.run_dir),
+              "--ready", "--lifeline", "--pace", repr(lau.pace)]
+    if lau.batch:
+        common.append("--batch")
+    if lau.peer_timeout_s is not None:
+        common += ["--peer-timeout", repr(lau.peer_timeout_s)]
+    rt = ["--rt-priority", str(lau.rt_priority)]
+    scen = ["--scenario", str(scen_file)]
+    children: list[_Child] = []
+    codes: dict[str, int] = {}
+
+    def on_plant_line(line: str) -> None:
+        if progress is not None and line.startswith("PROGRESS "):
+            with contextlib.suppress(ValueError):
+                progress(json.loads(line[9:]))
+
+    def inject(name: str) -> list[str]:
+        spec = lau.inject.get(name, "")
+        return ["--inject", spec] if spec else []
+
+    try:
+        also = [a for path in lau.also_logs() for a in ("--also", str(path))]
+        # The three start at once (each imports for a while). The ECU and the plant open
+        # their buses and wait for GO: the ECU gets it once the recorder listens, the
+        # plant once the ECU does too, so nothing is sent before its listeners are there.
+        rec = _Child("recorder", [*base, "record", *scen, *common, *rt, "--no-stop-on-control",
+                                  *also], lau.run_dir)
+        children.append(rec)
+        ecu: _Child | None = None
+        peer: list[str] = []
+        ecu_argv: list[str] = []
+        if not lau.external_ecu:
+            ecu_argv = [*base, "ecu", *scen, *common, *rt, *inject("ecu")]
+            if lau.ecu_class is not None:
+                from steer_sil.harness.nodes.ecu import ecu_class_spec
+
+                ecu_argv += ["--ecu-class", ecu_class_spec(lau.ecu_class)]
+            ecu = _Child("ecu", [*ecu_argv, "--wait-go"], lau.run_dir)
+            children.append(ecu)
+            peer = ["--peer-pid", str(ecu.proc.pid)]
+        plant = _Child("plant", [*base, "plant", *scen, *common, *rt, *peer, "--progress",
+                                 "--wait-go", *inject("plant")], lau.run_dir,
+                       on_line=on_plant_line)
+        children.append(plant)
+        rec.wait_ready(lau.start_timeout_s)
+        if ecu is not None:
+            ecu.wait_ready(lau.start_timeout_s)
+            ecu.tell("GO")
+        plant.wait_ready(lau.start_timeout_s)
+        plant.tell("GO")
+        restart = lau.ecu_restart_after_s
+        while plant.proc.poll() is None:
+            if interrupted.wait(0.05):
+                for c in children:
+                    c.terminate()
+                break
+            if restart is not None and ecu is not None and ecu.proc.poll() is not None:
+                # the scenario killed the ECU and starts it again (docs/faults.md): in
+                # realtime restart_after_s later on the clock, in lockstep at once (the
+                # plant takes it back at the restart time of simulated time)
+                codes["ecu.0"] = ecu.reap(5.0)
+                if lau.mode is Mode.REALTIME and interrupted.wait(restart / lau.pace):
+                    break
+                ecu = _Child("ecu", [*ecu_argv, "--incarnation", "1"], lau.run_dir,
+                             log_name="ecu.1")
+                children.append(ecu)
+                ecu.wait_ready(lau.start_timeout_s)
+                restart = None
+        codes["plant"] = plant.reap(60.0)
+        if ecu is not None:
+            codes["ecu"] = ecu.reap(30.0)
+        rec.tell("STOP")
+        codes["recorder"] = rec.reap(120.0)
+    finally:
+        for c in children:  # whatever happened: nobody is left behind
+            if c.name not in codes:
+                c.tell("STOP")
+                c.terminate()
+                codes[c.name] = c.reap(10.0)
+    return codes
+
+
+def _run_threads(
+    launch: _Launch, scen: Scenario, interrupted: StopFlag, progress: Progress | None
+) -> dict[str, int]:
+    from steer_sil.harness import systems
+    from steer_sil.harness.nodes.ecu import EcuNode
+    from steer_sil.harness.nodes.node import write_json
+    from steer_sil.harness.nodes.plant import PlantNode, plant_outputs
+    from steer_sil.harness.nodes.recorder import LOGICAL_CHANNEL, Recorder
+
+    lau = launch
+    system = systems.get(scen.system)
+    codec = systems.codec_for(system)
+    names = ["recorder", "plant"] + ([] if lau.external_ecu else ["ecu"])
+    buses = {n: open_bus(lau.spec) for n in names}
+    stops = {n: StopFlag() for n in names}
+    codes: dict[str, int] = {}
+    results: dict[str, Any] = {}
+    errors: dict[str, BaseException] = {}
+    plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
+        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
+    from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
+
+    peer_timeout = lau.peer_timeout_s if lau.peer_timeout_s is not None else PEER_TIMEOUT_S
+    from steer_sil.harness.faults.inject import ecu_kill, recorder_kill
+
+    rec_kill = recorder_kill(scen)
+    kill = ecu_kill(scen)
+    try:
+        rec = Recorder(buses["recorder"], lau.run_dir / "bus.log", lau.mode, stops["recorder"],
+                       dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
+                       stop_on_control=False, allow_self_kill=False, pace=lau.pace,
+                       kill_at_s=rec_kill.start_s if rec_kill is not None else None,
+                       also=lau.also_logs())
+
+        def make_ecu(incarnation: int) -> EcuNode:
+            return EcuNode(
+                buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system,
+                codec=codec, ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
+                faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout,
+                incarnation=incarnation)
+
+        ecu = None if lau.external_ecu else make_ecu(0)
+        ecu_thread: dict[str, threading.Thread] = {}
+
+        def ecu_alive() -> bool:
+            """The first ECU thread (a restarted one is taken back by the plant itself)."""
+            th = ecu_thread.get("first")
+            return th is None or th.is_alive()
+
+        plant = PlantNode(buses["plant"], scen, lau.mode, lau.run_dir, stops["plant"],
+                          dt_s=DT_S, system=system, codec=codec, pace=lau.pace,
+                          progress=progress, faults=TransportFaults(lau.inject.get("plant", "")),
+                          peer_timeout_s=peer_timeout,
+                          peer_alive=ecu_alive if kill is not None and ecu is not None else None)
+
+        def body(name: str, node: Any) -> None:
+            try:
+                results[name] = node.run()
+            except BaseException as e:  # reported below, never lost in a thread
+                errors[name] = e
+
+        threads = {"recorder": threading.Thread(target=body, args=("recorder", rec),
+                                                name="recorder", daemon=True)}
+        if ecu is not None:
+            threads["ecu"] = threading.Thread(target=body, args=("ecu", ecu), name="ecu",
+                                              daemon=True)
+            ecu_thread["first"] = threads["ecu"]
+        for th in threads.values():
+            th.start()
+        done = threading.Event()
+        plant_done = threading.Event()
+        restart = kill.restart_after_s if kill is not None and ecu is not None else None
+
+        def watch() -> None:
+            nonlocal restart
+            while not done.is_set():
+                if interrupted.wait(0.05):
+                    for s in stops.values():
+                        s.set(interrupted.reason)
+                    return
+                if restart is not None and not threads["ecu"].is_alive():
+                    # the scenario's kill of the ECU thread, then its restart (lockstep:
+                    # at once, the plant takes it back at the restart time; realtime:
+                    # restart_after_s later on the clock)
+                    if lau.mode is Mode.REALTIME and interrupted.wait(restart / lau.pace):
+                        continue
+                    restart = None
+                    if plant_done.is_set():
+                        continue
+                    recv_ready(buses["ecu"])  # what the dead ECU did not take in
+                    th = threading.Thread(target=body, args=("ecu", make_ecu(1)), name="ecu",
+                                          daemon=True)
+                    threads["ecu"] = th
+                    th.start()
+
+        w = threading.Thread(target=watch, name="interrupt-watch", daemon=True)
+        w.start()
+        body("plant", plant)
+        plant_done.set()
+        if "ecu" in threads:
+            threads["ecu"].join(30.0)
+            if threads["ecu"].is_alive():
+                stops["ecu"].set("plant ended")
+                threads["ecu"].join(10.0)
+        stops["recorder"].set("stop requested by the launcher")
+        threads["recorder"].join(120.0)
+        done.set()
+        w.join(1.0)
+        for name in names:
+            if name in results:
+                data = results[name].to_dict()
+                if name == "plant":
+                    data.update(mode=lau.mode.value, dt_s=DT_S, pace=lau.pace,
+                                bus=str(lau.spec), system=system.name)
+                write_json(lau.run_dir / f"{name}.json", data)
+                codes[name] = 0
+            else:
+                codes[name] = -1
+                if name in errors:
+                    e = errors[name]
+                    (lau.run_dir / f"{name}.stderr.log").write_text(
+                        f"{type(e).__name__}: {e}\n", encoding="utf-8")
+    finally:
+        for b in buses.values():
+            b.shutdown()
+    if errors:
+        name, e = next(iter(errors.items()))
+        if not isinstance(e, Exception):
+            raise e
+        raise RunError(f"{name} failed: {type(e).__name__}: {e}") from e
+    return codes
+
+
+def summary_schema() -> dict[str, Any]:
+    """The JSON Schema of ``summary.json`` shipped in the package."""
+    from importlib import resources
+
+    text = (resources.files("steer_sil.harness.run") / "summary.schema.json").read_text("utf-8")
+    schema: dict[str, Any] = json.loads(text)
+    return schema
+
+
+def _strict(obj: Any) -> Any:
+    """A JSON-ready copy without NaN/Infinity (None instead)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): _strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_strict(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):
+        return _strict(obj.item())
+    return obj
+
+
+def build_summary(
+    run_dir: Path,
+    scen: Scenario,
+    *,
+    mode: Mode | None = None,
+    bus: str | None = None,
+    codes: Mapping[str, int] | None = None,
+    interrupted: str | None = None,
+    launcher_wall_s: float | None = None,
+    external_ecu: bool = False,
+    pace: float | None = None,
+    ecu_class: str | None = None,
+    plots: bool = True,
+) -> tuple[dict[str, Any], RunData]:
+    """Analyse a run folder: the summary (strict JSON-ready) and the decoded data.
+
+    Works on any run folder, also one made by starting ``plant``, ``ecu`` and
+    ``record`` by hand: what the launcher knows (mode, bus, pace) comes from
+    ``plant.json`` when not given. :func:`write_outputs` writes the files;
+    ``plots=False`` leaves out the analysis' own figures (``timing.png``).
+    """
+    from steer_sil.harness import systems
+    from steer_sil.harness.run.analysis import RunContext, analyse, read_json
+
+    system = systems.get(scen.system)
+    codec = systems.codec_for(system)
+    plant = read_json(run_dir / "plant.json")
+    mode = mode or Mode(plant.get("mode", Mode.LOCKSTEP.value))
+    bus = bus or str(plant.get("bus", ""))
+    pace = pace if pace is not None else float(plant.get("pace", 1.0))
+    ctx = RunContext(mode=mode, dt_s=float(plant.get("dt_s", DT_S)), pace=pace, bus=bus)
+    part, data = analyse(run_dir, scen, system, ctx, codec,
+                         has_ecu_report=not external_ecu, plots=plots)
+    from steer_sil.harness.faults.judge import judge_faults
+
+    faults = judge_faults(scen, system, codec, ctx, data, part["nodes"], dict(codes or {}),
+                          part["criteria"])
+    part["criteria"] = [*part["criteria"], *(c.to_dict() for c in faults.criteria)]
+    criteria = part["criteria"]
+    passed = all(c["passed"] for c in criteria) and interrupted is None and bool(plant)
+    failed = [c["name"] for c in criteria if not c["passed"]]
+    if interrupted is not None:
+        reason = f"interrupted ({interrupted})"
+    elif not plant:
+        reason = "no plant report (plant.json): the plant did not finish"
+    elif passed:
+        reason = "all criteria passed"
+    else:
+        reason = "failed: " + ", ".join(failed)
+        end = plant.get("end_reason")
+        if end and end != "end of scenario":
+            reason += f"; {end}"
+    codes = dict(codes or {})
+    ecu_rc = codes.get("ecu")
+    if ecu_rc is not None and ecu_rc < 0 and not bus.startswith("virtual"):
+        with contextlib.suppress(ValueError):
+            reason += f"; ECU process ended by signal {-ecu_rc} ({signal.Signals(-ecu_rc).name})"
+    summary: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "scenario": {"name": scen.name, "system": scen.system, "description": scen.description,
+                     "source": scen.source},
+        "mode": mode.value,
+        "bus": bus,
+        "pace": pace,
+        "ecu": "external" if external_ecu else (ecu_class or scen.ecu.class_path or "system"),
+        "passed": passed,
+        "reason": reason,
+        "launcher_wall_time_s": launcher_wall_s,
+        **{k: v for k, v in part.items() if k != "nodes"},
+        "processes": {"kind": "threads" if bus.startswith("virtual") else "processes",
+                      "exit_status": codes},
+        "nodes": part["nodes"],
+        "scenario_definition": scen.to_dict(),
+    }
+    if scen.faults:
+        summary["faults"] = faults.entries
+    elif faults.false_positive is not None:
+        summary["false_positive"] = faults.false_positive
+    return _strict(summary), data
+
+
+def write_outputs(
+    run_dir: Path, scen: Scenario, summary: Mapping[str, Any], data: RunData, *,
+    report: bool = True,
+) -> None:
+    """Write ``summary.json`` and, with ``report``, ``report.png``."""
+    from steer_sil.harness import systems
+    from steer_sil.harness.nodes.node import write_json
+
+    write_json(run_dir / "summary.json", _strict(dict(summary)))
+    if report:
+        from steer_sil.harness.run.report import write_report
+
+        write_report(run_dir / "report.png", data, summary, systems.get(scen.system).panels(scen))
+
+
+def _ecu_label(cls: type) -> str:
+    """``module:Class`` or ``/path/file.py:Class`` of a user ECU class (for the summary)."""
+    from steer_sil.harness.nodes.ecu import EcuConfigError, ecu_class_spec
+
+    try:
+        return ecu_class_spec(cls)
+    except EcuConfigError:
+        return f"{cls.__module__}:{cls.__qualname__}"
+
+
+def run_scenario(
+    scenario: str | Path | Scenario | Mapping[str, Any],
+    *,
+    bus: str | None = None,
+    mode: Mode = Mode.LOCKSTEP,
+    out_dir: str | os.PathLike[str] | None = None,
+    report: bool = True,
+    handle_signals: bool = True,
+    rt_priority: int = RT_PRIORITY,
+    shared_port: bool = False,
+    overwrite: bool = False,
+    external_ecu: bool = False,
+    ecu_class: type | None = None,
+    pace: float = 1.0,
+    start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
+    peer_timeout_s: float | None = None,
+    progress: Progress | None = None,
+    on_start: Callable[[Path], None] | None = None,
+    inject: Mapping[str, str] | None = None,
+    log_formats: Sequence[str] = (),
+) -> RunOutcome:
+    """Run a scenario and build its run folder.
+
+    On ``udp_multicast`` with python-can's default port, the run's processes use
+    a private port (a free one picked per run) unless ``shared_port``: two runs
+    on one host (or a run beside the test suite) never hear each other. An
+    explicitly chosen non-default port is used as given. On a private port with
+    the run's own ECU, frames are batched into datagrams.
+
+    Parameters
+    ----------
+    scenario
+        Bundled name, path, mapping (tables built in code) or Scenario.
+    out_dir
+        The run folder (a path or a string); default: a new folder under ``runs/``.
+    report
+        Write the figures: ``report.png`` and, in realtime with ``[timing]``,
+        ``timing.png`` (``timing.json`` is written either way).
+    external_ecu
+        Start no ECU: the plant waits for any ECU on the bus (docs/protocol.md).
+    ecu_class
+        A user ECU class (overrides the scenario's ``[ecu] class``).
+    pace
+        Realtime: simulated seconds per wall second.
+    progress
+        Called with the plant's progress figures about twice a second.
+    on_start
+        Called with the run folder before anything is started.
+    inject
+        Test hook: transport faults per node (``{"ecu": "delay@5:0.3"}``).
+    log_formats
+        Further formats of the bus log, written beside ``bus.log`` with the same
+        frames (:data:`LOG_FORMATS`: ``"asc"``, ``"blf"``, ``"trc"``, ``"csv"``).
+
+    Raises
+    ------
+    ScenarioError, BusSpecError, BusUnavailableError, RunError
+        Configuration and environment errors (the CLI maps them to exit status 2).
+    """
+    scen = load_scenario(scenario)
+    _check_work_factor()
+    spec = parse_bus_spec(bus)
+    private = False
+    if spec.interface == "udp_multicast" and spec.port == DEFAULT_UDP_PORT and not shared_port:
+        spec = dataclasses.replace(spec, port=_free_udp_port())
+        private = True
+    if not (math.isfinite(pace) and pace > 0.0):
+        raise ScenarioError(f"pace must be a finite value > 0, got {pace!r}")
+    formats = tuple(dict.fromkeys(f for f in log_formats if f != "log"))
+    bad = [f for f in formats if f not in LOG_FORMATS]
+    if bad:
+        raise ScenarioError(f"log format {bad[0]!r} is not one of "
+                            f"{', '.join(('log', *LOG_FORMATS))}")
+    check_bus(spec)
+    run_dir = prepare_out_dir(Path(out_dir) if out_dir is not None else default_run_dir(scen),
+                              overwrite=overwrite)
+    if on_start is not None:
+        on_start(run_dir)
+    scen_file = run_dir / "scenario.toml"
+    scen_file.write_text(to_toml(scen.data), encoding="utf-8")
+    if ecu_class is not None:
+        from steer_sil.harness import systems
+        from steer_sil.harness.nodes.ecu import make_ecu
+
+        system = systems.get(scen.system)
+        make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
+        if spec.interface != "virtual":
+            from steer_sil.harness.nodes.ecu import ecu_class_spec
+
+            ecu_class_spec(ecu_class)  # the ECU process must be able to import it
+
+    from steer_sil.harness.faults.inject import ecu_kill
+
+    kill = ecu_kill(scen)
+    launch = _Launch(
+        spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
+        start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+        external_ecu=external_ecu, batch=private and not external_ecu,
+        inject=dict(inject or {}), ecu_class=ecu_class,
+        ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
+        log_formats=formats,
+    )
+    interrupted = StopFlag()
+    old: dict[int, Any] = {}
+    if handle_signals and threading.current_thread() is threading.main_thread():
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            interrupted.set("SIGINT" if signum == signal.SIGINT else "SIGTERM")
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
+    t0 = time.perf_counter()
+    try:
+        if spec.interface == "virtual":
+            codes = _run_threads(launch, scen, interrupted, progress)
+        else:
+            codes = _run_processes(launch, scen_file, interrupted, progress)
+    finally:
+        for signum, h in old.items():
+            signal.signal(signum, h)
+    launcher_wall = time.perf_counter() - t0
+    summary, data = build_summary(
+        run_dir, scen, mode=mode, bus=str(spec), codes=codes,
+        interrupted=interrupted.reason if interrupted.is_set() else None,
+        launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
+        ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
+    )
+    if scen.compare is not None and not interrupted.is_set():
+        other = run_scenario(
+            scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
+            report=report, handle_signals=handle_signals, rt_priority=rt_priority,
+            shared_port=shared_port, overwrite=True, pace=pace,
+            start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+        )
+        o = other.summary
+        mine = summary["metrics"].get("hand_torque_peak_Nm")
+        theirs = o["metrics"].get("hand_torque_peak_Nm")
+        summary["metrics"]["hand_torque_peak_both_Nm"] = {
+            scen.name: mine, o["scenario"]["name"]: theirs}
+        summary["comparison"] = {
+            "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
+            "passed": o["passed"], "hand_torque_peak_Nm": theirs,
+            "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
+        }
+    write_outputs(run_dir, scen, summary, data, report=report)
+    status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
+    return RunOutcome(status, run_dir, summary)

@@ -1,0 +1,1 @@
+"""Scenarios: the TOML description of a run, its loader and its key reference."""

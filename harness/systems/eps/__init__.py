@@ -1,0 +1,1 @@
+"""The ``eps`` system: the passenger-car electric power steering (paper 000)."""
