@@ -122,11 +122,12 @@ def record(scenario: str) -> dict[str, np.ndarray]:
 def replay(scenario: str, golden: dict[str, np.ndarray],
            overrides: dict[str, Any] | None = None) -> np.ndarray:
     """The recorded commands open loop into today's plant: truth of every 10th tick."""
-    import importlib
-
-    _, _, _, plant, sched = _setup(scenario, overrides)
-    mod, _, qual = str(golden["command_class"]).partition(":")
-    cls = getattr(importlib.import_module(mod), qual)
+    _, system, _, plant, sched = _setup(scenario, overrides)
+    # the command's frame class is the system's (the golden file names it as it was
+    # recorded, module:qualname; the module may have moved since)
+    qual = str(golden["command_class"]).partition(":")[2]
+    cls = next(s.type for s in system.frames if s.message == system.command_message)
+    assert cls.__qualname__ == qual, (cls, golden["command_class"])
     cmds = iter(golden["cmds"])
     n = len(golden["has_cmd"])
     out: list[Sequence[float]] = []

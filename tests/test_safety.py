@@ -231,7 +231,7 @@ def test_doctests() -> None:
 
 @pytest.mark.parametrize(
     "module",
-    ["ecu.calibration", "steer_sil.ecu.autosteer_calibration",
+    ["steer_sil.ecu.calibration", "steer_sil.ecu.autosteer_calibration",
      "steer_sil.ecu.controller", "steer_sil.ecu.autosteer", "steer_sil.ecu.valve_control",
      "steer_sil.plant.hydraulics"],
 )  # fmt: skip
