@@ -12,7 +12,7 @@ import pytest
 
 from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
 from steer_sil.harness.can.busload import frame_bits
-from steer_sil.harness.can.codec import load_database
+from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.commands import busload as busload_cmd
 from steer_sil.harness.transport.bus import open_bus
 

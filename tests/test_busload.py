@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from steer_sil.harness.can.busload import BusLoadError, bus_load, frame_bits
-from steer_sil.harness.can.codec import load_database
+from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.commands import busload as busload_cmd
 
 

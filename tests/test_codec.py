@@ -11,20 +11,18 @@ import can
 import pytest
 from cantools.autosar import compute_profile2_crc
 from crccheck.crc import Crc8Autosar
+from helpers import bundled_codec
 
-from steer_sil.harness.can.codec import (
-    Codec,
-    CodecError,
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.frames import FrameSpec
+from steer_sil.harness.can.sil import SIL_FRAMES, SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.systems.eps.frames import (
+    EPS_FRAMES,
     EcuStatus,
-    Frame,
-    FrameSpec,
     InvRotor,
     InvStatus,
     MotorCmd,
-    SilAck,
-    SilControl,
-    SilRequest,
-    SilTick,
     TasTorque,
     VgwVehicle,
 )
@@ -42,11 +40,11 @@ def crc8_autosar_reference(data: bytes) -> int:
 
 @pytest.fixture(scope="module")
 def codec() -> Codec:
-    return Codec()
+    return bundled_codec("eps")
 
 
 # frame, counter (None = unprotected), field -> DBC signal for the tolerance
-CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
+CASES: list[tuple[object, int | None, dict[str, str]]] = [
     (TasTorque(hand_torque_Nm=-3.2567, status=1), 0, {"hand_torque_Nm": "HandTorque"}),
     (
         InvRotor(rotor_speed_rad_s=123.457, rotor_angle_rad=4.0001, inverter_state=1),
@@ -97,7 +95,7 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
 
 @pytest.mark.parametrize(("frame", "counter", "scaled"), CASES, ids=lambda c: type(c).__name__)
 def test_round_trip_within_half_a_step(
-    codec: Codec, frame: Frame, counter: int | None, scaled: dict[str, str]
+    codec: Codec, frame: object, counter: int | None, scaled: dict[str, str]
 ) -> None:
     if not isinstance(frame, (TasTorque, InvRotor, VgwVehicle, MotorCmd, InvStatus, EcuStatus)):
         assert counter is None
@@ -198,7 +196,7 @@ def test_field_angle_top_count_and_rounding_to_zero(codec: Codec) -> None:
     ],
     ids=["above-max", "below-min", "current", "enum", "nan", "inf-angle"],
 )
-def test_out_of_range_raises_with_exact_text(codec: Codec, frame: Frame, text: str) -> None:
+def test_out_of_range_raises_with_exact_text(codec: Codec, frame: object, text: str) -> None:
     with pytest.raises(CodecError) as info:
         codec.encode(frame, counter=0)
     assert str(info.value) == text
@@ -314,11 +312,12 @@ def test_helpers(codec: Codec) -> None:
 def test_codec_from_path_and_missing(tmp_path: Path) -> None:
     from steer_sil import dbc
 
-    assert Codec(dbc.dbc_path("eps")).message_names == Codec("eps.dbc").message_names
+    assert (Codec(dbc.dbc_path("eps"), EPS_FRAMES + SIL_FRAMES).message_names
+            == bundled_codec("eps.dbc").message_names)
     with pytest.raises(FileNotFoundError, match=r"^no CAN matrix 'nope'"):
-        Codec("nope")
+        Codec("nope", EPS_FRAMES)
     with pytest.raises(FileNotFoundError):
-        Codec(tmp_path / "missing.dbc")
+        Codec(tmp_path / "missing.dbc", EPS_FRAMES)
 
 
 TINY_DBC = """VERSION ""
@@ -344,12 +343,8 @@ TAS_SPEC = FrameSpec("TAS_Torque", TasTorque, {"hand_torque_Nm": "HandTorque", "
 def test_dbc_that_does_not_match_the_spec(tmp_path: Path) -> None:
     path = tmp_path / "tiny.dbc"
     path.write_text(TINY_DBC, encoding="utf-8")
-    with pytest.raises(CodecError) as info:
-        Codec(path)  # not a bundled matrix: no default frames
-    assert str(info.value) == (
-        "no default frames for tiny.dbc; expected frames=... or one of the bundled "
-        "matrices ['ebus', 'eps', 'tractor']"
-    )
+    with pytest.raises(TypeError, match="frames"):
+        Codec(path)  # type: ignore[call-arg]  # the frames are the system's: no default
     with pytest.raises(CodecError) as info:
         Codec(path, [TAS_SPEC], system="tiny")
     assert str(info.value) == (

@@ -16,31 +16,27 @@ from typing import Any
 import can
 import cantools
 import pytest
+from helpers import bundled_codec
 
+from steer_sil.harness import systems
 from steer_sil.harness.can.bench import bench_codec
-from steer_sil.harness.can.codec import (
-    Codec,
-    CodecError,
-    DecodedMessage,
-    E2ESpec,
-    FrameSpec,
-    Matrix,
-    MessageCodec,
-    profile2_crc,
-)
-from steer_sil.harness.can.frames import (
-    DEFAULT_FRAMES,
-    EPS_FRAMES,
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError, E2ESpec
+from steer_sil.harness.can.e2e import profile2_crc
+from steer_sil.harness.can.frames import FrameSpec
+from steer_sil.harness.can.matrix import DecodedMessage, Matrix
+from steer_sil.harness.can.message import MessageCodec
+from steer_sil.harness.can.sil import (
     NO_TICK,
     REQUEST_FRAMES_MISSING,
     SIL_FRAMES,
     TICK_ANSWER,
     TICK_END,
-    MotorCmd,
     SilRequest,
     SilTick,
-    TasTorque,
 )
+from steer_sil.harness.cli.commands.bench import codec_samples
+from steer_sil.harness.systems.eps.frames import EPS_FRAMES, MotorCmd, TasTorque
 
 
 def crc8_autosar_reference(data: bytes) -> int:
@@ -507,12 +503,8 @@ def test_matrix_from_a_loaded_database(eps: Matrix) -> None:
     assert m.cycle_time_s("VGW_Vehicle") == 0.010
     typed = Codec(m, EPS_FRAMES + SIL_FRAMES, system="eps-copy")
     assert typed.matrix is m and typed.path is None
-    with pytest.raises(CodecError) as info:
-        Codec(m)
-    assert str(info.value) == (
-        'no default frames for database "eps"; expected frames=... or one of the bundled '
-        "matrices ['ebus', 'eps', 'tractor']"
-    )
+    with pytest.raises(TypeError, match="frames"):
+        Codec(m)  # type: ignore[call-arg]  # the frames are the system's: no default
 
 
 # ------------------------------------------------------------- E2E attribute errors
@@ -750,7 +742,7 @@ def test_typed_encode_of_a_non_number(tmp_path: Path) -> None:
 def test_saturating_spec_clips_finite_values_only() -> None:
     specs = [
         FrameSpec(s.message, s.type, s.fields, s.wrap, saturate=s.type is TasTorque)
-        for s in DEFAULT_FRAMES["eps"]
+        for s in EPS_FRAMES + SIL_FRAMES
     ]
     codec = Codec("eps", specs, system="eps-saturating")
     assert codec.range("TAS_Torque", "hand_torque_Nm") == (-20.0, 20.0)
@@ -769,11 +761,11 @@ def test_saturating_spec_clips_finite_values_only() -> None:
         codec.encode(MotorCmd(0.0, 300.0, 0.0, 0.0, True), counter=0)
     # a bundled (non-saturating) codec raises for the same torque
     with pytest.raises(CodecError, match=r'^TasTorque: Expected signal "HandTorque" value'):
-        Codec("eps").encode(TasTorque(25.0), counter=0)
+        bundled_codec("eps").encode(TasTorque(25.0), counter=0)
 
 
 def test_range_errors() -> None:
-    codec = Codec("eps")
+    codec = bundled_codec("eps")
     assert codec.range("ECU_MotorCmd", "iqs_ref_A") == (-204.7, 204.7)
     with pytest.raises(CodecError, match=r"^unknown message 'Nope' in eps.dbc"):
         codec.range("Nope", "x")
@@ -810,7 +802,7 @@ def test_post_init_of_a_frame_type_runs_on_decode(tmp_path: Path) -> None:
 
 
 def test_sil_frames_of_the_lockstep_protocol() -> None:
-    codec = Codec("eps")
+    codec = bundled_codec("eps")
     tick = SilTick(tick=41, flags=TICK_ANSWER | TICK_END, count=5, gap=3)
     msg = codec.encode(tick)
     assert bytes(msg.data) == bytes([41, 0, 0, 0, 3, 5, 3, 0])
@@ -828,12 +820,13 @@ def test_frame_specs_are_read_only() -> None:
     fields: Any = spec.fields
     with pytest.raises(TypeError):
         fields["hand_torque_Nm"] = "X"
-    assert sorted(DEFAULT_FRAMES) == ["ebus", "eps", "tractor"]
-    assert all(spec in DEFAULT_FRAMES["tractor"] for spec in SIL_FRAMES)
+    for name in ("ebus", "eps", "tractor"):  # every bundled system's codec has the SIL frames
+        codec = systems.codec_for(systems.get(name))
+        assert all(codec.frame_id(spec.message) for spec in SIL_FRAMES)
 
 
 def test_codec_compiles_once_per_spec() -> None:
-    codec = Codec("eps")
+    codec = bundled_codec("eps")
     assert isinstance(codec.matrix.message("TAS_Torque"), MessageCodec)
     assert repr(codec) == "Codec('eps.dbc', system='eps')"
     assert repr(codec.matrix) == "Matrix('eps.dbc', 11 messages)"
@@ -843,7 +836,7 @@ def test_codec_compiles_once_per_spec() -> None:
 
 
 def test_bench_codec_figures() -> None:
-    result = bench_codec(repeat=3, number=300)
+    result = bench_codec(codec_samples(), repeat=3, number=300)
     assert (result["repeat"], result["number"]) == (3, 300)
     assert set(result["frames"]) == {"ECU_MotorCmd", "AS_Status"}
     for figures in result["frames"].values():
@@ -851,7 +844,7 @@ def test_bench_codec_figures() -> None:
         assert figures["speedup"] == pytest.approx(figures["cantools_us"] / figures["compiled_us"])
     assert result["compiled_us"] == max(f["compiled_us"] for f in result["frames"].values())
     with pytest.raises(ValueError, match=r"^expected repeat >= 1 and number >= 1, got 0 and 5$"):
-        bench_codec(repeat=0, number=5)
+        bench_codec(codec_samples(), repeat=0, number=5)
 
 
 def test_doctests() -> None:

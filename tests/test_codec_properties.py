@@ -24,12 +24,16 @@ from typing import Any
 import can
 import pytest
 from cantools.autosar import compute_profile2_crc
+from helpers import FRAMES, bundled_codec
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.configuration import set_hypothesis_home_dir
 
-from steer_sil.harness.can.codec import Codec, CodecError, Matrix, MessageCodec, profile2_crc
-from steer_sil.harness.can.frames import DEFAULT_FRAMES
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.e2e import profile2_crc
+from steer_sil.harness.can.matrix import Matrix
+from steer_sil.harness.can.message import MessageCodec
 
 _HYPOTHESIS_HOME = tempfile.TemporaryDirectory(prefix="steer-sil-hypothesis-")
 set_hypothesis_home_dir(_HYPOTHESIS_HOME.name)
@@ -37,10 +41,10 @@ set_hypothesis_home_dir(_HYPOTHESIS_HOME.name)
 SETTINGS = settings(max_examples=25, deadline=None, database=None)
 
 MATRICES = {name: Matrix(name) for name in ("eps", "ebus", "tractor")}
-CODECS = {name: Codec(name) for name in MATRICES}
+CODECS = {name: bundled_codec(name) for name in MATRICES}
 MESSAGES = [(dbc, name) for dbc, m in MATRICES.items() for name in m.messages]
 PROTECTED = [(dbc, name) for dbc, name in MESSAGES if MATRICES[dbc].protected(name)]
-SPECS = [(dbc, spec) for dbc, specs in DEFAULT_FRAMES.items() for spec in specs]
+SPECS = [(dbc, spec) for dbc in MATRICES for spec in FRAMES[dbc]]
 
 
 def ids(case: Any) -> str:

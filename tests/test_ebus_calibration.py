@@ -6,12 +6,14 @@ import math
 from itertools import pairwise
 
 import pytest
+from helpers import bundled_codec
 
 from steer_sil import dbc
 from steer_sil.ecu import foc
 from steer_sil.ecu.calibration import EpsCalibration, bundled_calibrations, load_calibration
 from steer_sil.ecu.controller import EcuOutput, EcuState, EpsController
-from steer_sil.harness.can.codec import Codec, EcuStatus, MotorCmd, load_database
+from steer_sil.harness.can.database import load_database
+from steer_sil.harness.systems.eps.frames import EcuStatus, MotorCmd
 
 # name: (i_r reducer motor : steering shaft, i_k steering gear shaft : wheel)
 VARIANTS = {"ebus": (12, 4), "ebus-8x6": (8, 6), "ebus-8x5": (8, 5)}
@@ -100,7 +102,7 @@ def test_diagnostic_ranges_inside_the_dbc(variant: tuple[str, EpsCalibration]) -
     ):
         assert dlo <= lo < hi <= dhi
     assert d.rotor_speed_range_rad_s[1] > 2.0 * BASE_RAD_S  # flux weakening to 2 x base
-    codec = Codec("ebus")
+    codec = bundled_codec("ebus")
     assert d.tas_cycle_s == codec.cycle_time_s("TAS_Torque")
     assert d.rotor_cycle_s == codec.cycle_time_s("INV_Rotor")
     assert d.vehicle_cycle_s == codec.cycle_time_s("VGW_Vehicle")
@@ -162,7 +164,7 @@ def test_foc_torque_matches_the_command(
     expected_flux = cal.foc.rated_flux_Wb * weakening
     assert y.ids_ref_A == pytest.approx(expected_flux / cal.motor.magnetizing_H, rel=1e-6)
     # the command fits the bus matrix
-    codec = Codec("ebus")
+    codec = bundled_codec("ebus")
     codec.encode(
         MotorCmd(y.ids_ref_A, y.iqs_ref_A, y.field_angle_rad, y.field_speed_rad_s, y.enable),
         counter=0,

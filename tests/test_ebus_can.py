@@ -7,24 +7,20 @@ from typing import Any
 
 import cantools
 import pytest
+from helpers import bundled_codec
 
 from steer_sil import dbc
 from steer_sil.harness.can.busload import bus_load
-from steer_sil.harness.can.codec import (
-    Codec,
-    CodecError,
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.systems.eps.frames import (
     EcuStatus,
-    Frame,
     InvRotor,
     InvStatus,
     MotorCmd,
-    SilAck,
-    SilControl,
-    SilRequest,
-    SilTick,
     TasTorque,
     VgwVehicle,
-    load_database,
 )
 
 
@@ -40,7 +36,7 @@ def eps_db() -> Any:
 
 @pytest.fixture(scope="module")
 def codec() -> Codec:
-    return Codec("ebus")
+    return bundled_codec("ebus")
 
 
 def _data_ids(database: Any) -> set[int]:
@@ -157,7 +153,7 @@ def test_bus_load_within_limit(db: Any) -> None:
 # ---------------------------------------------------------------------- the codec
 
 # frame at bus magnitudes, counter (None = unprotected), field -> DBC signal
-CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
+CASES: list[tuple[object, int | None, dict[str, str]]] = [
     (TasTorque(hand_torque_Nm=-20.0013, status=0), 3, {"hand_torque_Nm": "HandTorque"}),
     (TasTorque(hand_torque_Nm=99.998, status=1), 4, {"hand_torque_Nm": "HandTorque"}),
     (
@@ -214,7 +210,7 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
 
 @pytest.mark.parametrize(("frame", "counter", "scaled"), CASES, ids=lambda c: type(c).__name__)
 def test_round_trip_within_half_a_step(
-    codec: Codec, frame: Frame, counter: int | None, scaled: dict[str, str]
+    codec: Codec, frame: object, counter: int | None, scaled: dict[str, str]
 ) -> None:
     msg = codec.encode(frame, counter=counter, timestamp=0.5)
     name = codec.message_name(type(frame))
@@ -252,7 +248,7 @@ def test_codec_encodes_a_240_A_400_Nm_command(codec: Codec) -> None:
     assert status.frame.support_torque_ref_Nm == pytest.approx(4800.0, abs=0.3125)
     # the same command does not fit the eps matrix
     with pytest.raises(CodecError, match=r'"IqsRef" value smaller than or equal to 204.7'):
-        Codec("eps").encode(MotorCmd(46.15, 240.0, 1.0, 760.0, True), counter=0)
+        bundled_codec("eps").encode(MotorCmd(46.15, 240.0, 1.0, 760.0, True), counter=0)
 
 
 def test_out_of_range_still_rejected(codec: Codec) -> None:
@@ -266,5 +262,5 @@ def test_out_of_range_still_rejected(codec: Codec) -> None:
 
 def test_same_payload_other_matrix_fails_the_crc(codec: Codec) -> None:
     # distinct E2EDataIDs: an eps TAS_Torque frame is not accepted on the bus matrix
-    eps_msg = Codec("eps").encode(TasTorque(hand_torque_Nm=1.0), counter=2)
+    eps_msg = bundled_codec("eps").encode(TasTorque(hand_torque_Nm=1.0), counter=2)
     assert codec.decode(eps_msg).crc_ok is False

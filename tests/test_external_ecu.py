@@ -20,7 +20,7 @@ import pytest
 from pace import realtime_pace
 
 from steer_sil.harness import systems
-from steer_sil.harness.can.frames import SIL_FRAMES
+from steer_sil.harness.can.sil import SIL_FRAMES
 from steer_sil.harness.nodes import lockstep
 from steer_sil.harness.nodes.plant import COMMAND_TIMEOUT_CYCLES
 from steer_sil.harness.scenario.model import load_scenario, to_toml

@@ -35,20 +35,10 @@ from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
-from steer_sil.harness.can.frames import (
-    GuidanceSetPoint,
-    InvRotor,
-    InvStatus,
-    SilAck,
-    SilControl,
-    SilRequest,
-    SilTick,
-    TasTorque,
-    TgwVehicle,
-    VgwVehicle,
-    WasAngle,
-)
+from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.nodes.lockstep import NO_TICK, TICK_ANSWER, frame_key
+from steer_sil.harness.systems.eps.frames import InvRotor, InvStatus, TasTorque, VgwVehicle
+from steer_sil.harness.systems.tractor.frames import GuidanceSetPoint, TgwVehicle, WasAngle
 from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, Waiter, open_bus, send_frames
 
 pytestmark = [pytest.mark.slow, pytest.mark.multiprocess]

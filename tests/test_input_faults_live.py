@@ -37,7 +37,7 @@ from hoststall import Witnesses
 from pace import realtime_pace
 
 from steer_sil.harness import systems
-from steer_sil.harness.can.frames import SilControl
+from steer_sil.harness.can.sil import SilControl
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.faults.inject import CHECK_OF_KIND, diagnosis_of
 from steer_sil.harness.run.launcher import run_scenario

@@ -11,7 +11,7 @@ from typing import Any
 import can
 import pytest
 
-from steer_sil.harness.can.codec import Matrix
+from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.logs.tools import (
     FaultSpec,

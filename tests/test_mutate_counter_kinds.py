@@ -8,7 +8,7 @@ import can
 import pytest
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
-from steer_sil.harness.can.codec import Matrix
+from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.logs.tools import FaultSpecError, mutate_log, parse_fault, read_log
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from cantools.autosar import apply_profile2_crc
 
-from steer_sil.harness.can.codec import load_database
+from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.logs.tools import FrameSelection, build_selection
 from steer_sil.harness.replay.player import Replayer, ReplayOptions, unplayable

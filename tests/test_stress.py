@@ -96,7 +96,7 @@ def _host_stall_near(stalls: list[tuple[float, float]], a: float, b: float,
 CLONE = """\
 import signal, sys, time
 from steer_sil.harness import systems
-from steer_sil.harness.can.frames import TasTorque
+from steer_sil.harness.systems.eps.frames import TasTorque
 from steer_sil.harness.transport.bus import open_bus
 
 codec = systems.codec_for(systems.get("eps"))

@@ -11,29 +11,25 @@ import can
 import cantools
 import pytest
 from crccheck.crc import Crc8Autosar
+from helpers import bundled_codec
 
 from steer_sil import dbc
 from steer_sil.harness.can.busload import bus_load
-from steer_sil.harness.can.codec import (
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.can.frames import FrameSpec
+from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.cli.commands import busload as busload_cmd
+from steer_sil.harness.systems.eps.frames import TasTorque
+from steer_sil.harness.systems.tractor.frames import (
     TRACTOR_FRAMES,
+    AutosteerDiag,
     AutosteerStatus,
-    Codec,
-    CodecError,
-    Frame,
-    FrameSpec,
     GuidanceSetPoint,
-    SilAck,
-    SilControl,
-    SilRequest,
-    SilTick,
-    TasTorque,
     TgwVehicle,
     ValveCmd,
     WasAngle,
-    load_database,
 )
-from steer_sil.harness.can.frames import AutosteerDiag
-from steer_sil.harness.cli.commands import busload as busload_cmd
 
 # name: (id, sender, receivers of the first signal, length, cycle ms, protected)
 EXPECTED = {
@@ -62,7 +58,7 @@ def eps_db() -> Any:
 
 @pytest.fixture(scope="module")
 def codec() -> Codec:
-    return Codec("tractor")
+    return bundled_codec("tractor")
 
 
 # ------------------------------------------------------------------------ the DBC
@@ -250,7 +246,7 @@ def test_busload_cli_prints_the_total(capsys: pytest.CaptureFixture[str]) -> Non
 # ---------------------------------------------------------------------- the codec
 
 # frame, counter (None = unprotected), field -> DBC signal for the tolerance
-CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
+CASES: list[tuple[object, int | None, dict[str, str]]] = [
     (WasAngle(pot_voltage_V=2.34567, status=1), 0, {"pot_voltage_V": "PotVoltage"}),
     (TgwVehicle(ground_speed_kph=12.345), 15, {"ground_speed_kph": "GroundSpeed"}),
     (
@@ -283,7 +279,7 @@ CASES: list[tuple[Frame, int | None, dict[str, str]]] = [
 
 @pytest.mark.parametrize(("frame", "counter", "scaled"), CASES, ids=lambda c: type(c).__name__)
 def test_round_trip_within_half_a_step(
-    codec: Codec, frame: Frame, counter: int | None, scaled: dict[str, str]
+    codec: Codec, frame: object, counter: int | None, scaled: dict[str, str]
 ) -> None:
     msg = codec.encode(frame, counter=counter, timestamp=0.25)
     name = codec.message_name(type(frame))
@@ -373,7 +369,7 @@ def test_frame_types_and_helpers(codec: Codec) -> None:
     ],
     ids=["pot", "speed", "target", "mode", "duty", "dtc", "voltage", "nan"],
 )
-def test_out_of_range_raises_with_exact_text(codec: Codec, frame: Frame, text: str) -> None:
+def test_out_of_range_raises_with_exact_text(codec: Codec, frame: object, text: str) -> None:
     with pytest.raises(CodecError) as info:
         codec.encode(frame, counter=0)
     assert str(info.value) == text
@@ -412,7 +408,7 @@ def test_same_frame_type_other_data_id_fails_the_crc(codec: Codec) -> None:
 
 
 def test_cross_dbc_frames_are_rejected(codec: Codec) -> None:
-    eps = Codec("eps")
+    eps = bundled_codec("eps")
     with pytest.raises(CodecError) as info:
         eps.encode(ValveCmd(duty_a_pct=10.0, duty_b_pct=0.0, enable=True), counter=0)
     assert str(info.value) == (

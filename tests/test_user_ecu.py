@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from steer_sil.harness import systems
-from steer_sil.harness.can.frames import MotorCmd
 from steer_sil.harness.nodes.ecu import (
     EcuConfigError,
     EcuCore,
@@ -25,6 +24,7 @@ from steer_sil.harness.nodes.ecu import (
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
 from steer_sil.harness.systems.base import EcuBase
+from steer_sil.harness.systems.eps.frames import MotorCmd
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "user_ecu"
 EXAMPLE_SPEC = f"{EXAMPLE / 'p_lead_ecu.py'}:PLeadAssistEcu"

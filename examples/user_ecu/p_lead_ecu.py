@@ -60,9 +60,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from steer_sil.harness.can.codec import Codec, Decoded
-from steer_sil.harness.can.frames import EcuStatus, InvRotor, MotorCmd, TasTorque
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuBase
+from steer_sil.harness.systems.eps.frames import EcuStatus, InvRotor, MotorCmd, TasTorque
 
 __all__ = ["AssistParams", "InputSupervisor", "MotorModel", "PLeadAssistEcu"]
 

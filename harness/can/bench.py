@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
-__all__ = ["BENCH_FRAMES", "bench_codec"]
+from steer_sil.harness.can.codec import Codec
 
-BENCH_FRAMES: tuple[tuple[str, str], ...] = (("eps", "ECU_MotorCmd"), ("tractor", "AS_Status"))
-"""(bundled matrix, message) of the frames measured: 8-byte E2E frames."""
+__all__ = ["bench_codec"]
 
 
 def _per_call_us(fn: Callable[[], object], number: int) -> float:
@@ -37,11 +36,15 @@ def _per_call_us(fn: Callable[[], object], number: int) -> float:
     return (clock() - t0) / number * 1e6
 
 
-def bench_codec(repeat: int = 7, number: int = 5000) -> dict[str, Any]:
+def bench_codec(samples: Sequence[tuple[Codec, object]], repeat: int = 7,
+                number: int = 5000) -> dict[str, Any]:
     """Median µs per frame (encode + decode), compiled codec and cantools.
 
     Parameters
     ----------
+    samples : sequence of (Codec, frame)
+        The frames measured, each with a codec that carries it (E2E frames are
+        encoded with counter 5).
     repeat : int
         Rounds per figure (the median is taken), >= 1.
     number : int
@@ -62,34 +65,25 @@ def bench_codec(repeat: int = 7, number: int = 5000) -> dict[str, Any]:
 
     Examples
     --------
-    >>> r = bench_codec(repeat=1, number=10)
+    >>> from steer_sil.harness import systems
+    >>> from steer_sil.harness.can.sil import SilAck
+    >>> codec = systems.codec_for(systems.get("eps"))
+    >>> r = bench_codec([(codec, SilAck(tick=7))], repeat=1, number=10)
     >>> sorted(r["frames"]), r["compiled_us"] > 0
-    (['AS_Status', 'ECU_MotorCmd'], True)
+    (['SIL_Ack'], True)
     """
     if repeat < 1 or number < 1:
         raise ValueError(f"expected repeat >= 1 and number >= 1, got {repeat} and {number}")
-    from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.can.frames import AutosteerStatus, MotorCmd
-
-    samples: dict[str, Any] = {
-        "ECU_MotorCmd": MotorCmd(
-            ids_ref_A=12.3, iqs_ref_A=-56.7, field_angle_rad=1.2345, field_speed_rad_s=-311.5,
-            enable=True,
-        ),
-        "AS_Status": AutosteerStatus(
-            state=2, dtc=0x0102, angle_deg=-12.35, set_point_deg=10.05, input_voltage_V=-3.14
-        ),
-    }  # fmt: skip
     frames: dict[str, dict[str, float]] = {}
-    for dbc_name, message in BENCH_FRAMES:
-        codec = Codec(dbc_name)
-        frame = samples[message]
-        msg = codec.encode(frame, counter=5)
+    for codec, frame in samples:
+        message = codec.message_name(type(frame))
+        counter = 5 if codec.protected(message) else None
+        msg = codec.encode(frame, counter=counter)
         signals = codec.matrix.decode(msg).signals  # the same values, E2E signals included
         cmsg = codec.db.get_message_by_name(message)
 
-        def compiled(codec: Codec = codec, frame: Any = frame) -> object:
-            return codec.decode(codec.encode(frame, counter=5))
+        def compiled(codec: Codec = codec, frame: Any = frame, counter: Any = counter) -> object:
+            return codec.decode(codec.encode(frame, counter=counter))
 
         def reference(cmsg: Any = cmsg, signals: dict[str, Any] = signals) -> object:
             data = cmsg.encode(signals, scaling=True, strict=True)

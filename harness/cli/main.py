@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     from steer_sil.ecu.calibration import CalibrationError
-    from steer_sil.harness.can.codec import CodecError
+    from steer_sil.harness.can.database import CodecError
     from steer_sil.harness.nodes.ecu import EcuConfigError
     from steer_sil.harness.run.launcher import RunError
     from steer_sil.harness.scenario.model import ScenarioError

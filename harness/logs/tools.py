@@ -44,6 +44,9 @@ from can.io.canutils import CanutilsLogReader
 from can.io.generic import TextIOMessageReader
 from can.io.player import MESSAGE_READERS
 
+from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.can.matrix import Matrix
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -329,7 +332,7 @@ class DbcIndex:
     """A DBC's messages by (id, extended flag), and its nodes.
 
     Plain cantools on the strictly loaded database rather than the compiled
-    :class:`~steer_sil.harness.can.codec.Matrix`: selecting frames by id, name or
+    :class:`~steer_sil.harness.can.matrix.Matrix`: selecting frames by id, name or
     sender and checking lengths works for any DBC, also one the Matrix does not
     compile (multiplexed or container messages).
 
@@ -337,12 +340,10 @@ class DbcIndex:
     ----------
     dbc
         Bundled matrix name (``"eps"``) or DBC path, loaded strictly
-        (:func:`steer_sil.harness.can.codec.load_database`).
+        (:func:`steer_sil.harness.can.database.load_database`).
     """
 
     def __init__(self, dbc: str | os.PathLike[str]) -> None:
-        from steer_sil.harness.can.codec import CodecError, load_database
-
         try:
             self.db: Any = load_database(dbc if isinstance(dbc, str) else Path(dbc))
         except CodecError as e:
@@ -689,11 +690,9 @@ def _try_matrix(index: DbcIndex | None) -> Any:
     """The compiled Matrix of a DBC for the E2E checks, None when it does not compile."""
     if index is None:
         return None
-    from steer_sil.harness.can import codec
-
     try:
-        return codec.Matrix(index.db)
-    except (codec.CodecError, AttributeError):  # e.g. multiplexed messages: no E2E figures
+        return Matrix(index.db)
+    except (CodecError, AttributeError):  # e.g. multiplexed messages: no E2E figures
         return None
 
 
@@ -1264,7 +1263,6 @@ class _Compiled:
 
 
 def _compile_faults(matrix: Any, faults: Sequence[FaultSpec]) -> list[_Compiled]:
-    from steer_sil.harness.can.codec import CodecError
 
     out: list[_Compiled] = []
     for spec in faults:
@@ -1361,7 +1359,7 @@ def mutate_log(
     out
         Output log; its suffix selects the writer.
     dbc
-        A :class:`steer_sil.harness.can.codec.Matrix`, a bundled matrix name or a DBC path.
+        A :class:`steer_sil.harness.can.matrix.Matrix`, a bundled matrix name or a DBC path.
     faults
         The faults; several may hit one frame.
 
@@ -1410,8 +1408,6 @@ def mutate_log(
     ``delay``
         The timestamp is ``delay_s`` later; the output stays in time order.
     """
-    from steer_sil.harness.can.codec import CodecError, Matrix
-
     src, dst = Path(path), Path(out)
     _check_out(src, dst)
     if isinstance(dbc, Matrix):
@@ -1469,7 +1465,6 @@ def mutate_log(
 def _mutate_frame(msg: can.Message, codec: Any, targets: Sequence[_Compiled], rel: float,
                   ts: float) -> float | None:
     """Apply the faults of ``targets`` to ``msg`` in place; the new timestamp, None: dropped."""
-    from steer_sil.harness.can.codec import CodecError
 
     data = bytes(msg.data)
     decodable = len(data) == codec.length

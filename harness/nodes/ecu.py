@@ -52,8 +52,9 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.can.codec import Codec, CodecError
-from steer_sil.harness.can.frames import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     NO_TICK,

@@ -41,7 +41,7 @@ from collections.abc import Iterable
 
 import can
 
-from steer_sil.harness.can.frames import (
+from steer_sil.harness.can.sil import (
     NO_TICK,
     REQUEST_FRAMES_MISSING,
     REQUEST_WAITING,

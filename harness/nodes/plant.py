@@ -50,8 +50,9 @@ from typing import IO, Any
 import can
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
-from steer_sil.harness.can.codec import Codec, CodecError
-from steer_sil.harness.can.frames import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     CROSSING_S,

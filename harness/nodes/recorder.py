@@ -50,8 +50,9 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.can.codec import Codec, CodecError
-from steer_sil.harness.can.frames import SilAck, SilTick
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.sil import SilAck, SilTick
 from steer_sil.harness.nodes.lockstep import Segment, frame_key
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.transport.bus import recv_ready

@@ -65,7 +65,8 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness.can.codec import CodecError, Matrix
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.matrix import Matrix
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -40,8 +40,9 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness.can.codec import Codec, CodecError
-from steer_sil.harness.can.frames import SilAck, SilTick
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.sil import SilAck, SilTick
 from steer_sil.harness.logs.tools import ReadStats, read_log
 from steer_sil.harness.nodes.lockstep import frame_key
 from steer_sil.harness.nodes.node import Mode

@@ -31,7 +31,8 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness.can.codec import Codec, CodecError
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import Criterion, System

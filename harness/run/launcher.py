@@ -276,10 +276,7 @@ def node_main(
                            pace=pace, faults=faults, incarnation=incarnation)
         elif role == "record":
             if codec is None:
-                from steer_sil.harness.can.codec import Codec
-                from steer_sil.harness.can.frames import DEFAULT_FRAMES
-
-                codec = Codec("eps", DEFAULT_FRAMES["eps"])
+                codec = systems.codec_for(systems.get(systems.DEFAULT))
             plant_ids = None
             if system is not None:
                 sil_plant = {codec.frame_id(n) for n in ("SIL_Tick", "SIL_Control")}

@@ -48,6 +48,11 @@ BUILTIN: dict[str, str] = {
 }
 """Built-in systems: name → ``module:attribute``."""
 
+DEFAULT = "eps"
+"""The system a node assumes when started with neither a scenario nor ``--system`` (a
+recorder then names the frames of this system's matrix; the ``SIL_*`` frames are the
+same in every bundled matrix)."""
+
 _REQUIRED = (
     *System.__annotations__,
     "calibrations", "load_calibration", "check", "plant", "ecu", "evaluate", "panels",
@@ -158,7 +163,7 @@ def codec_for(system: System) -> Codec:
         message or signal).
     """
     from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.can.frames import SIL_FRAMES
+    from steer_sil.harness.can.sil import SIL_FRAMES
 
     key = f"{system.name}:{system.dbc}"
     codec = _codecs.get(key)

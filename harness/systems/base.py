@@ -3,7 +3,7 @@
 A **system** (``eps``, ``ebus``, ``tractor``, or a user's, registered by entry
 point in the group ``steer_sil.systems``; see :mod:`steer_sil.harness.systems`)
 names its CAN matrix, maps its frame dataclasses onto the matrix's signals
-(:class:`~steer_sil.harness.can.codec.FrameSpec`), builds its plant adapter and its
+(:class:`~steer_sil.harness.can.frames.FrameSpec`), builds its plant adapter and its
 ECU adapter for a scenario, declares the scenario tables it adds, its
 calibrations, evaluates its pass criteria and draws its report panels.
 
@@ -38,7 +38,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from steer_sil.harness.can.codec import Codec, Decoded, FrameSpec
+    from steer_sil.harness.can.codec import Codec, Decoded
+    from steer_sil.harness.can.frames import FrameSpec
     from steer_sil.harness.run.analysis import RunContext, RunData
     from steer_sil.harness.scenario.model import Scenario
 

@@ -49,7 +49,7 @@ alive counter / CRC (E2E, profile 2 style)
     ``E2ECRCSignal``, ``E2ECounterSignal``, or the limits' ``e2e``), each frame
     is checked by one injected callable ``check(data) -> (counter, crc_ok)``
     (:class:`E2ECheck`; built from the compiled
-    :class:`~steer_sil.harness.can.codec.MessageCodec` of the message: profile P02,
+    :class:`~steer_sil.harness.can.message.MessageCodec` of the message: profile P02,
     CRC-8/AUTOSAR over the payload bytes except the CRC byte, then the data id).
     A frame with a bad CRC (or of a length the check cannot read) is a *CRC
     failure* and its counter is not used, as an AUTOSAR receiver discards it.
@@ -104,13 +104,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, bus_load, frame_bits
-from steer_sil.harness.can.codec import (
+from steer_sil.harness.can.database import (
     COUNTER_SIGNAL_ATTRIBUTE,
     CRC_SIGNAL_ATTRIBUTE,
     DATA_ID_ATTRIBUTE,
     CodecError,
-    MessageCodec,
 )
+from steer_sil.harness.can.message import MessageCodec
 from steer_sil.harness.logs.tools import SelectionError, format_frame_id, parse_frame_id
 from steer_sil.harness.timing.limits import (
     DEFAULT_LOAD_MAX,
@@ -358,7 +358,7 @@ class TimingSpec:
 class _WithE2E:
     """A cantools message seen with the limits' E2E attributes added to its own.
 
-    :class:`~steer_sil.harness.can.codec.MessageCodec` reads the E2E parameters from
+    :class:`~steer_sil.harness.can.message.MessageCodec` reads the E2E parameters from
     ``message.dbc.attributes[...].value``; this view adds the limits' ``e2e``
     there without changing the loaded database.
     """

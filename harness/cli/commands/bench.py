@@ -31,6 +31,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.sil import SIL_FRAMES
+from steer_sil.harness.systems.eps.frames import EPS_FRAMES, MotorCmd
+from steer_sil.harness.systems.tractor.frames import TRACTOR_FRAMES, AutosteerStatus
+
 __all__ = ["add_subparser", "bench_plant", "bench_scenario", "hogs", "run"]
 
 
@@ -176,6 +181,17 @@ def _e2e(scenario: str, seconds: float, bus: str, tmp: Path, tag: str) -> float:
     return float(rate) if rate is not None else float("nan")
 
 
+def codec_samples() -> list[tuple[Codec, object]]:
+    """The frames of the codec figure: 8-byte E2E frames of the bundled matrices."""
+    return [
+        (Codec("eps", EPS_FRAMES + SIL_FRAMES), MotorCmd(
+            ids_ref_A=12.3, iqs_ref_A=-56.7, field_angle_rad=1.2345, field_speed_rad_s=-311.5,
+            enable=True)),
+        (Codec("tractor", TRACTOR_FRAMES + SIL_FRAMES), AutosteerStatus(
+            state=2, dtc=0x0102, angle_deg=-12.35, set_point_deg=10.05, input_voltage_V=-3.14)),
+    ]  # fmt: skip
+
+
 def _med(xs: list[float]) -> float:
     return statistics.median(xs) if xs else float("nan")
 
@@ -183,7 +199,8 @@ def _med(xs: list[float]) -> float:
 def _measure(args: argparse.Namespace, names: list[str], tmp: Path, tag: str) -> dict[str, Any]:
     from steer_sil.harness.can.bench import bench_codec
 
-    out: dict[str, Any] = {"codec": bench_codec(repeat=max(3, args.repeat), number=4000)}
+    out: dict[str, Any] = {"codec": bench_codec(codec_samples(), repeat=max(3, args.repeat),
+                                                number=4000)}
     for name in names:
         scen = bench_scenario(name)
         alone, loop, ecu_us, e2e = [], [], [], []

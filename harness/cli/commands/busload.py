@@ -15,7 +15,7 @@ import sys
 from typing import Any
 
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, BusLoadReport, bus_load
-from steer_sil.harness.can.codec import CodecError, load_database
+from steer_sil.harness.can.database import CodecError, load_database
 from steer_sil.harness.transport.bus import add_bus_argument
 
 __all__ = ["add_subparser", "format_report", "run"]

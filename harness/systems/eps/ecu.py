@@ -17,7 +17,7 @@ from typing import Any
 from steer_sil.ecu.calibration import EpsCalibration
 from steer_sil.ecu.controller import EpsController
 from steer_sil.harness.can.codec import Codec, Decoded
-from steer_sil.harness.can.frames import (
+from steer_sil.harness.systems.eps.frames import (
     EcuDiag,
     EcuStatus,
     InvRotor,

@@ -13,7 +13,13 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Collection, Sequence
 
-from steer_sil.harness.can.frames import InvRotor, InvStatus, MotorCmd, TasTorque, VgwVehicle
+from steer_sil.harness.systems.eps.frames import (
+    InvRotor,
+    InvStatus,
+    MotorCmd,
+    TasTorque,
+    VgwVehicle,
+)
 from steer_sil.plant import vehicle as _vehicle
 from steer_sil.plant.car import CarParams, MovingCar
 from steer_sil.plant.driver import SineReference

@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from steer_sil.harness.can.frames import EPS_FRAMES, saturating
+from steer_sil.harness.can.frames import saturating
 from steer_sil.harness.run.report import FnPanel
 from steer_sil.harness.scenario.model import Scenario, check
 from steer_sil.harness.systems.base import Criterion, EcuAdapter, Evaluation, Panel, Section
+from steer_sil.harness.systems.eps.frames import EPS_FRAMES
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

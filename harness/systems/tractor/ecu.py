@@ -15,7 +15,7 @@ from typing import Any
 from steer_sil.ecu.autosteer import AutosteerController
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
 from steer_sil.harness.can.codec import Codec, Decoded
-from steer_sil.harness.can.frames import (
+from steer_sil.harness.systems.tractor.frames import (
     AutosteerDiag,
     AutosteerStatus,
     GuidanceSetPoint,

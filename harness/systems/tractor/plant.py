@@ -16,7 +16,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection, Sequence
 
-from steer_sil.harness.can.frames import GuidanceSetPoint, TgwVehicle, ValveCmd, WasAngle
+from steer_sil.harness.systems.tractor.frames import (
+    GuidanceSetPoint,
+    TgwVehicle,
+    ValveCmd,
+    WasAngle,
+)
 from steer_sil.plant.tractor import TractorPlant, TractorTruth, WheelLoadSpec
 
 __all__ = ["TractorPlantAdapter"]
