@@ -2,7 +2,7 @@
 
 Autouse guard ``_no_leaks``: a test fails (at teardown) if it leaves behind
 
-* a bus opened with :func:`steer_sil.harness.transport.bus.open_bus` and not shut down, or a
+* a bus opened with :func:`steer_sil.harness.transport.open_bus` and not shut down, or a
   python-can ``virtual`` channel it opened and left open,
 * a thread it started that is still alive (after a bounded join),
 * a child process (``multiprocessing.active_children()`` or, on Linux, any direct
@@ -28,7 +28,8 @@ from pathlib import Path
 import can.interfaces.virtual
 import pytest
 
-from steer_sil.harness.transport import bus as transport
+from steer_sil.harness import transport
+from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
 
 #: Bounded wait for threads that are shutting down (e.g. a stopped Notifier), s.
 _THREAD_JOIN_S = 2.0
@@ -124,7 +125,7 @@ def udp_bus_spec() -> transport.BusSpec:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind(("", 0))
         port = int(sock.getsockname()[1])
-    return transport.BusSpec("udp_multicast", transport.DEFAULT_UDP_GROUP, port)
+    return transport.BusSpec("udp_multicast", DEFAULT_UDP_GROUP, port)
 
 
 def _raise_on_constant(name: str) -> None:

@@ -44,6 +44,7 @@ import pytest
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
+from steer_sil.harness.transport import capabilities
 
 #: Paces tried, largest first.
 LADDER = (1.0, 0.5, 0.2, 0.1, 0.05)
@@ -187,8 +188,9 @@ def realtime_pace(system: str, bus: str, *, background: Background | None = None
     key = (system, kind if not background_key else bus, background_key)
     if key in _CACHE:
         return _CACHE[key]
-    spec = bus if (":" in bus and kind != "virtual") else (
-        "virtual:pace-calibration" if kind == "virtual" else bus)
+    in_process = capabilities(bus).in_process
+    spec = bus if (":" in bus and not in_process) else (
+        "virtual:pace-calibration" if in_process else bus)
     trials: list[Trial] = []
     factor = 1.0
     pace: float | None = LADDER[0]

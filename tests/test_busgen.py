@@ -14,7 +14,7 @@ from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
 from steer_sil.harness.can.busload import frame_bits
 from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.commands import busload as busload_cmd
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 
 EPS_IDS = {0x090, 0x098, 0x0A0, 0x0A8, 0x0B0, 0x0C0, 0x7F0, 0x7F1, 0x7F2, 0x7F3}
 EPS_SYSTEM = {0x090, 0x098, 0x0A0, 0x0A8, 0x0B0, 0x0C0}

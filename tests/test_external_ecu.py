@@ -24,7 +24,7 @@ from steer_sil.harness.can.sil import SIL_FRAMES
 from steer_sil.harness.nodes import lockstep
 from steer_sil.harness.nodes.plant import COMMAND_TIMEOUT_CYCLES
 from steer_sil.harness.scenario.model import load_scenario, to_toml
-from steer_sil.harness.transport.bus import BusSpec
+from steer_sil.harness.transport import BusSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 ECU_SCRIPT = ROOT / "examples" / "external_ecu" / "ecu.py"

@@ -39,7 +39,9 @@ from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.nodes.lockstep import NO_TICK, TICK_ANSWER, frame_key
 from steer_sil.harness.systems.eps.frames import InvRotor, InvStatus, TasTorque, VgwVehicle
 from steer_sil.harness.systems.tractor.frames import GuidanceSetPoint, TgwVehicle, WasAngle
-from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, Waiter, open_bus, send_frames
+from steer_sil.harness.transport import open_bus
+from steer_sil.harness.transport.io import Waiter, send_frames
+from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
 
 pytestmark = [pytest.mark.slow, pytest.mark.multiprocess]
 

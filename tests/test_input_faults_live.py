@@ -42,7 +42,9 @@ from steer_sil.harness.cli.main import main
 from steer_sil.harness.faults.inject import CHECK_OF_KIND, diagnosis_of
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
-from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, open_bus, recv_ready, send_frames
+from steer_sil.harness.transport import open_bus
+from steer_sil.harness.transport.io import recv_ready, send_frames
+from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
 
 pytestmark = pytest.mark.multiprocess
 

@@ -16,7 +16,7 @@ from steer_sil.harness.timing.pacing import (
     measure_baseline,
     measure_plant,
 )
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 
 
 class FakeClock:

@@ -10,7 +10,7 @@ import can
 from steer_sil.harness import systems
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.nodes.recorder import Recorder
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 
 FOREIGN = 0x6A5  # no id of the eps DBC
 

@@ -23,7 +23,7 @@ from steer_sil.harness.nodes.plant import plant_outputs
 from steer_sil.harness.nodes.recorder import Recorder
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.logs.tools import FrameSelection, build_selection
 from steer_sil.harness.replay.player import Replayer, ReplayOptions, unplayable
-from steer_sil.harness.transport.bus import BusSpec, open_bus
+from steer_sil.harness.transport import BusSpec, open_bus
 
 DATA = Path(__file__).parent / "data"
 ASC = DATA / "python-can_logfile.asc"
@@ -537,7 +537,7 @@ def test_cli_unreadable_logs_are_one_line_exit_2(
 
 RECEIVER = r"""
 import sys
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 count = 0
 with open_bus(sys.argv[1]) as bus:
     print("READY", flush=True)

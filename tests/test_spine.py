@@ -19,7 +19,7 @@ from steer_sil.harness.cli.commands.run import ProgressLine
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import RunOutDirError, prepare_out_dir, run_scenario
-from steer_sil.harness.transport.bus import BusSpec, BusUnavailableError, check_bus
+from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus
 
 SCENARIO = """
 [scenario]
@@ -143,9 +143,9 @@ def test_lockstep_identical_with_two_hogs(tmp_path: Path, reference: Path) -> No
 
 
 def test_socketcan_without_kernel_support_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
-    from steer_sil.harness.transport import bus as transport
+    from steer_sil.harness.transport import socketcan
 
-    monkeypatch.setattr(transport, "_socketcan_usable", lambda: False)
+    monkeypatch.setattr(socketcan, "_socketcan_usable", lambda: False)
     with pytest.raises(BusUnavailableError) as e:
         check_bus(BusSpec("socketcan", "vcan0"))
     msg = str(e.value)
@@ -154,9 +154,9 @@ def test_socketcan_without_kernel_support_is_one_line(monkeypatch: pytest.Monkey
 
 def test_socketcan_interface_missing_or_down(tmp_path: Path,
                                              monkeypatch: pytest.MonkeyPatch) -> None:
-    from steer_sil.harness.transport import bus as transport
+    from steer_sil.harness.transport import socketcan
 
-    monkeypatch.setattr(transport, "_socketcan_usable", lambda: True)
+    monkeypatch.setattr(socketcan, "_socketcan_usable", lambda: True)
     with pytest.raises(BusUnavailableError, match=r"no network interface 'vcan7'.*"
                        r"ip link add dev vcan7 type vcan"):
         check_bus(BusSpec("socketcan", "vcan7"), sysfs_net=tmp_path)
@@ -174,7 +174,7 @@ def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]
 
 def test_cli_socketcan_on_this_kernel_exit_2(tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
-    from steer_sil.harness.transport.bus import _socketcan_usable
+    from steer_sil.harness.transport.socketcan import _socketcan_usable
 
     if _socketcan_usable():  # a kernel with CAN: the interface is what is missing
         expected = "no network interface"

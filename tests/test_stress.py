@@ -53,7 +53,8 @@ from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
 from steer_sil.harness.timing.pacing import choose_pace, measure_baseline, measure_plant
-from steer_sil.harness.transport.bus import DEFAULT_UDP_GROUP, open_bus
+from steer_sil.harness.transport import open_bus
+from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
 
 pytestmark = pytest.mark.multiprocess
 
@@ -97,7 +98,7 @@ CLONE = """\
 import signal, sys, time
 from steer_sil.harness import systems
 from steer_sil.harness.systems.eps.frames import TasTorque
-from steer_sil.harness.transport.bus import open_bus
+from steer_sil.harness.transport import open_bus
 
 codec = systems.codec_for(systems.get("eps"))
 modulus = codec.counter_modulus("TAS_Torque")

@@ -9,16 +9,16 @@ from pathlib import Path
 import can
 import pytest
 
-from steer_sil.harness.transport import bus as transport
-from steer_sil.harness.transport.bus import (
+from steer_sil.harness import transport
+from steer_sil.harness.transport import (
     BusSpec,
     BusSpecError,
     add_bus_argument,
-    multicast_hop_limit,
     open_bus,
     parse_bus_spec,
-    receive_buffer_bytes,
+    socketcan,
 )
+from steer_sil.harness.transport.udp_multicast import multicast_hop_limit, receive_buffer_bytes
 
 FORMS = (
     "accepted forms: socketcan:<interface>, udp_multicast[:<group>[:<port>]], "
@@ -113,12 +113,12 @@ def test_ipv4_hop_limit_message_is_one_line() -> None:
 def test_default_without_vcan_is_udp_multicast(
     spec: str | None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(transport, "detect_vcan", lambda: None)
+    monkeypatch.setattr(socketcan, "detect_vcan", lambda: None)
     assert parse_bus_spec(spec) == UDP_DEFAULT
 
 
 def test_default_with_vcan_is_socketcan(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(transport, "detect_vcan", lambda: "vcan0")
+    monkeypatch.setattr(socketcan, "detect_vcan", lambda: "vcan0")
     assert parse_bus_spec("auto") == BusSpec("socketcan", "vcan0")
 
 
@@ -135,27 +135,27 @@ def _fake_netdev(root: Path, name: str, if_type: int, flags: int, virtual: bool)
 def test_detect_vcan_picks_up_virtual_can_only(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(transport, "_socketcan_usable", lambda: True)
+    monkeypatch.setattr(socketcan, "_socketcan_usable", lambda: True)
     _fake_netdev(tmp_path, "lo", 772, 0x9, virtual=True)
     _fake_netdev(tmp_path, "can0", 280, 0x41, virtual=False)  # real controller: never
     _fake_netdev(tmp_path, "vcan0", 280, 0x0, virtual=True)  # down
     net = tmp_path / "class" / "net"
-    assert transport.detect_vcan(net) is None
+    assert socketcan.detect_vcan(net) is None
     _fake_netdev(tmp_path, "vcan1", 280, 0xC1, virtual=True)  # up
-    assert transport.detect_vcan(net) == "vcan1"
-    monkeypatch.setattr(transport, "_socketcan_usable", lambda: False)
-    assert transport.detect_vcan(net) is None
+    assert socketcan.detect_vcan(net) == "vcan1"
+    monkeypatch.setattr(socketcan, "_socketcan_usable", lambda: False)
+    assert socketcan.detect_vcan(net) is None
 
 
 def test_detect_vcan_on_missing_sysfs(tmp_path: Path) -> None:
-    assert transport.detect_vcan(tmp_path / "nope") is None
+    assert socketcan.detect_vcan(tmp_path / "nope") is None
 
 
 # --------------------------------------------------------------------------- --bus
 
 
 def test_add_bus_argument_parses_to_bus_spec(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(transport, "detect_vcan", lambda: None)
+    monkeypatch.setattr(socketcan, "detect_vcan", lambda: None)
     parser = argparse.ArgumentParser()
     add_bus_argument(parser)
     assert parser.parse_args(["--bus", "virtual:x"]).bus == BusSpec("virtual", "x")

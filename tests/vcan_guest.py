@@ -10,7 +10,7 @@ to the host, which is many times faster than the emulated VM.
 Checks (``phases`` in the parameters):
 
 ``round_trip``
-    1000 frames through :func:`~steer_sil.harness.transport.bus.open_bus` on vcan0.
+    1000 frames through :func:`~steer_sil.harness.transport.open_bus` on vcan0.
 ``pace``
     Per realtime scenario: the pace ladder (:mod:`steer_sil.harness.timing.pacing`);
     at each pace the trivial sender at the scaled rate of the DBC's fastest
@@ -131,7 +131,7 @@ class Candump:
 def round_trip(g: Guest) -> None:
     import can
 
-    from steer_sil.harness.transport.bus import open_bus, parse_bus_spec
+    from steer_sil.harness.transport import open_bus, parse_bus_spec
 
     n = int(g.p.get("round_trip_frames", 1000))
     with open_bus("socketcan:vcan0") as tx, open_bus("socketcan:vcan0") as rx:
@@ -158,7 +158,7 @@ def choose(g: Guest, scenario: str) -> float | None:
         measure_baseline,
         measure_plant,
     )
-    from steer_sil.harness.transport.bus import open_bus
+    from steer_sil.harness.transport import open_bus
 
     scen = load_scenario(scenario)
     codec = systems.codec_for(systems.get(scen.system))

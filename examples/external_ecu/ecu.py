@@ -33,7 +33,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import can
 import cantools
@@ -417,18 +417,35 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         k += 1 + max(0, late - 1)  # skipped cycles keep the grid
 
 
+def _udp_multicast(spec: str, rest: str) -> can.BusABC:
+    group, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit():
+        raise SystemExit(f"error: --bus {spec!r}: expected udp_multicast:<group>:<port>")
+    return can.Bus(interface="udp_multicast", channel=group, port=int(port), hop_limit=0)
+
+
+def _socketcan(spec: str, rest: str) -> can.BusABC:
+    if not rest:
+        _unknown(spec)
+    return can.Bus(interface="socketcan", channel=rest)
+
+
+def _unknown(spec: str) -> NoReturn:
+    raise SystemExit(f"error: --bus {spec!r}: expected udp_multicast:<group>:<port> or "
+                     "socketcan:<interface>")
+
+
+BUSES = {"udp_multicast": _udp_multicast, "socketcan": _socketcan}
+"""The buses this ECU opens, by the spec's first part (python-can interface names)."""
+
+
 def open_bus(spec: str) -> can.BusABC:
     """``udp_multicast:<group>:<port>`` (host-local: hop limit 0) or ``socketcan:<if>``."""
     kind, _, rest = spec.partition(":")
-    if kind == "udp_multicast":
-        group, sep, port = rest.rpartition(":")
-        if not sep or not port.isdigit():
-            raise SystemExit(f"error: --bus {spec!r}: expected udp_multicast:<group>:<port>")
-        return can.Bus(interface="udp_multicast", channel=group, port=int(port), hop_limit=0)
-    if kind == "socketcan" and rest:
-        return can.Bus(interface="socketcan", channel=rest)
-    raise SystemExit(f"error: --bus {spec!r}: expected udp_multicast:<group>:<port> or "
-                     "socketcan:<interface>")
+    opener = BUSES.get(kind)
+    if opener is None:
+        _unknown(spec)
+    return opener(spec, rest)
 
 
 def main(argv: list[str] | None = None) -> int:

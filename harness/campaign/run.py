@@ -78,6 +78,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, build_table, load_scenario
+from steer_sil.harness.transport import TransportError, parse_bus_spec, shared_medium, variant_spec
 
 __all__ = [
     "DIST_KINDS",
@@ -534,8 +535,6 @@ def campaign_from_dict(
     CampaignError
         One line naming the source, the key and what was expected.
     """
-    from steer_sil.harness.transport.bus import TransportError, parse_bus_spec
-
     src = source
     for key in data:
         if key not in _TOP_TABLES:
@@ -808,13 +807,8 @@ def _one_line(e: BaseException) -> str:
 
 
 def _run_bus(bus: str, vid: str) -> str:
-    """The variant's bus: its own channel on ``virtual`` (parallel runs in one process)."""
-    from steer_sil.harness.transport.bus import parse_bus_spec
-
-    spec = parse_bus_spec(bus)
-    if spec.interface == "virtual":
-        return f"virtual:{spec.channel}-{vid}"
-    return bus
+    """The variant's bus: a channel of its own where runs share this process (``virtual``)."""
+    return variant_spec(bus, vid)
 
 
 def execute_task(task: VariantTask, handle_signals: bool = False) -> VariantResult:
@@ -1646,17 +1640,12 @@ def _read_manifest(out_dir: Path, spec: CampaignSpec) -> dict[str, Any] | None:
 
 
 def _check_parallel_bus(bus: str, parallel: bool) -> None:
-    from steer_sil.harness.transport.bus import DEFAULT_UDP_PORT, TransportError, parse_bus_spec
 
     try:
         spec = parse_bus_spec(bus)
     except TransportError as e:
         raise CampaignError(f"--bus: {e}") from None
-    if spec.interface == "virtual":
-        return
-    shared = spec.interface == "socketcan" or (
-        spec.interface == "udp_multicast" and spec.port != DEFAULT_UDP_PORT)
-    if shared and parallel:
+    if shared_medium(spec) and parallel:
         raise CampaignError(f"bus {spec} is shared by every run: parallel variants would hear "
                             "each other; expected virtual or udp_multicast (a private port per "
                             "run), or --jobs 1")

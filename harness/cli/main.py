@@ -53,7 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from steer_sil.harness.run.launcher import RunError
     from steer_sil.harness.scenario.model import ScenarioError
     from steer_sil.harness.systems import SystemNotFoundError
-    from steer_sil.harness.transport.bus import TransportError
+    from steer_sil.harness.transport import TransportError
 
     usage_errors = (ScenarioError, TransportError, CalibrationError, ConfigError,
                     FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError)

@@ -4,7 +4,7 @@ A fault (:class:`~steer_sil.harness.scenario.model.FaultSpec`) acts where a real
 would: in the transmit path of the node that sends the frame (a wrong CRC, a
 frozen counter, a stuck sensor value, a lost or late frame, a babbling sender,
 a node that falls silent), never inside the receiver. :class:`FaultInjector`
-is a :class:`~steer_sil.harness.transport.bus.SendPath` that wraps a node's
+is a :class:`~steer_sil.harness.transport.sendpath.SendPath` that wraps a node's
 transmit path (the plant's for the frames of its sensor nodes, the ECU's for
 its own frames); the frame edits are those of ``steer-sil log mutate``
 (:func:`steer_sil.harness.logs.tools._mutate_frame`, E2E re-signing included), so
@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from steer_sil.harness.scenario.model import SIGNAL_KINDS, FaultSpec, Scenario, ScenarioError
-from steer_sil.harness.transport.bus import SendPath
+from steer_sil.harness.transport.sendpath import SendPath
 
 if TYPE_CHECKING:
     from steer_sil.harness.can.codec import Codec
@@ -416,7 +416,7 @@ class FaultInjector:
         Lockstep: segments and answers carry a closing marker whose count is
         rewritten; realtime: frames go out on the node's clock.
     inner : SendPath
-        Where the frames go (a :class:`~steer_sil.harness.transport.bus.TransportFaults`
+        Where the frames go (a :class:`~steer_sil.harness.transport.sendpath.TransportFaults`
         or straight onto the bus).
 
     Attributes

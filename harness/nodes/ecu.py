@@ -69,7 +69,8 @@ from steer_sil.harness.nodes.lockstep import (
 from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuAdapter, System
-from steer_sil.harness.transport.bus import SendPath, TransportFaults, Waiter, recv_ready
+from steer_sil.harness.transport.io import Waiter, recv_ready
+from steer_sil.harness.transport.sendpath import SendPath, TransportFaults
 
 __all__ = [
     "EcuConfigError",
@@ -376,7 +377,7 @@ class EcuNode:
         Realtime: simulated seconds per wall second.
     faults : SendPath, optional
         The transmit path (default: straight onto the bus); e.g. a
-        :class:`~steer_sil.harness.transport.bus.TransportFaults` test hook. The
+        :class:`~steer_sil.harness.transport.sendpath.TransportFaults` test hook. The
         scenario's ``[[faults]]`` on the ECU's frames are injected in front of it.
     incarnation : int
         0 for the ECU a run starts with, 1 for one started again after the

@@ -73,7 +73,8 @@ from steer_sil.harness.systems.base import (
     PlantAdapter,
     System,
 )
-from steer_sil.harness.transport.bus import SendPath, TransportFaults, Waiter, recv_ready
+from steer_sil.harness.transport.io import Waiter, recv_ready
+from steer_sil.harness.transport.sendpath import SendPath, TransportFaults
 
 __all__ = ["PlantCore", "PlantNode", "PlantResult", "Progress"]
 
@@ -441,7 +442,7 @@ class PlantNode:
         Called about every 0.5 s of wall time with the progress figures.
     faults : SendPath, optional
         The transmit path (default: straight onto the bus); e.g. a
-        :class:`~steer_sil.harness.transport.bus.TransportFaults` test hook. The
+        :class:`~steer_sil.harness.transport.sendpath.TransportFaults` test hook. The
         scenario's ``[[faults]]`` on the plant's frames are injected in front of
         it (:class:`~steer_sil.harness.faults.inject.FaultInjector`).
     peer_alive : callable, optional

@@ -55,7 +55,8 @@ from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilTick
 from steer_sil.harness.nodes.lockstep import Segment, frame_key
 from steer_sil.harness.nodes.node import Mode, StopFlag
-from steer_sil.harness.transport.bus import recv_ready
+from steer_sil.harness.transport import BusSpec, log_channel
+from steer_sil.harness.transport.io import recv_ready
 
 __all__ = ["LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
 
@@ -449,9 +450,9 @@ class _Held:
         return len(self.segment) >= self.count
 
 
-def channel_name(bus: can.BusABC, interface: str, channel: str) -> str:
-    """The channel to write: the SocketCAN interface, else :data:`LOGICAL_CHANNEL`."""
-    return channel if interface == "socketcan" else LOGICAL_CHANNEL
+def channel_name(spec: BusSpec) -> str:
+    """The channel to write: the bus's own (a SocketCAN interface), else :data:`LOGICAL_CHANNEL`."""
+    return log_channel(spec) or LOGICAL_CHANNEL
 
 
 __all__ += ["channel_name"]

@@ -323,7 +323,7 @@ class Replayer:
     Examples
     --------
     >>> import tempfile
-    >>> from steer_sil.harness.transport.bus import open_bus
+    >>> from steer_sil.harness.transport import open_bus
     >>> with tempfile.TemporaryDirectory() as d:
     ...     path = Path(d) / "a.log"
     ...     with can.Logger(path) as w:

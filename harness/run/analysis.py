@@ -36,6 +36,7 @@ from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import Criterion, System
+from steer_sil.harness.transport import TransportError, capabilities
 
 __all__ = ["RunContext", "RunData", "analyse", "decode_log", "load_truth"]
 
@@ -340,18 +341,12 @@ def timestamp_source(bus: str) -> dict[str, str]:
     >>> timestamp_source("socketcan:vcan0")["source"]
     'kernel'
     """
-    kind = bus.partition(":")[0]
-    if kind == "socketcan":
-        return {"source": "kernel", "detail": "SO_TIMESTAMPNS receive time stamps of the "
-                "recorder's SocketCAN socket (software stamps taken by the kernel at receive; "
-                "python-can asks for no hardware stamps)"}
-    if kind == "udp_multicast":
-        return {"source": "kernel", "detail": "SO_TIMESTAMPNS receive time stamps of the "
-                "recorder's UDP socket (taken by the kernel at receive)"}
-    if kind == "virtual":
-        return {"source": "sender", "detail": "python-can's virtual bus stamps a frame with "
-                "time.time() when it is sent"}
-    return {"source": "unknown", "detail": f"bus {bus!r}"}
+    try:
+        caps = capabilities(bus)
+    except TransportError:
+        return {"source": "unknown", "detail": f"bus {bus!r}"}
+    return {"source": "kernel" if caps.kernel_timestamps else "sender",
+            "detail": caps.timestamps}
 
 
 def _latency_parts(result: Any, pace: float) -> list[dict[str, Any]]:

@@ -65,15 +65,17 @@ from steer_sil.harness.nodes.node import (
 )
 from steer_sil.harness.run.analysis import RunData
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario, to_toml
-from steer_sil.harness.transport.bus import (
-    DEFAULT_UDP_PORT,
+from steer_sil.harness.transport import (
     BusSpec,
-    TransportFaults,
+    TransportError,
+    capabilities,
     check_bus,
     open_bus,
     parse_bus_spec,
-    recv_ready,
+    private_spec,
 )
+from steer_sil.harness.transport.io import recv_ready
+from steer_sil.harness.transport.sendpath import TransportFaults
 
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
@@ -290,7 +292,7 @@ def node_main(
             kill = recorder_kill(scen) if scen is not None else None
             node = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S,
                             codec=codec, plant_ids=plant_ids,
-                            channel=channel_name(b, spec.interface, spec.channel),
+                            channel=channel_name(spec),
                             stop_on_control=stop_on_control,
                             kill_at_s=kill.start_s if kill is not None else None, pace=pace,
                             also=also_logs)
@@ -667,6 +669,14 @@ def _strict(obj: Any) -> Any:
     return obj
 
 
+def _in_process(bus: str) -> bool:
+    """Whether the run's nodes were threads of one process (its bus's transport says so)."""
+    try:
+        return capabilities(bus).in_process
+    except TransportError:
+        return False
+
+
 def build_summary(
     run_dir: Path,
     scen: Scenario,
@@ -721,7 +731,8 @@ def build_summary(
             reason += f"; {end}"
     codes = dict(codes or {})
     ecu_rc = codes.get("ecu")
-    if ecu_rc is not None and ecu_rc < 0 and not bus.startswith("virtual"):
+    threads = _in_process(bus)
+    if ecu_rc is not None and ecu_rc < 0 and not threads:
         with contextlib.suppress(ValueError):
             reason += f"; ECU process ended by signal {-ecu_rc} ({signal.Signals(-ecu_rc).name})"
     summary: dict[str, Any] = {
@@ -736,7 +747,7 @@ def build_summary(
         "reason": reason,
         "launcher_wall_time_s": launcher_wall_s,
         **{k: v for k, v in part.items() if k != "nodes"},
-        "processes": {"kind": "threads" if bus.startswith("virtual") else "processes",
+        "processes": {"kind": "threads" if threads else "processes",
                       "exit_status": codes},
         "nodes": part["nodes"],
         "scenario_definition": scen.to_dict(),
@@ -836,8 +847,9 @@ def run_scenario(
     _check_work_factor()
     spec = parse_bus_spec(bus)
     private = False
-    if spec.interface == "udp_multicast" and spec.port == DEFAULT_UDP_PORT and not shared_port:
-        spec = dataclasses.replace(spec, port=_free_udp_port())
+    own = None if shared_port else private_spec(spec, _free_udp_port())
+    if own is not None:  # a channel of this run alone: concurrent runs never hear each other
+        spec = own
         private = True
     if not (math.isfinite(pace) and pace > 0.0):
         raise ScenarioError(f"pace must be a finite value > 0, got {pace!r}")
@@ -859,7 +871,7 @@ def run_scenario(
 
         system = systems.get(scen.system)
         make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
-        if spec.interface != "virtual":
+        if not capabilities(spec).in_process:
             from steer_sil.harness.nodes.ecu import ecu_class_spec
 
             ecu_class_spec(ecu_class)  # the ECU process must be able to import it
@@ -886,7 +898,7 @@ def run_scenario(
             old[sig] = signal.signal(sig, handler)
     t0 = time.perf_counter()
     try:
-        if spec.interface == "virtual":
+        if capabilities(spec).in_process:
             codes = _run_threads(launch, scen, interrupted, progress)
         else:
             codes = _run_processes(launch, scen_file, interrupted, progress)

@@ -43,7 +43,7 @@ import numpy as np
 
 from steer_sil.harness.nodes.clock import RealtimeScheduler, spin_for, try_realtime_priority
 from steer_sil.harness.timing.analyse import TOLERANCE_S
-from steer_sil.harness.transport.bus import recv_ready
+from steer_sil.harness.transport.io import recv_ready
 
 __all__ = [
     "BASELINE_ID",

@@ -13,7 +13,7 @@ from steer_sil.harness.cli.commands.run import (
     add_rt_priority_argument,
 )
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.transport.bus import add_bus_argument
+from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["add_node_subparser"]
 

@@ -16,7 +16,7 @@ from typing import Any
 
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, BusLoadReport, bus_load
 from steer_sil.harness.can.database import CodecError, load_database
-from steer_sil.harness.transport.bus import add_bus_argument
+from steer_sil.harness.transport import add_bus_argument, open_bus
 
 __all__ = ["add_subparser", "format_report", "run"]
 
@@ -123,7 +123,6 @@ def generate(args: argparse.Namespace) -> int:
 
     from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.transport.bus import open_bus
 
     pct = args.generate
     if not (math.isfinite(pct) and 0.0 < pct <= 100.0):

@@ -7,7 +7,14 @@ from pathlib import Path
 from typing import Any
 
 from steer_sil.harness.nodes.clock import SPIN_NORMAL_S
-from steer_sil.harness.transport.bus import add_bus_argument
+from steer_sil.harness.transport import (
+    BusSpecError,
+    TransportError,
+    add_bus_argument,
+    is_bus_spec,
+    open_bus,
+    parse_bus_spec,
+)
 
 __all__ = ["add_subparser", "parse_channel_map", "run"]
 
@@ -109,7 +116,6 @@ def parse_channel_map(items: list[str]) -> dict[str, Any]:
         A pair without ``=``, an empty side, a channel mapped twice, a bad target.
     """
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.transport.bus import BusSpecError, parse_bus_spec
 
     out: dict[str, Any] = {}
     for item in items:
@@ -119,9 +125,7 @@ def parse_channel_map(items: list[str]) -> dict[str, Any]:
             raise ConfigError(f"expected --channel-map REC=TARGET (e.g. can0=vcan0), got {item!r}")
         if rec in out:
             raise ConfigError(f"recorded channel {rec!r} is mapped twice in --channel-map")
-        kind = target.partition(":")[0]
-        spec_text = target if kind in ("socketcan", "udp_multicast", "virtual", "auto") \
-            else f"socketcan:{target}"
+        spec_text = target if is_bus_spec(target) else f"socketcan:{target}"
         try:
             out[rec] = parse_bus_spec(spec_text)
         except BusSpecError as e:
@@ -136,7 +140,6 @@ def run(args: argparse.Namespace) -> int:
     from steer_sil.harness.cli.main import ConfigError
     from steer_sil.harness.logs.tools import LogFormatError, write_strict_json
     from steer_sil.harness.replay.player import Replayer, ReplayOptions
-    from steer_sil.harness.transport.bus import TransportError, open_bus
 
     selection = selection_from_args(args)
     _check_range("--rate", args.rate, 0.0, strict=True)

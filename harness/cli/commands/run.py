@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.transport.bus import add_bus_argument
+from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["ProgressLine", "add_subparser", "run"]
 
