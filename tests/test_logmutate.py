@@ -13,14 +13,14 @@ import pytest
 
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.logs.tools import (
+from steer_sil.harness.faults.mutate import (
     FaultSpec,
     FaultSpecError,
     load_faults,
     mutate_log,
     parse_fault,
-    read_log,
 )
+from steer_sil.harness.logs.read import read_log
 
 SECONDS = 7.0
 

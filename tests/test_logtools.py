@@ -11,16 +11,10 @@ import can
 import pytest
 
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.logs.tools import (
-    FrameSelection,
-    LogFormatError,
-    ReadStats,
-    build_selection,
-    convert_log,
-    cut_log,
-    log_info,
-    read_log,
-)
+from steer_sil.harness.logs.copy import convert_log, cut_log
+from steer_sil.harness.logs.info import log_info
+from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.select import FrameSelection, build_selection
 
 DATA = Path(__file__).parent / "data"
 ASC = DATA / "python-can_logfile.asc"
@@ -258,8 +252,10 @@ def test_convert_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 def test_doctests() -> None:
     import doctest
 
-    from steer_sil.harness.logs import tools as logtools
+    from steer_sil.harness.faults import mutate
+    from steer_sil.harness.logs import ids
     from steer_sil.harness.replay import player as replay
 
-    assert doctest.testmod(logtools).failed == 0
+    assert doctest.testmod(ids).failed == 0
+    assert doctest.testmod(mutate).failed == 0
     assert doctest.testmod(replay).failed == 0

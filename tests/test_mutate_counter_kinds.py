@@ -9,7 +9,8 @@ import pytest
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 from steer_sil.harness.can.matrix import Matrix
-from steer_sil.harness.logs.tools import FaultSpecError, mutate_log, parse_fault, read_log
+from steer_sil.harness.faults.mutate import FaultSpecError, mutate_log, parse_fault
+from steer_sil.harness.logs.read import read_log
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from cantools.autosar import apply_profile2_crc
 
 from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.logs.tools import FrameSelection, build_selection
+from steer_sil.harness.logs.select import FrameSelection, build_selection
 from steer_sil.harness.replay.player import Replayer, ReplayOptions, unplayable
 from steer_sil.harness.transport import BusSpec, open_bus
 

@@ -16,7 +16,7 @@ from pace import realtime_pace
 
 from steer_sil.harness import systems
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.logs.tools import mutate_log, parse_fault
+from steer_sil.harness.faults.mutate import mutate_log, parse_fault
 from steer_sil.harness.nodes.lockstep import TICK_ANSWER
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.replay.compare import Tolerances
@@ -213,7 +213,7 @@ def test_candump_of_a_lockstep_run_with_repeats(runs: dict[str, Path], tmp_path:
 
 @pytest.mark.parametrize("suffix", [".asc", ".blf", ".csv"])
 def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -> None:
-    from steer_sil.harness.logs.tools import convert_log
+    from steer_sil.harness.logs.copy import convert_log
 
     log = tmp_path / f"bus{suffix}"
     convert_log(runs["tractor"] / "bus.log", log)

@@ -12,7 +12,7 @@ from hoststall import Witnesses
 from pace import realtime_pace
 
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.logs.tools import mutate_log, parse_fault
+from steer_sil.harness.faults.mutate import mutate_log, parse_fault
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.replay.compare import Tolerances, load_tolerances
 from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict

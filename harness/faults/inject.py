@@ -7,7 +7,7 @@ a node that falls silent), never inside the receiver. :class:`FaultInjector`
 is a :class:`~steer_sil.harness.transport.sendpath.SendPath` that wraps a node's
 transmit path (the plant's for the frames of its sensor nodes, the ECU's for
 its own frames); the frame edits are those of ``steer-sil log mutate``
-(:func:`steer_sil.harness.logs.tools._mutate_frame`, E2E re-signing included), so
+(:func:`steer_sil.harness.faults.mutate._mutate_frame`, E2E re-signing included), so
 a faulty log and a faulty run disturb frames the same way.
 
 Lockstep (simulated time, deterministic): the injector sees each segment the
@@ -280,7 +280,7 @@ def check_faults(scen: Scenario, system: System) -> None:
         system without a :class:`Diagnosis`.
     """
     from steer_sil.harness import systems
-    from steer_sil.harness.logs.tools import FaultSpecError, _compile_faults
+    from steer_sil.harness.faults.mutate import FaultSpecError, _compile_faults
 
     codec = systems.codec_for(system)
     diag = diagnosis_of(system, scen)
@@ -334,7 +334,7 @@ def check_faults(scen: Scenario, system: System) -> None:
 
 def _as_mutation(f: FaultSpec) -> Any:
     """The ``log mutate`` fault of a frame-editing scenario fault (times: run time)."""
-    from steer_sil.harness.logs.tools import FaultSpec as Mutation
+    from steer_sil.harness.faults.mutate import FaultSpec as Mutation
 
     extra: dict[str, Any] = {}
     if f.kind == "delay":
@@ -374,7 +374,7 @@ class _Fault:
     index: int
     spec: FaultSpec
     ids: frozenset[int]
-    compiled: Any = None  # logtools._Compiled for the frame edits
+    compiled: Any = None  # mutate._Compiled for the frame edits
     applied: int = 0
     first_t: float | None = None
     last_t: float | None = None
@@ -427,8 +427,8 @@ class FaultInjector:
 
     def __init__(self, role: str, scenario: Scenario, system: System, codec: Codec, *,
                  lockstep: bool, inner: SendPath) -> None:
-        from steer_sil.harness.logs.tools import FAULT_KINDS as MUTATION_ORDER
-        from steer_sil.harness.logs.tools import _compile_faults
+        from steer_sil.harness.faults.mutate import FAULT_KINDS as MUTATION_ORDER
+        from steer_sil.harness.faults.mutate import _compile_faults
 
         self.inner = inner
         self.codec = codec
@@ -492,7 +492,7 @@ class FaultInjector:
     def _edit(self, msgs: Sequence[can.Message], t: float) -> tuple[list[can.Message],
                                                                     list[can.Message]]:
         """The frames on the bus at ``t`` and the frames a loss leaves out (the first time)."""
-        from steer_sil.harness.logs.tools import _mutate_frame
+        from steer_sil.harness.faults.mutate import _mutate_frame
 
         out: list[can.Message] = []
         lost: list[can.Message] = []

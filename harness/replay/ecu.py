@@ -54,7 +54,7 @@ envelope of the passes, widened by the tolerance.
 
 Inputs from other tools
 -----------------------
-Any log :func:`~steer_sil.harness.logs.tools.read_log` reads: a ``candump -l`` of a
+Any log :func:`~steer_sil.harness.logs.read.read_log` reads: a ``candump -l`` of a
 lockstep run (epoch time stamps, arrival order, repeats: cut by the SIL frames) or
 of a realtime run (no SIL frames but the final stop) is handled like the
 recorder's ``bus.log``.
@@ -72,7 +72,7 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.logs.tools import write_strict_json
+from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.nodes.ecu import EcuCore, load_ecu_class, make_ecu
 from steer_sil.harness.nodes.lockstep import TICK_ANSWER
 from steer_sil.harness.nodes.node import Mode

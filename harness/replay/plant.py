@@ -47,7 +47,7 @@ from typing import Any
 import can
 import numpy as np
 
-from steer_sil.harness.logs.tools import write_strict_json
+from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.nodes.plant import RX_COAST, RX_FRAMES_COLUMN, PlantCore
 from steer_sil.harness.replay.compare import (

@@ -5,7 +5,7 @@ What this adds to ``python -m can.player``
 python-can's player iterates :class:`can.LogReader` through :class:`can.MessageSync`
 (deadline ``t_start + (ts_i - ts_0)``, then ``time.sleep``) and sends every frame to
 one bus. steer-sil reads logs the same way (any :func:`can.LogReader` format, through
-:func:`~steer_sil.harness.logs.tools.read_log`, which also survives malformed lines)
+:func:`~steer_sil.harness.logs.read.read_log`, which also survives malformed lines)
 and adds:
 
 * **An absolute schedule with measured lateness.** Frame *i* of pass *p* is due at
@@ -51,7 +51,8 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness.logs.tools import FrameSelection, LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.select import FrameSelection
 from steer_sil.harness.nodes.clock import SPIN_NORMAL_S
 
 __all__ = [

@@ -2,7 +2,7 @@
 
 :func:`load_recording` takes a run folder (``scenario.toml``, ``bus.log``,
 ``retransmissions.log``, ``plant.json``, ``plant_truth.csv``) or a bare log (any
-format :func:`~steer_sil.harness.logs.tools.read_log` reads; the scenario must then
+format :func:`~steer_sil.harness.logs.read.read_log` reads; the scenario must then
 be given, for the system and the calibration). The time mode comes from the log
 itself: ``SIL_Tick`` frames make it a lockstep recording, a log without them a
 realtime one (``plant.json``'s mode is only cross-checked).
@@ -43,7 +43,7 @@ import numpy.typing as npt
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilTick
-from steer_sil.harness.logs.tools import ReadStats, read_log
+from steer_sil.harness.logs.read import ReadStats, read_log
 from steer_sil.harness.nodes.lockstep import frame_key
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.analysis import load_truth, read_json

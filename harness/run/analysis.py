@@ -402,7 +402,7 @@ def measure_bus_latency(
     and its command message, measured on the run's bus log over the plant's
     run window (the recorder's receive stamps, see :func:`timestamp_source`).
     """
-    from steer_sil.harness.logs.tools import read_log
+    from steer_sil.harness.logs.read import read_log
     from steer_sil.harness.timing.analyse import analyse as analyse_timing
     from steer_sil.harness.timing.analyse import build_spec
     from steer_sil.harness.timing.limits import LatencyLimits, TimingLimits
@@ -445,7 +445,7 @@ def judge_bus_timing(
     frames carry simulated time, so there is nothing to judge: the part says so
     and no criterion is added.
     """
-    from steer_sil.harness.logs.tools import read_log
+    from steer_sil.harness.logs.read import read_log
     from steer_sil.harness.timing.analyse import analyse as analyse_timing
     from steer_sil.harness.timing.analyse import build_spec
     from steer_sil.harness.timing.limits import LatencyLimits, limits_from_dict

@@ -111,7 +111,7 @@ from steer_sil.harness.can.database import (
     CodecError,
 )
 from steer_sil.harness.can.message import MessageCodec
-from steer_sil.harness.logs.tools import SelectionError, format_frame_id, parse_frame_id
+from steer_sil.harness.logs.ids import SelectionError, format_frame_id, parse_frame_id
 from steer_sil.harness.timing.limits import (
     DEFAULT_LOAD_MAX,
     E2EOverride,

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from steer_sil.harness.logs.tools import format_frame_id, write_strict_json
+from steer_sil.harness.logs.ids import format_frame_id
+from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.timing.analyse import FrameStats, LatencyStats, LimitCheck, TimingResult
 
 __all__ = [

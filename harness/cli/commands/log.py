@@ -88,7 +88,9 @@ def _config(e: Exception) -> Exception:
 
 
 def _info(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.tools import LogError, log_info, write_strict_json
+    from steer_sil.harness.logs.info import log_info
+    from steer_sil.harness.logs.read import LogError
+    from steer_sil.harness.logs.strict_json import write_strict_json
 
     try:
         info = log_info(args.log, args.dbc)
@@ -119,7 +121,8 @@ def _report_copy(what: str, args: argparse.Namespace, result: Any) -> int:
 
 
 def _cut(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.tools import LogError, cut_log
+    from steer_sil.harness.logs.copy import cut_log
+    from steer_sil.harness.logs.read import LogError
 
     selection = selection_from_args(args)
     try:
@@ -130,7 +133,8 @@ def _cut(args: argparse.Namespace) -> int:
 
 
 def _convert(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.tools import LogError, convert_log
+    from steer_sil.harness.logs.copy import convert_log
+    from steer_sil.harness.logs.read import LogError
 
     try:
         result = convert_log(args.log, args.out)
@@ -141,13 +145,9 @@ def _convert(args: argparse.Namespace) -> int:
 
 def _mutate(args: argparse.Namespace) -> int:
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.tools import (
-        LogError,
-        load_faults,
-        mutate_log,
-        parse_fault,
-        write_strict_json,
-    )
+    from steer_sil.harness.faults.mutate import load_faults, mutate_log, parse_fault
+    from steer_sil.harness.logs.read import LogError
+    from steer_sil.harness.logs.strict_json import write_strict_json
 
     try:
         faults = [parse_fault(t) for t in args.faults]

@@ -40,9 +40,10 @@ def add_selection_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def selection_from_args(args: argparse.Namespace) -> Any:
-    """The :class:`~steer_sil.harness.logs.tools.FrameSelection` of the parsed options."""
+    """The :class:`~steer_sil.harness.logs.select.FrameSelection` of the parsed options."""
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.tools import SelectionError, build_selection
+    from steer_sil.harness.logs.ids import SelectionError
+    from steer_sil.harness.logs.select import build_selection
 
     try:
         return build_selection(start_s=args.start, end_s=args.end, ids=args.ids,
@@ -138,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
     import contextlib
 
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.tools import LogFormatError, write_strict_json
+    from steer_sil.harness.logs.read import LogFormatError
+    from steer_sil.harness.logs.strict_json import write_strict_json
     from steer_sil.harness.replay.player import Replayer, ReplayOptions
 
     selection = selection_from_args(args)

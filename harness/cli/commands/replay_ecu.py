@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.tools import LogError
+    from steer_sil.harness.logs.read import LogError
     from steer_sil.harness.replay.compare import ToleranceError
     from steer_sil.harness.replay.ecu import default_out_dir, replay_ecu, write_verdict
     from steer_sil.harness.replay.recording import RecordingError

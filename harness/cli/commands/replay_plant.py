@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.tools import LogError
+    from steer_sil.harness.logs.read import LogError
     from steer_sil.harness.replay.compare import ToleranceError
     from steer_sil.harness.replay.ecu import default_out_dir
     from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict

@@ -13,7 +13,7 @@ import cantools
 
 from steer_sil import dbc as bundled
 from steer_sil.harness.cli.main import ConfigError
-from steer_sil.harness.logs.tools import LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
 from steer_sil.harness.timing.analyse import TimingConfigError, analyse, build_spec
 from steer_sil.harness.timing.limits import (
     LatencyLimits,

@@ -1,0 +1,237 @@
+"""Reading any CAN log python-can reads, robustly.
+
+Every format python-can reads (:func:`can.LogReader`: ``.log`` candump, ``.asc``,
+``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, and gzip of the text ones) can be
+read. python-can's text readers raise on a line they cannot parse, which ends the
+iteration. :func:`read_log` survives that: it remembers the number of the offending
+line, opens the file again without it, and (for the stateful ASC/TRC/CSV readers,
+whose header state must be re-read) drops the frames it already delivered. Each
+such line is counted in :attr:`ReadStats.malformed`; the first one is kept as a
+one-line description. A binary log (BLF, ...) that cannot be read further ends with
+one :class:`LogFormatError` naming the file and the frame count so far.
+"""
+
+from __future__ import annotations
+
+import gzip
+import os
+from collections.abc import Generator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, TextIO, cast
+
+import can
+from can.io.canutils import CanutilsLogReader
+from can.io.generic import TextIOMessageReader
+from can.io.player import MESSAGE_READERS
+
+__all__ = ["MAX_MALFORMED_LINES", "LogError", "LogFormatError", "ReadStats", "read_log"]
+
+
+#: Malformed lines tolerated in one text log before reading gives up.
+MAX_MALFORMED_LINES = 1000
+
+
+class LogError(Exception):
+    """Base class of the log tool errors."""
+
+
+class LogFormatError(LogError, ValueError):
+    """A log that cannot be read (unknown suffix, broken file, too many bad lines)."""
+
+
+# --------------------------------------------------------------------------- reading
+
+
+@dataclass
+class ReadStats:
+    """What :func:`read_log` met while reading one log.
+
+    Attributes
+    ----------
+    frames
+        Frames delivered.
+    malformed
+        Lines a text reader could not parse (each skipped once).
+    first_malformed
+        ``"line N: <error>"`` of the first such line, ``None`` if there was none.
+    """
+
+    frames: int = 0
+    malformed: int = 0
+    first_malformed: str | None = None
+
+
+class _Lines:
+    """The lines of a text log minus the known malformed ones; tracks the line number."""
+
+    def __init__(self, path: Path, skip: set[int], after: int = 0) -> None:
+        self._file = _open_text(path)
+        self._skip = skip
+        self._after = after
+        self.lineno = 0
+
+    def __iter__(self) -> _Lines:
+        return self
+
+    def __next__(self) -> str:
+        while True:
+            line = next(self._file)
+            self.lineno += 1
+            if self.lineno > self._after and self.lineno not in self._skip:
+                return line
+
+    def close(self) -> None:
+        self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._file.closed
+
+
+def _open_text(path: Path) -> IO[str]:
+    # Undecodable bytes become U+FFFD, so such a line is a malformed line, not a crash.
+    if path.suffix.lower() == ".gz":
+        return gzip.open(path, "rt", encoding="utf-8", errors="replace")
+    return path.open("r", encoding="utf-8", errors="replace")
+
+
+def _reader_class(path: Path) -> type[can.io.generic.MessageReader]:
+    suffixes = [s.lower() for s in path.suffixes]
+    suffix = suffixes[-2] if suffixes and suffixes[-1] == ".gz" and len(suffixes) >= 2 else (
+        suffixes[-1] if suffixes else ""
+    )
+    cls = MESSAGE_READERS.get(suffix)
+    if cls is None:
+        known = ", ".join(sorted(MESSAGE_READERS))
+        raise LogFormatError(
+            f"cannot read {str(path)!r}: unknown log format {''.join(path.suffixes)!r}; "
+            f"expected one of {known} (gzip of a text format as e.g. .asc.gz)"
+        )
+    return cls
+
+
+def _describe(e: BaseException) -> str:
+    """``Type: first line of the message`` (``struct.error`` rather than ``error``)."""
+    cls = type(e)
+    name = cls.__name__ if cls.__module__ == "builtins" else f"{cls.__module__}.{cls.__name__}"
+    text = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    return f"{name}: {text}" if text else name
+
+
+def read_log(
+    path: str | os.PathLike[str],
+    stats: ReadStats | None = None,
+    *,
+    max_malformed: int = MAX_MALFORMED_LINES,
+    bad_lines: set[int] | None = None,
+) -> Generator[can.Message, None, None]:
+    """Iterate over the frames of any log python-can reads, surviving malformed lines.
+
+    The file and its format are checked at the call (not at the first frame).
+
+    Parameters
+    ----------
+    path
+        The log; the suffix selects the reader (as :func:`can.LogReader`).
+    stats
+        Filled in while reading (frames, malformed lines).
+    max_malformed
+        Malformed lines tolerated in a text log; one more raises :class:`LogFormatError`.
+    bad_lines
+        Line numbers of malformed lines: filled in while reading, and skipped without
+        being counted again when the same set is passed to a second read of the same
+        file (as :mod:`~steer_sil.harness.replay.player` does for each ``--loop`` pass).
+
+    Returns
+    -------
+    Generator of can.Message
+        The frames in file order, as the reader made them. Close it (or exhaust it)
+        to close the file.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    LogFormatError
+        Unknown suffix (at the call); while iterating: a binary log that breaks off,
+        or too many malformed lines. The message is one line and names the file.
+    """
+    p = Path(path)
+    st = stats if stats is not None else ReadStats()
+    if not p.is_file():
+        raise FileNotFoundError(f"no such log file: {str(p)!r}")
+    cls = _reader_class(p)
+    if issubclass(cls, TextIOMessageReader):
+        return _read_text(p, cls, st, max_malformed, bad_lines)
+    return _read_binary(p, st)
+
+
+def _read_binary(p: Path, st: ReadStats) -> Generator[can.Message, None, None]:
+    try:
+        reader = can.LogReader(p)
+    except Exception as e:  # ImportError (mf4 without asammdf), struct.error, OSError, ...
+        raise LogFormatError(f"cannot read {str(p)!r}: {_describe(e)}") from e
+    try:
+        it = iter(reader)
+        while True:
+            try:
+                msg = next(it)
+            except StopIteration:
+                return
+            except Exception as e:
+                raise LogFormatError(
+                    f"cannot read {str(p)!r} after {st.frames} frames: {_describe(e)}"
+                ) from e
+            st.frames += 1
+            yield msg
+    finally:
+        reader.stop()
+
+
+def _read_text(
+    path: Path,
+    cls: type[TextIOMessageReader],
+    st: ReadStats,
+    max_malformed: int,
+    known_bad: set[int] | None,
+) -> Generator[can.Message, None, None]:
+    # candump lines are independent: after a bad line the new reader need not
+    # re-deliver anything. ASC/TRC/CSV keep header state, so they re-read from the
+    # top and the frames already delivered are dropped (same lines, same frames).
+    stateless = issubclass(cls, CanutilsLogReader)
+    skip: set[int] = known_bad if known_bad is not None else set()
+    delivered = 0
+    after = 0
+    while True:
+        lines = _Lines(path, skip, after)
+        seen = 0
+        try:
+            reader = cls(cast(TextIO, lines))
+            for msg in reader:
+                seen += 1
+                if seen <= delivered:
+                    continue
+                delivered += 1
+                st.frames += 1
+                yield msg
+            return
+        except Exception as e:  # a reader's parse error on line lines.lineno
+            bad = lines.lineno
+            if bad == 0 or bad in skip:
+                raise LogFormatError(f"cannot read {str(path)!r}: {_describe(e)}") from e
+            if st.malformed >= max_malformed:
+                raise LogFormatError(
+                    f"cannot read {str(path)!r}: more than {max_malformed} malformed lines "
+                    f"(first: {st.first_malformed})"
+                ) from e
+            skip.add(bad)
+            st.malformed += 1
+            if st.first_malformed is None:
+                st.first_malformed = f"line {bad}: {_describe(e)}"
+            if stateless:
+                # the new reader starts right after the bad line; nothing to re-deliver
+                after = bad
+                delivered = 0
+        finally:
+            lines.close()
