@@ -24,6 +24,7 @@ import threading
 from collections.abc import Iterator
 from multiprocessing import forkserver, resource_tracker
 from pathlib import Path
+from typing import Any
 
 import can.interfaces.virtual
 import pytest
@@ -171,3 +172,118 @@ def _all_summaries_are_strict_and_valid(tmp_path_factory: pytest.TempPathFactory
     problems = _check_summaries(tmp_path_factory.getbasetemp())
     if problems:
         pytest.fail("invalid summary.json: " + "; ".join(problems[:5]), pytrace=False)
+
+
+# ------------------------------------------------------------------ realtime tests run alone
+#
+# The suite runs on several workers (pytest-xdist, ``-n`` in pyproject's addopts). A test
+# marked ``realtime`` judges a run on the wall clock: it runs alone, while every other
+# worker waits between its tests. Across the workers this is a readers-writer lock on two
+# files (fcntl.flock): every other test holds the "run" lock shared; a realtime test first
+# takes the "turnstile" (so that no new test starts) and then the run lock exclusively
+# (once the tests running on the other workers have ended). The lock is held from the
+# test's setup (module fixtures included) to its teardown.
+
+_SHARED_ENV = "STEER_SIL_TEST_SHARED"
+"""The folder the workers of one test session share (lock files, printed figures)."""
+
+
+def _shared_dir(config: pytest.Config) -> Path | None:
+    workerinput = getattr(config, "workerinput", None)
+    if workerinput is not None:
+        shared = workerinput.get("steer_sil_shared")
+        return Path(shared) if shared else None
+    shared = getattr(config, "_steer_sil_shared", None)
+    return Path(shared) if shared else None
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    if getattr(config, "workerinput", None) is None:  # the controller, or a plain run
+        import tempfile
+
+        config._steer_sil_shared = tempfile.mkdtemp(prefix="steer-sil-tests-")  # type: ignore[attr-defined]
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node: Any) -> None:
+    """xdist: hand each worker the shared folder."""
+    node.workerinput["steer_sil_shared"] = node.config._steer_sil_shared
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    shared = getattr(config, "_steer_sil_shared", None)
+    if shared and getattr(config, "workerinput", None) is None:
+        import shutil
+
+        shutil.rmtree(shared, ignore_errors=True)
+
+
+class _RunLock:
+    """The readers-writer lock of the paragraph above (one per worker process)."""
+
+    def __init__(self, folder: Path) -> None:
+        self.turnstile = os.open(folder / "turnstile.lock", os.O_RDWR | os.O_CREAT, 0o600)
+        self.run = os.open(folder / "run.lock", os.O_RDWR | os.O_CREAT, 0o600)
+
+    @contextlib.contextmanager
+    def hold(self, alone: bool) -> Iterator[None]:
+        import fcntl
+
+        fcntl.flock(self.turnstile, fcntl.LOCK_EX)
+        if not alone:
+            fcntl.flock(self.turnstile, fcntl.LOCK_UN)
+        fcntl.flock(self.run, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(self.run, fcntl.LOCK_UN)
+            if alone:
+                fcntl.flock(self.turnstile, fcntl.LOCK_UN)
+
+
+_run_lock: _RunLock | None = None
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    global _run_lock
+    folder = _shared_dir(item.config)
+    if folder is None or getattr(item.config, "workerinput", None) is None:
+        yield  # one process: nothing else runs meanwhile
+        return
+    if _run_lock is None:
+        _run_lock = _RunLock(folder)
+    with _run_lock.hold(item.get_closest_marker("realtime") is not None):
+        yield
+
+
+# ------------------------------------------------------------------ figures for the CI log
+
+
+@pytest.fixture
+def figures(request: pytest.FixtureRequest) -> Any:
+    """``figures(prefix, *lines)``: lines of measured figures for the CI log.
+
+    They are printed in the session's terminal summary ("figures"), also from the
+    workers of a parallel run (whose own output pytest does not show).
+    """
+    folder = _shared_dir(request.config)
+
+    def show(prefix: str, *lines: str) -> None:
+        text = "".join(f"{prefix} {line}\n" for line in lines)
+        if folder is None:
+            print(text, end="")
+            return
+        with (folder / "figures.txt").open("a", encoding="utf-8") as fh:
+            fh.write(text)
+
+    return show
+
+
+def pytest_terminal_summary(terminalreporter: Any, exitstatus: int, config: pytest.Config) -> None:
+    folder = _shared_dir(config)
+    path = folder / "figures.txt" if folder is not None else None
+    if path is not None and path.is_file() and getattr(config, "workerinput", None) is None:
+        terminalreporter.section("figures")
+        for line in path.read_text(encoding="utf-8").splitlines():
+            terminalreporter.write_line(line)

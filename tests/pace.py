@@ -9,7 +9,7 @@ result of the run — safe state, recovery, replay exactness, DTCs, all judged i
 the run's own simulated time — is the same.
 
 :func:`realtime_pace` finds the pace: a short calibration run of the test's
-system (its bundled scenario, :data:`CAL_DURATION_S` of simulated time) in
+system (its bundled scenario, shortened: :data:`CAL_SCENARIO`) in
 realtime on the test's kind of bus, plant and ECU as the test runs them, at the
 largest pace of :data:`LADDER` first. It reads the work per tick of both nodes
 from the run's summary (``nodes.*.timing.work_p99_us``, the time from a tick's
@@ -51,11 +51,15 @@ LADDER = (1.0, 0.5, 0.2, 0.1, 0.05)
 FLOOR = LADDER[-1]
 #: Work p99 of each node at most this fraction of its period (at the pace).
 WORK_BUDGET = 0.5
-#: Simulated time of a calibration run, s.
-CAL_DURATION_S = 0.5
-#: The bundled scenario a system is calibrated with.
-CAL_SCENARIO = {"eps": "eps-standstill-sine", "ebus": "ebus-turn-in-place-8x5",
-                "tractor": "tractor-track"}
+#: The bundled scenario a system is calibrated with, and its values for a short run
+#: (0.5 s of simulated time; the e-bus 1 s, its torque starts at 0.7 s; the tractor 1 s,
+#: its 100 Hz ECU and its first set point only).
+CAL_SCENARIO: dict[str, tuple[str, dict[str, Any]]] = {
+    "eps": ("eps-standstill-sine", {"duration_s": 0.5}),
+    "ebus": ("ebus-turn-in-place-8x5", {"duration_s": 1.0}),
+    "tractor": ("tractor-track", {"duration_s": 1.0, "guidance.set_points": [[0.5, 5.0]],
+                                  "guidance.sine_start_s": 0.9}),
+}
 
 Background = Callable[[str, float], AbstractContextManager[Any]]
 """``background(bus, pace)``: a context manager that loads the bus while the run goes."""
@@ -136,7 +140,8 @@ def _node_work(summary: dict[str, Any], node: str) -> NodeWork | None:
 
 def _calibrate(system: str, bus: str, pace: float,
                background: Background | None) -> tuple[Trial, float]:
-    scen = load_scenario(CAL_SCENARIO[system]).with_values({"duration_s": CAL_DURATION_S})
+    name, values = CAL_SCENARIO[system]
+    scen = load_scenario(name).with_values(values)
     with tempfile.TemporaryDirectory(prefix="steer-sil-pace-") as tmp, contextlib.ExitStack() \
             as stack:
         if background is not None:

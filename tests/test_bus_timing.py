@@ -71,6 +71,7 @@ def rt_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.mark.realtime
 def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
     s = json.loads((rt_run / "summary.json").read_text())
     bt = s["bus_timing"]
@@ -96,6 +97,7 @@ def test_summary_carries_latency_stamp_source_and_figures(rt_run: Path) -> None:
     assert (rt_run / "timing.json").is_file() and not (rt_run / "timing.png").exists()
 
 
+@pytest.mark.realtime
 def test_timing_cli_with_the_scenario_and_the_run_window_judges_as_the_run(
     rt_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -117,6 +119,7 @@ def test_timing_cli_with_the_scenario_and_the_run_window_judges_as_the_run(
     assert nowin["log"]["start_timestamp"] != mine["log"]["start_timestamp"]
 
 
+@pytest.mark.realtime
 def test_realtime_run_without_timing_table_measures_the_latency(tmp_path: Path) -> None:
     data = copy.deepcopy(dict(load_scenario("eps-standstill-sine").data))
     del data["timing"]

@@ -121,6 +121,7 @@ def test_external_ecu_in_lockstep(tmp_path: Path, udp_bus_spec: BusSpec, order: 
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_external_ecu_in_realtime(tmp_path: Path, udp_bus_spec: BusSpec) -> None:
     """Realtime on a shared machine: the plant's criteria that do not hinge on load.
 

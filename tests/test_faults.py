@@ -286,7 +286,9 @@ def test_a_killed_recorder_thread_leaves_frames_out_of_the_log(tmp_path: Path) -
 
 
 @pytest.mark.multiprocess
-@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
+@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, pytest.param(Mode.REALTIME,
+                                                                marks=pytest.mark.realtime)],
+                         ids=["lockstep", "realtime"])
 def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                                                                mode: Mode) -> None:
     f = {"kind": "kill", "target": "ECU", "start_s": 0.5, "restart_after_s": 0.2,
@@ -328,6 +330,7 @@ def test_a_killed_recorder_process_fails_the_run_by_its_completeness(tmp_path: P
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_faults_act_on_the_clock_in_realtime(tmp_path: Path) -> None:
     """Realtime, processes: a CRC fault and a babbling sender on the plant's clock."""
     faults = ({"kind": "crc", "target": "TAS_Torque", "start_s": 0.5, "end_s": 0.55,

@@ -175,7 +175,9 @@ def test_lockstep_two_processes_udp_multicast_deterministic(tmp_path: Path) -> N
 
 
 @pytest.mark.multiprocess
-@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
+@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, pytest.param(Mode.REALTIME,
+                                                                marks=pytest.mark.realtime)],
+                         ids=["lockstep", "realtime"])
 def test_killed_ecu_turns_the_inverter_off_and_fails_the_run(tmp_path: Path, mode: Mode) -> None:
     scen = _scenario(tmp_path, duration=1.5, extra=KILL_ECU.format(t=0.8))
     # realtime: at the pace this machine keeps (tests/pace.py); judged in simulated time

@@ -44,7 +44,7 @@ from steer_sil.harness.run import run_scenario
 from steer_sil.harness.scenario import load_scenario
 from steer_sil.harness.transport import DEFAULT_UDP_GROUP, open_bus, recv_ready, send_frames
 
-pytestmark = pytest.mark.multiprocess
+pytestmark = [pytest.mark.multiprocess, pytest.mark.realtime]
 
 START_S, END_S = 0.45, 0.55
 """The fault window in the log, s from its first frame (TGW_Vehicle: see WINDOW)."""

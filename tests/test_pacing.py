@@ -106,6 +106,7 @@ def test_fastest_rate_of_the_bundled_matrices() -> None:
     assert fastest_rate_hz(systems.codec_for(systems.get("tractor"))) == 100.0
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("pace", [1.0, 0.5])
 def test_plant_alone_sends_its_sensor_frames_at_the_paced_cycle(pace: float) -> None:
     with open_bus("virtual:pacing-plant") as tx, open_bus("virtual:pacing-plant") as rx:

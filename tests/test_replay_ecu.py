@@ -384,6 +384,7 @@ def realtime_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_realtime_run_replays_where_inputs_decide(realtime_run: Path, tmp_path: Path) -> None:
     """Bit-exact where the log settles which cycle read which input (docs/replay.md: when
     the two schedules run in phase it may not; then only the cycles before the first

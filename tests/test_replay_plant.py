@@ -130,6 +130,7 @@ def test_cli_replay_plant(runs: dict[str, Path], tmp_path: Path,
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_realtime_run_plant_replay(tmp_path: Path) -> None:
     pace = realtime_pace("eps", "udp_multicast").require()  # the pace this machine keeps
     with Witnesses() as witnesses:

@@ -384,6 +384,7 @@ def test_run_prints_its_folder_first(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_realtime_with_two_hogs_logs_every_frame_sent(tmp_path: Path) -> None:
     # at the pace this machine keeps with the two hogs running (tests/pace.py)
     pace = realtime_pace("eps", "udp_multicast", background=lambda bus, pace: hogs(2),

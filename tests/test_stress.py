@@ -55,7 +55,7 @@ from steer_sil.harness.run import run_scenario
 from steer_sil.harness.scenario import load_scenario
 from steer_sil.harness.transport import DEFAULT_UDP_GROUP, open_bus
 
-pytestmark = pytest.mark.multiprocess
+pytestmark = [pytest.mark.multiprocess, pytest.mark.realtime]
 
 SCENARIO = "eps-standstill-sine"
 HOST_LADDER = (1.0, 0.5, 0.2, 0.1)
@@ -145,13 +145,6 @@ def _host_pace(bus: str) -> tuple[float, str]:
     return choice.pace, "; ".join(found)
 
 
-def _show(capsys: pytest.CaptureFixture[str], *lines: str) -> None:
-    with capsys.disabled():
-        for line in lines:
-            print(f"\nSTRESS {line}", end="")
-        print()
-
-
 def _steer_sil(*args: str) -> list[str]:
     return [sys.executable, "-m", "steer_sil.harness.cli", *args]
 
@@ -221,7 +214,7 @@ def _pace_under(bus: str, background: Any, key: str) -> tuple[float, str]:
 
 
 def test_eps_frame_timing_holds_under_50_percent_background_load(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, figures: Any
 ) -> None:
     bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
     pace, baseline = _pace_under(bus, _generator, "busload 50 %")
@@ -237,8 +230,8 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     per = bt["frames"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     crit = {c["name"]: c for c in s["criteria"]}
-    _show(
-        capsys,
+    figures(
+        "STRESS",
         f"background 50 %: pace {pace:g} ({baseline}); generator: {gen_out.strip()}",
         f"background 50 %: run {s['reason']}; bus load max {bt['bus_load']['max']:.3f} "
         f"(limit {bt['bus_load']['limit']:.3f}); violations "
@@ -258,7 +251,7 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     slack = 3e-3 / pace  # a few cycles: the gap after a stall's catch-up
     ours = [g for g in broken if not _host_stall_near(stalls, g[1], g[2], slack)]
     host = len(broken) - len(ours)
-    _show(capsys, f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
+    figures("STRESS", f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
           f"during a host stall ({len(stalls)} witness stalls, longest "
           f"{max((b - a for a, b in stalls), default=0.0) * 1e3:.2f} ms)")
     assert not ours, f"frame timing broken under background load, no host stall: {ours[:5]}"
@@ -268,7 +261,7 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
 
 
 def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, figures: Any
 ) -> None:
     bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
     pace, baseline = _pace_under(bus, _clone, "cloned TAS_Torque")
@@ -285,8 +278,8 @@ def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
     rotor = next(f for f in timing["frames"] if f["name"] == "INV_Rotor")
     dtcs = s["metrics"]["dtc_ever"]
     plant_sent = s["nodes"]["plant"]["frames_sent_by_message"]["TAS_Torque"]
-    _show(
-        capsys,
+    figures(
+        "STRESS",
         f"cloned TAS_Torque: pace {pace:g} ({baseline}); clone {clone_out.strip()}",
         f"cloned TAS_Torque: ECU DTCs ever {dtcs}; timing exit {t.returncode}: TAS_Torque "
         f"{tas['count']} frames (plant sent {plant_sent}), counter gaps "

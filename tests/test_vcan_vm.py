@@ -61,24 +61,43 @@ import pytest
 
 from steer_sil.harness.clock import WORK_FACTOR_ENV
 
-pytestmark = pytest.mark.vcan
+pytestmark = [pytest.mark.vcan, pytest.mark.realtime]
 
 ROOT = Path(__file__).resolve().parents[1]
 GUEST = Path(__file__).resolve().with_name("vcan_guest.py")
 ECU_EXAMPLE = ROOT / "examples" / "external_ecu" / "ecu.py"
 PHASES = ("round_trip", "pace", "realtime", "lockstep", "canplayer", "replay", "hil")
-JUDGED = frozenset({"completed", "e2e_errors", "lost_frames", "ecu_alive", "recorder_complete"})
-"""The criteria a realtime run in the emulated VM is judged by: what the VM can show (the
-frames, E2E, the nodes alive, the recorder complete). The control quality (tracking, peaks,
-settling, overshoot) needs a plant that keeps its deadlines and is judged in lockstep; the
-wall-clock figures (overruns, the [timing] limits) describe the emulator. Both are printed."""
+JUDGED = frozenset({"completed", "lost_frames", "ecu_alive", "recorder_complete"})
+"""The criteria a realtime run in the emulated VM is judged by: what the VM can show (every
+tick run, no frame lost, the nodes alive, the recorder complete); besides them the frames'
+integrity at both receivers (:func:`_integrity`: no CRC, counter or length error). The
+control quality (tracking, peaks, settling, overshoot) needs a plant that keeps its
+deadlines and is judged in lockstep; the wall-clock figures (overruns, the [timing] limits,
+the E2E timeouts a stall of the emulator causes, with the DTCs they set) describe the
+emulator. All of them are printed."""
+INTEGRITY = ("crc_errors", "sequence_errors", "length_errors")
+
+
+def _integrity(summary: dict[str, Any]) -> dict[str, int]:
+    """CRC, counter and length errors at the ECU's inputs and the plant's command receiver."""
+    out: dict[str, int] = {}
+    for name, counts in summary["nodes"]["ecu"]["controller"]["inputs"].items():
+        for kind in INTEGRITY:
+            out[f"ECU {name} {kind}"] = int(counts[kind])
+    plant = summary["nodes"]["plant"]
+    for kind in ("command_crc_errors", "command_sequence_errors", "command_length_errors"):
+        out[f"plant {kind}"] = int(plant[kind])
+    return out
 
 REALTIME = {"eps-standstill-sine": "eps", "tractor-track": "tractor"}
-#: The paces the emulated VM keeps are 0.02-0.1: the VM runs the first 2 s of
-#: eps-standstill-sine (the fade-in and the first half period of the sine: 100 s of wall
-#: time at 0.02) and the first 3 s of tractor-track (its first set-point step: 60 s at
-#: 0.05). What the VM judges (JUDGED) needs the frames of a run, not its whole manoeuvre.
-OVERRIDES = {"eps-standstill-sine": {"duration_s": 2.0}, "tractor-track": {"duration_s": 3.0}}
+#: The paces the emulated VM keeps are 0.02-0.1: the VM runs the first 1.5 s of
+#: eps-standstill-sine (the fade-in and the start of the sine: 75 s of wall time at 0.02)
+#: and the first 2 s of tractor-track (its first set-point step; 20 s at 0.1). What the
+#: VM judges (JUDGED) needs the
+#: frames of a run, not its whole manoeuvre: the control quality is judged in lockstep.
+OVERRIDES = {"eps-standstill-sine": {"duration_s": 1.5},
+             "tractor-track": {"duration_s": 2.0, "guidance.set_points": [[0.5, 5.0]],
+                               "guidance.sine_start_s": 1.9}}
 #: The HIL check measures the latency; it needs a second of simulated time, not more.
 HIL_DURATION_S = 1.0
 LADDER = (1.0, 0.5, 0.2, 0.1, 0.05, 0.02)
@@ -331,6 +350,8 @@ def test_paced_realtime_run_on_vcan_meets_its_criteria(
     assert JUDGED <= set(crit), sorted(crit)
     failed = {n: c for n, c in crit.items() if not c["passed"] and n in JUDGED}
     assert not failed, f"criteria broken at pace {pace}: {failed}"
+    broken = {k: v for k, v in _integrity(summary).items() if v}
+    assert not broken, f"frames broken on the way at pace {pace}: {broken}"
     assert t.returncode in (0, 1) and timing["limits"], t.stdout[-3000:] + t.stderr[-2000:]
     # the capture and the recorder saw the same bus
     assert timing["log"]["data_frames"] >= sum(v["count"] for v in per.values())
