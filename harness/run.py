@@ -55,6 +55,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from steer_sil.harness import spawn
 from steer_sil.harness.analysis import RunData
 from steer_sil.harness.clock import work_factor
 from steer_sil.harness.node import Lifeline, Mode, StopFlag, announce_ready, install_stop_handlers
@@ -101,9 +102,11 @@ class RunError(RuntimeError):
 
 
 def _check_work_factor() -> None:
-    """A bad ``STEER_SIL_WORK_FACTOR`` (the nodes' test switch) is a usage error: exit 2."""
+    """A bad ``STEER_SIL_WORK_FACTOR`` (the nodes' test switch) or ``STEER_SIL_SPAWN`` is a
+    usage error: exit 2."""
     try:
         work_factor()
+        spawn.use_fork(os.environ)
     except ValueError as e:
         raise RunError(str(e)) from None
 
@@ -332,12 +335,10 @@ class _Child:
         self.stderr_path = run_dir / f"{log_name or name}.stderr.log"
         self.stderr: IO[bytes] = self.stderr_path.open("wb")
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        # the child imports what this process imports (user ECU classes, test modules)
+        # a new interpreter imports what this process imports (user ECU classes, test
+        # modules); a forked node has them already (harness/spawn.py)
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
-        self.proc = subprocess.Popen(
-            list(argv), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr,
-            env=env,
-        )
+        self.proc = spawn.start(list(argv), self.stderr, env)
         self.ready = threading.Event()
         self._on_line = on_line
         self._reader = threading.Thread(target=self._read, name=f"{name}-stdout", daemon=True)
@@ -425,7 +426,7 @@ class _Launch:
 def _run_processes(
     launch: _Launch, scen_file: Path, interrupted: StopFlag, progress: Progress | None
 ) -> dict[str, int]:
-    base = [sys.executable, "-m", "steer_sil.harness.cli"]
+    base: list[str] = []  # steer-sil's command line after the program name
     lau = launch
     common = ["--bus", str(lau.spec), "--mode", lau.mode.value, "--out", str(lau.run_dir),
               "--ready", "--lifeline", "--pace", repr(lau.pace)]

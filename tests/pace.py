@@ -50,7 +50,7 @@ LADDER = (1.0, 0.5, 0.2, 0.1, 0.05)
 #: The lowest pace a realtime test runs at; below it the test is skipped.
 FLOOR = LADDER[-1]
 #: Work p99 of each node at most this fraction of its period (at the pace).
-WORK_BUDGET = 0.5
+WORK_BUDGET = 0.4
 #: The bundled scenario a system is calibrated with, and its values for a short run
 #: (0.5 s of simulated time; the e-bus 1 s, its torque starts at 0.7 s; the tractor 1 s,
 #: its 100 Hz ECU and its first set point only).

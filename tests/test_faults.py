@@ -312,7 +312,9 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                           start=t0 + 0.45 / pace, end=t0 + (max(at, hi) + 0.01) / pace)
     assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi, s["nodes"]["plant"]
     assert e["recovered"], (s["reason"], e)
-    assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"]
+    assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"], (
+        crit(s, "fault_0"), crit(s, "ecu_alive"), e, s["nodes"]["plant"]["end_reason"],
+        s["nodes"]["plant"].get("ecu_restarts"), s["nodes"]["plant"].get("inverter_off_s"))
     assert (tmp_path / "run" / "ecu.1.stderr.log").is_file()
     if mode is Mode.LOCKSTEP:
         assert s["nodes"]["plant"]["ecu_restarts"][0]["rejoined_at_s"] == 0.7

@@ -16,7 +16,7 @@ port with a separate process on the same bus:
 
 The pace is the one this host keeps right now (:mod:`steer_sil.harness.pacing`,
 the trivial sender and the plant alone on the same bus, as in the vcan VM),
-lowered to where plant and ECU do their work per tick within half their period
+lowered to where plant and ECU do their work per tick within 40 % of their period
 with the background on (``tests/pace.py``); where no pace down to its floor is
 kept, the test is skipped with the figures. The product's timing criteria are
 judged at that pace, never loosened. The figures are printed (``STRESS ...``).
