@@ -127,6 +127,7 @@ class PaceFit:
 
 
 _CACHE: dict[tuple[str, str, str], PaceFit] = {}
+"""The paces found in this session: (system, bus, background@start)."""
 
 
 def _node_work(summary: dict[str, Any], node: str) -> NodeWork | None:
@@ -171,7 +172,7 @@ def _next_rung(trial: Trial) -> float | None:
 
 
 def realtime_pace(system: str, bus: str, *, background: Background | None = None,
-                  background_key: str = "") -> PaceFit:
+                  background_key: str = "", start: float = LADDER[0]) -> PaceFit:
     """The largest pace of :data:`LADDER` at which this machine carries ``system`` on ``bus``.
 
     Parameters
@@ -187,16 +188,21 @@ def realtime_pace(system: str, bus: str, *, background: Background | None = None
     background_key
         Names the background in the cache (a test with a background calibrates on
         its own bus spec).
+    start
+        The largest pace to try (a rung of :data:`LADDER`; a test that knows a lower
+        bound of its own starts there).
     """
+    if start not in LADDER:
+        raise ValueError(f"start must be a pace of {LADDER}, got {start!r}")
     kind = bus.split(":", 1)[0]
-    key = (system, kind if not background_key else bus, background_key)
+    key = (system, kind if not background_key else bus, f"{background_key}@{start:g}")
     if key in _CACHE:
         return _CACHE[key]
     spec = bus if (":" in bus and kind != "virtual") else (
         "virtual:pace-calibration" if kind == "virtual" else bus)
     trials: list[Trial] = []
     factor = 1.0
-    pace: float | None = LADDER[0]
+    pace: float | None = start
     found: float | None = None
     while pace is not None:
         trial, factor = _calibrate(system, spec, pace, background)

@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import socket
-import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -36,7 +35,7 @@ import pytest
 from hoststall import Witnesses
 from pace import realtime_pace
 
-from steer_sil.harness import systems
+from steer_sil.harness import spawn, systems
 from steer_sil.harness.cli import main
 from steer_sil.harness.faults import CHECK_OF_KIND, diagnosis_of
 from steer_sil.harness.frames import SilControl
@@ -163,11 +162,13 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     # the ECU, live, realtime, on a private port; the ECU's frames recorded here
     bus_spec = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
     err = tmp_path / "ecu.stderr.log"
-    ecu = subprocess.Popen(
-        [sys.executable, "-m", "steer_sil.harness.cli", "ecu", "--scenario", spec["scenario"],
-         "--bus", bus_spec, "--mode", "realtime", "--out", str(tmp_path / "ecu"), "--ready",
-         "--lifeline", "--rt-priority", "50", "--pace", repr(pace)],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err.open("wb"))
+    # steer-sil ecu and steer-sil replay as node processes (forked from this one, which
+    # has imported steer-sil already: harness/spawn.py)
+    ecu_err = err.open("wb")
+    ecu = spawn.start(
+        ["ecu", "--scenario", spec["scenario"], "--bus", bus_spec, "--mode", "realtime",
+         "--out", str(tmp_path / "ecu"), "--ready", "--lifeline", "--rt-priority", "50",
+         "--pace", repr(pace)], ecu_err, dict(os.environ))
     bus = open_bus(bus_spec)
     listener = _Listener(bus)
     witnesses = Witnesses().__enter__()
@@ -176,14 +177,19 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         ready = ecu.stdout.readline().decode()
         assert ready.startswith("READY"), (ready, err.read_text())
         end = first_bad + (0.45 if message == "TGW_Vehicle" else AFTER_S)
-        replay = subprocess.run(
-            [sys.executable, "-m", "steer_sil.harness.cli", "replay", str(faulty), "--bus",
-             bus_spec, "--rate", repr(pace), "--rt-priority", "50", "--end", f"{end:.3f}",
-             "--dbc", system,
-             "--from-node", *spec["nodes"],
-             *(["--exclude-id", *spec["exclude"]] if spec["exclude"] else [])],
-            capture_output=True, text=True, timeout=120)
-        assert replay.returncode == 0, replay.stderr
+        replay_err = tmp_path / "replay.stderr.log"
+        with replay_err.open("wb") as fh:
+            player = spawn.start(
+                ["replay", str(faulty), "--bus", bus_spec, "--rate", repr(pace),
+                 "--rt-priority", "50", "--end", f"{end:.3f}", "--dbc", system,
+                 "--from-node", *spec["nodes"],
+                 *(["--exclude-id", *spec["exclude"]] if spec["exclude"] else [])],
+                fh, dict(os.environ))
+        assert player.stdin is not None and player.stdout is not None
+        player.stdin.close()
+        replay_out = player.stdout.read().decode()
+        player.stdout.close()
+        assert player.wait(120) == 0, replay_err.read_text()
         send_frames(bus, [codec.encode(SilControl(command=2, reason=1))])
         assert ecu.wait(60) == 0, err.read_text()
     finally:
@@ -193,9 +199,9 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         if ecu.poll() is None:
             ecu.kill()
             ecu.wait()
-        for fh in (ecu.stdin, ecu.stdout):
-            if fh is not None:
-                fh.close()
+        for f in (ecu.stdin, ecu.stdout, ecu_err):
+            if f is not None:
+                f.close()
     # simulated time from the recorded stamps: the replay's first frame is the log's first
     # played frame (t = its log time), later stamps count at the pace
     frames = listener.frames
@@ -232,7 +238,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
         witnesses.explain(2.5 * fastest / pace, f"a DTC before the fault {early[:3]}")
     assert before and not early, (
         f"a DTC before the fault: {early[:5]}; the ECU's own stalls {stalls}; the replay: "
-        f"{replay.stdout.strip()[-600:]}")
+        f"{replay_out.strip()[-600:]}")
     t_dtc = next((t for t, w in words if t >= t_fault - 0.002 and w & bit), None)
     assert t_dtc is not None, f"{dtc} never set ({[hex(w) for _, w in words if w][:5]})"
     cycle = codec.cycle_time_s(message)

@@ -209,7 +209,7 @@ def _pace_under(bus: str, background: Any, key: str) -> tuple[float, str]:
     """The pace of the host baselines, lowered to where plant and ECU carry the run's work
     with the background on (tests/pace.py); skips when no pace down to the floor is kept."""
     pace, baseline = _host_pace(bus)
-    fit = realtime_pace("eps", bus, background=background, background_key=key)
+    fit = realtime_pace("eps", bus, background=background, background_key=key, start=pace)
     return min(pace, fit.require()), f"{baseline}; {fit.describe()}"
 
 

@@ -92,12 +92,12 @@ def _integrity(summary: dict[str, Any]) -> dict[str, int]:
 REALTIME = {"eps-standstill-sine": "eps", "tractor-track": "tractor"}
 #: The paces the emulated VM keeps are 0.02-0.1: the VM runs the first 1.5 s of
 #: eps-standstill-sine (the fade-in and the start of the sine: 75 s of wall time at 0.02)
-#: and the first 2 s of tractor-track (its first set-point step; 20 s at 0.1). What the
-#: VM judges (JUDGED) needs the
+#: and the first 2.6 s of tractor-track (its first set-point step and its settling; 26 s
+#: at 0.1). What the VM judges (JUDGED) needs the
 #: frames of a run, not its whole manoeuvre: the control quality is judged in lockstep.
 OVERRIDES = {"eps-standstill-sine": {"duration_s": 1.5},
-             "tractor-track": {"duration_s": 2.0, "guidance.set_points": [[0.5, 5.0]],
-                               "guidance.sine_start_s": 1.9}}
+             "tractor-track": {"duration_s": 2.6, "guidance.set_points": [[0.5, 5.0]],
+                               "guidance.sine_start_s": 2.5}}
 #: The HIL check measures the latency; it needs a second of simulated time, not more.
 HIL_DURATION_S = 1.0
 LADDER = (1.0, 0.5, 0.2, 0.1, 0.05, 0.02)

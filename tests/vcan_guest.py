@@ -35,6 +35,7 @@ Checks (``phases`` in the parameters):
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import signal
@@ -249,14 +250,16 @@ def replay(g: Guest) -> None:
     source = next((g.work / "cap-lockstep").glob("candump-*.log"))
     cap = Candump(g.work / "cap-replay", float(g.p["start_timeout_s"]))
     summary = g.work / "replay-summary.json"
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-m", "steer_sil.harness.cli", "replay", str(source), "--bus",
-             "socketcan:vcan0", "--max-gap", "0.005", "--summary", str(summary)],
-            capture_output=True, text=True, timeout=900, check=False)
+    out = io.StringIO()
+    try:  # in this process: it has imported steer-sil already (a new one takes ~15 s here)
+        from steer_sil.harness.cli import main as cli
+
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            rc = cli(["replay", str(source), "--bus", "socketcan:vcan0", "--max-gap", "0.005",
+                      "--summary", str(summary)])
     finally:
         capture = cap.stop()
-    g.emit("replay", exit=proc.returncode, output=(proc.stdout + proc.stderr)[-1500:],
+    g.emit("replay", exit=rc, output=out.getvalue()[-1500:],
            source=str(source), capture=str(capture), summary=str(summary),
            candump=cap.drops())
 
