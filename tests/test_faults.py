@@ -286,7 +286,9 @@ def test_a_killed_recorder_thread_leaves_frames_out_of_the_log(tmp_path: Path) -
 
 
 @pytest.mark.multiprocess
-@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, Mode.REALTIME], ids=["lockstep", "realtime"])
+@pytest.mark.parametrize("mode", [Mode.LOCKSTEP, pytest.param(Mode.REALTIME,
+                                                                marks=pytest.mark.realtime)],
+                         ids=["lockstep", "realtime"])
 def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                                                                mode: Mode) -> None:
     f = {"kind": "kill", "target": "ECU", "start_s": 0.5, "restart_after_s": 0.2,
@@ -310,7 +312,9 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                           start=t0 + 0.45 / pace, end=t0 + (max(at, hi) + 0.01) / pace)
     assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi, s["nodes"]["plant"]
     assert e["recovered"], (s["reason"], e)
-    assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"]
+    assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"], (
+        crit(s, "fault_0"), crit(s, "ecu_alive"), e, s["nodes"]["plant"]["end_reason"],
+        s["nodes"]["plant"].get("ecu_restarts"), s["nodes"]["plant"].get("inverter_off_s"))
     assert (tmp_path / "run" / "ecu.1.stderr.log").is_file()
     if mode is Mode.LOCKSTEP:
         assert s["nodes"]["plant"]["ecu_restarts"][0]["rejoined_at_s"] == 0.7
@@ -328,6 +332,7 @@ def test_a_killed_recorder_process_fails_the_run_by_its_completeness(tmp_path: P
 
 
 @pytest.mark.multiprocess
+@pytest.mark.realtime
 def test_faults_act_on_the_clock_in_realtime(tmp_path: Path) -> None:
     """Realtime, processes: a CRC fault and a babbling sender on the plant's clock."""
     faults = ({"kind": "crc", "target": "TAS_Torque", "start_s": 0.5, "end_s": 0.55,

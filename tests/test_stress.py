@@ -16,7 +16,7 @@ port with a separate process on the same bus:
 
 The pace is the one this host keeps right now (:mod:`steer_sil.harness.timing.pacing`,
 the trivial sender and the plant alone on the same bus, as in the vcan VM),
-lowered to where plant and ECU do their work per tick within half their period
+lowered to where plant and ECU do their work per tick within 40 % of their period
 with the background on (``tests/pace.py``); where no pace down to its floor is
 kept, the test is skipped with the figures. The product's timing criteria are
 judged at that pace, never loosened. The figures are printed (``STRESS ...``).
@@ -56,7 +56,7 @@ from steer_sil.harness.timing.pacing import choose_pace, measure_baseline, measu
 from steer_sil.harness.transport import open_bus
 from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
 
-pytestmark = pytest.mark.multiprocess
+pytestmark = [pytest.mark.multiprocess, pytest.mark.realtime]
 
 SCENARIO = "eps-standstill-sine"
 HOST_LADDER = (1.0, 0.5, 0.2, 0.1)
@@ -146,13 +146,6 @@ def _host_pace(bus: str) -> tuple[float, str]:
     return choice.pace, "; ".join(found)
 
 
-def _show(capsys: pytest.CaptureFixture[str], *lines: str) -> None:
-    with capsys.disabled():
-        for line in lines:
-            print(f"\nSTRESS {line}", end="")
-        print()
-
-
 def _steer_sil(*args: str) -> list[str]:
     return [sys.executable, "-m", "steer_sil.harness.cli", *args]
 
@@ -217,12 +210,12 @@ def _pace_under(bus: str, background: Any, key: str) -> tuple[float, str]:
     """The pace of the host baselines, lowered to where plant and ECU carry the run's work
     with the background on (tests/pace.py); skips when no pace down to the floor is kept."""
     pace, baseline = _host_pace(bus)
-    fit = realtime_pace("eps", bus, background=background, background_key=key)
+    fit = realtime_pace("eps", bus, background=background, background_key=key, start=pace)
     return min(pace, fit.require()), f"{baseline}; {fit.describe()}"
 
 
 def test_eps_frame_timing_holds_under_50_percent_background_load(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, figures: Any
 ) -> None:
     bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
     pace, baseline = _pace_under(bus, _generator, "busload 50 %")
@@ -238,8 +231,8 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     per = bt["frames"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     crit = {c["name"]: c for c in s["criteria"]}
-    _show(
-        capsys,
+    figures(
+        "STRESS",
         f"background 50 %: pace {pace:g} ({baseline}); generator: {gen_out.strip()}",
         f"background 50 %: run {s['reason']}; bus load max {bt['bus_load']['max']:.3f} "
         f"(limit {bt['bus_load']['limit']:.3f}); violations "
@@ -259,7 +252,7 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     slack = 3e-3 / pace  # a few cycles: the gap after a stall's catch-up
     ours = [g for g in broken if not _host_stall_near(stalls, g[1], g[2], slack)]
     host = len(broken) - len(ours)
-    _show(capsys, f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
+    figures("STRESS", f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
           f"during a host stall ({len(stalls)} witness stalls, longest "
           f"{max((b - a for a, b in stalls), default=0.0) * 1e3:.2f} ms)")
     assert not ours, f"frame timing broken under background load, no host stall: {ours[:5]}"
@@ -269,7 +262,7 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
 
 
 def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, figures: Any
 ) -> None:
     bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
     pace, baseline = _pace_under(bus, _clone, "cloned TAS_Torque")
@@ -286,8 +279,8 @@ def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
     rotor = next(f for f in timing["frames"] if f["name"] == "INV_Rotor")
     dtcs = s["metrics"]["dtc_ever"]
     plant_sent = s["nodes"]["plant"]["frames_sent_by_message"]["TAS_Torque"]
-    _show(
-        capsys,
+    figures(
+        "STRESS",
         f"cloned TAS_Torque: pace {pace:g} ({baseline}); clone {clone_out.strip()}",
         f"cloned TAS_Torque: ECU DTCs ever {dtcs}; timing exit {t.returncode}: TAS_Torque "
         f"{tas['count']} frames (plant sent {plant_sent}), counter gaps "
