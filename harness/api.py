@@ -37,14 +37,20 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from steer_sil.harness.cli.commands.run import ProgressLine
+from steer_sil.harness.nodes.ecu import load_ecu_class
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.analysis import load_truth
+from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario
+from steer_sil.harness.systems.base import Criterion
 
 if TYPE_CHECKING:
-    import numpy as np
     import numpy.typing as npt
 
     from steer_sil.harness.run.launcher import Progress
-    from steer_sil.harness.systems.base import Criterion
 
     Array = npt.NDArray[np.float64]
 
@@ -145,7 +151,6 @@ class RunResult:
     @property
     def criteria(self) -> dict[str, Criterion]:
         """The criteria of the run by name, in the summary's order."""
-        from steer_sil.harness.systems.base import Criterion
 
         return {c["name"]: Criterion(c["name"], c["description"], c["value"], c["limit"],
                                      bool(c["passed"]), c.get("note", ""))
@@ -174,7 +179,6 @@ class RunResult:
     @cached_property
     def truth(self) -> dict[str, Array]:
         """``plant_truth.csv``: the plant's internal states, one array per column (SI)."""
-        from steer_sil.harness.run.analysis import load_truth
 
         return load_truth(self.run_dir / "plant_truth.csv")
 
@@ -200,8 +204,6 @@ class RunResult:
 
 
 def _read_csv_columns(path: Path) -> dict[str, Array]:
-    import numpy as np
-
     if not path.is_file():
         return {}
     with path.open(encoding="utf-8") as fh:
@@ -276,9 +278,6 @@ def run(
     BusSpecError, TransportError, RunError
         The bus or a node could not be started.
     """
-    from steer_sil.harness.nodes.ecu import load_ecu_class
-    from steer_sil.harness.nodes.node import Mode
-    from steer_sil.harness.run.launcher import run_scenario
 
     try:
         time_mode = Mode(mode)
@@ -291,8 +290,6 @@ def run(
         tempfile.mkdtemp(prefix=f"steer-sil-{scen.name}-"))
     line: Any = None
     if progress is None and not quiet:
-        from steer_sil.harness.cli.commands.run import ProgressLine
-
         line = ProgressLine()
         progress = line
     try:

@@ -18,8 +18,8 @@ Options: ``--sil-bus SPEC`` sets the default bus of ``sil`` runs (default
 recorder as processes on a private port). When a test fails, its report gets
 a section "steer-sil runs" with each run's folder, verdict and failed criteria.
 
-The module imports nothing heavy: pytest loads it in every session of an
-environment where steer-sil is installed.
+pytest loads the module in every session of an environment where steer-sil is
+installed; it imports the harness (python-can, cantools, numpy), not matplotlib.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pytest
+
+from steer_sil.harness.api import run
 
 if TYPE_CHECKING:
     from steer_sil.harness.api import RunResult
@@ -74,7 +76,6 @@ class SilRunner:
         **kwargs: Any,
     ) -> RunResult:
         """Run ``scenario`` in lockstep under ``tmp_path``; the result."""
-        from steer_sil.harness.api import run
 
         if "out_dir" not in kwargs:
             name = _scenario_name(scenario)

@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
+from scipy.integrate import solve_ivp
+
 __all__ = ["radau_tick", "rk4_steps"]
 
 U = TypeVar("U")
@@ -66,7 +68,6 @@ def radau_tick(
     RuntimeError
         If the solver fails (the message names ``what`` and the time).
     """
-    from scipy.integrate import solve_ivp
 
     sol = solve_ivp(f, (t0, t0 + dt), list(x), method="Radau", rtol=rtol, atol=atol)
     if not sol.success:

@@ -23,7 +23,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from steer_sil.plant.induction_machine import MachineParams
+from steer_sil.plant.induction_machine import MachineParams, MachineState, rotate_frame
 from steer_sil.plant.kernel import KernelPart, compile_function, substitute
 
 __all__ = [
@@ -318,8 +318,6 @@ class CommandLatch:
         ids, iqs, angle, omega, _ = command
         delta = (angle - self.field_angle_rad + math.pi) % _TWO_PI - math.pi
         if delta != 0.0:
-            from steer_sil.plant.induction_machine import MachineState, rotate_frame
-
             rot = rotate_frame(MachineState(*x[i0:i0 + 4]), delta)
             zq, zd = x[i0 + 4], x[i0 + 5]
             cs, sn = math.cos(delta), math.sin(delta)

@@ -422,7 +422,7 @@ def test_resume_skips_valid_run_folders_and_reruns_the_rest(
 def test_a_crashed_variant_is_a_row_with_its_error_and_runs_again(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import steer_sil.harness.run.launcher as run_mod
+    import steer_sil.harness.campaign.run as run_mod  # the campaign calls run_scenario
 
     real = run_mod.run_scenario
 

@@ -77,7 +77,21 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
-from steer_sil.harness.scenario.model import Scenario, ScenarioError, build_table, load_scenario
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from tqdm import tqdm
+
+from steer_sil.harness import systems
+from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import SCHEMA_VERSION, run_scenario
+from steer_sil.harness.scenario.model import (
+    Scenario,
+    ScenarioError,
+    build_table,
+    load_scenario,
+    scenario_from_dict,
+)
 from steer_sil.harness.transport import TransportError, parse_bus_spec, shared_medium, variant_spec
 
 __all__ = [
@@ -659,7 +673,6 @@ def expand(spec: CampaignSpec) -> list[Variant]:
         A variant is not a valid scenario (unknown key, bad value, a calibration
         that does not load): one line naming the sweep, the values and the reason.
     """
-    from steer_sil.harness import systems
 
     bases: dict[str, Scenario] = {}
     calibrations: set[tuple[str, str]] = set()
@@ -774,7 +787,6 @@ def stored_summary(run_dir: Path, scenario_data: Mapping[str, Any]) -> dict[str,
     Valid: strict JSON of the current schema version, a verdict, criteria, not
     interrupted, and ``scenario_definition`` equal to ``scenario_data``.
     """
-    from steer_sil.harness.run.launcher import SCHEMA_VERSION
 
     path = run_dir / "summary.json"
     try:
@@ -817,9 +829,6 @@ def execute_task(task: VariantTask, handle_signals: bool = False) -> VariantResu
     The run folder gets ``variant.json`` (id and parameters) and, when the run
     raised, ``variant-error.log`` with the traceback.
     """
-    from steer_sil.harness.nodes.node import Mode
-    from steer_sil.harness.run.launcher import run_scenario
-    from steer_sil.harness.scenario.model import scenario_from_dict
 
     run_dir = Path(task.run_dir)
     worker = _worker_name()
@@ -927,8 +936,6 @@ class LocalExecutor:
                 if res.status == "interrupted":
                     raise KeyboardInterrupt
             return
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         pool = ProcessPoolExecutor(max_workers=self._workers, initializer=_worker_init,
                                    mp_context=multiprocessing.get_context("spawn"))
@@ -971,6 +978,7 @@ class DaskExecutor:
     def run(self, tasks: Sequence[VariantTask], on_result: OnResult) -> None:
         """Run the tasks on the cluster (see :class:`Executor`)."""
         try:
+            # optional heavy dependency (the dask extra), only for --scheduler
             from distributed import Client, as_completed
         except ImportError:
             raise CampaignError("--scheduler needs dask.distributed; expected it installed "
@@ -1349,8 +1357,9 @@ def write_parquet(path: Path, columns: Sequence[str], rows: Sequence[Mapping[str
     anything else text (as in the CSV).
     """
     try:
+        # optional dependency: Parquet output only where pyarrow is installed
         import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow.parquet as pq  # optional (see above)
     except ImportError:
         return False
     arrays = []
@@ -1461,10 +1470,11 @@ def write_plot(
     """``campaign.png``: pass rate per parameter value (top row), each numeric criterion
     against each swept parameter (one row per criterion, pass ● / fail ×), and, with
     faults, the detection rate per kind and the latency histogram."""
+    # heavy (≈ 0.5 s): matplotlib is loaded only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy, see above
 
     params = _swept(variants)[:6] or ["scenario"]
     crit_values: dict[str, set[float]] = {}
@@ -1640,7 +1650,6 @@ def _read_manifest(out_dir: Path, spec: CampaignSpec) -> dict[str, Any] | None:
 
 
 def _check_parallel_bus(bus: str, parallel: bool) -> None:
-
     try:
         spec = parse_bus_spec(bus)
     except TransportError as e:
@@ -1753,8 +1762,6 @@ def run_campaign(
                                                               lambda: False)())
     bar: Any = _NoBar()
     if show:
-        from tqdm import tqdm
-
         class Bar(tqdm):  # type: ignore[misc]
             # no monitor thread (tqdm starts one per process, even for a disabled bar, and
             # never ends it): variants finish seconds apart, nothing for it to adjust

@@ -12,6 +12,15 @@ import pkgutil
 import sys
 from collections.abc import Sequence
 
+from steer_sil.ecu.calibration import CalibrationError
+from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.cli import commands
+from steer_sil.harness.nodes.ecu import EcuConfigError
+from steer_sil.harness.run.launcher import RunError
+from steer_sil.harness.scenario.model import ScenarioError
+from steer_sil.harness.systems import SystemNotFoundError
+from steer_sil.harness.transport import TransportError
+
 __all__ = ["main", "subcommand_modules"]
 
 
@@ -21,7 +30,6 @@ def subcommand_modules() -> list[str]:
     Every public module there (no leading underscore) is one subcommand and
     exposes ``add_subparser(subparsers)``.
     """
-    from steer_sil.harness.cli import commands
 
     return sorted(
         m.name for m in pkgutil.iter_modules(commands.__path__) if not m.name.startswith("_")
@@ -47,13 +55,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
-    from steer_sil.ecu.calibration import CalibrationError
-    from steer_sil.harness.can.database import CodecError
-    from steer_sil.harness.nodes.ecu import EcuConfigError
-    from steer_sil.harness.run.launcher import RunError
-    from steer_sil.harness.scenario.model import ScenarioError
-    from steer_sil.harness.systems import SystemNotFoundError
-    from steer_sil.harness.transport import TransportError
 
     usage_errors = (ScenarioError, TransportError, CalibrationError, ConfigError,
                     FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError)

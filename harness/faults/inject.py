@@ -42,11 +42,17 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from steer_sil.harness.scenario.model import SIGNAL_KINDS, FaultSpec, Scenario, ScenarioError
+from steer_sil.harness import systems
+from steer_sil.harness.faults.kinds import SIGNAL_KINDS, FaultSpec
+from steer_sil.harness.faults.mutate import FAULT_KINDS as MUTATION_ORDER
+from steer_sil.harness.faults.mutate import FaultSpec as Mutation
+from steer_sil.harness.faults.mutate import FaultSpecError, _compile_faults, _mutate_frame
+from steer_sil.harness.scenario.errors import ScenarioError
 from steer_sil.harness.transport.sendpath import SendPath
 
 if TYPE_CHECKING:
     from steer_sil.harness.can.codec import Codec
+    from steer_sil.harness.scenario.model import Scenario
     from steer_sil.harness.systems.base import System
 
 __all__ = [
@@ -279,8 +285,6 @@ def check_faults(scen: Scenario, system: System) -> None:
         equal to the DBC's), an unknown DTC name, or a reaction to judge on a
         system without a :class:`Diagnosis`.
     """
-    from steer_sil.harness import systems
-    from steer_sil.harness.faults.mutate import FaultSpecError, _compile_faults
 
     codec = systems.codec_for(system)
     diag = diagnosis_of(system, scen)
@@ -334,7 +338,6 @@ def check_faults(scen: Scenario, system: System) -> None:
 
 def _as_mutation(f: FaultSpec) -> Any:
     """The ``log mutate`` fault of a frame-editing scenario fault (times: run time)."""
-    from steer_sil.harness.faults.mutate import FaultSpec as Mutation
 
     extra: dict[str, Any] = {}
     if f.kind == "delay":
@@ -427,9 +430,6 @@ class FaultInjector:
 
     def __init__(self, role: str, scenario: Scenario, system: System, codec: Codec, *,
                  lockstep: bool, inner: SendPath) -> None:
-        from steer_sil.harness.faults.mutate import FAULT_KINDS as MUTATION_ORDER
-        from steer_sil.harness.faults.mutate import _compile_faults
-
         self.inner = inner
         self.codec = codec
         self.lockstep = lockstep
@@ -492,7 +492,6 @@ class FaultInjector:
     def _edit(self, msgs: Sequence[can.Message], t: float) -> tuple[list[can.Message],
                                                                     list[can.Message]]:
         """The frames on the bus at ``t`` and the frames a loss leaves out (the first time)."""
-        from steer_sil.harness.faults.mutate import _mutate_frame
 
         out: list[can.Message] = []
         lost: list[can.Message] = []

@@ -32,6 +32,7 @@ simulated time (:meth:`~steer_sil.harness.run.analysis.RunData.sim_time`).
 from __future__ import annotations
 
 import math
+import signal as _signal
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -95,8 +96,6 @@ def _report(nodes: Mapping[str, Any], index: int) -> dict[str, Any] | None:
 
 def _end_text(nodes: Mapping[str, Any], codes: Mapping[str, int],
               criteria: Sequence[Mapping[str, Any]]) -> str:
-    import signal as _signal
-
     parts = [str((nodes.get("plant") or {}).get("end_reason", ""))]
     for name, rc in codes.items():
         text = f"{name} exit status {rc}"

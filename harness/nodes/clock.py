@@ -15,6 +15,7 @@ before Python 3.13 ``time.monotonic`` ticks only every ~15.6 ms, far too coarse 
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import sys
@@ -480,8 +481,6 @@ class RealtimeLoop:
         self.work.record(self.stretch(wake) - wake)
 
     def __enter__(self) -> RealtimeLoop:
-        import gc
-
         self.fifo = try_realtime_priority(self.rt_priority) if self.rt_priority else False
         gc.collect()
         gc.freeze()
@@ -494,8 +493,6 @@ class RealtimeLoop:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        import gc
-
         if self._gc_was_enabled:
             gc.enable()
 

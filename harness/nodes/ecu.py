@@ -52,9 +52,11 @@ from typing import Any
 
 import can
 
+from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     NO_TICK,
@@ -403,9 +405,6 @@ class EcuNode:
         faults: SendPath | None = None,
         incarnation: int = 0,
     ) -> None:
-        from steer_sil.harness import systems
-        from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
-
         self.bus = bus
         self.scenario = scenario
         self.mode = mode

@@ -50,9 +50,11 @@ from typing import IO, Any
 import can
 
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
+from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     CROSSING_S,
@@ -469,9 +471,6 @@ class PlantNode:
         faults: SendPath | None = None,
         peer_alive: Callable[[], bool] | None = None,
     ) -> None:
-        from steer_sil.harness import systems
-        from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
-
         self.bus = bus
         self.scenario = scenario
         self.mode = mode

@@ -41,6 +41,8 @@ summary can compare them with what the nodes say they sent.
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import time
 from collections import Counter
 from collections.abc import Sequence
@@ -344,9 +346,6 @@ class Recorder:
         if self.kill_at_s is None or t < self.kill_at_s - 1e-9:
             return
         if self.allow_self_kill:
-            import os
-            import signal
-
             os.kill(os.getpid(), signal.SIGKILL)  # a crashed recorder: no flush
         raise _StoppedError(f"killed by the scenario at t = {t:.3f} s (the recorder thread stops)")
 

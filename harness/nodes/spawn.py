@@ -30,6 +30,7 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable, Mapping, Sequence
 from typing import IO, Protocol
 
@@ -187,8 +188,6 @@ def _child(args: list[str], in_r: int, out_w: int, err_fd: int,
     except KeyboardInterrupt:
         status = 130
     except BaseException:
-        import traceback
-
         with contextlib.suppress(Exception):
             traceback.print_exc()
         status = 1

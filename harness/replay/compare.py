@@ -724,10 +724,11 @@ def plot_divergence(
     chosen = [n for n in chosen if n in comparison.series][:max_panels]
     if not chosen:
         return []
+    # heavy (≈ 0.5 s): matplotlib is loaded only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy, see above
 
     fig, axes = plt.subplots(len(chosen), 2, figsize=(12, 2.4 * len(chosen) + 0.8),
                              squeeze=False, sharex=True,

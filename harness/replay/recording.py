@@ -40,6 +40,7 @@ import can
 import numpy as np
 import numpy.typing as npt
 
+from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilTick
@@ -195,7 +196,6 @@ def load_recording(
     ScenarioError, LogFormatError
         From the scenario or the log.
     """
-    from steer_sil.harness import systems
 
     src = Path(source)
     if src.is_dir():

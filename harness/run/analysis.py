@@ -33,9 +33,14 @@ import numpy.typing as npt
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.logs.read import read_log
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import Criterion, System
+from steer_sil.harness.timing.analyse import analyse as analyse_timing
+from steer_sil.harness.timing.analyse import build_spec
+from steer_sil.harness.timing.limits import LatencyLimits, TimingLimits, limits_from_dict
+from steer_sil.harness.timing.report import write_json, write_outputs
 from steer_sil.harness.transport import TransportError, capabilities
 
 __all__ = ["RunContext", "RunData", "analyse", "decode_log", "load_truth"]
@@ -402,10 +407,6 @@ def measure_bus_latency(
     and its command message, measured on the run's bus log over the plant's
     run window (the recorder's receive stamps, see :func:`timestamp_source`).
     """
-    from steer_sil.harness.logs.read import read_log
-    from steer_sil.harness.timing.analyse import analyse as analyse_timing
-    from steer_sil.harness.timing.analyse import build_spec
-    from steer_sil.harness.timing.limits import LatencyLimits, TimingLimits
 
     part: dict[str, Any] = {
         "evaluated": False,
@@ -445,11 +446,6 @@ def judge_bus_timing(
     frames carry simulated time, so there is nothing to judge: the part says so
     and no criterion is added.
     """
-    from steer_sil.harness.logs.read import read_log
-    from steer_sil.harness.timing.analyse import analyse as analyse_timing
-    from steer_sil.harness.timing.analyse import build_spec
-    from steer_sil.harness.timing.limits import LatencyLimits, limits_from_dict
-    from steer_sil.harness.timing.report import write_json, write_outputs
 
     assert scen.timing is not None
     if ctx.mode is Mode.LOCKSTEP:

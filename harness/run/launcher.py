@@ -51,20 +51,36 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
+from importlib import resources
 from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+from steer_sil.harness import systems
+from steer_sil.harness.faults.inject import ecu_kill, recorder_kill
+from steer_sil.harness.faults.judge import judge_faults
 from steer_sil.harness.nodes import spawn
-from steer_sil.harness.nodes.clock import work_factor
+from steer_sil.harness.nodes.clock import try_realtime_priority, work_factor
+from steer_sil.harness.nodes.ecu import (
+    EcuConfigError,
+    EcuNode,
+    ecu_class_spec,
+    load_ecu_class,
+    make_ecu,
+)
+from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
 from steer_sil.harness.nodes.node import (
     Lifeline,
     Mode,
     StopFlag,
     announce_ready,
     install_stop_handlers,
+    write_json,
 )
-from steer_sil.harness.run.analysis import RunData
+from steer_sil.harness.nodes.plant import PlantNode, plant_outputs
+from steer_sil.harness.nodes.recorder import LOGICAL_CHANNEL, Recorder, channel_name
+from steer_sil.harness.run.analysis import RunContext, RunData, analyse, read_json
+from steer_sil.harness.run.report import write_report
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario, to_toml
 from steer_sil.harness.transport import (
     BusSpec,
@@ -233,12 +249,6 @@ def node_main(
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
     (peer lost), 130 interrupted (signal, or the launcher gone).
     """
-    from steer_sil.harness import systems
-    from steer_sil.harness.nodes.ecu import EcuNode
-    from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
-    from steer_sil.harness.nodes.node import write_json
-    from steer_sil.harness.nodes.plant import PlantNode, plant_outputs
-    from steer_sil.harness.nodes.recorder import Recorder, channel_name
 
     if lifeline:
         _die_with_parent()
@@ -273,7 +283,6 @@ def node_main(
                              progress=report if progress else None, faults=faults)
         elif role == "ecu":
             assert scen is not None and system is not None
-            from steer_sil.harness.nodes.ecu import load_ecu_class
 
             cls = load_ecu_class(ecu_class_path) if ecu_class_path else None
             node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
@@ -287,10 +296,7 @@ def node_main(
                 sil_plant = {codec.frame_id(n) for n in ("SIL_Tick", "SIL_Control")}
                 plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | sil_plant
             if mode is Mode.REALTIME and rt_priority:
-                from steer_sil.harness.nodes.clock import try_realtime_priority
-
                 try_realtime_priority(max(1, rt_priority - 10))
-            from steer_sil.harness.faults.inject import recorder_kill
 
             kill = recorder_kill(scen) if scen is not None else None
             node = Recorder(b, log_path or out_dir / "bus.log", mode, stop, dt_s=DT_S,
@@ -467,8 +473,6 @@ def _run_processes(
         if not lau.external_ecu:
             ecu_argv = [*base, "ecu", *scen, *common, *rt, *inject("ecu")]
             if lau.ecu_class is not None:
-                from steer_sil.harness.nodes.ecu import ecu_class_spec
-
                 ecu_argv += ["--ecu-class", ecu_class_spec(lau.ecu_class)]
             ecu = _Child("ecu", [*ecu_argv, "--wait-go"], lau.run_dir)
             children.append(ecu)
@@ -518,12 +522,6 @@ def _run_processes(
 def _run_threads(
     launch: _Launch, scen: Scenario, interrupted: StopFlag, progress: Progress | None
 ) -> dict[str, int]:
-    from steer_sil.harness import systems
-    from steer_sil.harness.nodes.ecu import EcuNode
-    from steer_sil.harness.nodes.node import write_json
-    from steer_sil.harness.nodes.plant import PlantNode, plant_outputs
-    from steer_sil.harness.nodes.recorder import LOGICAL_CHANNEL, Recorder
-
     lau = launch
     system = systems.get(scen.system)
     codec = systems.codec_for(system)
@@ -535,10 +533,8 @@ def _run_threads(
     errors: dict[str, BaseException] = {}
     plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
         codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
-    from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
 
     peer_timeout = lau.peer_timeout_s if lau.peer_timeout_s is not None else PEER_TIMEOUT_S
-    from steer_sil.harness.faults.inject import ecu_kill, recorder_kill
 
     rec_kill = recorder_kill(scen)
     kill = ecu_kill(scen)
@@ -650,7 +646,6 @@ def _run_threads(
 
 def summary_schema() -> dict[str, Any]:
     """The JSON Schema of ``summary.json`` shipped in the package."""
-    from importlib import resources
 
     text = (resources.files("steer_sil.harness.run") / "summary.schema.json").read_text("utf-8")
     schema: dict[str, Any] = json.loads(text)
@@ -699,8 +694,6 @@ def build_summary(
     ``plant.json`` when not given. :func:`write_outputs` writes the files;
     ``plots=False`` leaves out the analysis' own figures (``timing.png``).
     """
-    from steer_sil.harness import systems
-    from steer_sil.harness.run.analysis import RunContext, analyse, read_json
 
     system = systems.get(scen.system)
     codec = systems.codec_for(system)
@@ -711,7 +704,6 @@ def build_summary(
     ctx = RunContext(mode=mode, dt_s=float(plant.get("dt_s", DT_S)), pace=pace, bus=bus)
     part, data = analyse(run_dir, scen, system, ctx, codec,
                          has_ecu_report=not external_ecu, plots=plots)
-    from steer_sil.harness.faults.judge import judge_faults
 
     faults = judge_faults(scen, system, codec, ctx, data, part["nodes"], dict(codes or {}),
                           part["criteria"])
@@ -765,19 +757,14 @@ def write_outputs(
     report: bool = True,
 ) -> None:
     """Write ``summary.json`` and, with ``report``, ``report.png``."""
-    from steer_sil.harness import systems
-    from steer_sil.harness.nodes.node import write_json
 
     write_json(run_dir / "summary.json", _strict(dict(summary)))
     if report:
-        from steer_sil.harness.run.report import write_report
-
         write_report(run_dir / "report.png", data, summary, systems.get(scen.system).panels(scen))
 
 
 def _ecu_label(cls: type) -> str:
     """``module:Class`` or ``/path/file.py:Class`` of a user ECU class (for the summary)."""
-    from steer_sil.harness.nodes.ecu import EcuConfigError, ecu_class_spec
 
     try:
         return ecu_class_spec(cls)
@@ -867,17 +854,11 @@ def run_scenario(
     scen_file = run_dir / "scenario.toml"
     scen_file.write_text(to_toml(scen.data), encoding="utf-8")
     if ecu_class is not None:
-        from steer_sil.harness import systems
-        from steer_sil.harness.nodes.ecu import make_ecu
-
         system = systems.get(scen.system)
         make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
         if not capabilities(spec).in_process:
-            from steer_sil.harness.nodes.ecu import ecu_class_spec
-
             ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
-    from steer_sil.harness.faults.inject import ecu_kill
 
     kill = ecu_kill(scen)
     launch = _Launch(
@@ -891,7 +872,6 @@ def run_scenario(
     interrupted = StopFlag()
     old: dict[int, Any] = {}
     if handle_signals and threading.current_thread() is threading.main_thread():
-
         def handler(signum: int, frame: FrameType | None) -> None:
             interrupted.set("SIGINT" if signum == signal.SIGINT else "SIGTERM")
 

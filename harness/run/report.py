@@ -52,10 +52,11 @@ def write_report(
     path: Path, data: RunData, summary: Mapping[str, Any], panels: Sequence[Panel]
 ) -> None:
     """Write the report figure to ``path`` (nothing when the run has no plant truth)."""
+    # heavy (≈ 0.5 s): matplotlib is loaded only when a figure is drawn
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # heavy, see above
 
     if not data.truth or data.truth.get("t_s") is None or data.truth["t_s"].size == 0:
         return

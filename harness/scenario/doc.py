@@ -49,6 +49,10 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from steer_sil.harness import systems
+from steer_sil.harness.scenario import model as sc
+from steer_sil.harness.timing.limits import TimingLimits
+
 __all__ = [
     "RAW_TABLES",
     "KeyDoc",
@@ -68,8 +72,6 @@ class ScenarioDocError(ValueError):
 
 
 def _timing_root() -> type:
-    from steer_sil.harness.timing.limits import TimingLimits
-
     return TimingLimits
 
 
@@ -341,7 +343,6 @@ def table_docs(name: str, scenario_type: type | None = None) -> list[TableDoc]:
         The table has no dataclass in the loader (neither a ``Scenario`` field
         of a dataclass type nor an entry of :data:`RAW_TABLES`).
     """
-    from steer_sil.harness.scenario import model as sc
 
     scen = scenario_type or sc.Scenario
     hints = _hints(scen)
@@ -405,8 +406,6 @@ def _table_md(t: TableDoc, *, lead: Sequence[str] = ()) -> list[str]:
 
 
 def _builtin_systems() -> list[Any]:
-    from steer_sil.harness import systems
-
     names = systems.available()
     return [systems.get(n) for n in systems.BUILTIN if names.get(n) == "builtin"]
 
@@ -445,7 +444,6 @@ def scenario_keys_markdown(
     ScenarioDocError
         A harness table without a dataclass (see :func:`table_docs`).
     """
-    from steer_sil.harness.scenario import model as sc
 
     scen = scenario_type or sc.Scenario
     tables = tuple(harness_tables if harness_tables is not None else sc.HARNESS_TABLES)

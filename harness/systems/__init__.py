@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import importlib
 from importlib import metadata
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.sil import SIL_FRAMES
 from steer_sil.harness.systems.base import System
-
-if TYPE_CHECKING:
-    from steer_sil.harness.can.codec import Codec
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -162,8 +161,6 @@ def codec_for(system: System) -> Codec:
         The DBC and the system's frame mapping do not fit (one line naming the
         message or signal).
     """
-    from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.can.sil import SIL_FRAMES
 
     key = f"{system.name}:{system.dbc}"
     codec = _codecs.get(key)

@@ -34,6 +34,7 @@ import contextlib
 import dataclasses
 import math
 import os
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,7 +42,11 @@ from typing import Any
 import can
 import numpy as np
 
+from steer_sil.harness import systems
 from steer_sil.harness.nodes.clock import RealtimeScheduler, spin_for, try_realtime_priority
+from steer_sil.harness.nodes.node import Mode, StopFlag
+from steer_sil.harness.nodes.plant import PlantNode
+from steer_sil.harness.scenario.model import load_scenario
 from steer_sil.harness.timing.analyse import TOLERANCE_S
 from steer_sil.harness.transport.io import recv_ready
 
@@ -325,12 +330,7 @@ def measure_plant(
     upper_factor, lower_factor : float
         The rule of the gap check (as :func:`measure_baseline`).
     """
-    import threading
 
-    from steer_sil.harness import systems
-    from steer_sil.harness.nodes.node import Mode, StopFlag
-    from steer_sil.harness.nodes.plant import PlantNode
-    from steer_sil.harness.scenario.model import load_scenario
 
     if not (math.isfinite(pace) and pace > 0.0):
         raise ValueError(f"pace must be a finite value > 0, got {pace!r}")

@@ -340,8 +340,9 @@ def _histogram_order(frames: Iterable[FrameStats]) -> list[FrameStats]:
 
 def plot_timing(result: TimingResult, path: str | os.PathLike[str]) -> Path:
     """Write ``timing.png``."""
+    # heavy (≈ 0.5 s): matplotlib is loaded only when a figure is drawn
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure  # heavy, see above
 
     hist = _histogram_order(result.frames)
     cols = 3

@@ -22,5 +22,4 @@ __all__ = ["RunResult", "__version__", "run", "scenario"]
 
 __version__ = "0.2.0"
 
-# light at import time: the API loads the harness when a run starts
 from steer_sil.harness.api import RunResult, run, scenario

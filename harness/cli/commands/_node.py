@@ -13,6 +13,7 @@ from steer_sil.harness.cli.commands.run import (
     add_rt_priority_argument,
 )
 from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import node_main
 from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["add_node_subparser"]
@@ -70,8 +71,6 @@ def add_node_subparser(
                    "the run (used by `run`, which starts every node at once)")
 
     def run(args: argparse.Namespace) -> int:
-        from steer_sil.harness.run.launcher import node_main
-
         return node_main(
             role,
             scenario=args.scenario,

@@ -31,8 +31,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from steer_sil.harness.can.codec import Codec
+from steer_sil.harness import systems
+from steer_sil.harness.can.bench import bench_codec
+from steer_sil.harness.can.codec import Codec, Decoded
 from steer_sil.harness.can.sil import SIL_FRAMES
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.nodes.ecu import make_ecu
+from steer_sil.harness.nodes.node import Mode, Periodic
+from steer_sil.harness.nodes.plant import plant_outputs
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.scenario.model import ScenarioError, bundled_scenarios, load_scenario
 from steer_sil.harness.systems.eps.frames import EPS_FRAMES, MotorCmd
 from steer_sil.harness.systems.tractor.frames import TRACTOR_FRAMES, AutosteerStatus
 
@@ -88,8 +96,6 @@ def hogs(n: int) -> Iterator[None]:
 
 def bench_scenario(system_name: str) -> str:
     """The scenario a system is measured with (its ``bench_scenario``, else its first)."""
-    from steer_sil.harness import systems
-    from steer_sil.harness.scenario.model import bundled_scenarios, load_scenario
 
     system = systems.get(system_name)
     name = getattr(system, "bench_scenario", None)
@@ -103,7 +109,6 @@ def bench_scenario(system_name: str) -> str:
 
 def shortened(scenario: str, seconds: float) -> Any:
     """The scenario cut to ``seconds`` where that keeps it valid, else as it is."""
-    from steer_sil.harness.scenario.model import ScenarioError, load_scenario
 
     scen = load_scenario(scenario)
     if seconds >= scen.duration_s:
@@ -117,11 +122,6 @@ def shortened(scenario: str, seconds: float) -> Any:
 def bench_plant(scenario: str, seconds: float) -> tuple[float, float, float]:
     """One in-process run: plant-alone rate, plant+ECU rate (sim s / wall s), and the
     ECU adapter's µs per control cycle (feeding its inputs and running the cycle)."""
-    from steer_sil.harness import systems
-    from steer_sil.harness.can.codec import Decoded
-    from steer_sil.harness.nodes.ecu import make_ecu
-    from steer_sil.harness.nodes.node import Periodic
-    from steer_sil.harness.nodes.plant import plant_outputs
 
     scen = shortened(scenario, seconds)
     system = systems.get(scen.system)
@@ -171,9 +171,6 @@ def bench_plant(scenario: str, seconds: float) -> tuple[float, float, float]:
 
 
 def _e2e(scenario: str, seconds: float, bus: str, tmp: Path, tag: str) -> float:
-    from steer_sil.harness.nodes.node import Mode
-    from steer_sil.harness.run.launcher import run_scenario
-
     scen = shortened(scenario, seconds)
     out = run_scenario(scen, bus=bus, mode=Mode.LOCKSTEP, out_dir=tmp / tag, report=False,
                        overwrite=True)
@@ -197,8 +194,6 @@ def _med(xs: list[float]) -> float:
 
 
 def _measure(args: argparse.Namespace, names: list[str], tmp: Path, tag: str) -> dict[str, Any]:
-    from steer_sil.harness.can.bench import bench_codec
-
     out: dict[str, Any] = {"codec": bench_codec(codec_samples(), repeat=max(3, args.repeat),
                                                 number=4000)}
     for name in names:
@@ -238,9 +233,6 @@ def _print(label: str, res: dict[str, Any], names: list[str], bus: str) -> None:
 
 
 def _realtime(scenario: str, seconds: float, tmp: Path, tag: str) -> dict[str, Any]:
-    from steer_sil.harness.nodes.node import Mode
-    from steer_sil.harness.run.launcher import run_scenario
-
     scen = shortened(scenario, seconds)
     out = run_scenario(scen, mode=Mode.REALTIME, out_dir=tmp / tag, report=False,
                        overwrite=True)
@@ -265,8 +257,6 @@ def _print_rt(label: str, r: dict[str, Any]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``bench``."""
-    from steer_sil.harness import systems
-    from steer_sil.harness.cli.main import ConfigError
 
     if args.repeat < 1:
         raise ConfigError(f"--repeat must be >= 1, got {args.repeat}")

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import argparse
 import math
+import secrets
 import signal
 import sys
 from typing import Any
 
+from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, BusLoadReport, bus_load
 from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.transport import add_bus_argument, open_bus
 
 __all__ = ["add_subparser", "format_report", "run"]
@@ -98,15 +101,11 @@ def format_report(report: BusLoadReport) -> str:
 def _dbc_name(args: argparse.Namespace) -> str:
     option = getattr(args, "dbc_option", None)
     if option is not None and args.dbc not in (option, "eps"):
-        from steer_sil.harness.cli.main import ConfigError
-
         raise ConfigError(f"DBC {args.dbc!r} and --dbc {option!r} disagree; expected one of them")
     return str(option if option is not None else args.dbc)
 
 
 def _dlc_range(text: str) -> tuple[int, int]:
-    from steer_sil.harness.cli.main import ConfigError
-
     lo, sep, hi = text.partition("-")
     try:
         a, b = int(lo), int(hi if sep else lo)
@@ -119,10 +118,7 @@ def _dlc_range(text: str) -> tuple[int, int]:
 
 def generate(args: argparse.Namespace) -> int:
     """``--generate``: background traffic until --duration or a signal; 0, 2 on usage errors."""
-    import secrets
 
-    from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
-    from steer_sil.harness.cli.main import ConfigError
 
     pct = args.generate
     if not (math.isfinite(pct) and 0.0 < pct <= 100.0):

@@ -6,6 +6,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.campaign.run import expand, load_campaign, run_campaign
+from steer_sil.harness.cli.main import ConfigError
+
 __all__ = ["add_subparser", "run"]
 
 
@@ -58,8 +61,6 @@ def _fmt(v: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``campaign``."""
-    from steer_sil.harness.campaign.run import expand, load_campaign, run_campaign
-    from steer_sil.harness.cli.main import ConfigError
 
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")

@@ -7,6 +7,12 @@ from pathlib import Path
 from typing import Any
 
 from steer_sil.harness.cli.commands.replay import add_selection_arguments, selection_from_args
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.faults.mutate import load_faults, mutate_log, parse_fault
+from steer_sil.harness.logs.copy import convert_log, cut_log
+from steer_sil.harness.logs.info import log_info
+from steer_sil.harness.logs.read import LogError
+from steer_sil.harness.logs.strict_json import write_strict_json
 
 __all__ = ["add_subparser"]
 
@@ -82,16 +88,10 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _config(e: Exception) -> Exception:
-    from steer_sil.harness.cli.main import ConfigError
-
     return ConfigError(str(e))
 
 
 def _info(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.info import log_info
-    from steer_sil.harness.logs.read import LogError
-    from steer_sil.harness.logs.strict_json import write_strict_json
-
     try:
         info = log_info(args.log, args.dbc)
     except LogError as e:
@@ -121,9 +121,6 @@ def _report_copy(what: str, args: argparse.Namespace, result: Any) -> int:
 
 
 def _cut(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.copy import cut_log
-    from steer_sil.harness.logs.read import LogError
-
     selection = selection_from_args(args)
     try:
         result = cut_log(args.log, args.out, selection)
@@ -133,9 +130,6 @@ def _cut(args: argparse.Namespace) -> int:
 
 
 def _convert(args: argparse.Namespace) -> int:
-    from steer_sil.harness.logs.copy import convert_log
-    from steer_sil.harness.logs.read import LogError
-
     try:
         result = convert_log(args.log, args.out)
     except LogError as e:
@@ -144,11 +138,6 @@ def _convert(args: argparse.Namespace) -> int:
 
 
 def _mutate(args: argparse.Namespace) -> int:
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.faults.mutate import load_faults, mutate_log, parse_fault
-    from steer_sil.harness.logs.read import LogError
-    from steer_sil.harness.logs.strict_json import write_strict_json
-
     try:
         faults = [parse_fault(t) for t in args.faults]
         if args.fault_file is not None:

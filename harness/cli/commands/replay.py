@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
 from pathlib import Path
 from typing import Any
 
-from steer_sil.harness.nodes.clock import SPIN_NORMAL_S
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.logs.ids import SelectionError
+from steer_sil.harness.logs.read import LogFormatError
+from steer_sil.harness.logs.select import build_selection
+from steer_sil.harness.logs.strict_json import write_strict_json
+from steer_sil.harness.nodes.clock import SPIN_NORMAL_S, try_realtime_priority
+from steer_sil.harness.replay.player import Replayer, ReplayOptions
 from steer_sil.harness.transport import (
     BusSpecError,
     TransportError,
@@ -41,9 +49,6 @@ def add_selection_arguments(parser: argparse.ArgumentParser) -> None:
 
 def selection_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~steer_sil.harness.logs.select.FrameSelection` of the parsed options."""
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.ids import SelectionError
-    from steer_sil.harness.logs.select import build_selection
 
     try:
         return build_selection(start_s=args.start, end_s=args.end, ids=args.ids,
@@ -116,7 +121,6 @@ def parse_channel_map(items: list[str]) -> dict[str, Any]:
     ConfigError
         A pair without ``=``, an empty side, a channel mapped twice, a bad target.
     """
-    from steer_sil.harness.cli.main import ConfigError
 
     out: dict[str, Any] = {}
     for item in items:
@@ -136,12 +140,7 @@ def parse_channel_map(items: list[str]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``replay``."""
-    import contextlib
 
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.read import LogFormatError
-    from steer_sil.harness.logs.strict_json import write_strict_json
-    from steer_sil.harness.replay.player import Replayer, ReplayOptions
 
     selection = selection_from_args(args)
     _check_range("--rate", args.rate, 0.0, strict=True)
@@ -153,8 +152,6 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.rt_priority <= 99:
         raise ConfigError(f"--rt-priority must be in 0..99, got {args.rt_priority}")
     if args.rt_priority and not args.fast:
-        from steer_sil.harness.nodes.clock import try_realtime_priority
-
         try_realtime_priority(args.rt_priority)  # without the permission: the normal scheduler
     options = ReplayOptions(
         rate=args.rate, fast=args.fast, loops=args.loop, loop_gap_s=args.loop_gap,
@@ -198,9 +195,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_range(flag: str, value: float | None, low: float, *, strict: bool) -> None:
-    import math
 
-    from steer_sil.harness.cli.main import ConfigError
 
     if value is None:
         return

@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.logs.read import LogError
+from steer_sil.harness.replay.compare import ToleranceError, load_tolerances
+from steer_sil.harness.replay.ecu import default_out_dir, replay_ecu, write_verdict
+from steer_sil.harness.replay.recording import RecordingError
 
 __all__ = ["add_subparser", "load_tolerance_arg", "run"]
 
@@ -50,8 +57,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def load_tolerance_arg(path: Path | None) -> Any:
     """The :class:`~steer_sil.harness.replay.compare.Tolerances` of ``--tolerances`` (or None)."""
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.replay.compare import ToleranceError, load_tolerances
 
     if path is None:
         return None
@@ -63,13 +68,7 @@ def load_tolerance_arg(path: Path | None) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Replay, write the verdict, print one line (or the JSON); 0 same, 1 different."""
-    import json
 
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.read import LogError
-    from steer_sil.harness.replay.compare import ToleranceError
-    from steer_sil.harness.replay.ecu import default_out_dir, replay_ecu, write_verdict
-    from steer_sil.harness.replay.recording import RecordingError
 
     tolerances = load_tolerance_arg(args.tolerances)
     try:

@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
 from steer_sil.harness.cli.commands.replay_ecu import load_tolerance_arg
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.logs.read import LogError
+from steer_sil.harness.replay.compare import ToleranceError
+from steer_sil.harness.replay.ecu import default_out_dir
+from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict
+from steer_sil.harness.replay.recording import RecordingError
 
 __all__ = ["add_subparser", "run"]
 
@@ -43,14 +50,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Replay, write the verdict, print one line (or the JSON); 0 same, 1 different."""
-    import json
 
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.logs.read import LogError
-    from steer_sil.harness.replay.compare import ToleranceError
-    from steer_sil.harness.replay.ecu import default_out_dir
-    from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict
-    from steer_sil.harness.replay.recording import RecordingError
 
     tolerances = load_tolerance_arg(args.tolerances)
     try:

@@ -6,6 +6,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.run.launcher import build_summary, write_outputs
+from steer_sil.harness.scenario.model import load_scenario
+
 __all__ = ["add_subparser", "run"]
 
 
@@ -27,9 +31,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``report``."""
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.run.launcher import build_summary, write_outputs
-    from steer_sil.harness.scenario.model import load_scenario
 
     run_dir: Path = args.run_dir
     if not run_dir.is_dir():

@@ -10,7 +10,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.nodes.ecu import load_ecu_class
 from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.transport import add_bus_argument
 
 __all__ = ["ProgressLine", "add_subparser", "run"]
@@ -100,16 +103,12 @@ def _fmt(v: Any) -> str:
 
 def _rt_priority(value: int) -> int:
     if not 0 <= value <= 99:
-        from steer_sil.harness.cli.main import ConfigError
-
         raise ConfigError(f"--rt-priority must be in 0..99, got {value}")
     return value
 
 
 def _positive(name: str, value: float | None) -> float | None:
     if value is not None and not value > 0:
-        from steer_sil.harness.cli.main import ConfigError
-
         raise ConfigError(f"{name} must be > 0, got {value}")
     return value
 
@@ -151,8 +150,6 @@ class ProgressLine:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``run``."""
-    from steer_sil.harness.nodes.ecu import load_ecu_class
-    from steer_sil.harness.run.launcher import run_scenario
 
     external = args.ecu == "external"
     ecu_class = None

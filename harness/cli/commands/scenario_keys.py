@@ -7,6 +7,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.cli.main import ConfigError
+from steer_sil.harness.scenario.doc import ScenarioDocError, scenario_keys_markdown
+
 __all__ = ["add_subparser", "run"]
 
 
@@ -28,8 +31,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``scenario-keys``: 0, or a ConfigError (exit 2) when FILE cannot be written."""
-    from steer_sil.harness.cli.main import ConfigError
-    from steer_sil.harness.scenario.doc import ScenarioDocError, scenario_keys_markdown
 
     try:
         text = scenario_keys_markdown()

@@ -5,6 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from steer_sil.harness.scenario.model import (
+    ScenarioError,
+    bundled_scenarios,
+    load_scenario,
+    system_scenarios,
+)
+
 __all__ = ["add_subparser", "run"]
 
 
@@ -20,12 +27,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``scenarios``."""
-    from steer_sil.harness.scenario.model import (
-        ScenarioError,
-        bundled_scenarios,
-        load_scenario,
-        system_scenarios,
-    )
 
     items = bundled_scenarios()
     for name, path in system_scenarios().items():  # brought by installed systems

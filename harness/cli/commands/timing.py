@@ -12,13 +12,17 @@ from typing import Any
 import cantools
 
 from steer_sil import dbc as bundled
+from steer_sil.harness import systems
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
+from steer_sil.harness.run.analysis import load_truth, read_json
+from steer_sil.harness.scenario.model import load_scenario
 from steer_sil.harness.timing.analyse import TimingConfigError, analyse, build_spec
 from steer_sil.harness.timing.limits import (
     LatencyLimits,
     TimingLimits,
     TimingLimitsError,
+    limits_from_dict,
     load_limits,
 )
 from steer_sil.harness.timing.report import format_report, write_outputs
@@ -125,9 +129,6 @@ def scenario_limits(scenario: str) -> tuple[TimingLimits, str]:
     TimingLimitsError
         The table does not load.
     """
-    from steer_sil.harness import systems
-    from steer_sil.harness.scenario.model import load_scenario
-    from steer_sil.harness.timing.limits import limits_from_dict
 
     scen = load_scenario(scenario)
     if scen.timing is None:
@@ -187,7 +188,6 @@ def run_window(run_dir: Path) -> tuple[float, float]:
     ConfigError
         No plant truth with wall times in the folder.
     """
-    from steer_sil.harness.run.analysis import load_truth, read_json
 
     wall = load_truth(run_dir / "plant_truth.csv").get("wall_time_s")
     if wall is None or not wall.size:

@@ -15,17 +15,20 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from steer_sil.ecu.calibration import bundled_calibrations
 from steer_sil.harness.run.report import FnPanel
 from steer_sil.harness.scenario.model import Scenario, check
 from steer_sil.harness.systems.base import Criterion, Evaluation, Panel, Section
+from steer_sil.harness.systems.ebus.analysis import headline_table
+from steer_sil.harness.systems.eps.plant import EbusPlantAdapter
 from steer_sil.harness.systems.eps.system import EpsEcuOptions, EpsSystem, peak
+from steer_sil.plant.ebus import GEARS
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from steer_sil.harness.can.codec import Codec
     from steer_sil.harness.run.analysis import RunContext, RunData
-    from steer_sil.harness.systems.eps.plant import EbusPlantAdapter
 
 __all__ = ["EBUS", "EbusCriteria", "EbusSpec", "EbusSystem"]
 
@@ -85,7 +88,6 @@ class EbusSystem(EpsSystem):
 
     def calibrations(self) -> Mapping[str, str]:
         """Bundled bus calibrations."""
-        from steer_sil.ecu.calibration import bundled_calibrations
 
         return {n: "e-bus ECU calibration" for n in bundled_calibrations()
                 if n.startswith("ebus")}
@@ -96,7 +98,6 @@ class EbusSystem(EpsSystem):
         eb = scen.optional_section("ebus", EbusSpec)
         check(eb is not None, f'{src}: system "ebus" needs an [ebus] table')
         assert eb is not None
-        from steer_sil.plant.ebus import GEARS
 
         check(eb.gear in GEARS,
               f"{src}: ebus.gear must be one of {', '.join(GEARS)}, got {eb.gear!r}")
@@ -111,14 +112,12 @@ class EbusSystem(EpsSystem):
 
     def plant(self, scen: Scenario, dt_s: float, codec: Codec) -> EbusPlantAdapter:
         """The bus plant adapter."""
-        from steer_sil.harness.systems.eps.plant import EbusPlantAdapter
 
         eb = scen.section("ebus", EbusSpec)
         return EbusPlantAdapter(eb.gear, eb.driver_torque_Nm, eb.torque_start_s, dt_s)
 
     def evaluate(self, data: RunData, scen: Scenario, ctx: RunContext) -> Evaluation:
         """The paper's headline numbers beside the simulated ones (paper 001)."""
-        from steer_sil.harness.systems.ebus.analysis import headline_table
 
         tr = data.truth
         eb = scen.section("ebus", EbusSpec)

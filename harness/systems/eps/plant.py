@@ -23,6 +23,7 @@ from steer_sil.harness.systems.eps.frames import (
 from steer_sil.plant import vehicle as _vehicle
 from steer_sil.plant.car import CarParams, MovingCar
 from steer_sil.plant.driver import SineReference
+from steer_sil.plant.ebus import E19101, EbusPlant, EbusTruth, TorqueStep
 from steer_sil.plant.eps import EpsCommand, EpsPlant, EpsPlantParams, EpsSensors, EpsTruth
 from steer_sil.plant.track import Iso3888Course
 
@@ -168,8 +169,6 @@ class EbusPlantAdapter(EpsPlantAdapter):
 
     def __init__(self, gear: str, driver_torque_Nm: float, torque_start_s: float,
                  dt_s: float) -> None:
-        from steer_sil.plant.ebus import E19101, EbusPlant, EbusTruth, TorqueStep
-
         plant = EbusPlant(params=E19101.with_gear(gear),
                           driver=TorqueStep(driver_torque_Nm, start_s=torque_start_s),
                           dt_s=dt_s)

@@ -13,6 +13,7 @@ Criteria: torque tracking, peak hand torque in the calibration's range, cone hit
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -20,19 +21,34 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from steer_sil.ecu.calibration import CalibrationError, bundled_calibrations, load_calibration
+from steer_sil.ecu.controller import EcuState
+from steer_sil.ecu.diagnostics import Dtc
 from steer_sil.harness.can.frames import saturating
+from steer_sil.harness.faults.inject import Diagnosis
+from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.report import FnPanel
-from steer_sil.harness.scenario.model import Scenario, check
+from steer_sil.harness.scenario.model import Scenario, ScenarioError, check
 from steer_sil.harness.systems.base import Criterion, EcuAdapter, Evaluation, Panel, Section
+from steer_sil.harness.systems.eps.ecu import EpsEcu
 from steer_sil.harness.systems.eps.frames import EPS_FRAMES
+from steer_sil.harness.systems.eps.plant import (
+    FOOTPRINT_CENTRE_AHEAD_OF_CG_M,
+    VEHICLES,
+    EpsPlantAdapter,
+    build_car,
+    build_course,
+    build_eps_plant,
+)
+from steer_sil.plant.car import CarParams
+from steer_sil.plant.driver import SineReference
+from steer_sil.plant.track import cone_hits
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.faults.inject import Diagnosis
     from steer_sil.harness.run.analysis import RunContext, RunData
-    from steer_sil.harness.systems.eps.plant import EpsPlantAdapter
 
 __all__ = [
     "EPS",
@@ -231,20 +247,17 @@ class EpsSystem:
     # -- calibrations ----------------------------------------------------------
     def calibrations(self) -> Mapping[str, str]:
         """Bundled EPS calibrations."""
-        from steer_sil.ecu.calibration import bundled_calibrations
 
         return {n: "EPS ECU calibration" for n in bundled_calibrations()
                 if not n.startswith("tractor")}
 
     def load_calibration(self, name_or_path: str) -> object:
         """Load an EPS calibration strictly."""
-        from steer_sil.ecu.calibration import load_calibration
 
         return load_calibration(name_or_path)
 
     def calibration(self, scenario: Scenario) -> Any:
         """The calibration a scenario names (or the default)."""
-        from steer_sil.ecu.calibration import load_calibration
 
         return load_calibration(scenario.ecu.calibration or self.default_calibration)
 
@@ -266,8 +279,6 @@ class EpsSystem:
         if v is not None and d.kind == "preview":
             self._check_driver_params(scen, d)
         if v is not None:
-            from steer_sil.harness.systems.eps.plant import VEHICLES
-
             check(v.preset in VEHICLES,
                   f"{src}: vehicle.preset must be one of {', '.join(VEHICLES)}, got {v.preset!r}")
             check(0.0 <= v.initial_speed_kph <= 250.0,
@@ -304,10 +315,7 @@ class EpsSystem:
     @staticmethod
     def _check_driver_params(scen: Scenario, d: DriverSpec) -> None:
         """The preview driver's gains must make valid parameter sets (checked at load)."""
-        import dataclasses
 
-        from steer_sil.harness.scenario.model import ScenarioError
-        from steer_sil.plant.car import CarParams
 
         base = CarParams()
         overrides = {k: val for k, val in (
@@ -322,8 +330,6 @@ class EpsSystem:
 
     def _check_calibration(self, scen: Scenario) -> None:
         """The calibration must load (a bad one is a configuration error)."""
-        from steer_sil.ecu.calibration import CalibrationError
-        from steer_sil.harness.scenario.model import ScenarioError
 
         try:
             self.calibration(scen)
@@ -333,7 +339,6 @@ class EpsSystem:
     # -- adapters --------------------------------------------------------------
     def course(self, scen: Scenario) -> Any:
         """The ISO 3888-1 course of a scenario with a track (None without one)."""
-        from steer_sil.harness.systems.eps.plant import build_course
 
         tk = scen.optional_section("track", TrackSpec)
         if tk is None:
@@ -343,8 +348,6 @@ class EpsSystem:
 
     def plant(self, scen: Scenario, dt_s: float, codec: Codec) -> EpsPlantAdapter:
         """The EPS plant adapter of a scenario."""
-        from steer_sil.harness.systems.eps.plant import EpsPlantAdapter, build_car, build_eps_plant
-        from steer_sil.plant.driver import SineReference
 
         d = scen.section("driver", DriverSpec)
         p = scen.section("plant", PlantSpec)
@@ -368,7 +371,6 @@ class EpsSystem:
 
     def ecu(self, scen: Scenario, codec: Codec) -> EcuAdapter:
         """The EPS ECU (support map + FOC) with the scenario's calibration."""
-        from steer_sil.harness.systems.eps.ecu import EpsEcu
 
         opts = scen.ecu_options_as(EpsEcuOptions)
         return EpsEcu(self.calibration(scen), codec, assist=opts.assist)
@@ -381,9 +383,6 @@ class EpsSystem:
         latched for the drive; a stuck rotor speed is caught by it. A fault on the
         ECU's own command shows as INVERTER_FAULT (the inverter reports it).
         """
-        from steer_sil.ecu.controller import EcuState
-        from steer_sil.ecu.diagnostics import Dtc
-        from steer_sil.harness.faults.inject import Diagnosis
 
         def checks(prefix: str, range_name: str | None = None) -> dict[str, str]:
             return {"crc": f"{prefix}_CRC", "counter": f"{prefix}_COUNTER",
@@ -469,8 +468,6 @@ class EpsSystem:
         have been without touching a bound or a cone; negative figures are not
         searched (then 0 with hits > 0).
         """
-        from steer_sil.harness.systems.eps.plant import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES
-        from steer_sil.plant.track import cone_hits
 
         v = scen.optional_section("vehicle", VehicleSpec)
         preset = v.preset if v is not None else "touran"
@@ -560,7 +557,6 @@ def torque_tracking(
     until the ECU detects it is judged by that fault's own criterion (its DTC and
     safe state within N cycles), not by the tracking of the fault-free assist.
     """
-    from steer_sil.harness.nodes.node import Mode
 
     tr = data.truth
     st_t, state = data.signal("ECU_Status", "EcuState")
@@ -707,9 +703,8 @@ def _vehicle(ax: Axes, data: RunData, summary: Mapping[str, Any]) -> None:
 
 def _course(ax: Axes, data: RunData, summary: Mapping[str, Any], course: Any,
             preset: str) -> None:
-    from matplotlib.patches import Polygon
+    from matplotlib.patches import Polygon  # heavy: only when a report is drawn
 
-    from steer_sil.harness.systems.eps.plant import FOOTPRINT_CENTRE_AHEAD_OF_CG_M, VEHICLES
 
     tr = data.truth
     veh = VEHICLES[preset]

@@ -28,24 +28,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from steer_sil.ecu.autosteer import AutosteerState
+from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
+from steer_sil.ecu.calibration import CalibrationError
 from steer_sil.harness.can.frames import saturating
+from steer_sil.harness.faults.inject import Diagnosis
 from steer_sil.harness.run.report import FnPanel
-from steer_sil.harness.scenario.model import Scenario, check
+from steer_sil.harness.scenario.model import Scenario, ScenarioError, check
 from steer_sil.harness.systems.base import Criterion, EcuAdapter, Evaluation, Panel, Section
+from steer_sil.harness.systems.tractor.ecu import AutosteerEcu
 from steer_sil.harness.systems.tractor.frames import TRACTOR_FRAMES
+from steer_sil.harness.systems.tractor.plant import TractorPlantAdapter
+from steer_sil.plant.tractor_linear import LinearEhModel
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.faults.inject import Diagnosis
     from steer_sil.harness.run.analysis import RunContext, RunData
-    from steer_sil.harness.systems.tractor.plant import TractorPlantAdapter
 
 __all__ = [
     "TRACTOR",
@@ -205,7 +210,6 @@ class TractorSystem:
 
     def load_calibration(self, name_or_path: str) -> object:
         """Load an autosteer calibration strictly."""
-        from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 
         return load_tractor_calibration(name_or_path)
 
@@ -254,8 +258,6 @@ class TractorSystem:
         check(abs(g.sine_amplitude_deg) <= 19.0 and 0.0 < g.sine_frequency_hz <= 2.0,
               f"{src}: guidance sine must have |amplitude| <= 19 deg and frequency in "
               "(0, 2] Hz")
-        from steer_sil.ecu.calibration import CalibrationError
-        from steer_sil.harness.scenario.model import ScenarioError
 
         try:
             self.load_calibration(scen.ecu.calibration or self.default_calibration)
@@ -264,7 +266,6 @@ class TractorSystem:
 
     def plant(self, scen: Scenario, dt_s: float, codec: Codec) -> TractorPlantAdapter:
         """The tractor plant adapter (also the guidance node)."""
-        from steer_sil.harness.systems.tractor.plant import TractorPlantAdapter
 
         spec = scen.section("tractor", TractorSpec)
         g = scen.section("guidance", GuidanceSpec)
@@ -273,8 +274,6 @@ class TractorSystem:
 
     def ecu(self, scen: Scenario, codec: Codec) -> EcuAdapter:
         """The autosteer ECU with the scenario's calibration."""
-        from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
-        from steer_sil.harness.systems.tractor.ecu import AutosteerEcu
 
         cal = load_tractor_calibration(scen.ecu.calibration or self.default_calibration)
         return AutosteerEcu(cal, codec)
@@ -289,11 +288,7 @@ class TractorSystem:
         is the DTC word clearing. TGW_Vehicle faults are reported only (the
         ground speed is not used by the loop): no safe state.
         """
-        from dataclasses import fields
 
-        from steer_sil.ecu.autosteer import AutosteerState
-        from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
-        from steer_sil.harness.faults.inject import Diagnosis
 
         bits = load_tractor_calibration(scen.ecu.calibration or self.default_calibration).dtc_bits
 
@@ -394,7 +389,6 @@ TRACTOR = TractorSystem()
 
 def linear_reference_rate(u_V: np.ndarray, dt_s: float) -> np.ndarray:
     """Ackermann rate (deg/s) of the Fig. 7 model for the input sequence ``u_V``."""
-    from steer_sil.plant.tractor_linear import LinearEhModel
 
     model = LinearEhModel(dt_s=dt_s)
     out = np.empty_like(u_V)
