@@ -38,7 +38,8 @@ from pace import realtime_pace
 from steer_sil.harness import systems
 from steer_sil.harness.can.sil import SilControl
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.faults.inject import CHECK_OF_KIND, diagnosis_of
+from steer_sil.harness.faults.inject import diagnosis_of
+from steer_sil.harness.faults.kinds import CHECK_OF_KIND
 from steer_sil.harness.nodes import spawn
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario

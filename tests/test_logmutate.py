@@ -14,8 +14,8 @@ import pytest
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.faults.mutate import (
-    FaultSpec,
     FaultSpecError,
+    LogFaultSpec,
     load_faults,
     mutate_log,
     parse_fault,
@@ -344,7 +344,7 @@ def test_toml_fault_list(tmp_path: Path) -> None:
         'start_s = 5.0\nend_s = 6.0\nvalue = 2.5\n\n'
         '[[fault]]\nspec = "delay:TAS_Torque@2.0-2.5:5ms"\n', encoding="utf-8")
     assert load_faults(path) == [
-        FaultSpec(kind="offset", message="TAS_Torque", signal="HandTorque", start_s=5.0,
+        LogFaultSpec(kind="offset", message="TAS_Torque", signal="HandTorque", start_s=5.0,
                   end_s=6.0, value=2.5),
         parse_fault("delay:TAS_Torque@2.0-2.5:5ms"),
     ]

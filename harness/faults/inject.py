@@ -43,10 +43,22 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from steer_sil.harness import systems
-from steer_sil.harness.faults.kinds import SIGNAL_KINDS, FaultSpec
-from steer_sil.harness.faults.mutate import FAULT_KINDS as MUTATION_ORDER
-from steer_sil.harness.faults.mutate import FaultSpec as Mutation
-from steer_sil.harness.faults.mutate import FaultSpecError, _compile_faults, _mutate_frame
+from steer_sil.harness.faults.kinds import (
+    CHECK_OF_KIND,
+    DEFAULT_JUMP,
+    EDIT_KINDS,
+    KINDS,
+    REFERENCED_KINDS,
+    SIGNAL_KINDS,
+    FaultSpec,
+    log_fields,
+)
+from steer_sil.harness.faults.mutate import (
+    FaultSpecError,
+    LogFaultSpec,
+    _compile_faults,
+    _mutate_frame,
+)
 from steer_sil.harness.scenario.errors import ScenarioError
 from steer_sil.harness.transport.sendpath import SendPath
 
@@ -79,23 +91,9 @@ RECORDER_TARGET = "recorder"
 """``kill`` target: the recorder process."""
 DEFAULT_BABBLE_HZ = 5000.0
 """Frames per second of a babbling sender when ``rate_hz`` is not given."""
-DEFAULT_JUMP = 2
-"""Counter step of ``counter-jump`` when ``jump`` is not given."""
 MAX_BABBLE_PER_SEND = 128
 """A babbling sender puts at most this many frames into one send (a lockstep segment's
 frame count is 8 bits); what more would be due is not sent."""
-
-CHECK_OF_KIND: dict[str, str] = {
-    "crc": "crc", "babble": "crc", "length": "length", "freeze-counter": "repeated",
-    "repeat": "repeated", "counter-jump": "counter", "drop": "timeout", "delay": "timeout",
-    "out-of-range": "range", "kill": "timeout",
-}
-"""The receiver check that catches each kind (the key into :attr:`Diagnosis.inputs`)."""
-
-_REFERENCED = frozenset({"stuck", "freeze-counter", "repeat"})
-"""Edits that take a reference from the last frame at or before the window start."""
-_FRAME_EDITS = frozenset({"drop", "delay", "crc", "freeze-counter", "counter-jump", "repeat",
-                          "stuck", "offset", "scale", "out-of-range", "length"})
 
 
 @dataclass(frozen=True)
@@ -317,7 +315,7 @@ def check_faults(scen: Scenario, system: System) -> None:
                 sender_of(system, codec, f.message)
             except ScenarioError as e:
                 raise ScenarioError(f"{where}.target: {e}") from None
-            if f.kind in _FRAME_EDITS:
+            if KINDS[f.kind].edit is not None:
                 try:
                     _compile_faults(codec.matrix, [_as_mutation(f)])
                 except FaultSpecError as e:
@@ -336,25 +334,10 @@ def check_faults(scen: Scenario, system: System) -> None:
                                     f"{', '.join(diag.dtc_bits)}")
 
 
-def _as_mutation(f: FaultSpec) -> Any:
+def _as_mutation(f: FaultSpec) -> LogFaultSpec:
     """The ``log mutate`` fault of a frame-editing scenario fault (times: run time)."""
-
-    extra: dict[str, Any] = {}
-    if f.kind == "delay":
-        assert f.delay_ms is not None
-        extra["delay_s"] = f.delay_ms * 1e-3
-    elif f.kind in ("offset", "stuck"):
-        extra["value"] = f.value
-    elif f.kind == "scale":
-        extra["factor"] = f.factor
-    elif f.kind == "out-of-range":
-        extra["side"] = f.side or "high"
-    elif f.kind == "length":
-        extra["length"] = f.length
-    elif f.kind == "counter-jump":
-        extra["jump"] = f.jump if f.jump is not None else DEFAULT_JUMP
-    return Mutation(kind=f.kind, message=f.message, start_s=f.start_s, end_s=f.end_s,
-                    signal=f.signal if f.kind in SIGNAL_KINDS else None, **extra)
+    return LogFaultSpec(kind=f.kind, message=f.message, start_s=f.start_s, end_s=f.end_s,
+                        signal=f.signal if f.kind in SIGNAL_KINDS else None, **log_fields(f))
 
 
 # ----------------------------------------------------------------------- injector
@@ -446,13 +429,13 @@ class FaultInjector:
             if sender_of(system, codec, f.message) != role:
                 continue
             fault = _Fault(i, f, frozenset({codec.frame_id(f.message)}))
-            if f.kind in _FRAME_EDITS:
+            if KINDS[f.kind].edit is not None:
                 fault.compiled = _compile_faults(codec.matrix, [_as_mutation(f)])[0]
             if f.kind == "babble":
                 fault.rng = random.Random(1_000_003 * (i + 1) + codec.frame_id(f.message))
                 fault.length = codec.matrix.message(f.message).length
             self.faults.append(fault)
-        order = {k: n for n, k in enumerate(MUTATION_ORDER)}
+        order = {k: n for n, k in enumerate(EDIT_KINDS)}
         self._edits = sorted((f for f in self.faults if f.compiled is not None),
                              key=lambda f: (order[f.spec.kind], f.index))
         self._kills = [f for f in self.faults if f.spec.kind == "kill"]
@@ -507,7 +490,7 @@ class FaultInjector:
             if m is None:
                 continue
             edits = [f for f in self._edits if aid in f.ids and not orig.is_extended_id
-                     and (f.active(t) or (t <= f.spec.start_s and f.spec.kind in _REFERENCED))]
+                     and (f.active(t) or (t <= f.spec.start_s and f.spec.kind in REFERENCED_KINDS))]
             if edits:
                 m = _copy(m) if m is orig else m
                 before = [f.compiled.result.applied for f in edits]

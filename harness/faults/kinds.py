@@ -6,28 +6,118 @@ A scenario's ``[[faults]]`` entry (:class:`FaultSpec`) and ``steer-sil log mutat
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any
 
-__all__ = ["FAULT_KINDS", "SIGNAL_KINDS", "FaultSpec"]
+from steer_sil.harness.faults import edits
+
+__all__ = ["CHECK_OF_KIND", "DEFAULT_JUMP", "E2E_KINDS", "EDIT_KINDS", "FAULT_KINDS", "KINDS",
+           "REFERENCED_KINDS", "SIGNAL_KINDS", "FaultSpec", "Kind", "log_fields"]
 
 
-FAULT_KINDS = (
-    "drop", "loss", "delay", "crc", "freeze-counter", "counter-jump", "repeat", "stuck",
-    "offset", "scale", "out-of-range", "length", "babble", "kill",
-)
-"""Kinds of ``[[faults]]`` (docs/faults.md says what each does in lockstep and realtime)."""
+Edit = Callable[[Any, Any, edits.Frame], None]
+"""A frame edit: (the compiled fault, the frame's message codec, the frame)."""
 
-SIGNAL_KINDS = frozenset({"stuck", "offset", "scale", "out-of-range"})
+DEFAULT_JUMP = 2
+"""Counter step of ``counter-jump`` when ``jump`` is not given."""
+
+
+def _ms_to_s(ms: float) -> float:
+    return ms * 1e-3
+
+
+@dataclass(frozen=True, slots=True)
+class Kind:
+    """One fault kind: what it takes and what it does (a row of :data:`KINDS`).
+
+    Attributes
+    ----------
+    args : tuple of str
+        The ``[[faults]]`` keys of its argument (besides the window and the reaction).
+    signal : bool
+        It edits one signal: its target is ``MESSAGE.SIGNAL``.
+    check : str or None
+        The receiver check that catches it (the key into ``Diagnosis.inputs``).
+    edit : callable or None
+        Its frame edit (:mod:`steer_sil.harness.faults.edits`); None: not a frame edit
+        (the injector acts on the bus or on a node instead).
+    edit_order : int or None
+        Where its edit comes when several faults hit one frame (lowest first).
+    whole_frame : bool
+        The edit works on any payload; the others need the DBC length and fail
+        (counted) on a frame they cannot decode.
+    e2e : bool
+        It breaks the E2E protection on purpose (protected messages only).
+    referenced : bool
+        The edit takes a reference from the last frame at or before the window start.
+    log_arg : str or None
+        The field of its argument in a ``log mutate`` fault.
+    to_log : callable or None
+        The scenario argument converted to ``log_arg`` (None: the same value).
+    log_default : object
+        ``log_arg`` when the scenario does not give the argument.
+    """
+
+    args: tuple[str, ...] = ()
+    signal: bool = False
+    check: str | None = None
+    edit: Edit | None = None
+    edit_order: int | None = None
+    whole_frame: bool = False
+    e2e: bool = False
+    referenced: bool = False
+    log_arg: str | None = None
+    to_log: Callable[[Any], Any] | None = None
+    log_default: Any = None
+
+
+KINDS: dict[str, Kind] = {
+    "drop": Kind(check="timeout", edit=edits.drop, edit_order=0, whole_frame=True),
+    "loss": Kind(),
+    "delay": Kind(args=("delay_ms",), check="timeout", edit=edits.delay, edit_order=10,
+                  whole_frame=True, log_arg="delay_s", to_log=_ms_to_s),
+    "crc": Kind(check="crc", edit=edits.crc, edit_order=8, e2e=True),
+    "freeze-counter": Kind(check="repeated", edit=edits.freeze_counter, edit_order=6, e2e=True,
+                           referenced=True),
+    "counter-jump": Kind(args=("jump",), check="counter", edit=edits.counter_jump,
+                         edit_order=7, e2e=True, log_arg="jump", log_default=DEFAULT_JUMP),
+    "repeat": Kind(check="repeated", edit=edits.repeat, edit_order=1, referenced=True),
+    "stuck": Kind(args=("value",), signal=True, edit=edits.value, edit_order=2,
+                  referenced=True, log_arg="value"),
+    "offset": Kind(args=("value",), signal=True, edit=edits.value, edit_order=3,
+                   log_arg="value"),
+    "scale": Kind(args=("factor",), signal=True, edit=edits.value, edit_order=4,
+                  log_arg="factor"),
+    "out-of-range": Kind(args=("side",), signal=True, check="range", edit=edits.value,
+                         edit_order=5, log_arg="side", log_default="high"),
+    "length": Kind(args=("length",), check="length", edit=edits.length, edit_order=9,
+                   whole_frame=True, log_arg="length"),
+    "babble": Kind(args=("rate_hz",), check="crc"),
+    "kill": Kind(args=("restart_after_s",), check="timeout"),
+}
+"""The fault kinds, in the order the documents list them (docs/faults.md says what
+each does in lockstep and realtime). A new kind is one row here plus its edit in
+:mod:`steer_sil.harness.faults.edits` (or its handling in the injector)."""
+
+FAULT_KINDS = tuple(KINDS)
+"""Kinds of ``[[faults]]``."""
+
+SIGNAL_KINDS = frozenset(k for k, row in KINDS.items() if row.signal)
 """Kinds that edit one signal: their target is ``MESSAGE.SIGNAL``."""
 
-_FAULT_ARGS: dict[str, tuple[str, ...]] = {
-    "delay": ("delay_ms",), "stuck": ("value",), "offset": ("value",), "scale": ("factor",),
-    "out-of-range": ("side",), "length": ("length",), "counter-jump": ("jump",),
-    "babble": ("rate_hz",), "kill": ("restart_after_s",),
-}
-_ARG_NAMES = ("delay_ms", "value", "factor", "side", "length", "jump", "rate_hz",
-              "restart_after_s")
+EDIT_KINDS = tuple(sorted((k for k, row in KINDS.items() if row.edit is not None),
+                          key=lambda k: KINDS[k].edit_order or 0))
+"""The frame-editing kinds (``log mutate``'s), in the order they apply to one frame."""
 
+E2E_KINDS = frozenset(k for k, row in KINDS.items() if row.e2e)
+"""Kinds that break the E2E protection on purpose (protected messages only)."""
+
+REFERENCED_KINDS = frozenset(k for k, row in KINDS.items() if row.referenced)
+"""Edits that take a reference from the last frame at or before the window start."""
+
+CHECK_OF_KIND: dict[str, str] = {k: row.check for k, row in KINDS.items() if row.check}
+"""The receiver check that catches each kind (the key into ``Diagnosis.inputs``)."""
 
 @dataclass(frozen=True, slots=True)
 class FaultSpec:
@@ -126,7 +216,7 @@ class FaultSpec:
         if self.end_s is not None and not self.end_s > self.start_s:
             raise ValueError(f"end_s must be greater than start_s = {self.start_s:g} s, "
                              f"got {self.end_s!r}")
-        wanted = _FAULT_ARGS.get(k, ())
+        wanted = KINDS[k].args
         for name in _ARG_NAMES:
             if getattr(self, name) is not None and name not in wanted:
                 raise ValueError(f"{k} takes no {name}")
@@ -186,3 +276,21 @@ class FaultSpec:
         """Whether run time ``t`` (s) is inside the window ``[start_s, end_s)``."""
         end = self.until_s
         return self.start_s <= t and (end is None or t < end)
+
+
+_ARG_NAMES = tuple(f.name for f in fields(FaultSpec)
+                   if any(f.name in row.args for row in KINDS.values()))
+"""The kinds' argument keys, in the order of :class:`FaultSpec`'s fields."""
+
+
+def log_fields(f: FaultSpec) -> dict[str, Any]:
+    """The argument of a frame-editing scenario fault as ``log mutate`` fields."""
+    row = KINDS[f.kind]
+    if row.log_arg is None:
+        return {}
+    arg = getattr(f, row.args[0])
+    if arg is None:
+        arg = row.log_default
+    elif row.to_log is not None:
+        arg = row.to_log(arg)
+    return {row.log_arg: arg}

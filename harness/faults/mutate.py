@@ -18,12 +18,14 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import can
 
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.matrix import Matrix
+from steer_sil.harness.faults.edits import Frame
+from steer_sil.harness.faults.kinds import E2E_KINDS, EDIT_KINDS, KINDS, SIGNAL_KINDS
 from steer_sil.harness.logs.copy import _chain_first, _check_out, _writer
 from steer_sil.harness.logs.read import LogError, ReadStats, read_log
 
@@ -33,16 +35,6 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 # --------------------------------------------------------------------------- mutate
-
-#: Fault kinds of :func:`mutate_log`, in the order they are applied to one frame.
-FAULT_KINDS = (
-    "drop", "repeat", "stuck", "offset", "scale", "out-of-range", "freeze-counter",
-    "counter-jump", "crc", "length", "delay",
-)
-#: Kinds that edit one signal's value (``MESSAGE.SIGNAL`` targets); the frame is re-signed.
-VALUE_KINDS = frozenset({"stuck", "offset", "scale", "out-of-range"})
-#: Kinds that break the E2E protection on purpose (protected messages only).
-E2E_KINDS = frozenset({"crc", "freeze-counter", "counter-jump"})
 
 _NUM = r"(?:\d+(?:\.\d*)?|\.\d+)"
 _SPEC_RE = re.compile(
@@ -60,7 +52,7 @@ class FaultSpecError(LogError, ValueError):
 
 
 @dataclass(frozen=True, slots=True)
-class FaultSpec:
+class LogFaultSpec:
     """One fault of :func:`mutate_log`.
 
     Text form (see :func:`parse_fault`): ``KIND:MESSAGE[.SIGNAL]@START-[END][:ARG]``;
@@ -69,7 +61,7 @@ class FaultSpec:
     Parameters
     ----------
     kind
-        One of :data:`FAULT_KINDS`.
+        One of :data:`~steer_sil.harness.faults.kinds.EDIT_KINDS`.
     message
         DBC message name.
     start_s, end_s
@@ -111,16 +103,11 @@ class FaultSpec:
     side: str | None = None
     jump: int | None = None
 
-    _ARG_FIELD: ClassVar[dict[str, str]] = {
-        "delay": "delay_s", "offset": "value", "stuck": "value", "scale": "factor",
-        "length": "length", "out-of-range": "side", "counter-jump": "jump",
-    }
-
     def __post_init__(self) -> None:
         k = self.kind
-        if k not in FAULT_KINDS:
+        if k not in EDIT_KINDS:
             raise FaultSpecError(
-                f"unknown fault kind {k!r}; expected one of {', '.join(FAULT_KINDS)}"
+                f"unknown fault kind {k!r}; expected one of {', '.join(EDIT_KINDS)}"
             )
         if not (math.isfinite(self.start_s) and self.start_s >= 0.0):
             raise FaultSpecError(f"{self}: start must be a finite value >= 0 s, got "
@@ -129,13 +116,13 @@ class FaultSpec:
                                            and self.end_s > self.start_s):
             raise FaultSpecError(f"{self}: end must be greater than the start {self.start_s} s, "
                                  f"got {self.end_s}")
-        if k in VALUE_KINDS and self.signal is None:
+        if k in SIGNAL_KINDS and self.signal is None:
             raise FaultSpecError(f"{k} edits a signal: expected {k}:MESSAGE.SIGNAL@START-END, "
                                  f"got {self}")
-        if k not in VALUE_KINDS and self.signal is not None:
+        if k not in SIGNAL_KINDS and self.signal is not None:
             raise FaultSpecError(f"{k} acts on whole frames: expected {k}:MESSAGE@START-END "
                                  f"without a signal, got {self}")
-        wanted = self._ARG_FIELD.get(k)
+        wanted = KINDS[k].log_arg
         for name in ("delay_s", "value", "factor", "length", "side", "jump"):
             given = getattr(self, name) is not None
             if given and name != wanted:
@@ -184,7 +171,7 @@ class FaultSpec:
         return self.start_s <= rel_s and (self.end_s is None or rel_s < self.end_s)
 
 
-def parse_fault(text: str) -> FaultSpec:
+def parse_fault(text: str) -> LogFaultSpec:
     """Parse a fault spec ``KIND:MESSAGE[.SIGNAL]@START-[END][:ARG]``.
 
     ``START``/``END`` are decimal seconds from the first frame of the log (``END``
@@ -196,7 +183,7 @@ def parse_fault(text: str) -> FaultSpec:
     Examples
     --------
     >>> parse_fault("delay:TAS_Torque@2.0-2.5:5ms")
-    FaultSpec(kind='delay', message='TAS_Torque', start_s=2.0, end_s=2.5, signal=None, \
+    LogFaultSpec(kind='delay', message='TAS_Torque', start_s=2.0, end_s=2.5, signal=None, \
 delay_s=0.005, value=None, factor=None, length=None, side=None, jump=None)
     >>> str(parse_fault("offset:TAS_Torque.HandTorque@5-6:+2.5"))
     'offset:TAS_Torque.HandTorque@5-6:+2.5'
@@ -231,14 +218,14 @@ delay_s=0.005, value=None, factor=None, length=None, side=None, jump=None)
             fields["side"] = arg
         else:
             raise FaultSpecError(f"{text!r}: {kind} takes no argument, got {arg!r}")
-    return FaultSpec(
+    return LogFaultSpec(
         kind=kind, message=m["message"], signal=m["signal"], start_s=float(m["start"]),
         end_s=None if m["end"] is None else float(m["end"]), **fields,
     )
 
 
-def load_faults(path: str | os.PathLike[str]) -> list[FaultSpec]:
-    """Faults from a TOML file: a list of ``[[fault]]`` tables with :class:`FaultSpec` fields.
+def load_faults(path: str | os.PathLike[str]) -> list[LogFaultSpec]:
+    """Faults from a TOML file: a list of ``[[fault]]`` tables with :class:`LogFaultSpec` fields.
 
     A table may also be a one-key ``{spec = "drop:TAS_Torque@2.0-2.1"}``.
 
@@ -260,8 +247,8 @@ def load_faults(path: str | os.PathLike[str]) -> list[FaultSpec]:
     tables = doc.get("fault")
     if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
         raise FaultSpecError(f"{str(p)!r}: expected a list of [[fault]] tables")
-    allowed = [f.name for f in dataclasses.fields(FaultSpec)]
-    out: list[FaultSpec] = []
+    allowed = [f.name for f in dataclasses.fields(LogFaultSpec)]
+    out: list[LogFaultSpec] = []
     for i, t in enumerate(tables, 1):
         if set(t) == {"spec"}:
             out.append(parse_fault(str(t["spec"])))
@@ -271,7 +258,7 @@ def load_faults(path: str | os.PathLike[str]) -> list[FaultSpec]:
             raise FaultSpecError(f"{str(p)!r}: fault {i}: unknown key(s) {sorted(unknown)}; "
                                  f"expected some of {', '.join(allowed)} (or only spec)")
         try:
-            out.append(FaultSpec(**t))
+            out.append(LogFaultSpec(**t))
         except TypeError as e:
             raise FaultSpecError(f"{str(p)!r}: fault {i}: {e}") from e
     return out
@@ -332,27 +319,6 @@ class MutationReport:
         return "\n".join(lines)
 
 
-def _raw_bits(message: Any, data: bytes, signal: str, raw: int) -> bytes:
-    """``data`` with the raw field of one signal set to ``raw``; every other bit kept.
-
-    The bits are cantools' own encoding of the DBC layout (unscaled, non-strict): the
-    signal encoded alone with ``raw`` gives its bits, encoded alone with all ones its
-    mask. No offset or length is written here by hand. (Stopgap until the Matrix
-    offers a raw-value helper: its strict encoder cannot write a value outside the
-    DBC range on purpose.)
-    """
-    sig = message.get_signal_by_name(signal)
-    zeros = {s.name: 0 for s in message.signals}
-    ones = -1 if sig.is_signed else (1 << sig.length) - 1
-    bits = message.encode({**zeros, signal: raw}, scaling=False, strict=False, padding=False)
-    mask = message.encode({**zeros, signal: ones}, scaling=False, strict=False, padding=False)
-    n = len(data)
-    cur = int.from_bytes(data, "little")
-    b = int.from_bytes(bytes(bits)[:n].ljust(n, b"\0"), "little")
-    m = int.from_bytes(bytes(mask)[:n].ljust(n, b"\0"), "little")
-    return ((cur & ~m) | b).to_bytes(n, "little")
-
-
 def _out_of_range_raw(message: Any, signal: str, side: str) -> tuple[int, float]:
     """The raw value nearest to the DBC bound on ``side`` whose value lies outside it."""
     sig = message.get_signal_by_name(signal)
@@ -385,7 +351,7 @@ def _out_of_range_raw(message: Any, signal: str, side: str) -> tuple[int, float]
 
 @dataclass
 class _Compiled:
-    spec: FaultSpec
+    spec: LogFaultSpec
     codec: Any  # MessageCodec
     message: Any  # cantools message
     result: FaultResult
@@ -394,7 +360,7 @@ class _Compiled:
     raw: tuple[int, float] | None = None
 
 
-def _compile_faults(matrix: Any, faults: Sequence[FaultSpec]) -> list[_Compiled]:
+def _compile_faults(matrix: Any, faults: Sequence[LogFaultSpec]) -> list[_Compiled]:
 
     out: list[_Compiled] = []
     for spec in faults:
@@ -436,51 +402,11 @@ def _compile_faults(matrix: Any, faults: Sequence[FaultSpec]) -> list[_Compiled]
 _FD_LENGTHS = frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64})
 
 
-def _clip(c: _Compiled, v: float) -> float:
-    lo, hi = c.bounds
-    if lo is not None and v < lo:
-        c.result.clipped += 1
-        return float(lo)
-    if hi is not None and v > hi:
-        c.result.clipped += 1
-        return float(hi)
-    return v
-
-
-def _apply_value(c: _Compiled, data: bytes, values: dict[str, Any]) -> bytes:
-    """One value fault on a decodable payload; returns the new, re-signed payload."""
-    spec, codec = c.spec, c.codec
-    sig = spec.signal
-    assert sig is not None
-    counter = codec.check(data)[0]
-    if spec.kind == "out-of-range":
-        assert c.raw is not None
-        new = _raw_bits(c.message, data, sig, c.raw[0])
-        return bytes(codec.sign(new)) if codec.e2e is not None else new
-    old = values[sig]
-    if spec.kind == "stuck":
-        if spec.value is not None:
-            v = _clip(c, spec.value)
-        else:
-            if c.ref is None:  # no frame at or before the start: the first one in the window
-                c.ref = old
-            v = c.ref
-    elif spec.kind == "offset":
-        assert spec.value is not None
-        v = _clip(c, old + spec.value)
-    else:
-        assert spec.factor is not None
-        v = _clip(c, old * spec.factor)
-    edited = dict(values)
-    edited[sig] = v
-    return bytes(codec.encode(edited, counter=counter))
-
-
 def mutate_log(
     path: str | os.PathLike[str],
     out: str | os.PathLike[str],
     dbc: Any,
-    faults: Sequence[FaultSpec],
+    faults: Sequence[LogFaultSpec],
 ) -> MutationReport:
     """Write a copy of a log with faults injected, E2E-aware.
 
@@ -505,8 +431,9 @@ def mutate_log(
     Notes
     -----
     Frames are those of the fault's message (id and extended flag), at a time from
-    the log start inside the window. On one frame the kinds apply in the order of
-    :data:`FAULT_KINDS` (faults of one kind in the given order):
+    the log start inside the window. On one frame the kinds apply in the table's
+    edit order, :data:`~steer_sil.harness.faults.kinds.EDIT_KINDS` (faults of one kind
+    in the given order):
 
     ``drop``
         The frame is not written.
@@ -551,7 +478,7 @@ def mutate_log(
             raise FaultSpecError(str(e)) from e
     compiled = _compile_faults(matrix, faults)
     by_message: dict[str, list[_Compiled]] = {}
-    for kind in FAULT_KINDS:
+    for kind in EDIT_KINDS:
         for c in compiled:
             if c.spec.kind == kind:
                 by_message.setdefault(c.spec.message, []).append(c)
@@ -613,55 +540,26 @@ def _mutate_frame(msg: can.Message, codec: Any, targets: Sequence[_Compiled], re
                 c.ref = values[c.spec.signal]
             elif c.spec.kind == "freeze-counter":
                 c.ref = codec.check(data)[0]
-    new_ts = ts
+    frame = Frame(msg, data, ts, ts)
     for c in targets:
         spec, r = c.spec, c.result
         if not spec.contains(rel):
             continue
         r.matched += 1
-        if spec.kind == "drop":
-            r.applied += 1
-            return None
-        if spec.kind == "delay":
-            assert spec.delay_s is not None
-            new_ts = ts + spec.delay_s
-            msg.timestamp = new_ts
-            r.applied += 1
-            continue
-        if spec.kind == "length":
-            assert spec.length is not None
-            data = data[: spec.length].ljust(spec.length, b"\0")
-            r.applied += 1
-            continue
-        if len(data) != codec.length:
-            r.fail(f"t={rel:.6f} s: payload of {len(data)} bytes, expected {codec.length}")
+        kind = KINDS[spec.kind]
+        assert kind.edit is not None
+        if not kind.whole_frame and len(frame.data) != codec.length:
+            r.fail(f"t={rel:.6f} s: payload of {len(frame.data)} bytes, expected {codec.length}")
             continue
         try:
-            if spec.kind == "repeat":
-                if c.ref is None:
-                    c.ref = data
-                data = bytes(c.ref)
-            elif spec.kind in VALUE_KINDS:
-                data = _apply_value(c, data, codec.decode(data))
-            elif spec.kind == "freeze-counter":
-                if c.ref is None:
-                    c.ref = codec.check(data)[0]
-                data = bytes(codec.sign(data, counter=c.ref))
-            elif spec.kind == "counter-jump":
-                assert spec.jump is not None and codec.e2e is not None
-                counter = int(codec.check(data)[0])
-                data = bytes(codec.sign(
-                    data, counter=(counter + spec.jump) % codec.e2e.counter_modulus))
-            else:  # crc
-                crc_signal = codec.e2e.crc_signal
-                good = bytes(codec.sign(data))
-                crc = int(codec.decode(good)[crc_signal])
-                data = _raw_bits(c.message, good, crc_signal, crc ^ 0xFF)
+            kind.edit(c, codec, frame)
         except CodecError as e:
             r.fail(f"t={rel:.6f} s: {e}")
             continue
         r.applied += 1
-    if data != bytes(msg.data):
-        msg.data = bytearray(data)
-        msg.dlc = len(data)
-    return new_ts
+        if frame.dropped:
+            return None
+    if frame.data != bytes(msg.data):
+        msg.data = bytearray(frame.data)
+        msg.dlc = len(frame.data)
+    return frame.new_ts
