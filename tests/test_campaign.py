@@ -19,20 +19,19 @@ from typing import Any
 
 import pytest
 
+from steer_sil.harness.campaign import execute as cp_execute
 from steer_sil.harness.campaign import run as cp
-from steer_sil.harness.campaign.run import (
+from steer_sil.harness.campaign import spec as cp_spec
+from steer_sil.harness.campaign import table as cp_table
+from steer_sil.harness.campaign.execute import LocalExecutor, VariantResult, VariantTask
+from steer_sil.harness.campaign.faults import aggregate_faults, judge, latency_stats
+from steer_sil.harness.campaign.run import run_campaign
+from steer_sil.harness.campaign.spec import (
     CampaignError,
-    LocalExecutor,
-    VariantResult,
-    VariantTask,
     Verdict,
-    aggregate_faults,
     campaign_from_dict,
     expand,
-    judge,
-    latency_stats,
     load_campaign,
-    run_campaign,
     variant_id,
 )
 from steer_sil.harness.cli.main import main
@@ -127,7 +126,7 @@ class Recording:
             if self.interrupt_after is not None and len(self.tasks) >= self.interrupt_after:
                 raise KeyboardInterrupt
             self.tasks.append(task)
-            on_result(self.fake(task) if self.fake else cp.execute_task(task))
+            on_result(self.fake(task) if self.fake else cp_execute.execute_task(task))
 
 
 @pytest.fixture(scope="module")
@@ -322,7 +321,7 @@ def test_load_campaign_by_path_and_by_name(tmp_path: Path) -> None:
 
 
 def test_bundled_campaign_expands_into_short_valid_variants() -> None:
-    assert "eps-speed-calibration" in cp.bundled_campaigns()
+    assert "eps-speed-calibration" in cp_spec.bundled_campaigns()
     spec = load_campaign("eps-speed-calibration")
     variants = expand(spec)
     assert len(variants) == 15
@@ -362,7 +361,7 @@ def test_campaign_table_manifest_summary_and_plot(serial: cp.CampaignOutcome) ->
         assert params["scenario"] == "tiny.toml"
 
     manifest = json.loads((out / "campaign.json").read_text())
-    assert manifest["format"] == cp.FORMAT and manifest["name"] == "tiny"
+    assert manifest["format"] == cp_spec.FORMAT and manifest["name"] == "tiny"
     assert manifest["spec_sha256"] == load_campaign(out.parent / "tiny-campaign.toml").sha256
     assert sorted(v["status"] for v in manifest["variants"]) == ["failed"] + ["passed"] * 3
     assert manifest["sessions"][-1]["ran"] == 4
@@ -422,7 +421,7 @@ def test_resume_skips_valid_run_folders_and_reruns_the_rest(
 def test_a_crashed_variant_is_a_row_with_its_error_and_runs_again(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import steer_sil.harness.campaign.run as run_mod  # the campaign calls run_scenario
+    import steer_sil.harness.campaign.execute as run_mod  # a variant calls run_scenario there
 
     real = run_mod.run_scenario
 
@@ -479,7 +478,7 @@ def test_campaign_folder_checks(tmp_path: Path) -> None:
         run_campaign(spec, out_dir=busy, executor=Recording(), progress=False)
     other = tmp_path / "other"
     other.mkdir()
-    (other / "campaign.json").write_text(json.dumps({"format": cp.FORMAT, "name": "else"}))
+    (other / "campaign.json").write_text(json.dumps({"format": cp_spec.FORMAT, "name": "else"}))
     with pytest.raises(CampaignError, match=r"holds campaign 'else'; expected 'tiny'"):
         run_campaign(spec, out_dir=other, executor=Recording(), progress=False)
     with pytest.raises(CampaignError, match=r"parallel variants would hear each other"):
@@ -545,7 +544,7 @@ def test_dask_local_cluster_gives_the_same_table(serial: cp.CampaignOutcome, tmp
 def test_dask_executor_errors_are_one_line() -> None:
     with pytest.raises(CampaignError, match=r"--scheduler 'localhost:8786': expected "
                                             r"tcp://HOST:PORT"):
-        cp.DaskExecutor("localhost:8786")
+        cp_execute.DaskExecutor("localhost:8786")
 
 
 # ------------------------------------------------------------------ parquet
@@ -563,7 +562,7 @@ def test_parquet_table_when_pyarrow_is_importable(serial: cp.CampaignOutcome) ->
 
 def test_no_parquet_without_pyarrow(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "pyarrow", None)
-    assert cp.write_parquet(tmp_path / "x.parquet", ["a"], [{"a": 1}]) is False
+    assert cp_table.write_parquet(tmp_path / "x.parquet", ["a"], [{"a": 1}]) is False
     assert not (tmp_path / "x.parquet").exists()
 
 

@@ -3,7 +3,7 @@
 For every fault of the scenario the run gets one criterion ``fault_<i>`` and one
 entry of ``summary["faults"]`` (``kind``, ``target``, ``detected``,
 ``detection_latency_cycles``, ``recovered``, ``safe_state``: the shape
-:func:`steer_sil.harness.campaign.run.run_fault_figures` reads, plus the times
+:func:`steer_sil.harness.campaign.faults.run_fault_figures` reads, plus the times
 behind them). A run without faults gets ``summary["false_positive"]``: whether
 the ECU raised a DTC or entered a safe state all the same.
 

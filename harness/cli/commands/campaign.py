@@ -6,7 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from steer_sil.harness.campaign.run import expand, load_campaign, run_campaign
+from steer_sil.harness.campaign.run import run_campaign
+from steer_sil.harness.campaign.spec import expand, load_campaign
 from steer_sil.harness.cli.main import ConfigError
 
 __all__ = ["add_subparser", "run"]
