@@ -20,6 +20,7 @@ from typing import Any
 import pytest
 
 from steer_sil.harness.campaign import execute as cp_execute
+from steer_sil.harness.campaign import faults as cp_faults
 from steer_sil.harness.campaign import run as cp
 from steer_sil.harness.campaign import spec as cp_spec
 from steer_sil.harness.campaign import table as cp_table
@@ -802,3 +803,11 @@ def test_progress_bar_on_request_leaves_no_thread(tmp_path: Path,
     run_campaign(spec, out_dir=tmp_path / "out", executor=fake, progress=True)
     err = capsys.readouterr().err
     assert "tiny: 100%" in err and "4/4" in err and "passed=4" in err
+
+
+def test_doctests() -> None:
+    import doctest
+
+    for module in (cp_spec, cp_faults):
+        result = doctest.testmod(module)
+        assert result.attempted > 0 and result.failed == 0, module.__name__

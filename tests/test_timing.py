@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.timing.analyse import TimingConfigError, TimingResult, analyse, build_spec
+from steer_sil.harness.timing.analyse import analyse
+from steer_sil.harness.timing.build import build_spec
 from steer_sil.harness.timing.limits import (
     TimingLimits,
     TimingLimitsError,
@@ -27,6 +28,8 @@ from steer_sil.harness.timing.limits import (
     load_limits,
 )
 from steer_sil.harness.timing.report import format_report, timing_to_dict, write_outputs
+from steer_sil.harness.timing.results import TimingResult
+from steer_sil.harness.timing.spec import TimingConfigError
 
 DATA = Path(__file__).parent / "data" / "timing"
 
@@ -676,9 +679,9 @@ def test_report_text_lists_every_limit(tmp_path: Path, db: cantools.database.can
 def test_doctests() -> None:
     import doctest
 
-    import steer_sil.harness.timing.analyse
     import steer_sil.harness.timing.limits
+    import steer_sil.harness.timing.spec
 
-    for module in (steer_sil.harness.timing.analyse, steer_sil.harness.timing.limits):
+    for module in (steer_sil.harness.timing.spec, steer_sil.harness.timing.limits):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module.__name__

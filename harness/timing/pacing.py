@@ -47,7 +47,7 @@ from steer_sil.harness.nodes.clock import RealtimeScheduler, spin_for, try_realt
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.nodes.plant import PlantNode
 from steer_sil.harness.scenario.model import load_scenario
-from steer_sil.harness.timing.analyse import TOLERANCE_S
+from steer_sil.harness.timing.spec import TOLERANCE_S
 from steer_sil.harness.transport.io import recv_ready
 
 __all__ = [

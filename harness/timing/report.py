@@ -24,7 +24,7 @@ import numpy as np
 
 from steer_sil.harness.logs.ids import format_frame_id
 from steer_sil.harness.logs.strict_json import write_strict_json
-from steer_sil.harness.timing.analyse import FrameStats, LatencyStats, LimitCheck, TimingResult
+from steer_sil.harness.timing.results import FrameStats, LatencyStats, LimitCheck, TimingResult
 
 __all__ = [
     "MAX_EVENTS",
