@@ -140,7 +140,7 @@ def _check_summaries(root: Path) -> list[str]:
 
     import jsonschema
 
-    from steer_sil.harness.run.launcher import summary_schema
+    from steer_sil.harness.run.summary import summary_schema
 
     schema = summary_schema()
     problems = []

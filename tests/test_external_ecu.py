@@ -22,7 +22,7 @@ from pace import realtime_pace
 from steer_sil.harness import systems
 from steer_sil.harness.can.sil import SIL_FRAMES
 from steer_sil.harness.nodes import lockstep
-from steer_sil.harness.nodes.plant import COMMAND_TIMEOUT_CYCLES
+from steer_sil.harness.nodes.plant_core import COMMAND_TIMEOUT_CYCLES
 from steer_sil.harness.scenario.model import load_scenario, to_toml
 from steer_sil.harness.transport import BusSpec
 

@@ -15,7 +15,7 @@ from pace import realtime_pace
 
 from steer_sil.harness import systems
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.nodes.plant import MAX_LISTED_TIMES
+from steer_sil.harness.nodes.plant_core import MAX_LISTED_TIMES
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario
 

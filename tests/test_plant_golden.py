@@ -56,7 +56,7 @@ def _frame_of(cls: type, values: Sequence[float]) -> Any:
 def _setup(scenario: str, overrides: dict[str, Any] | None = None) -> tuple[Any, ...]:
     from steer_sil.harness import systems
     from steer_sil.harness.nodes.node import Periodic
-    from steer_sil.harness.nodes.plant import plant_outputs
+    from steer_sil.harness.nodes.plant_core import plant_outputs
     from steer_sil.harness.scenario.model import load_scenario
 
     scen = load_scenario(scenario)

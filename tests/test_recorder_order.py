@@ -19,7 +19,7 @@ import pytest
 
 from steer_sil.harness import systems
 from steer_sil.harness.nodes.node import Mode, StopFlag
-from steer_sil.harness.nodes.plant import plant_outputs
+from steer_sil.harness.nodes.plant_core import plant_outputs
 from steer_sil.harness.nodes.recorder import Recorder
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario

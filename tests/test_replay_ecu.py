@@ -20,7 +20,8 @@ from steer_sil.harness.faults.mutate import mutate_log, parse_fault
 from steer_sil.harness.nodes.lockstep import TICK_ANSWER
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.replay.compare import Tolerances
-from steer_sil.harness.replay.ecu import REASON_CYCLE, default_out_dir, replay_ecu, write_verdict
+from steer_sil.harness.replay.ecu import default_out_dir, replay_ecu, write_verdict
+from steer_sil.harness.replay.ecu_common import REASON_CYCLE
 from steer_sil.harness.replay.recording import RecordingError, load_recording, lockstep_ticks
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario

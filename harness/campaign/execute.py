@@ -28,7 +28,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from steer_sil.harness.campaign.spec import CampaignError, _plain
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.run.launcher import SCHEMA_VERSION, run_scenario
+from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.run.summary import SCHEMA_VERSION
 from steer_sil.harness.scenario.model import (
     scenario_from_dict,
 )

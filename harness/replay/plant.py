@@ -1,7 +1,7 @@
 """Plant replay: the recorded commands drive the plant open loop; its frames and truth are compared.
 
 ``steer-sil replay-plant RUN_DIR`` (:mod:`~steer_sil.harness.cli.commands.replay_plant`).
-A fresh :class:`~steer_sil.harness.nodes.plant.PlantCore` of the recorded scenario runs
+A fresh :class:`~steer_sil.harness.nodes.plant_core.PlantCore` of the recorded scenario runs
 tick by tick without a bus; instead of a live ECU, the ECU's recorded frames are
 given to its command receiver exactly where the plant received them, and the
 plant's sensor frames (``bus.log``) and its truth (``plant_truth.csv``) are
@@ -49,7 +49,7 @@ import numpy as np
 
 from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.nodes.plant import RX_COAST, RX_FRAMES_COLUMN, PlantCore
+from steer_sil.harness.nodes.plant_core import RX_COAST, RX_FRAMES_COLUMN, PlantCore
 from steer_sil.harness.replay.compare import (
     Comparator,
     Comparison,

@@ -38,7 +38,7 @@ from steer_sil.harness.can.sil import SIL_FRAMES
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.nodes.ecu import make_ecu
 from steer_sil.harness.nodes.node import Mode, Periodic
-from steer_sil.harness.nodes.plant import plant_outputs
+from steer_sil.harness.nodes.plant_core import plant_outputs
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import ScenarioError, bundled_scenarios, load_scenario
 from steer_sil.harness.systems.eps.frames import EPS_FRAMES, MotorCmd

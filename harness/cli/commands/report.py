@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from steer_sil.harness.cli.main import ConfigError
-from steer_sil.harness.run.launcher import build_summary, write_outputs
+from steer_sil.harness.run.summary import build_summary, write_outputs
 from steer_sil.harness.scenario.model import load_scenario
 
 __all__ = ["add_subparser", "run"]
