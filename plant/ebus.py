@@ -136,8 +136,8 @@ from typing import NamedTuple
 
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
-from steer_sil.plant.eps import EpsCommand, EpsSensors
-from steer_sil.plant.integrate import radau_tick
+from steer_sil.plant.drive import InverterDrivePlant
+from steer_sil.plant.eps import EpsSensors
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
@@ -819,7 +819,7 @@ def _no_torque(t: float) -> float:
 
 
 @dataclass
-class EbusPlant:
+class EbusPlant(InverterDrivePlant):
     """Stateful bus steering plant in fixed ticks.
 
     Its API is that of :class:`steer_sil.plant.eps.EpsPlant`.
@@ -848,102 +848,29 @@ class EbusPlant:
     drive: inv.CommandLatch = field(default_factory=inv.CommandLatch)
     _aux: _Aux | None = None
 
+    _PSI_QS = IDX.psi_qs
+    _readable = staticmethod(_eval)
+    _aux_type = _Aux
+
     def __post_init__(self) -> None:
-        if not (self.dt_s > 0.0 and math.isfinite(self.dt_s)):
-            raise ValueError(f"EbusPlant.dt_s must be > 0 s, got {self.dt_s!r}")
-        if self.solver not in ("rk4", "radau"):
-            raise ValueError(f"EbusPlant.solver must be 'rk4' or 'radau', got {self.solver!r}")
-        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
-            raise ValueError(
-                f"EbusPlant.substeps must be an integer in 1..1000, got {self.substeps!r}"
-            )
+        self._check_loop_settings()
         if len(self.x) != N_STATES:
             raise ValueError(f"EbusPlant.x must have {N_STATES} states, got {len(self.x)}")
-        self._c = _constants(self.params)
-        self._kernel = compile_kernel(_kernel(self._c, self.driver))
-        self._f = self._kernel.rhs
-        self._tick = self._kernel.tick
-        self.drive.trip_reset_s = self.params.inverter.trip_reset_s
-        self._aux = self._aux_at(self.x, self._cmd())
-
-    # -- inputs ---------------------------------------------------------------
-    def apply_command(self, cmd: EpsCommand | None, *, fault_bits: int = 0) -> None:
-        """Latch a motor command for the following tick(s) (zero-order hold).
-
-        As :meth:`steer_sil.plant.eps.EpsPlant.apply_command`: ``None`` or ``enable=False``
-        switches the bridge off; a new field angle re-expresses the electrical
-        state in the new frame; an overcurrent trip is latched as described in
-        :class:`steer_sil.plant.inverter.CommandLatch`.
-        """
-        self.drive.apply(
-            self.x, IDX.psi_qs, self.params.machine,
-            None if cmd is None else (
-                cmd.ids_ref_A, cmd.iqs_ref_A, cmd.field_angle_rad, cmd.field_speed_rad_s,
-                cmd.enable,
-            ),
-            fault_bits,
-        )
-
-    @property
-    def field_angle_rad(self) -> float:
-        """Field angle of the inverter's frame, electrical, [0, 2π) (rad)."""
-        return self.drive.field_angle_rad
-
-    @property
-    def inverter_state(self) -> int:
-        """:class:`steer_sil.plant.inverter.InverterState` of the bridge."""
-        return self.drive.state
-
-    @property
-    def fault_bits(self) -> int:
-        """Inverter fault flags (``INV_Status.InverterFault``)."""
-        return self.drive.fault_bits
-
-    @fault_bits.setter
-    def fault_bits(self, value: int) -> None:
-        self.drive.fault_bits = value
+        self._c: _Const = _constants(self.params)
+        self._start(compile_kernel(_kernel(self._c, self.driver)))
 
     # -- integration ------------------------------------------------------------
     def _cmd(self) -> Held:
         h = self.drive
         return (h.ids, h.iqs, h.omega, h.enable)
 
-    def _evaluate(self) -> tuple[list[float], _Aux]:
-        """The readable right-hand side and intermediate values at the current tick."""
-        return _eval(self.t_s, self.x, self._cmd(), self.driver, self._c)
-
-    def _aux_at(self, x: list[float], cmd: Held) -> _Aux:
-        """Intermediate values at ``(t_s, x)``: readable with Radau, generated with RK4."""
-        if self.solver == "radau":
-            return _eval(self.t_s, x, cmd, self.driver, self._c)[1]
-        return _Aux._make(self._kernel.aux(self.t_s, x, cmd))
+    def _input(self) -> Callable[[float], float]:
+        return self.driver
 
     def step(self) -> None:
         """Advance one tick of ``dt_s`` (RK4 with ``substeps`` steps, or Radau)."""
         cmd = self._cmd()
-        if self.solver == "radau":
-            self._finish_step(self._radau(cmd), cmd)
-            return
-        x = self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, cmd)
-        self._finish_step(x, cmd)
-
-    def _radau(self, cmd: Held) -> list[float]:
-        c = self._c
-        ref = self.driver
-
-        def f(t: float, y: Sequence[float]) -> list[float]:
-            return _eval(t, y, cmd, ref, c)[0]
-
-        return radau_tick(f, self.t_s, self.dt_s, self.x)
-
-    def _finish_step(self, x: list[float], cmd: Held) -> None:
-        self.t_s = self.t_s + self.dt_s
-        self.x = x
-        self._aux = aux = self._aux_at(x, cmd)
-        self.drive.end_tick(
-            self.x, IDX.psi_qs, self.params.machine, self.dt_s,
-            math.hypot(aux.i_qs, aux.i_ds), self.params.inverter.overcurrent_A,
-        )
+        self._end_tick(self._advance(cmd), cmd)
 
     # -- outputs ----------------------------------------------------------------
     @property

@@ -49,7 +49,7 @@ from steer_sil.plant import inverter as inv
 from steer_sil.plant import rack as rk
 from steer_sil.plant import tyre as ty
 from steer_sil.plant.car import MovingCar
-from steer_sil.plant.integrate import radau_tick
+from steer_sil.plant.drive import InverterDrivePlant
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
@@ -439,7 +439,7 @@ def _zero_ref(t: float) -> tuple[float, float]:
 
 
 @dataclass
-class EpsPlant:
+class EpsPlant(InverterDrivePlant):
     """Stateful EPS plant advancing in fixed ticks.
 
     Parameters
@@ -480,78 +480,26 @@ class EpsPlant:
     drive: inv.CommandLatch = field(default_factory=inv.CommandLatch)
     _aux: _Aux | None = None
 
+    _PSI_QS = IDX.psi_qs
+    _readable = staticmethod(_eval)
+    _aux_type = _Aux
+
     def __post_init__(self) -> None:
-        if not (self.dt_s > 0.0 and math.isfinite(self.dt_s)):
-            raise ValueError(f"EpsPlant.dt_s must be > 0 s, got {self.dt_s!r}")
-        if self.solver not in ("rk4", "radau"):
-            raise ValueError(f"EpsPlant.solver must be 'rk4' or 'radau', got {self.solver!r}")
-        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
-            raise ValueError(
-                f"EpsPlant.substeps must be an integer in 1..1000, got {self.substeps!r}"
-            )
+        self._check_loop_settings()
         if self.car is not None:
             self.reference = self.car.hand_target
             self._inv_arm = 1.0 / self.params.steering_arm_m
             self.w_bore, self.f_road_N = self.car.road_load(0.0)
-        self._c = _constants(self.params)
-        self._kernel = compile_kernel(_kernel(self._c, self.reference))
-        self._f = self._kernel.rhs
-        self._tick = self._kernel.tick
-        self.drive.trip_reset_s = self.params.inverter.trip_reset_s
-        self._aux = self._aux_at(self.x, self._cmd())
-
-    # -- inputs ---------------------------------------------------------------
-    def apply_command(self, cmd: EpsCommand | None, *, fault_bits: int = 0) -> None:
-        """Latch a motor command for the following tick(s) (zero-order hold).
-
-        ``None`` (command timeout or invalid frames) switches the bridge off;
-        ``fault_bits`` are the inverter's receive-side fault flags
-        (``INV_Status.InverterFault``) to report. An overcurrent trip
-        (|i_s| > ``overcurrent_A``) opens the bridge and is latched
-        (:class:`steer_sil.plant.inverter.CommandLatch`).
-        """
-        self.drive.apply(
-            self.x, IDX.psi_qs, self.params.machine,
-            None if cmd is None else (
-                cmd.ids_ref_A, cmd.iqs_ref_A, cmd.field_angle_rad, cmd.field_speed_rad_s,
-                cmd.enable,
-            ),
-            fault_bits,
-        )
-
-    @property
-    def field_angle_rad(self) -> float:
-        """Field angle of the inverter's frame, electrical, [0, 2π) (rad)."""
-        return self.drive.field_angle_rad
-
-    @property
-    def inverter_state(self) -> int:
-        """:class:`steer_sil.plant.inverter.InverterState` of the bridge."""
-        return self.drive.state
-
-    @property
-    def fault_bits(self) -> int:
-        """Inverter fault flags (``INV_Status.InverterFault``)."""
-        return self.drive.fault_bits
-
-    @fault_bits.setter
-    def fault_bits(self, value: int) -> None:
-        self.drive.fault_bits = value
+        self._c: _Const = _constants(self.params)
+        self._start(compile_kernel(_kernel(self._c, self.reference)))
 
     # -- integration ------------------------------------------------------------
     def _cmd(self) -> Held:
         h = self.drive
         return (h.ids, h.iqs, h.omega, h.enable, self.w_bore, self.f_road_N)
 
-    def _evaluate(self) -> tuple[list[float], _Aux]:
-        """The readable right-hand side and intermediate values at the current tick."""
-        return _eval(self.t_s, self.x, self._cmd(), self.reference, self._c)
-
-    def _aux_at(self, x: list[float], cmd: Held) -> _Aux:
-        """Intermediate values at ``(t_s, x)``: readable with Radau, generated with RK4."""
-        if self.solver == "radau":
-            return _eval(self.t_s, x, cmd, self.reference, self._c)[1]
-        return _Aux._make(self._kernel.aux(self.t_s, x, cmd))
+    def _input(self) -> drv.AngleReference:
+        return self.reference
 
     def step(self) -> None:
         """Advance one tick of ``dt_s`` with RK4 (``substeps`` steps).
@@ -566,34 +514,13 @@ class EpsPlant:
             car.begin_tick(self.t_s, self.dt_s)
             self.w_bore, self.f_road_N = car.road_load(delta0)
         cmd = self._cmd()
-        if self.solver == "radau":
-            x = self._radau(cmd)
-            self._finish_step(x, cmd)
-            return
-        x = self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, cmd)
-        self._finish_step(x, cmd)
-
-    def _radau(self, cmd: Held) -> list[float]:
-        c = self._c
-        ref = self.reference
-
-        def f(t: float, y: Sequence[float]) -> list[float]:
-            return _eval(t, y, cmd, ref, c)[0]
-
-        return radau_tick(f, self.t_s, self.dt_s, self.x)
+        self._finish_step(self._advance(cmd), cmd)
 
     def _finish_step(self, x: list[float], cmd: Held) -> None:
         if self.car is not None:
             delta0 = self.x[IDX.x] * self._inv_arm
             self.car.step(self.dt_s, 0.5 * (delta0 + x[IDX.x] * self._inv_arm))
-        # advance time and field angle exactly (no accumulation of substeps)
-        self.t_s = self.t_s + self.dt_s
-        self.x = x
-        self._aux = aux = self._aux_at(x, cmd)
-        self.drive.end_tick(
-            self.x, IDX.psi_qs, self.params.machine, self.dt_s,
-            math.hypot(aux.i_qs, aux.i_ds), self.params.inverter.overcurrent_A,
-        )
+        self._end_tick(x, cmd)
 
     # -- outputs ----------------------------------------------------------------
     @property

@@ -1,0 +1,181 @@
+"""The inverter-driven plants' shared loop: an induction machine behind an inverter.
+
+:class:`InverterDrivePlant` is the template of :class:`steer_sil.plant.eps.EpsPlant`
+and :class:`steer_sil.plant.ebus.EbusPlant` (python-can's ``BusABC`` pattern: the
+loop is written once, a plant fills in what differs). Both latch the ECU's motor
+command in an :class:`steer_sil.plant.inverter.CommandLatch` (zero-order hold, the
+overcurrent trip), advance one tick with the generated RK4 kernel or the Radau
+reference, and read their intermediate values back after the tick. What a plant
+gives:
+
+``_readable``
+    Its readable right-hand side ``f(t, x, cmd, input, constants) -> (dxdt, aux)``
+    (a ``staticmethod``), used by Radau and for the intermediate values.
+``_input()``
+    What the right-hand side takes besides the state (the hand's reference, the
+    driver's torque).
+``_cmd()``
+    The held command tuple of the tick.
+``_PSI_QS``
+    The index of the stator q flux in the state (where the latch re-expresses the
+    electrical state in a new field frame).
+``_aux_type``
+    The named tuple of its intermediate values (``i_qs`` and ``i_ds`` among them).
+
+and, in ``__post_init__``, its constants ``_c`` and its compiled ``_kernel``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar, Protocol
+
+from steer_sil.plant import inverter as inv
+from steer_sil.plant.integrate import radau_tick
+from steer_sil.plant.kernel import KernelFunctions
+
+__all__ = ["DriveCommand", "InverterDrivePlant"]
+
+
+class DriveCommand(Protocol):
+    """The motor command an inverter-driven plant latches (``EpsCommand``)."""
+
+    @property
+    def ids_ref_A(self) -> float: ...
+    @property
+    def iqs_ref_A(self) -> float: ...
+    @property
+    def field_angle_rad(self) -> float: ...
+    @property
+    def field_speed_rad_s(self) -> float: ...
+    @property
+    def enable(self) -> bool: ...
+
+
+class InverterDrivePlant:
+    """The shared inputs, integration step and inverter outputs (see the module docstring).
+
+    A subclass is a dataclass with the fields ``params`` (with ``machine`` and
+    ``inverter``), ``dt_s``, ``substeps``, ``solver``, ``t_s``, ``x``, ``drive`` and
+    ``_aux``.
+    """
+
+    _PSI_QS: ClassVar[int]
+    _readable: ClassVar[Callable[..., tuple[list[float], Any]]]
+    _aux_type: ClassVar[Any]
+
+    params: Any
+    dt_s: float
+    substeps: int
+    solver: str
+    t_s: float
+    x: list[float]
+    drive: inv.CommandLatch
+    _aux: Any
+    _c: Any
+    _kernel: KernelFunctions
+    _f: Callable[[float, Sequence[float], Sequence[Any]], list[float]]
+    _tick: Callable[[float, float, int, Sequence[float], Sequence[Any]], list[float]]
+
+    def _input(self) -> Any:
+        raise NotImplementedError
+
+    def _cmd(self) -> Any:
+        raise NotImplementedError
+
+    def _check_loop_settings(self) -> None:
+        """``dt_s``, ``solver`` and ``substeps`` valid (errors name the plant class)."""
+        name = type(self).__name__
+        if not (self.dt_s > 0.0 and math.isfinite(self.dt_s)):
+            raise ValueError(f"{name}.dt_s must be > 0 s, got {self.dt_s!r}")
+        if self.solver not in ("rk4", "radau"):
+            raise ValueError(f"{name}.solver must be 'rk4' or 'radau', got {self.solver!r}")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 1000):
+            raise ValueError(
+                f"{name}.substeps must be an integer in 1..1000, got {self.substeps!r}"
+            )
+
+    def _start(self, kernel: KernelFunctions) -> None:
+        """Take the compiled kernel and the inverter's reset time; the first intermediates."""
+        self._kernel = kernel
+        self._f = kernel.rhs
+        self._tick = kernel.tick
+        self.drive.trip_reset_s = self.params.inverter.trip_reset_s
+        self._aux = self._aux_at(self.x, self._cmd())
+
+    # -- inputs ---------------------------------------------------------------
+    def apply_command(self, cmd: DriveCommand | None, *, fault_bits: int = 0) -> None:
+        """Latch a motor command for the following tick(s) (zero-order hold).
+
+        ``None`` (command timeout or invalid frames) or ``enable=False`` switches the
+        bridge off; a new field angle re-expresses the electrical state in the new
+        frame; ``fault_bits`` are the inverter's receive-side fault flags
+        (``INV_Status.InverterFault``) to report. An overcurrent trip
+        (|i_s| > ``overcurrent_A``) opens the bridge and is latched
+        (:class:`steer_sil.plant.inverter.CommandLatch`).
+        """
+        self.drive.apply(
+            self.x, self._PSI_QS, self.params.machine,
+            None if cmd is None else (
+                cmd.ids_ref_A, cmd.iqs_ref_A, cmd.field_angle_rad, cmd.field_speed_rad_s,
+                cmd.enable,
+            ),
+            fault_bits,
+        )
+
+    @property
+    def field_angle_rad(self) -> float:
+        """Field angle of the inverter's frame, electrical, [0, 2π) (rad)."""
+        return self.drive.field_angle_rad
+
+    @property
+    def inverter_state(self) -> int:
+        """:class:`steer_sil.plant.inverter.InverterState` of the bridge."""
+        return self.drive.state
+
+    @property
+    def fault_bits(self) -> int:
+        """Inverter fault flags (``INV_Status.InverterFault``)."""
+        return self.drive.fault_bits
+
+    @fault_bits.setter
+    def fault_bits(self, value: int) -> None:
+        self.drive.fault_bits = value
+
+    # -- integration ------------------------------------------------------------
+    def _evaluate(self) -> tuple[list[float], Any]:
+        """The readable right-hand side and intermediate values at the current tick."""
+        return type(self)._readable(self.t_s, self.x, self._cmd(), self._input(), self._c)
+
+    def _aux_at(self, x: list[float], cmd: Any) -> Any:
+        """Intermediate values at ``(t_s, x)``: readable with Radau, generated with RK4."""
+        if self.solver == "radau":
+            return type(self)._readable(self.t_s, x, cmd, self._input(), self._c)[1]
+        return self._aux_type._make(self._kernel.aux(self.t_s, x, cmd))
+
+    def _advance(self, cmd: Any) -> list[float]:
+        """The state after one tick with ``cmd`` held (RK4 substeps or Radau)."""
+        if self.solver == "radau":
+            return self._radau(cmd)
+        return self._tick(self.t_s, self.dt_s / self.substeps, self.substeps, self.x, cmd)
+
+    def _radau(self, cmd: Any) -> list[float]:
+        c = self._c
+        ref = self._input()
+        readable = type(self)._readable
+
+        def f(t: float, y: Sequence[float]) -> list[float]:
+            return readable(t, y, cmd, ref, c)[0]
+
+        return radau_tick(f, self.t_s, self.dt_s, self.x)
+
+    def _end_tick(self, x: list[float], cmd: Any) -> None:
+        """Advance time (exactly, no accumulation of substeps), take ``x``, run the latch."""
+        self.t_s = self.t_s + self.dt_s
+        self.x = x
+        self._aux = aux = self._aux_at(x, cmd)
+        self.drive.end_tick(
+            self.x, self._PSI_QS, self.params.machine, self.dt_s,
+            math.hypot(aux.i_qs, aux.i_ds), self.params.inverter.overcurrent_A,
+        )
