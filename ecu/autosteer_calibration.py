@@ -13,28 +13,23 @@ from __future__ import annotations
 
 import enum
 import math
-import sys
 from dataclasses import dataclass, fields
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from steer_sil.ecu.calibration import (
+from steer_sil.ecu.calibration import sm_config_of
+from steer_sil.ecu.calibration_file import (
     CalibrationError,
-    _check_pair,
-    _read_table,
-    _schema_of,
-    _type_name,
-    sm_config_of,
+    check_keys,
+    check_pair,
+    load_file,
+    read_sections,
+    read_table,
+    read_toml,
 )
 from steer_sil.ecu.e2e import SmConfig
 from steer_sil.ecu.safety import TRACTOR_SAFETY, DutySafetyParams
 from steer_sil.ecu.valve_control import ValveControlParams
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 __all__ = [
     "AsDtc",
@@ -79,7 +74,7 @@ class SensorCalibration:
         if self.pot_gain_mm_per_V == 0.0 or self.ackermann_lin_deg_per_mm == 0.0:
             raise ValueError("SensorCalibration: pot_gain_mm_per_V and ackermann_lin "
                              "must be non-zero")  # fmt: skip
-        _check_pair("SensorCalibration", "valid_band_V", self.valid_band_V, "V")
+        check_pair("SensorCalibration", "valid_band_V", self.valid_band_V, "V")
         lo, hi = self.valid_band_V
         if not 0.0 <= lo < hi <= 6.5:
             raise ValueError(
@@ -176,11 +171,11 @@ class AutosteerDiagnosticParams:
                 raise ValueError(
                     f"AutosteerDiagnosticParams.{name} must be finite and > 0, got {value:g}"
                 )
-        _check_pair("AutosteerDiagnosticParams", "ground_speed_range_kph",
+        check_pair("AutosteerDiagnosticParams", "ground_speed_range_kph",
                     self.ground_speed_range_kph, "km/h")  # fmt: skip
-        _check_pair("AutosteerDiagnosticParams", "target_angle_range_deg",
+        check_pair("AutosteerDiagnosticParams", "target_angle_range_deg",
                     self.target_angle_range_deg, "deg")  # fmt: skip
-        _check_pair("AutosteerDiagnosticParams", "test_voltage_range_V",
+        check_pair("AutosteerDiagnosticParams", "test_voltage_range_V",
                     self.test_voltage_range_V, "V")  # fmt: skip
         try:
             self.sm_config()
@@ -346,33 +341,10 @@ _SECTIONS: dict[str, type[Any]] = {
 
 
 def _parse(where: str, text: str) -> AutosteerCalibration:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CalibrationError(f"{where}: invalid TOML: {e}") from e
-    keys = ["name", *_SECTIONS]
-    for key in doc:
-        if key not in keys:
-            raise CalibrationError(
-                f'{where}: unknown key "{key}" (expected one of: {", ".join(keys)})'
-            )
-    for key in keys:
-        if key not in doc:
-            what = "a string" if key == "name" else "a table"
-            raise CalibrationError(f'{where}: missing key "{key}" (expected {what})')
-    top = _read_table(where, {"name": doc["name"]}, "", {"name": str})
-    parts: dict[str, Any] = {}
-    for section, cls in _SECTIONS.items():
-        if not isinstance(doc[section], dict):
-            raise CalibrationError(
-                f'{where}: key "{section}" must be a table, '
-                f"got {_type_name(doc[section])} {doc[section]!r}"
-            )
-        values = _read_table(where, doc[section], f"{section}.", _schema_of(cls))
-        try:
-            parts[section] = cls(**values)
-        except ValueError as e:
-            raise CalibrationError(f"{where}: [{section}] {e}") from e
+    doc = read_toml(where, text)
+    check_keys(where, doc, {"name": str, **{s: dict for s in _SECTIONS}})
+    top = read_table(where, {"name": doc["name"]}, "", {"name": str})
+    parts = read_sections(where, doc, _SECTIONS)
     try:
         return AutosteerCalibration(name=top["name"], **parts)
     except ValueError as e:
@@ -403,15 +375,4 @@ def load_tractor_calibration(name_or_path: str | Path = "tractor") -> AutosteerC
     >>> cal.control.asymmetry_gain, cal.dtc_bits.was_stuck
     (1.18, 5)
     """
-    s = str(name_or_path)
-    if isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s:
-        path = Path(name_or_path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise CalibrationError(f"{path}: cannot read calibration: {e.strerror}") from e
-        return _parse(str(path), text)
-    res = resources.files("steer_sil.ecu.calibrations").joinpath(f"{s}.toml")
-    if not res.is_file():
-        raise CalibrationError(f'unknown calibration "{s}" (or give a path to a .toml file)')
-    return _parse(f"steer_sil.ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))
+    return load_file(name_or_path, _parse, list_bundled=False)

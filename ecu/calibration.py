@@ -14,22 +14,27 @@ transform of paper 000, eq. (13) (factor 2/3).
 from __future__ import annotations
 
 import math
-import sys
-import typing
-from dataclasses import dataclass, fields
-from importlib import resources
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from steer_sil.ecu.calibration_file import (
+    CalibrationError,
+    bundled_calibrations,
+    check_keys,
+    check_pair,
+    check_positive,
+    check_range,
+    check_table,
+    load_file,
+    read_sections,
+    read_table,
+    read_toml,
+)
 from steer_sil.ecu.compensation import CompensationParams
 from steer_sil.ecu.e2e import SmConfig
 from steer_sil.ecu.safety import EPS_SAFETY, EpsSafetyParams
 from steer_sil.ecu.support_map import SupportMap
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on Python 3.10 only
-    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 __all__ = [
     "EPS_MOTOR",
@@ -42,30 +47,6 @@ __all__ = [
     "bundled_calibrations",
     "load_calibration",
 ]
-
-
-class CalibrationError(ValueError):
-    """A calibration file is missing, malformed or out of range (one-line message)."""
-
-
-def _check_positive(cls: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{cls}.{name} must be finite and > 0, got {value:g}")
-
-
-def _check_range(cls: str, name: str, value: float, lo: float, hi: float, unit: str) -> None:
-    if not (math.isfinite(value) and lo <= value <= hi):
-        u = f" {unit}" if unit else ""
-        raise ValueError(f"{cls}.{name} must be within [{lo:g}, {hi:g}]{u}, got {value:g}")
-
-
-def _check_pair(cls: str, name: str, pair: tuple[float, float], unit: str) -> None:
-    lo, hi = pair
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-        raise ValueError(
-            f"{cls}.{name} must be a finite range (lo, hi) with lo < hi in {unit}, "
-            f"got ({lo:g}, {hi:g})"
-        )
 
 
 def sm_config_of(p: Any) -> SmConfig:
@@ -130,7 +111,7 @@ class MotorParams:
             "rotor_leakage_H",
             "magnetizing_H",
         ):
-            _check_positive("MotorParams", name, getattr(self, name))
+            check_positive("MotorParams", name, getattr(self, name))
 
     @property
     def rotor_inductance_H(self) -> float:
@@ -188,9 +169,9 @@ class FocParams:
             "current_limit_A",
             "torque_limit_Nm",
         ):
-            _check_positive("FocParams", name, getattr(self, name))
-        _check_range("FocParams", "flux_floor_ratio", self.flux_floor_ratio, 0.01, 1.0, "")
-        _check_range(
+            check_positive("FocParams", name, getattr(self, name))
+        check_range("FocParams", "flux_floor_ratio", self.flux_floor_ratio, 0.01, 1.0, "")
+        check_range(
             "FocParams", "field_angle_advance_s", self.field_angle_advance_s, 0.0, 0.1, "s"
         )
 
@@ -274,12 +255,12 @@ class DiagnosticParams:
             "vehicle_cycle_s",
             "inverter_status_cycle_s",
         ):
-            _check_positive("DiagnosticParams", name, getattr(self, name))
-        _check_pair("DiagnosticParams", "hand_torque_range_Nm", self.hand_torque_range_Nm, "N·m")
-        _check_pair(
+            check_positive("DiagnosticParams", name, getattr(self, name))
+        check_pair("DiagnosticParams", "hand_torque_range_Nm", self.hand_torque_range_Nm, "N·m")
+        check_pair(
             "DiagnosticParams", "rotor_speed_range_rad_s", self.rotor_speed_range_rad_s, "rad/s"
         )
-        _check_pair(
+        check_pair(
             "DiagnosticParams", "vehicle_speed_range_kph", self.vehicle_speed_range_kph, "km/h"
         )
 
@@ -310,9 +291,9 @@ class GearParams:
     servo_pinion_radius_m: float = 0.0071
 
     def __post_init__(self) -> None:
-        _check_range("GearParams", "servo_gear_ratio", self.servo_gear_ratio, 1.0, 200.0, "")
+        check_range("GearParams", "servo_gear_ratio", self.servo_gear_ratio, 1.0, 200.0, "")
         for name in ("steering_pinion_radius_m", "servo_pinion_radius_m"):
-            _check_range("GearParams", name, getattr(self, name), 1e-3, 0.05, "m")
+            check_range("GearParams", name, getattr(self, name), 1e-3, 0.05, "m")
 
     @property
     def ratio(self) -> float:
@@ -418,150 +399,17 @@ _MAP_KEYS: dict[str, Any] = {
 }
 
 
-def _describe(tp: Any) -> str:
-    if tp is float:
-        return "a number"
-    if tp is int:
-        return "an integer"
-    if tp is str:
-        return "a string"
-    if tp is bool:
-        return "a boolean"
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin is tuple:
-        return f"an array of {len(args)} numbers"
-    if origin is list and args and typing.get_origin(args[0]) is list:
-        return "an array of arrays of numbers"
-    if origin is list:
-        return "an array of numbers"
-    return str(tp)  # pragma: no cover - no other types in the schema
-
-
-def _is_number(x: object) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def _convert(value: object, tp: Any) -> Any:
-    """Return ``value`` converted to ``tp``, or raise TypeError."""
-    if tp is float:
-        if _is_number(value):
-            return float(value)  # type: ignore[arg-type]
-        raise TypeError
-    if tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-        raise TypeError
-    if tp is str:
-        if isinstance(value, str):
-            return value
-        raise TypeError
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin is tuple:
-        if isinstance(value, list) and len(value) == len(args) and all(map(_is_number, value)):
-            return tuple(float(x) for x in value)
-        raise TypeError
-    if origin is list and args and typing.get_origin(args[0]) is list:
-        if isinstance(value, list) and all(
-            isinstance(r, list) and all(map(_is_number, r)) for r in value
-        ):
-            return [[float(x) for x in r] for r in value]
-        raise TypeError
-    if origin is list:
-        if isinstance(value, list) and all(map(_is_number, value)):
-            return [float(x) for x in value]
-        raise TypeError
-    raise TypeError  # pragma: no cover
-
-
-def _type_name(value: object) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return type(value).__name__
-
-
-def _read_table(
-    where: str, table: dict[str, Any], prefix: str, schema: dict[str, Any]
-) -> dict[str, Any]:
-    """Check keys and types of one TOML table against ``schema`` (key → type)."""
-    for key in table:
-        if key not in schema:
-            raise CalibrationError(
-                f'{where}: unknown key "{prefix}{key}" (expected one of: {", ".join(schema)})'
-            )
-    out: dict[str, Any] = {}
-    for key, tp in schema.items():
-        if key not in table:
-            raise CalibrationError(
-                f'{where}: missing key "{prefix}{key}" (expected {_describe(tp)})'
-            )
-        value = table[key]
-        try:
-            out[key] = _convert(value, tp)
-        except TypeError:
-            raise CalibrationError(
-                f'{where}: key "{prefix}{key}" must be {_describe(tp)}, '
-                f"got {_type_name(value)} {value!r}"
-            ) from None
-    return out
-
-
-def _schema_of(cls: type[Any]) -> dict[str, Any]:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in fields(cls)}
-
-
-def bundled_calibrations() -> tuple[str, ...]:
-    """Names of the calibrations bundled in ``steer_sil.ecu.calibrations``.
-
-    >>> "eps" in bundled_calibrations()
-    True
-    """
-    root = resources.files("steer_sil.ecu.calibrations")
-    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
-
-
 def _parse(where: str, text: str) -> EpsCalibration:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CalibrationError(f"{where}: invalid TOML: {e}") from e
+    doc = read_toml(where, text)
     top_schema: dict[str, Any] = {**_TOP_SCALARS, **{s: dict for s in _SECTIONS}}
     top_schema["support_map"] = dict
-    for key in doc:
-        if key not in top_schema:
-            raise CalibrationError(
-                f'{where}: unknown key "{key}" (expected one of: {", ".join(top_schema)})'
-            )
-    for key in top_schema:
-        if key not in doc:
-            what = "a table" if top_schema[key] is dict else _describe(top_schema[key])
-            raise CalibrationError(f'{where}: missing key "{key}" (expected {what})')
+    check_keys(where, doc, top_schema)
     for key, tp in top_schema.items():
-        if tp is dict and not isinstance(doc[key], dict):
-            raise CalibrationError(
-                f'{where}: key "{key}" must be a table, got {_type_name(doc[key])} {doc[key]!r}'
-            )
-    top = _read_table(where, {k: doc[k] for k in _TOP_SCALARS}, "", _TOP_SCALARS)
-    parts: dict[str, Any] = {}
-    for section, cls in _SECTIONS.items():
-        values = _read_table(where, doc[section], f"{section}.", _schema_of(cls))
-        try:
-            parts[section] = cls(**values)
-        except ValueError as e:
-            raise CalibrationError(f"{where}: [{section}] {e}") from e
-    m = _read_table(where, doc["support_map"], "support_map.", _MAP_KEYS)
+        if tp is dict:
+            check_table(where, doc, key)
+    top = read_table(where, {k: doc[k] for k in _TOP_SCALARS}, "", _TOP_SCALARS)
+    parts = read_sections(where, doc, _SECTIONS)
+    m = read_table(where, doc["support_map"], "support_map.", _MAP_KEYS)
     try:
         smap = SupportMap(
             tuple(m["hand_torque_Nm"]),
@@ -603,19 +451,4 @@ def load_calibration(name_or_path: str | Path) -> EpsCalibration:
     >>> cal.gear_ratio, cal.motor.pole_pairs
     (0.05, 2)
     """
-    s = str(name_or_path)
-    is_path = isinstance(name_or_path, Path) or s.endswith(".toml") or "/" in s or "\\" in s
-    if is_path:
-        path = Path(name_or_path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise CalibrationError(f"{path}: cannot read calibration: {e.strerror}") from e
-        return _parse(str(path), text)
-    res = resources.files("steer_sil.ecu.calibrations").joinpath(f"{s}.toml")
-    if not res.is_file():
-        raise CalibrationError(
-            f'unknown calibration "{s}" (bundled: {", ".join(bundled_calibrations())}; '
-            f"or give a path to a .toml file)"
-        )
-    return _parse(f"steer_sil.ecu.calibrations/{s}.toml", res.read_text(encoding="utf-8"))
+    return load_file(name_or_path, _parse, list_bundled=True)

@@ -62,6 +62,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from steer_sil.ecu.calibration_file import check_positive
+
 __all__ = [
     "EPS_SAFETY",
     "TRACTOR_SAFETY",
@@ -71,11 +73,6 @@ __all__ = [
     "RotorPlausibility",
     "TorqueLimiter",
 ]
-
-
-def _check_positive(cls: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{cls}.{name} must be finite and > 0, got {value:g}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +118,7 @@ class EpsSafetyParams:
             "torsion_bar_stiffness_Nm_rad",
             "rotor_plausibility_tolerance_rad_s",
         ):
-            _check_positive("EpsSafetyParams", name, getattr(self, name))
+            check_positive("EpsSafetyParams", name, getattr(self, name))
         a, o = self.driver_allowance_Nm, self.driver_override_Nm
         if not (math.isfinite(a) and 0.0 <= a < o):
             raise ValueError(
@@ -464,7 +461,7 @@ class DutySafetyParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 < v <= hi):
                 raise ValueError(f"DutySafetyParams.{name} must be within (0, {hi:g}] %, got {v:g}")
-        _check_positive("DutySafetyParams", "max_angle_rate_deg_s", self.max_angle_rate_deg_s)
+        check_positive("DutySafetyParams", "max_angle_rate_deg_s", self.max_angle_rate_deg_s)
 
 
 _DUTY_EPS = 1e-9
