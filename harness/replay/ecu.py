@@ -65,7 +65,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.nodes.ecu import EcuCore, load_ecu_class
 from steer_sil.harness.nodes.lockstep import TICK_ANSWER
 from steer_sil.harness.nodes.node import Mode
@@ -73,7 +72,6 @@ from steer_sil.harness.replay.compare import (
     Comparator,
     Tolerances,
     pair_by_message,
-    plot_divergence,
 )
 from steer_sil.harness.replay.ecu_common import (
     EcuReplayResult,
@@ -89,6 +87,7 @@ from steer_sil.harness.replay.recording import (
     load_recording,
     lockstep_ticks,
 )
+from steer_sil.harness.replay.verdict import write_replay_verdict
 from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["default_out_dir", "replay_ecu", "write_verdict"]
@@ -207,21 +206,10 @@ def default_out_dir(rec: Recording, tool: str = "replay-ecu", tag: str | None = 
 
 def write_verdict(result: EcuReplayResult, out_dir: Path) -> dict[str, Path]:
     """Write ``verdict.json`` and, when signals diverge, ``divergence.png``; their paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    png = out_dir / "divergence.png"
     rec = result.recording
-    drawn = plot_divergence(
-        png, result.comparison,
+    return write_replay_verdict(
+        out_dir, result.comparison,
         f"replay-ecu {rec.scenario.name} ({rec.mode.value}), ECU "
         f"{result.ecu['class'].rpartition(':')[2]} / {result.ecu['calibration']}: "
-        f"{'same' if result.comparison.same else 'different'}")
-    if drawn:
-        paths["plot"] = png
-    elif png.exists():
-        png.unlink()
-    verdict = result.verdict(png.name if drawn else None)
-    write_strict_json(out_dir / "verdict.json", verdict)
-    paths["verdict"] = out_dir / "verdict.json"
-    return paths
+        f"{'same' if result.comparison.same else 'different'}", result.verdict)
 

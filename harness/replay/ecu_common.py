@@ -18,6 +18,7 @@ from steer_sil.harness.replay.recording import (
     Recording,
 )
 from steer_sil.harness.replay.snapshot import snapshot
+from steer_sil.harness.replay.verdict import exit_status, tolerances_dict, verdict_head
 from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["REASON_CYCLE", "REASON_STAMPS", "EcuReplayResult", "TimingReport"]
@@ -119,22 +120,16 @@ class EcuReplayResult:
     @property
     def status(self) -> int:
         """Exit status: 0 same within tolerance, 1 different."""
-        return 0 if self.comparison.same else 1
+        return exit_status(self.comparison)
 
     def verdict(self, plot: str | None = None) -> dict[str, Any]:
         """The strict-JSON verdict."""
-        c = self.comparison
         return {
-            "tool": "replay-ecu",
-            "verdict": "same" if c.same else "different",
-            "exit_status": self.status,
-            **c.to_dict(),
-            "recording": self.recording.describe(),
+            **verdict_head("replay-ecu", self.comparison, self.recording),
             "ecu": self.ecu,
             "replay": {"cycles": self.cycles, "frames_fed": self.frames_fed,
                        "wall_time_s": self.wall_time_s,
-                       "tolerances": {"source": self.tolerances.source,
-                                      "lsb": self.tolerances.lsb}},
+                       "tolerances": tolerances_dict(self.tolerances)},
             "timing": self.timing.to_dict(),
             "plot": plot,
         }

@@ -47,7 +47,6 @@ from typing import Any
 import can
 import numpy as np
 
-from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.nodes.plant_core import RX_COAST, RX_FRAMES_COLUMN, PlantCore
 from steer_sil.harness.replay.compare import (
@@ -55,7 +54,6 @@ from steer_sil.harness.replay.compare import (
     Comparison,
     Tolerances,
     pair_by_message,
-    plot_divergence,
 )
 from steer_sil.harness.replay.recording import (
     Recording,
@@ -64,6 +62,12 @@ from steer_sil.harness.replay.recording import (
     lockstep_ticks,
 )
 from steer_sil.harness.replay.snapshot import snapshot
+from steer_sil.harness.replay.verdict import (
+    exit_status,
+    tolerances_dict,
+    verdict_head,
+    write_replay_verdict,
+)
 from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["PlantReplayResult", "replay_plant", "write_plant_verdict"]
@@ -116,22 +120,16 @@ class PlantReplayResult:
     @property
     def status(self) -> int:
         """Exit status: 0 same within tolerance, 1 different."""
-        return 0 if self.comparison.same else 1
+        return exit_status(self.comparison)
 
     def verdict(self, plot: str | None = None) -> dict[str, Any]:
         """The strict-JSON verdict."""
-        c = self.comparison
         return {
-            "tool": "replay-plant",
-            "verdict": "same" if c.same else "different",
-            "exit_status": self.status,
-            **c.to_dict(),
-            "recording": self.recording.describe(),
+            **verdict_head("replay-plant", self.comparison, self.recording),
             "replay": {"ticks": self.ticks, "commands": self.commands,
                        "truth_compared": self.truth_compared,
                        "wall_time_s": self.wall_time_s,
-                       "tolerances": {"source": self.tolerances.source,
-                                      "lsb": self.tolerances.lsb}},
+                       "tolerances": tolerances_dict(self.tolerances)},
             "note": self.note,
             "plot": plot,
         }
@@ -572,18 +570,8 @@ def replay_plant(
 
 def write_plant_verdict(result: PlantReplayResult, out_dir: Path) -> dict[str, Path]:
     """Write ``verdict.json`` and, when something diverges, ``divergence.png``; their paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
-    png = out_dir / "divergence.png"
     rec = result.recording
-    drawn = plot_divergence(
-        png, result.comparison,
+    return write_replay_verdict(
+        out_dir, result.comparison,
         f"replay-plant {rec.scenario.name} ({rec.mode.value}): "
-        f"{'same' if result.comparison.same else 'different'}")
-    if drawn:
-        paths["plot"] = png
-    elif png.exists():
-        png.unlink()
-    write_strict_json(out_dir / "verdict.json", result.verdict(png.name if drawn else None))
-    paths["verdict"] = out_dir / "verdict.json"
-    return paths
+        f"{'same' if result.comparison.same else 'different'}", result.verdict)
