@@ -11,12 +11,12 @@ values saturate at the DBC ranges in the codec.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
-from typing import Any
+from collections.abc import Collection, Sequence
 
 from steer_sil.ecu.calibration import EpsCalibration
 from steer_sil.ecu.controller import EpsController
-from steer_sil.harness.can.codec import Codec, Decoded
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
 from steer_sil.harness.systems.eps.frames import (
     EcuDiag,
     EcuStatus,
@@ -30,7 +30,7 @@ from steer_sil.harness.systems.eps.frames import (
 __all__ = ["EpsEcu"]
 
 
-class EpsEcu:
+class EpsEcu(ControllerEcu):
     """The EPS ECU (support map + FOC + diagnostics) as an ECU adapter.
 
     Parameters
@@ -44,33 +44,27 @@ class EpsEcu:
 
     inputs: tuple[str, ...] = ("TAS_Torque", "INV_Rotor", "VGW_Vehicle", "INV_Status")
     outputs: tuple[str, ...] = ("ECU_MotorCmd", "ECU_Status", "ECU_Diag")
+    command = "ECU_MotorCmd"
 
     def __init__(self, calibration: EpsCalibration, codec: Codec, assist: bool = True) -> None:
-        self.period_s = codec.cycle_time_s("ECU_MotorCmd")
-        self.controller = EpsController(calibration, dt_s=self.period_s,
-                                        assist_enabled=assist)
-        self.invalid_frames: dict[str, int] = {}
+        period_s = self.period_of(codec)
+        self.controller: EpsController
+        super().__init__(EpsController(calibration, dt_s=period_s, assist_enabled=assist),
+                         period_s)
 
-    def feed(self, decoded: Decoded, t: float) -> None:
-        """One decoded input frame at time ``t`` (s)."""
-        assert decoded.counter is not None and decoded.crc_ok is not None
+    def routes(self) -> Sequence[Route]:
+        """The four input frames, each to its controller method."""
         c = self.controller
-        f = decoded.frame
-        n, ok = decoded.counter, decoded.crc_ok
-        if isinstance(f, TasTorque):
-            c.on_hand_torque(t, n, ok, f.hand_torque_Nm, f.status)
-        elif isinstance(f, InvRotor):
-            c.on_rotor(t, n, ok, f.rotor_speed_rad_s, f.rotor_angle_rad, f.inverter_state)
-        elif isinstance(f, VgwVehicle):
-            c.on_vehicle(t, n, ok, f.vehicle_speed_kph, f.steering_wheel_angle_deg)
-        elif isinstance(f, InvStatus):
-            c.on_inverter_status(t, n, ok, f.ids_A, f.iqs_A, f.dc_voltage_V,
-                                 f.inverter_state, f.fault_bits)
-
-    def invalid(self, name: str, t: float, reason: str) -> None:
-        """A frame of input ``name`` that could not be decoded (e.g. wrong length)."""
-        self.invalid_frames[name] = self.invalid_frames.get(name, 0) + 1
-        self.controller.on_invalid_frame(name, t, reason)
+        return (
+            (TasTorque, lambda t, n, ok, f: c.on_hand_torque(t, n, ok, f.hand_torque_Nm,
+                                                             f.status)),
+            (InvRotor, lambda t, n, ok, f: c.on_rotor(t, n, ok, f.rotor_speed_rad_s,
+                                                      f.rotor_angle_rad, f.inverter_state)),
+            (VgwVehicle, lambda t, n, ok, f: c.on_vehicle(t, n, ok, f.vehicle_speed_kph,
+                                                          f.steering_wheel_angle_deg)),
+            (InvStatus, lambda t, n, ok, f: c.on_inverter_status(
+                t, n, ok, f.ids_A, f.iqs_A, f.dc_voltage_V, f.inverter_state, f.fault_bits)),
+        )
 
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One control cycle at ``t``; the command and, when due, the status."""
@@ -89,10 +83,4 @@ class EpsEcu:
                                rate_limited=y.rate_limited, driver_override=y.driver_override,
                                driver_limited=y.driver_limited,
                                motor_torque_request_Nm=y.motor_torque_request_Nm))
-        return out
-
-    def stats(self) -> Mapping[str, Any]:
-        """Controller statistics for ``ecu.json``."""
-        out = dict(self.controller.stats().to_dict())
-        out["invalid_frames"] = dict(self.invalid_frames)
         return out

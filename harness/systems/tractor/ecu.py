@@ -9,12 +9,12 @@ cycle). Values saturate at the DBC ranges in the codec.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
-from typing import Any
+from collections.abc import Collection, Sequence
 
 from steer_sil.ecu.autosteer import AutosteerController
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
-from steer_sil.harness.can.codec import Codec, Decoded
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
 from steer_sil.harness.systems.tractor.frames import (
     AutosteerDiag,
     AutosteerStatus,
@@ -27,7 +27,7 @@ from steer_sil.harness.systems.tractor.frames import (
 __all__ = ["AutosteerEcu"]
 
 
-class AutosteerEcu:
+class AutosteerEcu(ControllerEcu):
     """The autosteer ECU as an ECU adapter.
 
     Parameters
@@ -39,29 +39,23 @@ class AutosteerEcu:
 
     inputs: tuple[str, ...] = ("WAS_Angle", "TGW_Vehicle", "GUI_SetPoint")
     outputs: tuple[str, ...] = ("AS_ValveCmd", "AS_Status", "AS_Diag")
+    command = "AS_ValveCmd"
 
     def __init__(self, calibration: AutosteerCalibration, codec: Codec) -> None:
-        self.period_s = codec.cycle_time_s("AS_ValveCmd")
-        self.controller = AutosteerController(calibration, dt_s=self.period_s)
-        self.invalid_frames: dict[str, int] = {}
+        period_s = self.period_of(codec)
+        self.controller: AutosteerController
+        super().__init__(AutosteerController(calibration, dt_s=period_s), period_s)
 
-    def feed(self, decoded: Decoded, t: float) -> None:
-        """One decoded input frame at time ``t`` (s)."""
-        assert decoded.counter is not None and decoded.crc_ok is not None
+    def routes(self) -> Sequence[Route]:
+        """The three input frames, each to its controller method."""
         c = self.controller
-        f = decoded.frame
-        n, ok = decoded.counter, decoded.crc_ok
-        if isinstance(f, WasAngle):
-            c.on_wheel_angle(t, n, ok, f.pot_voltage_V, f.status)
-        elif isinstance(f, TgwVehicle):
-            c.on_vehicle(t, n, ok, f.ground_speed_kph)
-        elif isinstance(f, GuidanceSetPoint):
-            c.on_set_point(t, n, ok, f.target_angle_deg, f.mode, f.test_voltage_V)
-
-    def invalid(self, name: str, t: float, reason: str) -> None:
-        """A frame of input ``name`` that could not be decoded (e.g. wrong length)."""
-        self.invalid_frames[name] = self.invalid_frames.get(name, 0) + 1
-        self.controller.on_invalid_frame(name, t, reason)
+        return (
+            (WasAngle, lambda t, n, ok, f: c.on_wheel_angle(t, n, ok, f.pot_voltage_V,
+                                                            f.status)),
+            (TgwVehicle, lambda t, n, ok, f: c.on_vehicle(t, n, ok, f.ground_speed_kph)),
+            (GuidanceSetPoint, lambda t, n, ok, f: c.on_set_point(
+                t, n, ok, f.target_angle_deg, f.mode, f.test_voltage_V)),
+        )
 
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One 10 ms control cycle; the valve command and the status when due."""
@@ -77,10 +71,4 @@ class AutosteerEcu:
         if "AS_Diag" in due:
             out.append(AutosteerDiag(dtc=y.dtc, duty_limited=y.duty_limited,
                                      rate_limited=y.rate_limited))
-        return out
-
-    def stats(self) -> Mapping[str, Any]:
-        """Controller statistics for ``ecu.json`` (same shape as the EPS ECU's)."""
-        out = dict(self.controller.stats().to_dict())
-        out["invalid_frames"] = dict(self.invalid_frames)
         return out
