@@ -52,11 +52,11 @@ from typing import Any
 
 import can
 
-from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
-from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
+from steer_sil.harness.faults.inject import ecu_kill
+from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     NO_TICK,
@@ -72,7 +72,7 @@ from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuAdapter, System
 from steer_sil.harness.transport.io import Waiter, recv_ready
-from steer_sil.harness.transport.sendpath import SendPath, TransportFaults
+from steer_sil.harness.transport.sendpath import SendPath
 
 __all__ = [
     "EcuConfigError",
@@ -346,7 +346,7 @@ class _KilledError(Exception):
     """The scenario's kill of the ECU, where the process cannot kill itself (a thread)."""
 
 
-class EcuNode:
+class EcuNode(NodeBase):
     """The ECU on a bus.
 
     Parameters
@@ -405,30 +405,12 @@ class EcuNode:
         faults: SendPath | None = None,
         incarnation: int = 0,
     ) -> None:
-        self.bus = bus
-        self.scenario = scenario
-        self.mode = mode
-        self.stop = stop
-        self.dt_s = dt_s
-        self.system = system or systems.get(scenario.system)
-        self.codec = codec or systems.codec_for(self.system)
+        self._setup(bus, scenario, mode, stop, dt_s, system, codec)
         self.core = EcuCore(make_ecu(self.system, scenario, self.codec, ecu_class),
                             self.codec, dt_s)
-        self.peer_timeout_s = peer_timeout_s
-        self.clock = clock
         self.allow_self_kill = allow_self_kill
-        self.rt_priority = rt_priority
-        if not (math.isfinite(pace) and pace > 0.0):
-            raise ValueError(f"pace must be a finite value > 0, got {pace}")
-        self.pace = pace
-        path: SendPath = faults or TransportFaults()
-        self.injector: FaultInjector | None = None
-        if scenario.faults:
-            self.injector = FaultInjector("ecu", scenario, self.system, self.codec,
-                                          lockstep=mode is Mode.LOCKSTEP, inner=path)
-            if self.injector.active:
-                path = self.injector
-        self.faults: SendPath = path
+        self._setup_pacing(peer_timeout_s, clock, rt_priority, pace)
+        self._setup_send_path("ecu", faults)
         self.incarnation = incarnation
         kill = ecu_kill(scenario) if incarnation == 0 else None
         self._kill_at = kill.start_s if kill is not None else None

@@ -37,7 +37,6 @@ modes (zero-order hold, one period of transport delay as on a real bus).
 
 from __future__ import annotations
 
-import math
 import os
 import select
 import time
@@ -48,11 +47,11 @@ from typing import IO
 
 import can
 
-from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
-from steer_sil.harness.faults.inject import FaultInjector, ecu_kill
+from steer_sil.harness.faults.inject import ecu_kill
+from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     CROSSING_S,
@@ -85,7 +84,7 @@ from steer_sil.harness.systems.base import (
     System,
 )
 from steer_sil.harness.transport.io import Waiter, recv_ready
-from steer_sil.harness.transport.sendpath import SendPath, TransportFaults
+from steer_sil.harness.transport.sendpath import SendPath
 
 __all__ = ["PlantNode"]
 
@@ -167,7 +166,7 @@ class _Peer:
             self.fd = None
 
 
-class PlantNode:
+class PlantNode(NodeBase):
     """The plant node on a bus.
 
     Parameters
@@ -229,32 +228,14 @@ class PlantNode:
         faults: SendPath | None = None,
         peer_alive: Callable[[], bool] | None = None,
     ) -> None:
-        self.bus = bus
-        self.scenario = scenario
-        self.mode = mode
+        self._setup(bus, scenario, mode, stop, dt_s, system, codec)
         self.out_dir = out_dir
-        self.stop = stop
-        self.dt_s = dt_s
-        self.system = system or systems.get(scenario.system)
-        self.codec = codec or systems.codec_for(self.system)
         self.core = PlantCore(self.system, scenario, self.codec, dt_s)
         self.peer_pid = peer_pid
-        self.peer_timeout_s = peer_timeout_s
-        self.clock = clock
-        self.rt_priority = rt_priority
-        if not (math.isfinite(pace) and pace > 0.0):
-            raise ValueError(f"pace must be a finite value > 0, got {pace}")
-        self.pace = pace
+        self._setup_pacing(peer_timeout_s, clock, rt_priority, pace)
         self.progress = progress
-        path: SendPath = faults or TransportFaults()
-        self.injector: FaultInjector | None = None
-        if scenario.faults:
-            self.injector = FaultInjector("plant", scenario, self.system, self.codec,
-                                          lockstep=mode is Mode.LOCKSTEP, inner=path)
-            if self.injector.active:
-                path = self.injector
-        self.faults: SendPath = path
-        self._idle = self.injector.idle if path is self.injector else None
+        self._setup_send_path("plant", faults)
+        self._idle = self.injector.idle if self.faults is self.injector else None
         self.peer_alive = peer_alive
         kill = ecu_kill(scenario)
         self._rejoin_at = (None if kill is None or kill.restart_after_s is None
