@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import random
-import socket
 import subprocess
 import sys
 import time
@@ -30,6 +29,7 @@ from typing import Any
 
 import can
 import pytest
+from helpers import free_udp_port
 
 from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
@@ -52,11 +52,6 @@ PROCESSES = 2
 SIL_IDS = range(0x7F0, 0x7F4)
 """The harness's lockstep frames: not fuzzed (the protocol itself is not under test)."""
 
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("", 0))
-        return int(sock.getsockname()[1])
 
 
 @dataclass
@@ -151,7 +146,7 @@ def _drive(fuzz: Fuzzer, system: str, scenario: str, tmp: Path, n_fuzz: int,
            clean: int, burst: int) -> Outcome:
     """One ECU process through clean stretches and bursts until ``n_fuzz`` fuzz frames."""
     codec = fuzz.codec
-    bus_spec = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    bus_spec = f"udp_multicast:{DEFAULT_UDP_GROUP}:{free_udp_port()}"
     tmp.mkdir(parents=True, exist_ok=True)
     err = tmp / "ecu.stderr.log"
     proc = subprocess.Popen(

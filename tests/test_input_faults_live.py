@@ -25,13 +25,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import socket
 import threading
 from pathlib import Path
 from typing import Any
 
 import can
 import pytest
+from helpers import free_udp_port
 from hoststall import Witnesses
 from pace import realtime_pace
 
@@ -88,11 +88,6 @@ AFTER_S = 0.15
 CASES = [(system, name, fault) for system, spec in SYSTEMS.items()
          for name in spec["signals"] for fault in FAULTS]
 
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("", 0))
-        return int(sock.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +159,7 @@ def test_each_input_fault_sets_its_own_dtc_and_the_safe_state_in_realtime(
     first_bad = min(m.timestamp - t_log0 for m in original
                     if m.arbitration_id == mid and m.timestamp - t_log0 >= lo - 1e-9)
     # the ECU, live, realtime, on a private port; the ECU's frames recorded here
-    bus_spec = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    bus_spec = f"udp_multicast:{DEFAULT_UDP_GROUP}:{free_udp_port()}"
     err = tmp_path / "ecu.stderr.log"
     # steer-sil ecu and steer-sil replay as node processes (forked from this one, which
     # has imported steer-sil already: harness/nodes/spawn.py)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -10,6 +9,7 @@ from typing import Any
 
 import can
 import pytest
+from helpers import strict_json
 
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import main
@@ -373,8 +373,7 @@ def test_mutate_cli(tmp_path: Path, eps_log: Path, capsys: pytest.CaptureFixture
                  "--faults", str(faults), "--report", str(report)]) == 0
     text = capsys.readouterr().out
     assert "drop:TAS_Torque@2-2.1: 100 of 100 frames" in text
-    d = json.loads(report.read_text(encoding="utf-8"),
-                   parse_constant=lambda c: pytest.fail(f"non-strict JSON {c}"))
+    d = strict_json(report)
     assert [f["applied"] for f in d["faults"]] == [100, 100, 50]
     assert main(["log", "info", str(out), "--dbc", "eps"]) == 0
     assert "bad E2E CRC 50 frames" in capsys.readouterr().out

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import can
 import pytest
+from helpers import strict_json
 
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.logs.copy import convert_log, cut_log
@@ -33,12 +33,6 @@ def frame(t: float, fid: int, data: bytes = b"\x01\x02", **kw: Any) -> can.Messa
     return can.Message(timestamp=t, arbitration_id=fid, is_extended_id=fid > 0x7FF, data=data,
                        **kw)
 
-
-def strict_json(path: Path) -> Any:
-    def no_constants(name: str) -> Any:
-        raise AssertionError(f"non-strict JSON constant {name}")
-
-    return json.loads(path.read_text(encoding="utf-8"), parse_constant=no_constants)
 
 
 # ----------------------------------------------------------------------------- reading

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import sys
@@ -14,6 +13,7 @@ import can
 import numpy as np
 import pytest
 from cantools.autosar import apply_profile2_crc
+from helpers import strict_json
 
 from steer_sil.harness.can.database import load_database
 from steer_sil.harness.cli.main import main
@@ -123,12 +123,6 @@ def eps_log(path: Path, seconds: float) -> int:
                      for t, i, d in events])
     return len(events)
 
-
-def strict_json(path: Path) -> Any:
-    def no_constants(name: str) -> Any:
-        raise AssertionError(f"non-strict JSON constant {name}")
-
-    return json.loads(path.read_text(encoding="utf-8"), parse_constant=no_constants)
 
 
 # ----------------------------------------------------------------------------- kinds

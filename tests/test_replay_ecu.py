@@ -8,10 +8,10 @@ import math
 from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import can
 import pytest
+from helpers import run_into, strict_json
 from pace import realtime_pace
 
 from steer_sil.harness import systems
@@ -23,28 +23,18 @@ from steer_sil.harness.replay.compare import Tolerances
 from steer_sil.harness.replay.ecu import default_out_dir, replay_ecu, write_verdict
 from steer_sil.harness.replay.ecu_common import REASON_CYCLE
 from steer_sil.harness.replay.recording import RecordingError, load_recording, lockstep_ticks
-from steer_sil.harness.run.launcher import run_scenario
-from steer_sil.harness.scenario.model import load_scenario
 
 EPS_S = 1.0  # the hand starts at 0.5 s (fade-in 0.5 s): the inputs decide the outputs
 TRACTOR_S = 1.0
 
-
-def _run(root: Path, name: str, scenario: str, values: dict[str, Any], **kw: Any) -> Path:
-    scen = load_scenario(scenario).with_values(values)
-    out = root / name
-    o = run_scenario(scen, bus=kw.pop("bus", "virtual"), out_dir=out, report=False, **kw)
-    plant = json.loads((out / "plant.json").read_text())
-    assert plant["end_reason"] == "end of scenario", o.summary["reason"]
-    return out
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("replay-ecu")
     return {
-        "eps": _run(root, "eps", "eps-standstill-sine", {"duration_s": EPS_S}),
-        "tractor": _run(root, "tractor", "tractor-step-left-4v",
+        "eps": run_into(root, "eps", "eps-standstill-sine", {"duration_s": EPS_S}),
+        "tractor": run_into(root, "tractor", "tractor-step-left-4v",
                         {"duration_s": TRACTOR_S, "guidance.start_s": 0.5}),
     }
 
@@ -101,7 +91,7 @@ def test_whatif_calibration_names_the_exact_first_divergence(
     """Oracle: a lockstep run with the other calibration. Up to the first differing ECU frame
     both runs saw the same inputs, so that frame is the replay's first divergence."""
     cal = _calibration_copy(tmp_path, "eps", "lead_time_s = 0.01", "lead_time_s = 0.02")
-    other = _run(tmp_path, "other", "eps-standstill-sine",
+    other = run_into(tmp_path, "other", "eps-standstill-sine",
                  {"duration_s": EPS_S, "ecu.calibration": str(cal)})
     matrix = systems.codec_for(systems.get("eps")).matrix
     expected = None
@@ -124,15 +114,12 @@ def test_whatif_calibration_names_the_exact_first_divergence(
     assert r1.comparison.first.t_s >= expected[0]
     paths = write_verdict(r1, tmp_path / "v")
     assert paths["plot"].stat().st_size > 10_000
-    verdict = json.loads(paths["verdict"].read_text(), parse_constant=_no_constant)
+    verdict = strict_json(paths["verdict"])
     assert verdict["verdict"] == "different" and verdict["exit_status"] == 1
     assert verdict["first_divergence"]["name"] == r1.comparison.first.name
     assert verdict["plot"] == "divergence.png"
     assert r1.comparison.first.name in verdict["diverging_signals"]
 
-
-def _no_constant(name: str) -> None:
-    raise AssertionError(f"not strict JSON: {name}")
 
 
 def test_a_mutated_output_is_the_first_divergence(runs: dict[str, Path]) -> None:
@@ -225,7 +212,7 @@ def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -
 
 
 def test_a_run_with_a_lost_frame_replays_bit_exact(tmp_path: Path) -> None:
-    run = _run(tmp_path, "drop", "eps-standstill-sine",
+    run = run_into(tmp_path, "drop", "eps-standstill-sine",
                {"duration_s": 0.6, "faults.0.kind": "loss", "faults.0.target": "TAS_Torque",
                 "faults.0.start_s": 0.55, "faults.0.frames": 1})
     assert (run / "retransmissions.log").stat().st_size > 0
@@ -375,7 +362,7 @@ def test_realtime_log_without_ecu_frames_is_an_error(runs: dict[str, Path],
 def realtime_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     root = tmp_path_factory.mktemp("replay-rt")
     pace = realtime_pace("eps", "udp_multicast").require()  # the pace this machine keeps
-    yield _run(root, "rt", "eps-standstill-sine", {"duration_s": 1.0}, bus="udp_multicast",
+    yield run_into(root, "rt", "eps-standstill-sine", {"duration_s": 1.0}, bus="udp_multicast",
                mode=Mode.REALTIME, pace=pace)
 
 
@@ -415,7 +402,7 @@ def test_cli_replay_ecu(runs: dict[str, Path], tmp_path: Path,
     assert main(["replay-ecu", str(runs["tractor"]), "--out", str(tmp_path / "a")]) == 0
     out = capsys.readouterr().out
     assert out.startswith("same: ") and "bit-exact" in out
-    v = json.loads((tmp_path / "a" / "verdict.json").read_text(), parse_constant=_no_constant)
+    v = strict_json(tmp_path / "a" / "verdict.json")
     assert v["same"] and v["bit_exact"] and v["differences"] == 0 and v["plot"] is None
     cal = _calibration_copy(tmp_path, "tractor", "pot_offset_mm = 100.605",
                             "pot_offset_mm = 101.605")

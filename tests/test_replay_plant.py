@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
 
 import pytest
+from helpers import run_into, strict_json
 from hoststall import Witnesses
 from pace import realtime_pace
 
@@ -17,31 +17,18 @@ from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.replay.compare import Tolerances, load_tolerances
 from steer_sil.harness.replay.plant import replay_plant, write_plant_verdict
 from steer_sil.harness.replay.recording import RecordingError
-from steer_sil.harness.run.launcher import run_scenario
-from steer_sil.harness.scenario.model import load_scenario
-
-
-def _run(root: Path, name: str, scenario: str, values: dict[str, Any], **kw: Any) -> Path:
-    out = root / name
-    run_scenario(load_scenario(scenario).with_values(values), bus=kw.pop("bus", "virtual"),
-                 out_dir=out, report=False, **kw)
-    assert json.loads((out / "plant.json").read_text())["end_reason"] == "end of scenario"
-    return out
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("replay-plant")
     return {
-        "eps": _run(root, "eps", "eps-standstill-sine", {"duration_s": 1.0}),
-        "tractor": _run(root, "tractor", "tractor-step-left-4v",
+        "eps": run_into(root, "eps", "eps-standstill-sine", {"duration_s": 1.0}),
+        "tractor": run_into(root, "tractor", "tractor-step-left-4v",
                         {"duration_s": 1.0, "guidance.start_s": 0.5}),
-        "ebus": _run(root, "ebus", "ebus-turn-in-place-8x5", {"duration_s": 0.8}),
+        "ebus": run_into(root, "ebus", "ebus-turn-in-place-8x5", {"duration_s": 0.8}),
     }
 
-
-def _no_constant(name: str) -> None:
-    raise AssertionError(f"not strict JSON: {name}")
 
 
 @pytest.mark.parametrize("system", ["eps", "tractor", "ebus"])
@@ -106,7 +93,7 @@ def test_verdict_and_plot(runs: dict[str, Path], tmp_path: Path) -> None:
     r = replay_plant(mutated)
     assert r.status == 1
     paths = write_plant_verdict(r, tmp_path / "v")
-    v = json.loads(paths["verdict"].read_text(), parse_constant=_no_constant)
+    v = strict_json(paths["verdict"])
     assert v["tool"] == "replay-plant" and v["verdict"] == "different"
     assert v["first_divergence"]["t_s"] > 0.6 and v["plot"] == "divergence.png"
     assert paths["plot"].stat().st_size > 10_000
@@ -117,7 +104,7 @@ def test_cli_replay_plant(runs: dict[str, Path], tmp_path: Path,
     assert main(["replay-plant", str(runs["ebus"]), "--out", str(tmp_path / "a")]) == 0
     out = capsys.readouterr().out
     assert out.startswith("same: frames and truth over 800 ticks (lockstep), bit-exact")
-    v = json.loads((tmp_path / "a" / "verdict.json").read_text(), parse_constant=_no_constant)
+    v = strict_json(tmp_path / "a" / "verdict.json")
     assert v["same"] and v["bit_exact"] and v["plot"] is None
     # a bare log: frames only, with --scenario
     log = tmp_path / "bus.log"
@@ -134,7 +121,7 @@ def test_cli_replay_plant(runs: dict[str, Path], tmp_path: Path,
 def test_realtime_run_plant_replay(tmp_path: Path) -> None:
     pace = realtime_pace("eps", "udp_multicast").require()  # the pace this machine keeps
     with Witnesses() as witnesses:
-        run = _run(tmp_path, "rt", "eps-standstill-sine", {"duration_s": 1.0},
+        run = run_into(tmp_path, "rt", "eps-standstill-sine", {"duration_s": 1.0},
                    bus="udp_multicast", mode=Mode.REALTIME, pace=pace)
     r = replay_plant(run)
     assert r.recording.mode is Mode.REALTIME

@@ -37,7 +37,6 @@ import contextlib
 import itertools
 import json
 import signal
-import socket
 import subprocess
 import sys
 from collections import defaultdict
@@ -46,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import free_udp_port
 from hoststall import Witnesses
 from pace import realtime_pace
 
@@ -118,11 +118,6 @@ with open_bus(sys.argv[1]) as bus:
 print("sent", k, flush=True)
 """
 
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("", 0))
-        return int(sock.getsockname()[1])
 
 
 def _host_pace(bus: str) -> tuple[float, str]:
@@ -217,7 +212,7 @@ def _pace_under(bus: str, background: Any, key: str) -> tuple[float, str]:
 def test_eps_frame_timing_holds_under_50_percent_background_load(
     tmp_path: Path, figures: Any
 ) -> None:
-    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{free_udp_port()}"
     pace, baseline = _pace_under(bus, _generator, "busload 50 %")
     with _generator(bus, pace) as gen:
         with Witnesses() as witnesses:
@@ -264,7 +259,7 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
 def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
     tmp_path: Path, figures: Any
 ) -> None:
-    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{_free_port()}"
+    bus = f"udp_multicast:{DEFAULT_UDP_GROUP}:{free_udp_port()}"
     pace, baseline = _pace_under(bus, _clone, "cloned TAS_Torque")
     with _clone(bus, pace) as clone:
         s = _run(bus, pace, tmp_path / "run")

@@ -17,6 +17,7 @@ import can
 import cantools
 import numpy as np
 import pytest
+from helpers import strict_json
 
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.timing.analyse import analyse
@@ -545,10 +546,7 @@ def test_json_is_strict_with_reasons_for_nulls(
     r = analyse(msgs, build_spec(nobitrate))
     json_path, png_path = write_outputs(r, tmp_path / "out")
 
-    def refuse(name: str) -> None:
-        raise AssertionError(f"non-finite {name} in timing.json")
-
-    data = json.loads(json_path.read_text(), parse_constant=refuse)
+    data = strict_json(json_path)
     assert png_path.stat().st_size > 10_000
     sensor = next(f for f in data["frames"] if f["name"] == "Sensor")
     assert sensor["mean_period_ms"] is None
