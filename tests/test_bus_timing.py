@@ -16,8 +16,8 @@ from steer_sil.harness.cli.main import main as cli
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario, scenario_from_dict
-from steer_sil.harness.timing.analyse import analyse
 from steer_sil.harness.timing.build import build_spec
+from steer_sil.harness.timing.engine import analyse
 from steer_sil.harness.timing.limits import limits_from_dict
 
 DBC = """VERSION ""

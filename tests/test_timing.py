@@ -1,4 +1,4 @@
-"""Bus timing analyser (``steer_sil.harness.timing.analyse``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
+"""Bus timing analyser (``steer_sil.harness.timing.engine``, ``timing_limits``, ``timing_report``, ``steer-sil timing``).
 
 The synthetic log has integer-microsecond timestamps with known gaps, a burst,
 boundary gaps, a timeout, counter skips and repeats, a CRC failure, unknown
@@ -20,8 +20,8 @@ import pytest
 from helpers import strict_json
 
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.timing.analyse import analyse
 from steer_sil.harness.timing.build import build_spec
+from steer_sil.harness.timing.engine import analyse
 from steer_sil.harness.timing.limits import (
     TimingLimits,
     TimingLimitsError,

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import steer_sil
-from steer_sil.harness.nodes.ecu import load_ecu_class
+from steer_sil.extend import load_ecu_class
 
 # the user ECU of examples/user_ecu, loaded from its file (it is not installed)
 _FILE = Path(__file__).resolve().parents[1] / "user_ecu" / "p_lead_ecu.py"

@@ -1,7 +1,7 @@
 """A user ECU for the ``eps`` system: P + lead assist on the hand torque, simple FOC.
 
 This is the kind of ECU a user brings to steer-sil: a Python class that
-subclasses :class:`steer_sil.harness.systems.base.EcuBase` (or implements the
+subclasses :class:`steer_sil.extend.EcuBase` (or implements the
 ``EcuAdapter`` protocol), named on the command line or in a scenario::
 
     steer-sil run eps-standstill-sine --ecu examples/user_ecu/p_lead_ecu.py:PLeadAssistEcu
@@ -59,10 +59,16 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from steer_sil.harness.can.codec import Codec, Decoded
-from steer_sil.harness.scenario.model import Scenario
-from steer_sil.harness.systems.base import EcuBase
-from steer_sil.harness.systems.eps.frames import EcuStatus, InvRotor, MotorCmd, TasTorque
+from steer_sil.extend import (
+    Codec,
+    Decoded,
+    EcuBase,
+    EcuStatus,
+    InvRotor,
+    MotorCmd,
+    Scenario,
+    TasTorque,
+)
 
 __all__ = ["AssistParams", "InputSupervisor", "MotorModel", "PLeadAssistEcu"]
 

@@ -37,8 +37,8 @@ from steer_sil.harness.logs.read import read_log
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import Criterion, System
-from steer_sil.harness.timing.analyse import analyse as analyse_timing
 from steer_sil.harness.timing.build import build_spec
+from steer_sil.harness.timing.engine import analyse as analyse_timing
 from steer_sil.harness.timing.limits import LatencyLimits, TimingLimits, limits_from_dict
 from steer_sil.harness.timing.report import write_json, write_outputs
 from steer_sil.harness.transport import TransportError, capabilities

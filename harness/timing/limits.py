@@ -5,7 +5,7 @@ One loader for a TOML file (:func:`load_limits`) and for a plain mapping
 keys). Loading is strict: an unknown key or a bad value is one
 :class:`TimingLimitsError` line that names the source, the key and the
 expected value. Times are milliseconds of *simulated* time; the analyser
-scales them by ``1/R`` for a run at pace ``R`` (:mod:`steer_sil.harness.timing.analyse`).
+scales them by ``1/R`` for a run at pace ``R`` (:mod:`steer_sil.harness.timing.engine`).
 
 Example::
 

@@ -1,7 +1,7 @@
 """Which pace can this machine keep? A baseline sender and the pace ladder.
 
 A realtime run at pace ``R`` sends every frame of cycle ``C`` every ``C / R`` of
-wall time (:mod:`steer_sil.harness.timing.analyse` scales every expected time by
+wall time (:mod:`steer_sil.harness.timing.engine` scales every expected time by
 ``1/R``). On a slow machine (a software-emulated VM, a loaded host) a Python
 loop cannot keep a 1 ms cycle; the timing criteria of such a run say nothing
 about the product. The *baseline* asks the machine first: a trivial sender on
@@ -147,7 +147,7 @@ def check_gaps(
     expected_frames: int = 0,
     tolerance_s: float = TOLERANCE_S,
 ) -> GapCheck:
-    """Check the gaps of a periodic stream (the rule of :mod:`steer_sil.harness.timing.analyse`).
+    """Check the gaps of a periodic stream (the rule of :mod:`steer_sil.harness.timing.engine`).
 
     Parameters
     ----------

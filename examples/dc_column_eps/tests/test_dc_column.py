@@ -17,7 +17,7 @@ from steer_sil_dc_column.model import (
 )
 from steer_sil_dc_column.system import SYSTEM
 
-from steer_sil.harness import systems
+from steer_sil.extend import available_systems, get_system
 
 
 def _rk4(x0: State, u: Inputs, t_end: float, h: float, p: PlantParams) -> State:
@@ -55,8 +55,8 @@ def test_parameters_are_checked() -> None:
 
 
 def test_the_entry_point_registers_the_system() -> None:
-    assert systems.available()["dc-column"] == "steer-sil-dc-column"
-    assert systems.get("dc-column") is SYSTEM
+    assert available_systems()["dc-column"] == "steer-sil-dc-column"
+    assert get_system("dc-column") is SYSTEM
     assert "dc-column-sine" in SYSTEM.scenarios()
 
 

@@ -17,8 +17,8 @@ from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
 from steer_sil.harness.run.analysis import load_truth, read_json
 from steer_sil.harness.scenario.model import load_scenario
-from steer_sil.harness.timing.analyse import analyse
 from steer_sil.harness.timing.build import build_spec
+from steer_sil.harness.timing.engine import analyse
 from steer_sil.harness.timing.limits import (
     LatencyLimits,
     TimingLimits,

@@ -20,7 +20,7 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from steer_sil.harness.can.codec import Codec, Decoded
+from steer_sil.extend import Codec, Decoded
 from steer_sil_dc_column.frames import CurrentCmd, EcuStatus, HandTorque, MotorFeedback
 
 __all__ = ["CALIBRATIONS", "AssistCalibration", "ColumnEcu"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from steer_sil.harness.can.frames import FrameSpec, saturating
+from steer_sil.extend import FrameSpec, saturating
 
 __all__ = ["FRAMES", "CurrentCmd", "EcuStatus", "HandTorque", "MotorFeedback"]
 

@@ -25,8 +25,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from steer_sil.harness.scenario.model import Scenario, build_table, check
-from steer_sil.harness.systems.base import Criterion, EcuAdapter, Evaluation, Panel, Section
+from steer_sil.extend import (
+    Criterion,
+    EcuAdapter,
+    Evaluation,
+    Panel,
+    Scenario,
+    Section,
+    build_table,
+    check,
+)
 from steer_sil_dc_column.ecu import CALIBRATIONS, AssistCalibration, ColumnEcu
 from steer_sil_dc_column.frames import FRAMES
 from steer_sil_dc_column.model import ColumnParams, PlantParams
@@ -40,9 +48,7 @@ else:  # pragma: no cover - Python 3.10
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from steer_sil.harness.can.codec import Codec
-    from steer_sil.harness.run.analysis import RunContext, RunData
-    from steer_sil.harness.systems.base import PlantAdapter
+    from steer_sil.extend import Codec, PlantAdapter, RunContext, RunData
 
 __all__ = ["SYSTEM", "DcColumnCriteria", "DcColumnSystem", "DcEcuOptions", "DriverSpec",
            "PlantSpec"]
@@ -156,8 +162,7 @@ class DcColumnSystem:
         CalibrationError
             Unknown name, missing file, bad TOML, unknown key or bad value (one line).
         """
-        from steer_sil.ecu.calibration import CalibrationError
-        from steer_sil.harness.scenario.model import ScenarioError
+        from steer_sil.extend import CalibrationError, ScenarioError
 
         if name_or_path in CALIBRATIONS:
             return CALIBRATIONS[name_or_path]
@@ -281,7 +286,7 @@ def assist_tracking(data: RunData, ctx: RunContext) -> dict[str, Any]:
                             "rms_error_of_peak": None}
     if not tr or "motor_torque_column_Nm" not in tr or not mask.any():
         return {**none, "note": "no ECU_Status sample in ASSIST"}
-    from steer_sil.harness.nodes.node import Mode
+    from steer_sil.extend import Mode
 
     t_truth = tr["t_s"] if ctx.mode is Mode.LOCKSTEP else tr["wall_time_s"]
     t_eval = st_t[mask] + 2.0 * ctx.dt_s / (1.0 if ctx.mode is Mode.LOCKSTEP else ctx.pace)
