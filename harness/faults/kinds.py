@@ -207,8 +207,8 @@ class FaultSpec:
 
     def __post_init__(self) -> None:
         k = self.kind
-        if k not in FAULT_KINDS:
-            raise ValueError(f"kind must be one of {', '.join(FAULT_KINDS)}, got {k!r}")
+        if k not in KINDS:
+            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {k!r}")
         if not self.target:
             raise ValueError("target must name a message, a signal or a node")
         if not self.start_s >= 0.0:
@@ -221,10 +221,11 @@ class FaultSpec:
             if getattr(self, name) is not None and name not in wanted:
                 raise ValueError(f"{k} takes no {name}")
         signal = "." in self.target
-        if k in SIGNAL_KINDS and not signal:
+        row = KINDS[k]
+        if row.signal and not signal:
             raise ValueError(f"{k} edits a signal: target must be MESSAGE.SIGNAL, "
                              f"got {self.target!r}")
-        if k not in SIGNAL_KINDS and signal:
+        if not row.signal and signal:
             raise ValueError(f"{k} acts on whole frames: target must be a message"
                              f"{' or a node' if k == 'kill' else ''}, got {self.target!r}")
         for name in ("frames", "within_cycles", "safe_state_within_cycles",
