@@ -12,7 +12,7 @@ from scipy.linalg import eigh
 from scipy.optimize import brentq
 
 from steer_sil.harness.systems.ebus.analysis import AssistLaw, headline_table, turn_in_place
-from steer_sil.plant import ebus
+from steer_sil.plant import ebus, steering_axle
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
 from steer_sil.plant.eps import EpsCommand, InverterState
@@ -149,7 +149,7 @@ def test_turning_resistance_is_continuous_at_5_deg_and_has_its_plateau() -> None
     zA, zB = math.radians(5.0), math.radians(13.0)
     M = ax.M_max_Nm
     eps = 1e-9
-    f = ebus.turning_resistance_Nm
+    f = steering_axle.turning_resistance_Nm
     assert f(zA - eps, ax) == pytest.approx(f(zA + eps, ax), rel=1e-7)
     assert f(zA, ax) == pytest.approx(ax.c_omega_Nm_rad * zA)
     assert f(zB - eps, ax) == pytest.approx(M, rel=1e-7)
@@ -164,9 +164,9 @@ def test_turning_resistance_is_continuous_at_5_deg_and_has_its_plateau() -> None
     assert np.all(np.diff(m) >= -1e-9)
     # beyond 13°: sliding stops the twist; reversal sticks again
     th_rate = 0.3
-    assert ebus.twist_rate(0.0, th_rate, ax) == th_rate
-    assert ebus.twist_rate(zB, th_rate, ax) == 0.0
-    assert ebus.twist_rate(zB + 0.01, -th_rate, ax) == -th_rate
+    assert steering_axle.twist_rate(0.0, th_rate, ax) == th_rate
+    assert steering_axle.twist_rate(zB, th_rate, ax) == 0.0
+    assert steering_axle.twist_rate(zB + 0.01, -th_rate, ax) == -th_rate
 
 
 def test_rolling_shoulder_and_stabilisation_arm_eqs_8_9() -> None:
@@ -176,7 +176,7 @@ def test_rolling_shoulder_and_stabilisation_arm_eqs_8_9() -> None:
     assert ax.M_max_Nm == pytest.approx(9585.0, rel=0.01)  # docs/model-reference.md ≈ 9585 N·m
 
 
-def _uniform_pressure_moment(ax: ebus.SteeringAxleParams, a: float, b: float) -> float:
+def _uniform_pressure_moment(ax: steering_axle.SteeringAxleParams, a: float, b: float) -> float:
     """∫∫ φ p r dA over the a × b patch, p = G/(ab), r from the kingpin trace at (y, l0)."""
     p = ax.wheel_load_N / (a * b)
     y, l0 = ax.y_m, ax.l0_m
@@ -185,7 +185,7 @@ def _uniform_pressure_moment(ax: ebus.SteeringAxleParams, a: float, b: float) ->
     return float(val)
 
 
-def _lumped_quadrants_moment(ax: ebus.SteeringAxleParams, a: float, b: float) -> float:
+def _lumped_quadrants_moment(ax: steering_axle.SteeringAxleParams, a: float, b: float) -> float:
     """The formula's assumption, integrated: the patch as signed rectangles spanned by the
     kingpin trace and each corner, each one's friction force φ·p·S (∫∫ dA by dblquad)
     acting at its centroid."""
