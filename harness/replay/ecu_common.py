@@ -18,7 +18,7 @@ from steer_sil.harness.replay.recording import (
     Recording,
 )
 from steer_sil.harness.replay.snapshot import snapshot
-from steer_sil.harness.replay.verdict import exit_status, tolerances_dict, verdict_head
+from steer_sil.harness.replay.verdict import exactness, exit_status, tolerances_dict, verdict_head
 from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["REASON_CYCLE", "REASON_STAMPS", "EcuReplayResult", "TimingReport"]
@@ -139,8 +139,7 @@ class EcuReplayResult:
         c = self.comparison
         mode = self.recording.mode.value
         if c.same:
-            exact = "bit-exact" if c.bit_exact else f"{c.differences} difference(s) within " \
-                "tolerance"
+            exact = exactness(c)
             return (f"same: {c.frames.paired} frame pairs over {self.cycles} cycles "
                     f"({mode}), {exact}")
         assert c.first is not None

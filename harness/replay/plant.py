@@ -63,6 +63,7 @@ from steer_sil.harness.replay.recording import (
 )
 from steer_sil.harness.replay.snapshot import snapshot
 from steer_sil.harness.replay.verdict import (
+    exactness,
     exit_status,
     tolerances_dict,
     verdict_head,
@@ -139,8 +140,7 @@ class PlantReplayResult:
         c = self.comparison
         truth = "frames and truth" if self.truth_compared else "frames (no plant_truth.csv)"
         if c.same:
-            exact = "bit-exact" if c.bit_exact else f"{c.differences} difference(s) within " \
-                "tolerance"
+            exact = exactness(c)
             return (f"same: {truth} over {self.ticks} ticks "
                     f"({self.recording.mode.value}), {exact}")
         assert c.first is not None

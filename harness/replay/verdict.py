@@ -15,12 +15,19 @@ from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.replay.compare import Comparison, Tolerances, plot_divergence
 from steer_sil.harness.replay.recording import Recording
 
-__all__ = ["exit_status", "tolerances_dict", "verdict_head", "write_replay_verdict"]
+__all__ = ["exactness", "exit_status", "tolerances_dict", "verdict_head", "write_replay_verdict"]
 
 
 def exit_status(comparison: Comparison) -> int:
     """0 same within tolerance, 1 different."""
     return 0 if comparison.same else 1
+
+
+def exactness(comparison: Comparison) -> str:
+    """How a same replay matched: ``bit-exact`` or the differences within tolerance."""
+    if comparison.bit_exact:
+        return "bit-exact"
+    return f"{comparison.differences} difference(s) within tolerance"
 
 
 def verdict_head(tool: str, comparison: Comparison, recording: Recording) -> dict[str, Any]:
