@@ -725,7 +725,6 @@ def run_scenario(
         if not capabilities(spec).in_process:
             ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
-
     kill = ecu_kill(scen)
     launch = _Launch(
         spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,

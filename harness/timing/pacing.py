@@ -331,7 +331,6 @@ def measure_plant(
         The rule of the gap check (as :func:`measure_baseline`).
     """
 
-
     if not (math.isfinite(pace) and pace > 0.0):
         raise ValueError(f"pace must be a finite value > 0, got {pace!r}")
     scen = load_scenario(scenario)

@@ -119,7 +119,6 @@ def _dlc_range(text: str) -> tuple[int, int]:
 def generate(args: argparse.Namespace) -> int:
     """``--generate``: background traffic until --duration or a signal; 0, 2 on usage errors."""
 
-
     pct = args.generate
     if not (math.isfinite(pct) and 0.0 < pct <= 100.0):
         raise ConfigError(f"expected --generate PCT in (0, 100], got {pct}")

@@ -141,7 +141,6 @@ def parse_channel_map(items: list[str]) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``replay``."""
 
-
     selection = selection_from_args(args)
     _check_range("--rate", args.rate, 0.0, strict=True)
     _check_range("--loop-gap", args.loop_gap, 0.0, strict=False)
@@ -195,7 +194,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_range(flag: str, value: float | None, low: float, *, strict: bool) -> None:
-
 
     if value is None:
         return

@@ -69,7 +69,6 @@ def load_tolerance_arg(path: Path | None) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Replay, write the verdict, print one line (or the JSON); 0 same, 1 different."""
 
-
     tolerances = load_tolerance_arg(args.tolerances)
     try:
         result = replay_ecu(args.source, scenario=args.scenario, calibration=args.calibration,

@@ -51,7 +51,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Replay, write the verdict, print one line (or the JSON); 0 same, 1 different."""
 
-
     tolerances = load_tolerance_arg(args.tolerances)
     try:
         result = replay_plant(args.source, scenario=args.scenario, tolerances=tolerances)

@@ -316,7 +316,6 @@ class EpsSystem:
     def _check_driver_params(scen: Scenario, d: DriverSpec) -> None:
         """The preview driver's gains must make valid parameter sets (checked at load)."""
 
-
         base = CarParams()
         overrides = {k: val for k, val in (
             ("t_theta_s", d.t_theta_s), ("k_psi", d.k_psi), ("k_d", d.k_d_rad_m),
@@ -704,7 +703,6 @@ def _vehicle(ax: Axes, data: RunData, summary: Mapping[str, Any]) -> None:
 def _course(ax: Axes, data: RunData, summary: Mapping[str, Any], course: Any,
             preset: str) -> None:
     from matplotlib.patches import Polygon  # heavy: only when a report is drawn
-
 
     tr = data.truth
     veh = VEHICLES[preset]

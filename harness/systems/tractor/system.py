@@ -289,7 +289,6 @@ class TractorSystem:
         ground speed is not used by the loop): no safe state.
         """
 
-
         bits = load_tractor_calibration(scen.ecu.calibration or self.default_calibration).dtc_bits
 
         def checks(prefix: str, range_name: str) -> dict[str, str]:
