@@ -186,6 +186,11 @@ class RealtimeScheduler:
         self._max_lateness = -math.inf
 
     @property
+    def clock(self) -> Callable[[], float]:
+        """The monotonic clock the schedule runs on (s)."""
+        return self._clock
+
+    @property
     def t0(self) -> float:
         """Deadline of tick 0 on the scheduler's clock, s."""
         if self._t0 is None:
@@ -396,13 +401,16 @@ class WorkStretch:
         self._clock = clock
         self.added_s = 0.0
 
-    def __call__(self, start: float) -> float:
-        now = self._clock()
+    def __call__(self, start: float, clock: Callable[[], float] | None = None) -> float:
+        """Spin until ``start + factor · (now - start)``; ``clock`` (default: the one
+        given at construction) is the clock ``start`` was read on."""
+        read = self._clock if clock is None else clock
+        now = read()
         if self.factor > 1.0:
             end = start + self.factor * (now - start)
             begin = now
             while now < end:
-                now = self._clock()
+                now = read()
             self.added_s += now - begin
         return now
 
@@ -477,7 +485,7 @@ class RealtimeLoop:
 
     def end_tick(self, wake: float) -> None:
         """The tick woken at ``wake`` (scheduler clock, s) has done its work: time it."""
-        self.work.record(self.stretch(wake) - wake)
+        self.work.record(self.stretch(wake, self.sched.clock) - wake)
 
     def __enter__(self) -> RealtimeLoop:
         import gc

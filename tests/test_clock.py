@@ -307,6 +307,21 @@ def test_work_stretch_spins_to_the_factor_of_the_measured_work() -> None:
     assert plain(before) == pytest.approx(before + 5e-5) and plain.added_s == 0.0
 
 
+def test_the_stretch_reads_the_clock_its_start_was_read_on() -> None:
+    # a scheduler on a simulated clock: stretching against perf_counter would spin
+    # until perf_counter reached three times the simulated start
+    t = [5.0]
+
+    def sim() -> float:
+        t[0] += 1e-4
+        return t[0]
+
+    stretch = WorkStretch(3.0)  # constructed on perf_counter
+    end = stretch(5.0, sim)
+    assert 5.0 + 3e-4 - 1e-12 <= end < 5.0 + 4e-4 + 1e-12
+    assert stretch.added_s == pytest.approx(end - 5.0 - 1e-4)
+
+
 def test_a_realtime_loop_stretches_and_reports_the_factor(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(WORK_FACTOR_ENV, "3")
@@ -319,6 +334,7 @@ def test_a_realtime_loop_stretches_and_reports_the_factor(
             fake[0] += 1e-4
             return fake[0]
 
+        rt.sched = RealtimeScheduler(1e-3, spin_s=0.0, clock=clock)
         rt.stretch = WorkStretch(3.0, clock=clock)
         rt.end_tick(0.0)  # one reading: 0.1 ms of work, stretched to 0.3 ms
         assert rt.timing()["work_factor"] == 3.0

@@ -16,7 +16,7 @@ import pytest
 
 import steer_sil.plant.process as plant_process
 from steer_sil.harness import systems
-from steer_sil.harness.clock import RealtimeLoop, RealtimeScheduler
+from steer_sil.harness.clock import WORK_FACTOR_ENV, RealtimeLoop, RealtimeScheduler
 from steer_sil.harness.node import Mode, StopFlag
 from steer_sil.harness.scenario import load_scenario
 from steer_sil.plant.process import PlantNode
@@ -47,6 +47,8 @@ class _SimClock:
 
 def _run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, stall_at: int | None,
          stall_periods: float) -> tuple[PlantNode, list[can.Message]]:
+    # the overrun here is exact on a simulated clock: no work factor stretches it
+    monkeypatch.delenv(WORK_FACTOR_ENV, raising=False)
     clock = _SimClock()
 
     class Loop(RealtimeLoop):
