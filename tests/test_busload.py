@@ -37,14 +37,15 @@ def test_frame_bits_rejects_fd_lengths() -> None:
 def test_eps_schedule_within_limit() -> None:
     report = bus_load(load_database("eps"))
     assert report.bitrate == 1_000_000
-    assert len(report.frames) == 9
+    assert len(report.frames) == 7
     assert report.sporadic == ("SIL_Control", "SIL_Request")  # spontaneous: not in the total
     by_name = {f.name: f for f in report.frames}
     assert by_name["ECU_MotorCmd"].bits == 135
     assert by_name["ECU_MotorCmd"].load == pytest.approx(0.135)
-    assert (by_name["SIL_Tick"].bits, by_name["SIL_Ack"].bits) == (135, 115)
-    # 1 ms: 95 + 115 + 135 + 135 + 115 bits, 10 ms: 115 + 135 + 135 + 135
-    assert report.total == pytest.approx((595 + 52) / 1000)
+    # the lockstep markers: 12-byte CAN FD frames, never on a realtime bus
+    assert [(f.name, f.bits) for f in report.lockstep] == [("SIL_Tick", 187), ("SIL_Ack", 187)]
+    # 1 ms: 95 + 115 + 135 bits, 10 ms: 115 + 135 + 135 + 135
+    assert report.total == pytest.approx((345 + 52) / 1000)
     assert report.total <= 0.70
 
 
@@ -121,14 +122,15 @@ def test_cli_overloaded_exits_1(tmp_path: Path, capsys: pytest.CaptureFixture[st
 def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert run_cli(["busload"]) == 0
     out = capsys.readouterr().out
-    assert "total 64.70 % of 1000000 bit/s" in out
+    assert "total 39.70 % of 1000000 bit/s" in out
+    assert "lockstep only, not in the total: SIL_Tick (187 bits CAN FD)" in out
     assert "sporadic, not in the total: SIL_Control, SIL_Request" in out
     assert "ECU_MotorCmd" in out
 
 
 def test_cli_limit_and_bitrate(capsys: pytest.CaptureFixture[str]) -> None:
-    assert run_cli(["busload", "eps", "--limit", "0.5"]) == 1
-    assert run_cli(["busload", "eps", "--bitrate", "500000", "--limit", "1.0"]) == 1
+    assert run_cli(["busload", "eps", "--limit", "0.3"]) == 1
+    assert run_cli(["busload", "eps", "--bitrate", "250000", "--limit", "1.0"]) == 1
     capsys.readouterr()
 
 

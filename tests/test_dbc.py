@@ -27,8 +27,8 @@ EXPECTED = {
     "INV_Status": (0x0C0, "INV", 8, 10, True),
     "ECU_Status": (0x098, "EPS_ECU", 8, 10, True),
     "ECU_Diag": (0x099, "EPS_ECU", 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", 8, 1, False),
-    "SIL_Ack": (0x7F1, "EPS_ECU", 6, 1, False),
+    "SIL_Tick": (0x7F0, "SIL", 12, 1, False),
+    "SIL_Ack": (0x7F1, "EPS_ECU", 12, 1, False),
     "SIL_Control": (0x7F2, "SIL", 2, None, False),  # spontaneous
     "SIL_Request": (0x7F3, "EPS_ECU", 5, None, False),  # spontaneous
 }
@@ -74,7 +74,8 @@ def test_messages_as_specified(db: Any) -> None:
             cycle,
         ), m.name
         assert not m.is_extended_frame
-        assert not m.is_fd
+        # the lockstep markers are CAN FD frames (12 bytes); every other frame is classic
+        assert m.is_fd == (m.name in ("SIL_Tick", "SIL_Ack")), m.name
         assert m.send_type == ("Spontaneous" if cycle is None else "Cyclic"), m.name
         assert m.comment
 

@@ -44,11 +44,11 @@ def _scenario(tmp_path: Path, duration_s: float) -> Path:
 
 
 def _start_ecu(bus: str, mode: str, tmp_path: Path,
-               pace: float = 1.0) -> subprocess.Popen[str]:
+               pace: float = 1.0, extra: tuple[str, ...] = ()) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, str(ECU_SCRIPT), "--bus", bus, "--mode", mode, "--dbc",
          str(ROOT / "dbc" / "eps.dbc"), "--start-timeout", "120", "--peer-timeout", "20",
-         "--pace", repr(pace)],
+         "--pace", repr(pace), *extra],
         stdout=subprocess.PIPE, stderr=(tmp_path / "ecu.stderr").open("w"), text=True,
         cwd=tmp_path)
 
@@ -113,7 +113,9 @@ def test_external_ecu_in_lockstep(tmp_path: Path, udp_bus_spec: BusSpec, order: 
     for name in ("completed", "ecu_alive", "e2e_errors", "lost_frames", "recorder_complete",
                  "torque_tracking", "hand_torque_peak"):
         assert crit[name]["passed"], crit[name]
-    assert crit["recorder_complete"]["description"].startswith("frames the plant reports")
+    # the ECU's frames judged from the answers the plant took: exact, none missing or extra
+    assert crit["recorder_complete"]["value"] == 0
+    assert crit["ecu_alive"]["value"] == 0  # every ANSWER tick answered, never n/a
     assert crit["e2e_errors"]["value"] == 0
     # the ECU answered every tick with its command and, every 10 ms, its status
     assert summary["frames"]["per_frame"]["ECU_MotorCmd"] == 1500
@@ -153,6 +155,39 @@ def test_external_ecu_in_realtime(tmp_path: Path, udp_bus_spec: BusSpec) -> None
               if m.arbitration_id == 0x98]
     assert 2 in states, "the ECU never reported ASSIST"
     assert "SIL_Ack" not in summary["frames"]["per_frame"]
+
+
+def _external_lockstep(tmp_path: Path, bus: str, name: str, scen: Path,
+                       extra: tuple[str, ...] = ()) -> Path:
+    out = tmp_path / name
+    ecu = _start_ecu(bus, "lockstep", tmp_path, extra=extra)
+    _wait_ready(ecu)
+    rc_run, rc_ecu = _finish(_run(scen, bus, out, "lockstep"), ecu)
+    summary = json.loads((out / "summary.json").read_text())
+    assert rc_run == 0, summary["reason"]
+    assert rc_ecu == 0, (tmp_path / "ecu.stderr").read_text()
+    return out
+
+
+@pytest.mark.multiprocess
+@pytest.mark.parametrize("what", ["answers", "acks"])
+def test_an_external_ecu_that_loses_its_own_frames_gives_the_same_run(
+        tmp_path: Path, udp_bus_spec: BusSpec, what: str) -> None:
+    # the ECU loses 5 % of its answers' frames (acks kept), or of its acks (answers
+    # kept): the plant must never take a late copy for a later answer, and the run
+    # must be the loss-free one, byte for byte
+    scen = _scenario(tmp_path, 1.0)
+    bus = str(udp_bus_spec)
+    clean = _external_lockstep(tmp_path, bus, "clean", scen)
+    lossy = _external_lockstep(tmp_path, bus, "lossy", scen,
+                               ("--drop", "0.05", "--seed", "11", "--drop-what", what))
+    for name in ("bus.log", "decoded_signals.csv", "plant_truth.csv"):
+        assert (lossy / name).read_bytes() == (clean / name).read_bytes(), name
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (clean, lossy))
+    assert [(c["name"], c["value"]) for c in a["criteria"]] == \
+        [(c["name"], c["value"]) for c in b["criteria"]]
+    assert _criteria(b)["recorder_complete"]["passed"]
+    assert b["frames"]["retransmissions"] > 0  # losses happened and were repaired
 
 
 # ------------------------------------------------------------------ the document

@@ -50,7 +50,8 @@ def _ticks(frames: list[can.Message], plant_ids: set[int], tick_id: int, ack_id:
     return out
 
 
-def _rerecord(tmp_path: Path, arrivals: list[can.Message], plant_ids: set[int]) -> bytes:
+def _rerecord(tmp_path: Path, arrivals: list[can.Message], plant_ids: set[int],
+              repeats: int = 0) -> bytes:
     codec = systems.codec_for(systems.get("eps"))
     stop = StopFlag()
     path = tmp_path / "bus.log"
@@ -61,11 +62,11 @@ def _rerecord(tmp_path: Path, arrivals: list[can.Message], plant_ids: set[int]) 
         th.start()
         for m in arrivals:
             tx.send(can.Message(arbitration_id=m.arbitration_id, data=bytes(m.data),
-                                is_extended_id=m.is_extended_id))
+                                is_extended_id=m.is_extended_id, is_fd=m.is_fd))
         stop.set("stop requested by the launcher")
         th.join(60.0)
     assert not th.is_alive()
-    assert rec.result.missing_in_segments == 0 and rec.result.repeats == 0
+    assert rec.result.missing_in_segments == 0 and rec.result.repeats == repeats
     return path.read_bytes()
 
 
@@ -90,4 +91,32 @@ def test_answers_heard_before_the_plant_segment_are_logged_after_it(
         else:  # the plant's data frames, the answer, then the plant's marker
             arrivals += plant[:-1] + ecu + plant[-1:]
     logged = _rerecord(tmp_path, arrivals + control, plant_ids)
+    assert logged == recorded.read_bytes()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_frames_shuffled_and_repeated_on_the_way_are_logged_once_at_their_tick(
+        tmp_path: Path, recorded: Path, seed: int) -> None:
+    # every frame moved up to 5 places (across segments, markers included) and 5 %
+    # sent again later: the recorder identifies each segment by its digest and
+    # writes the original log, byte for byte
+    import random
+
+    codec = systems.codec_for(systems.get("eps"))
+    system = systems.get("eps")
+    plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
+        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
+    frames = list(can.LogReader(str(recorded)))
+    control = [m for m in frames if m.arbitration_id == codec.frame_id("SIL_Control")]
+    body = [m for m in frames if m.arbitration_id != codec.frame_id("SIL_Control")]
+    rng = random.Random(seed)
+    keyed = sorted(((i + rng.uniform(0, 5), m) for i, m in enumerate(body)),
+                   key=lambda p: p[0])
+    arrivals = [m for _, m in keyed]
+    copies = [m for m in body if m.arbitration_id != codec.frame_id("SIL_Ack")
+              and rng.random() < 0.05]
+    for m in copies:
+        arrivals.insert(rng.randrange(len(arrivals) // 2, len(arrivals)), m)
+    assert arrivals != body and copies
+    logged = _rerecord(tmp_path, arrivals + control, plant_ids, repeats=len(copies))
     assert logged == recorded.read_bytes()

@@ -199,7 +199,7 @@ def test_candump_of_a_lockstep_run_with_repeats(runs: dict[str, Path], tmp_path:
     assert r.comparison.bit_exact and r.status == 0
 
 
-@pytest.mark.parametrize("suffix", [".asc", ".blf", ".csv"])
+@pytest.mark.parametrize("suffix", [".asc", ".blf"])
 def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -> None:
     from steer_sil.harness.logs.copy import convert_log
 
@@ -209,6 +209,18 @@ def test_other_log_formats(runs: dict[str, Path], tmp_path: Path, suffix: str) -
     assert r.recording.mode is Mode.LOCKSTEP
     assert r.comparison.bit_exact and r.status == 0
     assert r.comparison.frames.paired == len(_ecu_frames(runs["tractor"], "tractor"))
+
+
+def test_a_csv_log_cannot_carry_the_lockstep_markers(runs: dict[str, Path],
+                                                      tmp_path: Path) -> None:
+    # python-can's CSV format has no CAN FD flag: the 12-byte markers are left out and
+    # counted, never written as classic frames that would read back wrong
+    from steer_sil.harness.logs.copy import convert_log
+
+    src = runs["tractor"] / "bus.log"
+    markers = sum(1 for m in can.LogReader(str(src)) if m.is_fd)
+    res = convert_log(src, tmp_path / "bus.csv")
+    assert markers > 0 and res.unrepresentable == {"fd": markers}
 
 
 def test_a_run_with_a_lost_frame_replays_bit_exact(tmp_path: Path) -> None:

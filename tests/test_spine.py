@@ -8,10 +8,14 @@ import os
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+import can
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pace import realtime_pace
 
 from steer_sil.harness.cli.commands.bench import hogs
@@ -19,7 +23,7 @@ from steer_sil.harness.cli.commands.run import ProgressLine
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import RunOutDirError, prepare_out_dir, run_scenario
-from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus
+from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus, open_bus
 
 SCENARIO = """
 [scenario]
@@ -103,6 +107,99 @@ def test_faults_in_transit_leave_the_results_identical_virtual(
         assert frames["losses_recovered"] >= 1
     if "delays" not in str(inject) and all("delay" in v for v in inject.values()):
         assert frames["retransmissions"] == 0
+
+
+KINDS = ("data", "tick", "ack", "request")
+
+
+@settings(max_examples=12, deadline=None, database=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    plant=st.tuples(st.integers(0, 2**31), st.floats(0.01, 0.10),
+                    st.sets(st.sampled_from(KINDS), min_size=1)),
+    ecu=st.tuples(st.integers(0, 2**31), st.floats(0.01, 0.10),
+                  st.sets(st.sampled_from(KINDS), min_size=1)),
+)
+def test_random_loss_duplication_and_reordering_both_ways_leave_the_run_exact(
+    tmp_path_factory: pytest.TempPathFactory, reference: Path,
+    plant: tuple[int, float, set[str]], ecu: tuple[int, float, set[str]],
+) -> None:
+    # every kind of frame, on either side: lost, sent twice, or held back to the
+    # sender's next send (delayed and reordered), each with 1-10 %; the run must be
+    # the loss-free one byte for byte, and the recorder complete
+    def spec(seed: int, p: float, kinds: set[str]) -> str:
+        return f"random@{seed}:{p:.4f}:{'+'.join(sorted(kinds))}"
+
+    tmp = tmp_path_factory.mktemp("random")
+    out = run_scenario(_scenario(tmp), bus="virtual", out_dir=tmp / "run", report=False,
+                       inject={"plant": spec(*plant), "ecu": spec(*ecu)})
+    assert out.status == 0, out.summary["reason"]
+    _same(out.run_dir, reference)
+    crit = {c["name"]: c for c in out.summary["criteria"]}
+    assert crit["recorder_complete"]["passed"] and crit["recorder_complete"]["value"] == 0
+    assert crit["ecu_alive"]["value"] == 0
+
+
+def test_the_random_injector_really_loses_copies_and_reorders(tmp_path: Path,
+                                                              reference: Path) -> None:
+    # the same at 10 % on everything: the protocol had to repair, and copies arrived
+    out = run_scenario(_scenario(tmp_path), bus="virtual", out_dir=tmp_path / "run",
+                       report=False, inject={"plant": "random@1:0.1", "ecu": "random@2:0.1"})
+    assert out.status == 0, out.summary["reason"]
+    _same(out.run_dir, reference)
+    frames = out.summary["frames"]
+    assert frames["retransmissions"] > 10 and frames["losses_recovered"] > 5
+    assert out.summary["nodes"]["plant"]["stale_frames"] + frames["repeats_in_transit"] > 0
+
+
+class _Version1Ecu(threading.Thread):
+    """An ECU of lockstep protocol 1 on a virtual bus: it answers every tick with a
+    6-byte SIL_Ack (no digest), as that version did."""
+
+    def __init__(self, channel: str) -> None:
+        super().__init__(name="v1-ecu", daemon=True)
+        self.bus = open_bus(f"virtual:{channel}")
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        try:
+            while not self.done.is_set():
+                m = self.bus.recv(0.05)
+                if m is not None and m.arbitration_id == 0x7F0:
+                    tick = bytes(m.data[0:4])
+                    self.bus.send(can.Message(arbitration_id=0x7F1, data=tick + b"\x00\x00",
+                                              is_extended_id=False))
+        finally:
+            self.bus.shutdown()
+
+
+def test_an_ecu_of_another_protocol_version_is_one_line_and_exit_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    ecu = _Version1Ecu("v1")
+    ecu.start()
+    try:
+        status, err = _cli(["run", str(_scenario(tmp_path)), "--ecu", "external",
+                            "--bus", "virtual:v1", "--out", str(tmp_path / "o"),
+                            "--no-report", "--quiet"], capsys)
+    finally:
+        ecu.done.set()
+        ecu.join(5.0)
+    assert status == 2
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert "the ECU speaks lockstep protocol 1 (SIL_Ack of 6 bytes)" in err
+    assert "speaks protocol 2" in err
+
+
+def test_a_plant_of_another_protocol_version_stops_the_ecu_with_one_line() -> None:
+    from steer_sil.harness.nodes.lockstep import ProtocolVersionError, check_version
+
+    v1_tick = can.Message(arbitration_id=0x7F0, data=bytes(8), is_extended_id=False)
+    with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 1 "
+                       r"\(SIL_Tick of 8 bytes\); this steer-sil speaks protocol 2"):
+        check_version("SIL_Tick", v1_tick, None, "the plant")
+    with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 3 "):
+        check_version("SIL_Tick", v1_tick, 3, "the plant")
+    check_version("SIL_Tick", v1_tick, 2, "the plant")  # this version: no error
 
 
 def test_a_slow_peer_is_waited_for_not_retransmitted_to(tmp_path: Path, reference: Path) -> None:

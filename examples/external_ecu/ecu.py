@@ -14,11 +14,18 @@ and indirect rotor-flux-oriented control with a rotor-flux current model and flu
 weakening above 110 rad/s. Parameters: the ``eps`` plant's motor (a derived 12 V
 EPS-class set) and engineering estimates for the assist; see :class:`Params`.
 
-Protocol (docs/protocol.md): E2E profile 2 on every protected frame (section 2),
-the lockstep rules of section 3 (segments without repeats, complete by
-``FrameCount`` and ``TickGap``, answer then ``SIL_Ack``, byte-identical resends of
-the cached answer, ``SIL_Request`` FRAMES_MISSING / WAITING), the realtime
-contract of section 4, and the end on ``SIL_Control`` STOP/ABORT.
+Protocol (docs/protocol.md, version 2): E2E profile 2 on every protected frame
+(section 2), the lockstep rules of section 3 (a pool of plant frames without
+repeats; a segment is the ``FrameCount`` frames of the pool whose CRC-32 digest
+is ``SegmentDigest``, and its ``TickGap`` must fit; the answer, then ``SIL_Ack``
+with its count and digest; byte-identical resends of the cached answer;
+``SIL_Request`` FRAMES_MISSING / WAITING), the realtime contract of section 4,
+and the end on ``SIL_Control`` STOP/ABORT.
+
+``--drop P`` (with ``--seed``, ``--drop-what answers|acks``) makes this ECU lose
+its own frames on the way out, each with probability P: the frames of its
+answers (its acks still sent) or its acks (the answers sent): a test of the
+protocol's recovery from the ECU's side.
 
 Exit status: 0 after the plant's stop frame, 1 when the plant was lost or never
 came (``--start-timeout``), 2 on a usage error.
@@ -27,10 +34,13 @@ came (``--start-timeout``), 2 on a usage error.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
+import random
 import sys
 import time
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
@@ -41,6 +51,7 @@ from cantools.autosar import compute_profile2_crc
 
 NODE = "EPS_ECU"
 DT_S = 1e-3  # base tick, s (docs/protocol.md section 1)
+PROTOCOL_VERSION = 2  # docs/protocol.md: SIL_Tick.ProtocolVersion, SIL_Ack.AckProtocolVersion
 NO_TICK = 0xFFFF_FFFF
 ANSWER, END = 0x01, 0x02
 FRAMES_MISSING, WAITING = 1, 2
@@ -275,7 +286,7 @@ class Ecu:
     def sil(self, name: str, values: dict[str, int]) -> can.Message:
         m = self.by_name[name].msg
         return can.Message(arbitration_id=m.frame_id, data=m.encode(values),
-                           is_extended_id=False)
+                           is_extended_id=False, is_fd=m.is_fd)
 
     def decode_sil(self, msg: can.Message) -> dict[str, int]:
         e = self.by_id[msg.arbitration_id]
@@ -289,17 +300,82 @@ class Ecu:
 # ------------------------------------------------------------------ the two modes
 
 
-def send_all(bus: can.BusABC, msgs: list[can.Message]) -> None:
-    for m in msgs:
-        bus.send(m)
+class Sender:
+    """Sends frames; with ``drop`` > 0 it loses some of them on purpose (``--drop``)."""
+
+    def __init__(self, bus: can.BusABC, ack_id: int, drop: float = 0.0, seed: int = 0,
+                 what: str = "answers") -> None:
+        self.bus, self.ack_id, self.drop, self.what = bus, ack_id, drop, what
+        self.rng = random.Random(seed)
+        self.dropped = 0
+
+    def send_all(self, msgs: list[can.Message]) -> None:
+        for m in msgs:
+            is_ack = m.arbitration_id == self.ack_id
+            if self.drop and is_ack == (self.what == "acks") and self.rng.random() < self.drop:
+                self.dropped += 1
+                continue
+            self.bus.send(m)
+
+
+def record(msg: can.Message) -> bytes:
+    """A frame's digest record (docs/protocol.md section 3): id, flags, length, data."""
+    flags = (1 if msg.is_extended_id else 0) | (2 if msg.is_fd else 0)
+    return msg.arbitration_id.to_bytes(4, "big") + bytes((flags, len(msg.data))) + bytes(msg.data)
+
+
+def digest(records: list[bytes]) -> int:
+    """CRC-32 of the records in their order (0 for none)."""
+    return zlib.crc32(b"".join(records))
+
+
+def orders(records: tuple[bytes, ...] | list[bytes]) -> list[list[bytes]]:
+    """The canonical orders of a set: ascending id (and flags), every order within one id."""
+    groups: dict[bytes, list[bytes]] = {}
+    for r in sorted(records, key=lambda r: r[:5]):
+        groups.setdefault(r[:5], []).append(r)
+    return [[r for part in combo for r in part] for combo in
+            itertools.product(*(itertools.permutations(g) for g in groups.values()))]
+
+
+class Pool:
+    """Plant frames no segment has taken yet, without repeats (section 3)."""
+
+    def __init__(self) -> None:
+        self.frames: dict[bytes, tuple[can.Message, int]] = {}  # record -> (frame, age)
+        self.recent: list[set[bytes]] = []  # records of the last 8 segments taken
+
+    def add(self, msg: can.Message) -> None:
+        self.frames.setdefault(record(msg), (msg, 0))
+
+    def take(self, count: int, want: int) -> list[can.Message] | None:
+        recs = list(self.frames)
+        if len(recs) < count:
+            return None
+        sets = [recs] if len(recs) == count else itertools.islice(
+            itertools.combinations(recs, count), 4096)
+        for combo in sets:
+            chosen = next((o for o in orders(combo) if digest(o) == want), None)
+            if chosen is not None:
+                out = [self.frames.pop(r)[0] for r in chosen]
+                self.recent = [*self.recent[-7:], set(chosen)]
+                late = set().union(*self.recent)
+                self.frames = {r: (m, a + 1) for r, (m, a) in self.frames.items()
+                               if a < 8 and r not in late}
+                return out
+        return None
+
+    def age(self) -> None:
+        """A new tick whose segment was not complete: every frame ages by one."""
+        self.frames = {r: (m, a + 1) for r, (m, a) in self.frames.items() if a < 8}
 
 
 def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
-                 peer_timeout_s: float) -> int:
+                 peer_timeout_s: float, sender: Sender) -> int:
     """docs/protocol.md section 3."""
     tick_id = ecu.id["SIL_Tick"]
-    segment: list[can.Message] = []
-    seen: set[tuple[int, bytes]] = set()
+    pool = Pool()
+    held: dict[str, int] | None = None  # the newest tick whose segment is not complete
     last_complete: int | None = None
     asked_after: int | None = -1
     cache: list[can.Message] = []
@@ -330,45 +406,58 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         if ecu.is_plant_frame(msg):
             last_rx = time.monotonic()
             started = True
-            key = (aid, bytes(msg.data))
-            if key not in seen:
-                seen.add(key)
-                segment.append(msg)
-            continue
-        if msg.is_extended_id or aid in ecu.own_ids:
-            continue  # our own echo, or another ECU's ack/request
-        last_rx = time.monotonic()
-        if ecu.is_stop(msg):
-            return 0
-        if aid != tick_id:
-            continue
-        started = True
-        tick = ecu.decode_sil(msg)
-        k, flags = tick["TickIndex"], tick["TickFlags"]
-        count, gap = tick["FrameCount"], tick["TickGap"]
-        if last_complete is not None and k <= last_complete:
-            segment, seen = [], set()  # rule 1: a copy; the plant lost our answer
-            if cache and cache_tick == k:
-                send_all(bus, cache)
-            continue
+            pool.add(msg)
+            if held is None:
+                continue
+            tick = held  # a frame the held segment may have waited for
+        else:
+            if msg.is_extended_id or aid in ecu.own_ids:
+                continue  # our own echo, or another ECU's ack/request
+            last_rx = time.monotonic()
+            if ecu.is_stop(msg):
+                return 0
+            if aid != tick_id:
+                continue
+            started = True
+            if len(msg.data) != 12:
+                print(f"the plant speaks another lockstep protocol (SIL_Tick of "
+                      f"{len(msg.data)} bytes); this ECU speaks {PROTOCOL_VERSION}",
+                      file=sys.stderr)
+                return 2
+            tick = ecu.decode_sil(msg)
+            if tick["ProtocolVersion"] != PROTOCOL_VERSION:
+                print(f"the plant speaks lockstep protocol {tick['ProtocolVersion']}; this "
+                      f"ECU speaks {PROTOCOL_VERSION}", file=sys.stderr)
+                return 2
+            k = tick["TickIndex"]
+            if last_complete is not None and k <= last_complete:
+                if cache and cache_tick == k:  # rule 1: a copy; the plant lost our answer
+                    sender.send_all(cache)
+                continue
+        k, flags, gap = tick["TickIndex"], tick["TickFlags"], tick["TickGap"]
         gap_ok = gap == 0 if last_complete is None else k - gap == last_complete
-        if not gap_ok or len(segment) != count:  # rule 2
-            segment, seen = [], set()
+        segment = pool.take(tick["FrameCount"], tick["SegmentDigest"]) if gap_ok else None
+        if segment is None:  # rule 2
+            if tick is not held:
+                pool.age()
+            held = tick if gap_ok else None
             if asked_after != last_complete:
                 asked_after = last_complete
                 request(FRAMES_MISSING)
             continue
+        held = None
         t = k * DT_S  # rule 3
         for f in segment:
             ecu.feed(f, t)
-        segment, seen = [], set()
         last_complete = k
         asked_after = -1
         if flags & ANSWER:
-            out = ecu.cycle(t, ecu.due(k))
-            out.append(ecu.sil("SIL_Ack", {"AckTickIndex": k, "AckFrameCount": len(out),
-                                           "AckFlags": 0}))
-            send_all(bus, out)
+            out = sorted(ecu.cycle(t, ecu.due(k)), key=lambda m: m.arbitration_id)  # canonical
+            out.append(ecu.sil("SIL_Ack", {
+                "AckTickIndex": k, "AckFrameCount": len(out), "AckFlags": 0,
+                "AckProtocolVersion": PROTOCOL_VERSION,
+                "AckDigest": digest([record(m) for m in out])}))
+            sender.send_all(out)
             cache, cache_tick = out, k
 
 
@@ -412,7 +501,8 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         if now - last_rx > peer_timeout_s:
             print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)
             return 1
-        send_all(bus, ecu.cycle(t, ecu.due(k)))
+        for m in ecu.cycle(t, ecu.due(k)):
+            bus.send(m)
         late = int((time.monotonic() - start) / period) - k
         k += 1 + max(0, late - 1)  # skipped cycles keep the grid
 
@@ -427,7 +517,7 @@ def _udp_multicast(spec: str, rest: str) -> can.BusABC:
 def _socketcan(spec: str, rest: str) -> can.BusABC:
     if not rest:
         _unknown(spec)
-    return can.Bus(interface="socketcan", channel=rest)
+    return can.Bus(interface="socketcan", channel=rest, fd=True)  # the markers are CAN FD
 
 
 def _unknown(spec: str) -> NoReturn:
@@ -465,7 +555,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pace", type=float, default=1.0, metavar="R",
                     help="realtime: simulated seconds per wall second, as the plant's "
                     "--pace (default 1)")
+    ap.add_argument("--drop", type=float, default=0.0, metavar="P",
+                    help="lockstep: lose each of our own frames with probability P (a test)")
+    ap.add_argument("--drop-what", choices=["answers", "acks"], default="answers",
+                    help="which of our frames --drop loses: the answers' frames or the acks")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --drop")
     args = ap.parse_args(argv)
+    if not (0.0 <= args.drop <= 0.5):
+        ap.error(f"--drop {args.drop!r}: expected a probability from 0 to 0.5")
     if not (0.001 <= args.pace <= 1000.0):
         ap.error(f"--pace {args.pace!r}: expected a number from 0.001 to 1000")
     if args.mode == "realtime" and args.rt_priority > 0 and hasattr(os, "sched_setscheduler"):
@@ -480,7 +577,8 @@ def main(argv: list[str] | None = None) -> int:
     print("READY", flush=True)
     try:
         if args.mode == "lockstep":
-            return run_lockstep(bus, ecu, args.start_timeout, args.peer_timeout)
+            sender = Sender(bus, ecu.id["SIL_Ack"], args.drop, args.seed, args.drop_what)
+            return run_lockstep(bus, ecu, args.start_timeout, args.peer_timeout, sender)
         return run_realtime(bus, ecu, args.start_timeout, args.peer_timeout, args.pace)
     except KeyboardInterrupt:
         return 130

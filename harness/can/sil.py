@@ -8,12 +8,17 @@ them besides its own (:func:`steer_sil.harness.systems.codec_for`).
 
 from __future__ import annotations
 
+import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass
+
+import can
 
 from steer_sil.harness.can.frames import FrameSpec
 
 __all__ = [
     "NO_TICK",
+    "PROTOCOL_VERSION",
     "REQUEST_FRAMES_MISSING",
     "REQUEST_WAITING",
     "SIL_FRAMES",
@@ -23,6 +28,10 @@ __all__ = [
     "SilControl",
     "SilRequest",
     "SilTick",
+    "canonical",
+    "digest",
+    "frame_record",
+    "id_key",
 ]
 
 
@@ -38,6 +47,52 @@ REQUEST_WAITING = 2
 """``SIL_Request.RequestKind``: the ECU waits for the next tick."""
 NO_TICK = 0xFFFF_FFFF
 """``SIL_Request.RequestAfterTick`` when the ECU holds no complete tick yet."""
+PROTOCOL_VERSION = 2
+"""Version of the lockstep protocol (``SIL_Tick.ProtocolVersion``, ``SIL_Ack.AckProtocolVersion``).
+
+Version 1 closed a segment by its frame count alone (an 8-byte ``SIL_Tick``,
+a 6-byte ``SIL_Ack``); version 2 adds the CRC-32 digest of the frames, which
+identifies them (CAN FD markers of 12 bytes).
+"""
+
+
+def frame_record(msg: can.Message) -> bytes:
+    """The bytes a frame adds to a digest: id (4, big-endian), flags, length, payload.
+
+    ``flags`` bit 0: 29-bit id; bit 1: CAN FD.
+
+    >>> frame_record(can.Message(arbitration_id=0x123, data=b"\\x01\\x02",
+    ...                          is_extended_id=False)).hex()
+    '0000012300020102'
+    """
+    data = bytes(msg.data)
+    flags = (1 if msg.is_extended_id else 0) | (2 if msg.is_fd else 0)
+    return msg.arbitration_id.to_bytes(4, "big") + bytes((flags, len(data))) + data
+
+
+def id_key(msg: can.Message) -> tuple[int, int]:
+    """Sort key of the canonical order: the id, then the flags of :func:`frame_record`."""
+    return msg.arbitration_id, (1 if msg.is_extended_id else 0) | (2 if msg.is_fd else 0)
+
+
+def canonical(frames: Iterable[can.Message]) -> list[can.Message]:
+    """A segment's frames in *canonical order*: ascending id, frames of one id in the
+    order they were made (a stable sort). Segments and answers are sent so."""
+    return sorted(frames, key=id_key)
+
+
+def digest(records: Iterable[bytes]) -> int:
+    """CRC-32 (ISO-HDLC, as ``zlib.crc32``) of frame records concatenated in their order.
+
+    The records of a segment are taken in canonical order (:func:`canonical`);
+    an empty segment gives 0.
+
+    >>> a = frame_record(can.Message(arbitration_id=0x10, data=b"\\x01", is_extended_id=False))
+    >>> b = frame_record(can.Message(arbitration_id=0x10, data=b"\\x02", is_extended_id=False))
+    >>> digest([a, b]) != digest([b, a]) != digest([a]), digest([])
+    (True, 0)
+    """
+    return zlib.crc32(b"".join(records))
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,17 +105,23 @@ class SilTick:
         Tick index, 0..2**32-1.
     flags : int
         Bit0 :data:`TICK_ANSWER` (the ECU must answer this tick), bit1
-        :data:`TICK_END` (last tick of the run); bits 2-7 reserved (0).
+        :data:`TICK_END` (last tick of the run); bits 2-3 reserved (0).
     count : int
         Plant frames the tick closes: those sent since the previous ``SIL_Tick``, 0..255.
     gap : int
         Ticks since the previous ``SIL_Tick``, 0 for the first, 0..65535.
+    digest : int
+        :func:`digest` of the frames the tick closes, 0..2**32-1.
+    version : int
+        :data:`PROTOCOL_VERSION` of the sender, 0..15.
     """
 
     tick: int
     flags: int = 0
     count: int = 0
     gap: int = 0
+    digest: int = 0
+    version: int = PROTOCOL_VERSION
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,11 +136,17 @@ class SilAck:
         ECU frames in the answer (sent before the ack), 0..255.
     flags : int
         Reserved, 0.
+    digest : int
+        :func:`digest` of the answer's frames, 0..2**32-1.
+    version : int
+        :data:`PROTOCOL_VERSION` of the sender, 0..15.
     """
 
     tick: int
     count: int = 0
     flags: int = 0
+    digest: int = 0
+    version: int = PROTOCOL_VERSION
 
 
 @dataclass(frozen=True, slots=True)
@@ -119,12 +186,14 @@ SIL_FRAMES: tuple[FrameSpec, ...] = (
     FrameSpec(
         "SIL_Tick",
         SilTick,
-        {"tick": "TickIndex", "flags": "TickFlags", "count": "FrameCount", "gap": "TickGap"},
+        {"tick": "TickIndex", "flags": "TickFlags", "count": "FrameCount", "gap": "TickGap",
+         "digest": "SegmentDigest", "version": "ProtocolVersion"},
     ),
     FrameSpec(
         "SIL_Ack",
         SilAck,
-        {"tick": "AckTickIndex", "count": "AckFrameCount", "flags": "AckFlags"},
+        {"tick": "AckTickIndex", "count": "AckFrameCount", "flags": "AckFlags",
+         "digest": "AckDigest", "version": "AckProtocolVersion"},
     ),
     FrameSpec("SIL_Request", SilRequest, {"after_tick": "RequestAfterTick", "kind": "RequestKind"}),
     FrameSpec("SIL_Control", SilControl, {"command": "SilCommand", "reason": "SilReason"}),

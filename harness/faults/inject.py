@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from steer_sil.harness import systems
+from steer_sil.harness.can.sil import canonical, digest, frame_record
 from steer_sil.harness.faults.kinds import (
     CHECK_OF_KIND,
     DEFAULT_JUMP,
@@ -587,6 +588,8 @@ class FaultInjector:
         due = self._due(t)  # delayed and babbled frames were due before this send's own
         frames, lost = self._edit(body, t)
         frames = _unique([*due, *frames])
+        if marker is not None:
+            frames = canonical(frames)  # a segment goes out in canonical order
         self._tally(body, -1)
         if marker is None:
             kept = [m for m in frames if all(m is not x for x in lost)]
@@ -594,7 +597,7 @@ class FaultInjector:
             self.inner.send(bus, kept, counted, t)
             return
         self._tally(frames, 1)  # a frame lost in lockstep is sent again: it is in the log
-        new_marker = self._recount(marker, len(frames))
+        new_marker = self._recount(marker, frames)
         key = (marker.arbitration_id, self._marker_tick(marker))
         self._cache[key] = (frames, new_marker)
         if len(self._cache) > 4096:
@@ -621,13 +624,16 @@ class FaultInjector:
         values = d.decode(bytes(m.data))
         return int(values["TickIndex" if m.arbitration_id == self._tick else "AckTickIndex"])
 
-    def _recount(self, marker: can.Message, count: int) -> can.Message:
+    def _recount(self, marker: can.Message, frames: Sequence[can.Message]) -> can.Message:
+        """The closing marker again, with the count and digest of ``frames``."""
         mc = self.codec.matrix.lookup(marker)
         assert mc is not None
         values = dict(mc.decode(bytes(marker.data)))
-        values["FrameCount" if marker.arbitration_id == self._tick else "AckFrameCount"] = count
+        tick = marker.arbitration_id == self._tick
+        values["FrameCount" if tick else "AckFrameCount"] = len(frames)
+        values["SegmentDigest" if tick else "AckDigest"] = digest(frame_record(m) for m in frames)
         return can.Message(arbitration_id=marker.arbitration_id, data=mc.encode(values),
-                           is_extended_id=False, timestamp=marker.timestamp)
+                           is_extended_id=False, is_fd=marker.is_fd, timestamp=marker.timestamp)
 
     def _again(self, msgs: Sequence[can.Message]) -> list[can.Message]:
         """Frames sent again (on request): each segment as it went out the first time."""

@@ -54,7 +54,15 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.can.sil import (
+    SilAck,
+    SilControl,
+    SilRequest,
+    SilTick,
+    canonical,
+    digest,
+    frame_record,
+)
 from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
@@ -66,7 +74,8 @@ from steer_sil.harness.nodes.lockstep import (
     TICK_ANSWER,
     WAITING_FIRST_S,
     WAITING_MAX_S,
-    Segment,
+    Pool,
+    check_version,
 )
 from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario.model import Scenario
@@ -483,7 +492,8 @@ class EcuNode(NodeBase):
 
     def _lockstep_loop(self, waiter: Waiter, wait_s: float) -> None:
         core, ids, dt = self.core, self._ids, self.dt_s
-        segment = Segment()
+        pool = Pool()  # plant frames no segment has taken yet
+        held: SilTick | None = None  # the newest tick whose segment is not complete yet
         last_complete: int | None = None
         cache: list[can.Message] = []
         cache_tick: int | None = None
@@ -491,6 +501,7 @@ class EcuNode(NodeBase):
         last_rx = self.clock()
         started = False
         stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
+        sil = (ids["SIL_Tick"], ids["SIL_Control"], ids["SIL_Ack"], ids["SIL_Request"])
         while not self.stop.is_set():
             msgs = waiter.wait(wait_s)
             if not msgs:
@@ -510,54 +521,73 @@ class EcuNode(NodeBase):
             for msg in msgs:
                 self.result.frames_received += 1
                 aid = msg.arbitration_id
-                if msg.is_extended_id or aid not in (ids["SIL_Tick"], ids["SIL_Control"],
-                                                     ids["SIL_Ack"], ids["SIL_Request"]):
+                tick: SilTick | None
+                if msg.is_extended_id or aid not in sil:
                     started = True
-                    if not segment.add(msg):
+                    if not pool.add(msg):
                         self.result.duplicate_frames += 1
-                    continue
-                if aid == ids["SIL_Control"]:
+                        continue
+                    if held is None:
+                        continue
+                    tick = held  # a frame the held segment may have waited for
+                elif aid == ids["SIL_Control"]:
                     if self._is_stop(msg):
                         self.result.end_reason = "SIL_Control stop received"
                         return
                     continue
-                if aid != ids["SIL_Tick"]:
+                elif aid != ids["SIL_Tick"]:
                     continue  # another ECU's ack or request
-                started = True
-                d = self.codec.decode(msg)
-                assert isinstance(d.frame, SilTick)
-                tick = d.frame
+                else:
+                    started = True
+                    tick = self._decode_tick(msg)
+                    j = tick.tick
+                    if last_complete is not None and j <= last_complete:
+                        # a copy of a tick we hold: the plant lost (part of) our answer
+                        if cache and cache_tick == j:
+                            self._send(list(cache), resend=True)
+                            self.result.answers_resent += 1
+                        continue
                 j = tick.tick
-                if last_complete is not None and j <= last_complete:
-                    # a copy of a tick we hold: the plant lost (part of) our answer
-                    segment.clear()
-                    if cache and cache_tick == j:
-                        self._send(list(cache), resend=True)
-                        self.result.answers_resent += 1
-                    continue
                 prev_ok = (last_complete is None and tick.gap == 0) or (
                     last_complete is not None and j - tick.gap == last_complete)
-                if not prev_ok or len(segment) != tick.count:
-                    segment.clear()
+                frames = pool.take(tick.count, tick.digest) if prev_ok else None
+                if frames is None:
+                    if tick is not held:
+                        pool.age()  # a new marker whose frames were not taken
+                    held = tick if prev_ok else None
                     if asked_after != last_complete:
                         asked_after = last_complete
                         self._request(last_complete, REQUEST_FRAMES_MISSING)
                     continue
+                held = None
+                self.result.duplicate_frames += len(pool.drain_dropped())
                 t_work = time.perf_counter()
                 t = j * dt
                 self.now = t
-                for f in segment.take():
+                for f in frames:
                     core.feed(f, t)
                 last_complete = j
                 asked_after = -1
                 if tick.flags & TICK_ANSWER:
                     self._maybe_die(t)
-                    out = core.cycle(t, core.due_at_tick(j))
-                    out.append(self.codec.encode(SilAck(tick=j, count=len(out))))
+                    out = canonical(core.cycle(t, core.due_at_tick(j)))
+                    out.append(self.codec.encode(SilAck(
+                        tick=j, count=len(out), digest=digest(frame_record(m) for m in out))))
                     self._send(out)
                     cache, cache_tick = out, j
                     self.result.cycles += 1
                 stretch(t_work)
+
+    def _decode_tick(self, msg: can.Message) -> SilTick:
+        """A ``SIL_Tick`` of this protocol version (else :class:`ProtocolVersionError`)."""
+        try:
+            frame = self.codec.decode(msg).frame
+        except CodecError:
+            check_version("SIL_Tick", msg, None, "the plant")
+            raise
+        assert isinstance(frame, SilTick)
+        check_version("SIL_Tick", msg, frame.version, "the plant")
+        return frame
 
     def _run_realtime(self) -> None:
         period = self.core.period_s

@@ -37,28 +37,38 @@ liveness timeout (default :data:`PEER_TIMEOUT_S`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections import deque
+from collections.abc import Iterable, Iterator, Sequence
+from itertools import chain, combinations, permutations, product
 
 import can
 
 from steer_sil.harness.can.sil import (
     NO_TICK,
+    PROTOCOL_VERSION,
     REQUEST_FRAMES_MISSING,
     REQUEST_WAITING,
     TICK_ANSWER,
     TICK_END,
+    digest,
+    frame_record,
 )
 
 __all__ = [
     "CROSSING_S",
+    "MAX_AGE",
+    "MAX_TRIES",
     "NO_TICK",
     "PEER_TIMEOUT_S",
+    "RECENT",
     "REQUEST_FRAMES_MISSING",
     "REQUEST_WAITING",
     "TICK_ANSWER",
     "TICK_END",
     "WAITING_FIRST_S",
     "WAITING_MAX_S",
+    "Pool",
+    "ProtocolVersionError",
     "Segment",
     "frame_key",
 ]
@@ -71,6 +81,193 @@ CROSSING_S = 0.005
 """A segment sent less than this before a WAITING request was stamped may have crossed it."""
 PEER_TIMEOUT_S = 60.0
 """Default liveness timeout: a peer silent this long (wall time) is declared lost, s."""
+
+
+RECENT = 8
+"""Closed segments whose frames a :class:`Pool` remembers, to drop late copies of them."""
+MAX_AGE = 8
+"""Closings a frame may wait in a :class:`Pool` without being taken before it is dropped."""
+MAX_TRIES = 4096
+"""Most candidate sets a :class:`Pool` tries against one digest (else: not complete yet)."""
+
+
+class ProtocolVersionError(RuntimeError):
+    """A peer speaks another version of the lockstep protocol (one line for the user)."""
+
+
+def check_version(name: str, msg: can.Message, version: int | None, peer: str) -> None:
+    """Raise :class:`ProtocolVersionError` unless ``msg`` is a marker of this version.
+
+    ``version`` is the decoded version field, None when the frame did not decode
+    (a version 1 marker is 8 bytes (``SIL_Tick``) or 6 (``SIL_Ack``), not 12).
+    """
+    if version == PROTOCOL_VERSION:
+        return
+    if version is None:
+        n = len(msg.data)
+        spoken = {("SIL_Tick", 8): "1", ("SIL_Ack", 6): "1"}.get((name, n), "an unknown one")
+        raise ProtocolVersionError(
+            f"{peer} speaks lockstep protocol {spoken} ({name} of {n} bytes); this steer-sil "
+            f"speaks protocol {PROTOCOL_VERSION} ({name} of 12 bytes, CAN FD): see "
+            "docs/protocol.md")
+    raise ProtocolVersionError(
+        f"{peer} speaks lockstep protocol {version} ({name}); this steer-sil speaks "
+        f"protocol {PROTOCOL_VERSION}: see docs/protocol.md")
+
+
+class Pool:
+    """Frames of one sender that no closed segment has taken yet, without repeats.
+
+    A marker closes a segment by its frame count and :func:`digest`:
+    :meth:`take` finds the frames of the pool that make it, whatever else the
+    pool holds (late copies of earlier segments, frames of a later segment that
+    came first, foreign frames), so that a copy can never complete a later
+    segment. Frames age by one at every marker (a closing, or :meth:`age` for a
+    marker whose frames were not taken); late copies of the last :data:`RECENT`
+    segments and frames older than :data:`MAX_AGE` markers are dropped
+    (:meth:`drain_dropped` gives them, e.g. for the recorder's log of copies).
+
+    >>> from steer_sil.harness.can.sil import digest, frame_record
+    >>> a = can.Message(arbitration_id=0x10, data=b"\\x01", is_extended_id=False)
+    >>> b = can.Message(arbitration_id=0x10, data=b"\\x02", is_extended_id=False)
+    >>> p = Pool()
+    >>> p.add(a), p.add(a), p.add(b), len(p)
+    (True, False, True, 2)
+    >>> [m.data[0] for m in p.take(1, digest([frame_record(b)]))], len(p)
+    ([2], 1)
+    >>> p.take(1, 12345) is None
+    True
+    """
+
+    __slots__ = ("_age", "_dropped", "_frames", "_recent", "_recent_set")
+
+    def __init__(self) -> None:
+        self._frames: dict[bytes, can.Message] = {}
+        self._age: dict[bytes, int] = {}
+        self._recent: deque[list[bytes]] = deque()
+        self._recent_set: dict[bytes, int] = {}
+        self._dropped: list[can.Message] = []
+
+    def add(self, msg: can.Message) -> bool:
+        """Add a frame; False (not added) when an identical one is already here."""
+        rec = frame_record(msg)
+        if rec in self._frames:
+            return False
+        self._frames[rec] = msg
+        self._age[rec] = 0
+        return True
+
+    def take(self, count: int, want: int) -> list[can.Message] | None:
+        """The ``count`` frames whose digest is ``want``, in canonical order, or None.
+
+        The frames are removed; the rest age by one closing. None: no such set
+        (yet) among the frames here; nothing changes.
+        """
+        recs = list(self._frames)
+        n = len(recs)
+        if n < count:
+            return None
+        if n == count:
+            sets: Iterable[Sequence[bytes]] = (recs,)
+        else:
+            # the likeliest sets first: what came since the last marker, then the
+            # pool without late copies of recent segments, then any set
+            newest = [r for r in recs if self._age[r] == 0]
+            fresh = [r for r in recs if r not in self._recent_set]
+            sets = chain((s for s in (newest, fresh) if len(s) == count),
+                         combinations(recs, count))
+        chosen: list[bytes] | None = None
+        tries = 0
+        for candidate in sets:
+            for order in _orders(candidate):
+                tries += 1
+                if digest(order) == want:
+                    chosen = order
+                    break
+                if tries >= MAX_TRIES:
+                    return None
+            if chosen is not None:
+                break
+        if chosen is None:
+            return None
+        out = [self._frames.pop(r) for r in chosen]
+        for r in chosen:
+            del self._age[r]
+        self._close(chosen)
+        return out
+
+    def _close(self, chosen: list[bytes]) -> None:
+        self._recent.append(chosen)
+        for r in chosen:
+            self._recent_set[r] = self._recent_set.get(r, 0) + 1
+        if len(self._recent) > RECENT:
+            for r in self._recent.popleft():
+                left = self._recent_set[r] - 1
+                if left:
+                    self._recent_set[r] = left
+                else:
+                    del self._recent_set[r]
+        for r in list(self._frames):
+            age = self._age[r] + 1
+            if age > MAX_AGE or r in self._recent_set:
+                self._dropped.append(self._frames.pop(r))
+                del self._age[r]
+            else:
+                self._age[r] = age
+
+    def age(self) -> None:
+        """A marker came whose frames were not taken: every frame here ages by one.
+
+        Frames older than :data:`MAX_AGE` markers are dropped, so that frames of
+        segments nobody takes (the receiver lost its place and waits for them to be
+        sent again) cannot pile up.
+        """
+        for r in list(self._frames):
+            a = self._age[r] + 1
+            if a > MAX_AGE:
+                self._dropped.append(self._frames.pop(r))
+                del self._age[r]
+            else:
+                self._age[r] = a
+
+    def drain_dropped(self) -> list[can.Message]:
+        """The frames dropped since the last call (late copies, strays)."""
+        out, self._dropped = self._dropped, []
+        return out
+
+    def rest(self) -> tuple[list[can.Message], list[can.Message]]:
+        """Empty the pool: (frames that came after the last marker and are no copy of a
+        recent segment, the others)."""
+        fresh = [m for r, m in self._frames.items()
+                 if r not in self._recent_set and self._age[r] == 0]
+        copies = [m for r, m in self._frames.items()
+                  if r in self._recent_set or self._age[r] != 0]
+        copies.extend(self.drain_dropped())
+        self._frames.clear()
+        self._age.clear()
+        return fresh, copies
+
+    def clear(self) -> None:
+        """Drop every frame held (they go to :meth:`drain_dropped`)."""
+        self._dropped.extend(self._frames.values())
+        self._frames.clear()
+        self._age.clear()
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+
+def _orders(records: Sequence[bytes]) -> Iterator[list[bytes]]:
+    """The canonical orders a set of frame records can have: ascending id, and every
+    order of the frames of one id (the order they came in first)."""
+    groups: dict[bytes, list[bytes]] = {}
+    for r in sorted(records, key=lambda r: r[:5]):  # id and flags; stable: arrival order
+        groups.setdefault(r[:5], []).append(r)
+    if all(len(g) == 1 for g in groups.values()):
+        yield [g[0] for g in groups.values()]
+        return
+    for combo in product(*(permutations(g) for g in groups.values())):
+        yield [r for part in combo for r in part]
 
 
 def frame_key(msg: can.Message) -> tuple[int, bool, bytes]:

@@ -49,7 +49,15 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.can.sil import (
+    SilAck,
+    SilControl,
+    SilRequest,
+    SilTick,
+    canonical,
+    digest,
+    frame_record,
+)
 from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
@@ -60,7 +68,8 @@ from steer_sil.harness.nodes.lockstep import (
     REQUEST_FRAMES_MISSING,
     TICK_ANSWER,
     TICK_END,
-    Segment,
+    Pool,
+    check_version,
 )
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.nodes.plant_core import (
@@ -250,6 +259,7 @@ class PlantNode(NodeBase):
         self._next_progress = 0.0
         self._status_name = self.system.status_message
         self._sil_ack = self.codec.frame_id("SIL_Ack")
+        self._answers = Pool()  # ECU frames no answer has taken yet
         self._sil_request = self.codec.frame_id("SIL_Request")
         self._sil_control = self.codec.frame_id("SIL_Control")
         # realtime: which tick read which frame is wall timing; the truth says it
@@ -344,7 +354,7 @@ class PlantNode(NodeBase):
                 t_work = time.perf_counter()
                 t = k * dt
                 self.now = t
-                frames = core.frames(k, core.due_at_tick(k))
+                frames = canonical(core.frames(k, core.due_at_tick(k)))
                 if lost and self._rejoin_at is not None and t >= self._rejoin_at - 1e-9 \
                         and k % self.answer_every == 0:
                     # the killed ECU is started again: this segment starts the protocol
@@ -353,6 +363,8 @@ class PlantNode(NodeBase):
                     self._rejoin_at = None
                     prev_tick = None
                     history.clear()
+                    self._answers.clear()  # what the dead ECU sent is no answer of the new one
+                    self.result.stale_frames += len(self._answers.drain_dropped())
                     peer.close()
                     peer = _Peer(None, self.peer_timeout_s, self.clock)
                     self.result.ecu_restarts.append(
@@ -360,14 +372,16 @@ class PlantNode(NodeBase):
                          "rejoined_at_s": round(t, 9)})
                     self.result.peer_lost_at_s = None
                     self.result.unrecovered_losses -= 1
+                    self.result.answer_ticks -= 1  # the tick the old ECU left unanswered
                     self.result.end_reason = "end of scenario"
                 answer = not lost and k % self.answer_every == 0
                 if frames or answer:
                     flags = (TICK_ANSWER if answer else 0) | (
                         TICK_END if k == self.n_ticks - 1 else 0)
                     gap = 0 if prev_tick is None else k - prev_tick
-                    marker = self.codec.encode(
-                        SilTick(tick=k, flags=flags, count=len(frames), gap=gap))
+                    marker = self.codec.encode(SilTick(
+                        tick=k, flags=flags, count=len(frames), gap=gap,
+                        digest=digest(frame_record(m) for m in frames)))
                     segment = [*frames, marker]
                     self._send(segment)
                     if lost:
@@ -380,6 +394,7 @@ class PlantNode(NodeBase):
                 stretch(t_work)
                 self.result.ticks = k + 1
                 if answer:
+                    self.result.answer_ticks += 1
                     reason = self._await_answer(k, t, waiter, peer, history)
                     if reason is not None:
                         lost = True
@@ -403,11 +418,20 @@ class PlantNode(NodeBase):
         history: OrderedDict[int, tuple[list[can.Message], float]],
     ) -> str | None:
         """Wait for the ECU's complete answer to tick ``k``; the loss reason, or None."""
-        answer = _Answer(k)
+        answer = _Answer(k, self._answers)
         resent = False
         last_probe = self.clock()
         while True:
-            if answer.complete:
+            if answer.frames is not None:
+                self.result.answered += 1
+                by_message = self.result.answer_frames_by_message
+                for m in answer.frames:  # the answer's frames, identified, in canonical order
+                    name = self.core.receive(m, t)
+                    if name == self._status_name:
+                        self.result.ecu_status_frames += 1
+                    key = name or "<unknown>"
+                    by_message[key] = by_message.get(key, 0) + 1
+                self.result.stale_frames += len(self._answers.drain_dropped())
                 if resent:
                     self.result.lost_frames_recovered += 1
                 # the ECU holds every segment up to k now
@@ -434,7 +458,7 @@ class PlantNode(NodeBase):
             for m in msgs:
                 if self._handle(m, t, k, answer, history, peer):
                     resent = True
-            if answer.ack_seen and not answer.complete and not answer.asked:
+            if answer.ack_seen and answer.frames is None and not answer.asked:
                 # frames of the answer were lost: ask for the cached answer again
                 seg, _ = history.get(k, ([], 0.0))
                 if seg:
@@ -454,10 +478,15 @@ class PlantNode(NodeBase):
         if aid == self._sil_request and not msg.is_extended_id:
             return self._on_request(msg, k, answer, history)
         if aid == self._sil_ack and not msg.is_extended_id:
-            d = self.codec.decode(msg)
-            assert isinstance(d.frame, SilAck)
-            if answer is not None and d.frame.tick == answer.tick:
-                answer.on_ack(d.frame.count)
+            try:
+                ack = self.codec.decode(msg).frame
+            except CodecError:
+                check_version("SIL_Ack", msg, None, "the ECU")
+                raise
+            assert isinstance(ack, SilAck)
+            check_version("SIL_Ack", msg, ack.version, "the ECU")
+            if answer is not None and ack.tick == answer.tick:
+                answer.on_ack(ack.count, ack.digest)
             return False
         if aid == self._sil_control and not msg.is_extended_id:
             d = self.codec.decode(msg)
@@ -465,11 +494,12 @@ class PlantNode(NodeBase):
             if d.frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
-        name = self.core.receive(msg, t)
+        # an ECU frame: it counts once identified as part of the answer (a late copy of
+        # an earlier answer never is)
         if answer is not None:
             answer.on_frame(msg)
-        if name == self._status_name:
-            self.result.ecu_status_frames += 1
+        elif not self._answers.add(msg):
+            self.result.stale_frames += 1
         return False
 
     def _on_request(
@@ -491,7 +521,7 @@ class PlantNode(NodeBase):
             for j in missing:
                 self._send(list(history[j][0]), resend=True)
             return True
-        if answer is not None and not answer.complete and after != NO_TICK and after >= k \
+        if answer is not None and answer.frames is None and after != NO_TICK and after >= k \
                 and k in history and history[k][1] < stamp - CROSSING_S:
             # the ECU holds tick k, so its answer to us was lost: ask for it again
             self.result.retransmissions += 1
@@ -629,27 +659,34 @@ class PlantNode(NodeBase):
 
 
 class _Answer:
-    """The ECU's answer to one tick: the frames received and the ack's count."""
+    """The ECU's answer to one tick: the ack's count and digest, the frames once identified."""
 
-    __slots__ = ("asked", "expected", "segment", "tick")
+    __slots__ = ("asked", "digest", "expected", "frames", "pool", "tick")
 
-    def __init__(self, tick: int) -> None:
+    def __init__(self, tick: int, pool: Pool) -> None:
         self.tick = tick
-        self.segment = Segment()
+        self.pool = pool
         self.expected: int | None = None
+        self.digest = 0
         self.asked = False
+        self.frames: list[can.Message] | None = None
 
     @property
     def ack_seen(self) -> bool:
         return self.expected is not None
 
-    def on_ack(self, count: int) -> None:
+    def on_ack(self, count: int, digest: int) -> None:
         self.expected = count
+        self.digest = digest
         self.asked = False
+        self._try()
+        if self.frames is None:
+            self.pool.age()  # an ack whose frames were not taken (yet)
 
     def on_frame(self, msg: can.Message) -> None:
-        self.segment.add(msg)
+        if self.pool.add(msg):
+            self._try()
 
-    @property
-    def complete(self) -> bool:
-        return self.expected is not None and len(self.segment) >= self.expected
+    def _try(self) -> None:
+        if self.frames is None and self.expected is not None:
+            self.frames = self.pool.take(self.expected, self.digest)

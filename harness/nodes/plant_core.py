@@ -247,6 +247,10 @@ class PlantResult:
     retransmissions: int = 0
     resend_requests: int = 0
     lost_frames_recovered: int = 0
+    stale_frames: int = 0
+    answer_ticks: int = 0
+    answered: int = 0
+    answer_frames_by_message: dict[str, int] = field(default_factory=dict)
     unrecovered_losses: int = 0
     peer_lost_at_s: float | None = None
     command_timeouts: int = 0

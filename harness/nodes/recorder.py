@@ -7,14 +7,19 @@ format, readable by ``canplayer``, ``can.LogReader`` and ``cantools decode``;
 interface name on SocketCAN (``vcan0``) and the logical name ``can0`` on the
 other transports, never a multicast address.
 
-**Lockstep.** Frames are stamped with *simulated* time and logged in the order
-of their original transmission, each once: the plant's frames of tick k (the
-segment that ``SIL_Tick(k)`` closes) and ``SIL_Tick(k)`` at ``t = k·dt``, then
-the ECU's answer and ``SIL_Ack(k)`` at the same time. Copies sent again on
-request and duplicated datagrams are recognised by content within their
-segment and written to ``retransmissions.log`` instead, together with the
-protocol's requests (``SIL_Request``), so two lockstep runs give identical logs
-whatever was lost or repeated on the way. Telling the plant's frames from the
+**Lockstep.** Frames are stamped with *simulated* time and logged tick by tick,
+each once: the plant's frames of tick k (the segment that ``SIL_Tick(k)``
+closes, identified by its count and digest) in canonical order and
+``SIL_Tick(k)`` at ``t = k·dt``, then the ECU's answer (identified by
+``SIL_Ack(k)``) in canonical order and ``SIL_Ack(k)`` at the same time,
+whichever copy of a frame came first and in whatever order they came. Copies
+sent again on request, duplicated datagrams and late copies are written to
+``retransmissions.log`` instead, together with the protocol's requests
+(``SIL_Request``), so two lockstep runs give identical logs whatever was lost,
+repeated, delayed or reordered on the way. A segment that cannot be identified
+here (this socket lost a frame nobody sent again) is given up
+:data:`LAG_TICKS` ticks later or at the end: its marker is logged and its
+frames counted missing. Telling the plant's frames from the
 ECU's needs the system (its plant nodes in the DBC); without one the recorder
 logs every frame as it comes (and says so in its report).
 
@@ -54,8 +59,8 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.sil import SilAck, SilTick
-from steer_sil.harness.nodes.lockstep import Segment, frame_key
+from steer_sil.harness.can.sil import TICK_ANSWER, SilAck, SilTick
+from steer_sil.harness.nodes.lockstep import Pool
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.transport import BusSpec, log_channel
 from steer_sil.harness.transport.io import recv_ready
@@ -64,6 +69,8 @@ __all__ = ["LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
 
 LOGICAL_CHANNEL = "can0"
 """Channel name written for transports without an interface name."""
+LAG_TICKS = 2000
+"""Ticks the run may move on past a segment this recorder cannot identify yet."""
 
 
 @dataclass
@@ -75,6 +82,7 @@ class RecorderResult:
     repeats: int = 0
     protocol_frames: int = 0
     missing_in_segments: int = 0
+    segments_missing: int = 0
     first_timestamp: float | None = None
     last_timestamp: float | None = None
     drained_after_stop: int = 0
@@ -184,12 +192,13 @@ class Recorder:
         self._writer: Any = None
         self._retx: Any = None
         self._sim_t = 0.0
-        self._last_tick = -1
-        self._last_ack = -1
-        self._plant_seg = Segment()
-        self._ecu_seg = Segment()
-        self._pending_plant: _Held | None = None
-        self._pending_ecu: _Held | None = None
+        self._last_tick = -1  # the last plant segment logged
+        self._last_ack = -1  # the last answer logged
+        self._answer_due: int | None = None  # the tick whose answer is logged next
+        self._newest = -1  # the newest tick of any marker seen
+        self._pools = {True: Pool(), False: Pool()}  # plant's frames, ECU's frames
+        self._held: dict[bool, dict[int, _Held]] = {True: {}, False: {}}
+        self._control: list[can.Message] = []
 
     # -- writing -----------------------------------------------------------------
     def _write(self, msg: can.Message, t: float | None = None) -> None:
@@ -231,107 +240,128 @@ class Recorder:
             self._write_copy(msg, protocol=True)
             return
         if aid == self._ctrl:
-            self._flush_pending()
-            self._write(msg, self._sim_t)
+            self._control.append(msg)  # logged after the last tick (the plant's stop)
             return
         if aid in (self._tick, self._ack):
             mark = self._marker(msg)
-            if mark is None:
+            if mark is None:  # another protocol version: as it comes
                 self._write(msg, self._sim_t)
                 return
-            if isinstance(mark, SilTick):
+            plant = isinstance(mark, SilTick)
+            if plant:
                 self._maybe_die(mark.tick * self.dt_s)
-                self._close(msg, mark.tick, mark.count, plant=True)
-            else:
-                self._close(msg, mark.tick, mark.count, plant=False)
+            held = self._held[plant]
+            last = self._last_tick if plant else self._last_ack
+            if mark.tick <= last or mark.tick in held:
+                self._write_copy(msg)  # a copy (or the plant asking for an answer again)
+                return
+            new = held[mark.tick] = _Held(mark, msg)
+            self._newest = max(self._newest, mark.tick)
+            self._identify(plant)
+            if new.frames is None:
+                self._pools[plant].age()  # a marker whose frames were not taken (yet)
+            self._advance(final=False)
             return
         assert self.plant_ids is not None
-        seg = self._plant_seg if aid in self.plant_ids else self._ecu_seg
-        if not seg.add(msg):
+        plant = aid in self.plant_ids
+        if not self._pools[plant].add(msg):
             self._write_copy(msg)
+            return
+        if self._held[plant]:
+            self._identify(plant)
+            self._advance(final=False)
 
-    def _close(self, marker: can.Message, tick: int, count: int, *, plant: bool) -> None:
-        """A segment's closing marker: log it, hold it for a resend, or take it as a copy.
+    def _identify(self, plant: bool) -> None:
+        """Find the frames of the held markers of one sender, oldest first."""
+        pool = self._pools[plant]
+        for tick in sorted(self._held[plant]):
+            held = self._held[plant][tick]
+            if held.frames is None:
+                held.frames = pool.take(held.count, held.digest)
+        for m in pool.drain_dropped():
+            self._write_copy(m)
 
-        A segment that arrived incomplete is held until its resend completes it, or
-        until the run has moved on (the other side's marker of that tick, or a later
-        tick): the peer got it whole then, and what this recorder missed is counted.
-        The ECU's answer to tick k is logged after the plant's segment k, also when
-        it reached this socket first.
+    def _advance(self, *, final: bool) -> None:
+        """Log what is identified, tick by tick: segment k, then the answer to k.
+
+        An item that cannot be identified waits until the run is :data:`LAG_TICKS`
+        past it (or, ``final``, the end): then its marker is logged and its frames
+        are counted missing; an answer whose ack never came is not logged.
         """
-        seg = self._plant_seg if plant else self._ecu_seg
-        frames = seg.take()
-        pending = self._pending_plant if plant else self._pending_ecu
-        last = self._last_tick if plant else self._last_ack
-        if pending is not None and pending.tick == tick:  # the resend of a held segment
-            # the resend carries the whole segment in its original order: log that order
-            had = {frame_key(m) for m in pending.segment.frames}
-            merged = Segment()
-            for m in frames:
-                merged.add(m)
-                if frame_key(m) in had:
-                    self._write_copy(m)
-            merged.extend(pending.segment.frames)
-            pending.segment = merged
-            self._write_copy(marker)
-            if pending.complete:
-                self._flush(plant)
-            return
-        if tick <= last:  # a copy of a logged segment (or the plant asking for an answer)
-            for m in frames:
-                self._write_copy(m)
-            self._write_copy(marker)
-            return
-        held = _Held(tick, count, marker)
-        held.segment.extend(frames)
-        if plant:
-            self._flush(True)
-            answer = self._pending_ecu
-            if answer is not None and answer.tick < tick:
-                self._flush(False)
-                answer = None
-            self._pending_plant = held
-            if held.complete or answer is not None:
-                # complete; or the ECU's answer to this tick came first and waits
-                # for it (so the ECU got the segment: what this recorder missed is gone)
-                self._flush(True)
-                if answer is not None and answer.complete:
-                    self._flush(False)
-            return
-        waiting = self._pending_plant
-        if waiting is not None and waiting.tick <= tick:
-            self._flush(True)  # the ECU answered tick k: the plant's segment k is over
-        self._flush(False)
-        self._pending_ecu = held
-        # the answer is logged after the plant's segment of its tick: two senders'
-        # datagrams can reach this socket out of order (one delivered to its
-        # backlog while it was being read), so an answer that comes before the
-        # plant's segment waits for it (or for a later tick of the plant's)
-        if held.complete and self._last_tick >= tick:
-            self._flush(False)
+        ticks, acks = self._held[True], self._held[False]
+        while True:
+            due = self._answer_due
+            if due is not None:
+                held = acks.get(due)
+                late = final or self._newest - due > LAG_TICKS
+                if held is None:
+                    if not late:
+                        return
+                    self._answer_due = None  # no answer came (the ECU was lost)
+                    continue
+                if held.frames is None and not late:
+                    return
+                del acks[due]
+                self._log(held, plant=False)
+                self._answer_due = None
+                continue
+            if not ticks:
+                break
+            k = min(ticks)
+            held = ticks[k]
+            chained = held.gap == 0 or k - held.gap == self._last_tick
+            late = final or self._newest - k > LAG_TICKS
+            if (held.frames is None or not chained) and not late:
+                return
+            if not chained:
+                self.result.segments_missing += 1
+            del ticks[k]
+            self._log(held, plant=True)
+            if held.flags & TICK_ANSWER:
+                self._answer_due = k
+        for tick in [j for j in acks if j <= self._last_tick and j != self._answer_due]:
+            held = acks.pop(tick)  # an answer to a tick without ANSWER: a stray, kept
+            self._log(held, plant=False)
 
-    def _flush(self, plant: bool) -> None:
-        held = self._pending_plant if plant else self._pending_ecu
-        if held is None:
-            return
-        frames = held.segment.take()
-        if len(frames) < held.count:
-            self.result.missing_in_segments += held.count - len(frames)
+    def _log(self, held: _Held, *, plant: bool) -> None:
         t = held.tick * self.dt_s
+        frames = held.frames
+        if frames is None:
+            self.result.missing_in_segments += held.count
+            frames = []
         if plant:
             self._last_tick = held.tick
             self._sim_t = t
-            self._pending_plant = None
         else:
             self._last_ack = held.tick
-            self._pending_ecu = None
         for m in frames:
             self._write(m, t)
         self._write(held.marker, t)
 
     def _flush_pending(self) -> None:
-        self._flush(True)
-        self._flush(False)
+        """The end: log what is held, then the stop.
+
+        Frames no marker took: after the plant's stop they are late copies or
+        strays (to ``retransmissions.log``); in a run cut off without it, those
+        that came after their sender's last marker were its unfinished segment,
+        on the bus, and are logged as they are.
+        """
+        self._identify(True)
+        self._identify(False)
+        self._advance(final=True)
+        for plant in (True, False):
+            for tick in sorted(self._held[plant]):
+                self._log(self._held[plant].pop(tick), plant=plant)
+        stopped = bool(self._control)
+        for m in self._control:
+            self._write(m, self._sim_t)
+        self._control = []
+        for plant in (True, False):
+            unfinished, copies = self._pools[plant].rest()
+            for m in copies + unfinished if stopped else copies:
+                self._write_copy(m)
+            for m in () if stopped else unfinished:
+                self._write(m, self._sim_t)
 
     def _realtime(self, msg: can.Message) -> None:
         if self.kill_at_s is not None and self.plant_ids is not None \
@@ -408,10 +438,6 @@ class Recorder:
         finally:
             if canonical:
                 self._flush_pending()
-            # segments never closed (an interrupted run): the frames were on the bus
-            for seg in (self._plant_seg, self._ecu_seg):
-                for m in seg.take():
-                    self._write(m, self._sim_t)
             self._writer.stop()
             for w in self._extra:
                 w.stop()
@@ -434,19 +460,18 @@ class _StoppedError(Exception):
 
 
 class _Held:
-    """A closed segment waiting to be logged: its frames, marker and expected count."""
+    """A marker waiting to be logged: its tick, count, digest and, once found, its frames."""
 
-    __slots__ = ("count", "marker", "segment", "tick")
+    __slots__ = ("count", "digest", "flags", "frames", "gap", "marker", "tick")
 
-    def __init__(self, tick: int, count: int, marker: can.Message) -> None:
-        self.tick = tick
-        self.count = count
+    def __init__(self, mark: SilTick | SilAck, marker: can.Message) -> None:
+        self.tick = mark.tick
+        self.count = mark.count
+        self.digest = mark.digest
+        self.flags = mark.flags if isinstance(mark, SilTick) else 0
+        self.gap = mark.gap if isinstance(mark, SilTick) else 0
         self.marker = marker
-        self.segment = Segment()
-
-    @property
-    def complete(self) -> bool:
-        return len(self.segment) >= self.count
+        self.frames: list[can.Message] | None = None
 
 
 def channel_name(spec: BusSpec) -> str:

@@ -18,9 +18,11 @@ recorder's canonical ``bus.log`` (each frame once, simulated time stamps) and a
 ``candump -l`` of the bus (arrival order, epoch time stamps, repeats) can be read:
 a segment or an answer seen again (a retransmission) is a copy; a copy replaces
 the first one only when that was incomplete (fewer frames than the marker's
-count, e.g. a frame lost on the way); repeats inside a segment are dropped by
-content, as the ECU's :class:`~steer_sil.harness.nodes.lockstep.Segment` does. A
-recorder's ``retransmissions.log`` is read the same way for such copies.
+count, e.g. a frame lost on the way); repeats are dropped by content and the
+segment's frames are identified by the marker's digest, as the nodes do
+(:class:`~steer_sil.harness.nodes.lockstep.Pool`). A recorder's
+``retransmissions.log`` is read the same way for such copies. A log of lockstep
+protocol 1 (markers without a digest) is read by the counts, as that version was.
 
 Realtime recordings
 -------------------
@@ -43,9 +45,9 @@ import numpy.typing as npt
 from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.sil import SilAck, SilTick
+from steer_sil.harness.can.sil import SilAck, SilTick, digest, frame_record
 from steer_sil.harness.logs.read import ReadStats, read_log
-from steer_sil.harness.nodes.lockstep import frame_key
+from steer_sil.harness.nodes.lockstep import Pool, frame_key
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.analysis import load_truth, read_json
 from steer_sil.harness.scenario.model import Scenario, load_scenario
@@ -342,6 +344,38 @@ def _dedup(frames: list[tuple[int, can.Message]]) -> list[tuple[int, can.Message
     return out
 
 
+def _version1_marker(m: can.Message, tick: bool) -> SilTick | SilAck | None:
+    """A marker of lockstep protocol 1 (8-byte ``SIL_Tick``, 6-byte ``SIL_Ack``: no
+    digest; read by count as that version was), or None."""
+    d = bytes(m.data)
+    if tick and len(d) == 8:
+        return SilTick(tick=int.from_bytes(d[0:4], "little"), flags=d[4], count=d[5],
+                       gap=int.from_bytes(d[6:8], "little"), version=1)
+    if not tick and len(d) == 6:
+        return SilAck(tick=int.from_bytes(d[0:4], "little"), count=d[4], flags=d[5], version=1)
+    return None
+
+
+def _segment(frames: list[tuple[int, can.Message]], count: int, want: int,
+             version: int) -> list[tuple[int, can.Message]]:
+    """The frames a marker closes: identified by its digest (protocol 2) among the
+    frames since the previous marker of that sender (in a ``candump`` of a lossy run
+    also late copies), else those frames without repeats."""
+    unique = _dedup(frames)
+    if version < 2 or (len(unique) == count and digest(frame_record(m) for _, m in unique)
+                       == want):
+        return unique
+    pool = Pool()
+    where: dict[bytes, int] = {}
+    for i, m in unique:
+        pool.add(m)
+        where[frame_record(m)] = i
+    taken = pool.take(count, want)
+    if taken is None:
+        return unique
+    return sorted(((where[frame_record(m)], m) for m in taken), key=lambda p: p[0])
+
+
 def _cut(
     frames: Sequence[can.Message], rec: Recording, *, index_base: int | None,
 ) -> tuple[dict[int, TickRecord], list[str]]:
@@ -360,12 +394,14 @@ def _cut(
         aid = -1 if m.is_extended_id else m.arbitration_id
         if aid in (tick_id, ack_id):
             try:
-                f = codec.decode(m).frame
+                f: SilTick | SilAck | object = codec.decode(m).frame
             except CodecError:
-                notes.append(f"log frame {i}: undecodable {codec.name_of_id(aid)} skipped")
-                continue
+                f = _version1_marker(m, aid == tick_id)
+                if f is None:
+                    notes.append(f"log frame {i}: undecodable {codec.name_of_id(aid)} skipped")
+                    continue
             if isinstance(f, SilTick):
-                seg = _dedup(plant_pending)
+                seg = _segment(plant_pending, f.count, f.digest, f.version)
                 plant_pending = []
                 old = ticks.get(f.tick)
                 if old is None:
@@ -373,7 +409,7 @@ def _cut(
                 elif not old.complete and len(seg) > len(old.plant):
                     old.plant = seg  # a copy of a segment the log has incomplete
             elif isinstance(f, SilAck):
-                ans = _dedup(ecu_pending)
+                ans = _segment(ecu_pending, f.count, f.digest, f.version)
                 ecu_pending = []
                 prev = answers.get(f.tick)
                 if prev is None or (len(prev[1]) < prev[0] and len(ans) > len(prev[1])):

@@ -217,31 +217,70 @@ def _count(d: dict[str, Any], *keys: str) -> int:
 
 
 def recorder_completeness(
-    plant: dict[str, Any], ecu: dict[str, Any], rec: dict[str, Any], log_counts: dict[str, int],
-    *, who: str = "the plant and the ECU",
+    plant: dict[str, Any], ecu: dict[str, Any] | None, rec: dict[str, Any],
+    log_counts: dict[str, int], *, lockstep: bool = True,
 ) -> Criterion:
-    """Frames the nodes report sending, per message, against the frames in the log.
+    """Frames each node sent, per message, against the frames in the log.
 
-    ``who`` names the reporting nodes in the description (an external ECU
-    writes no report: then only the plant's frames are checked).
+    The plant's come from its report. The ECU's: in lockstep the answers the
+    plant identified (``answer_frames_by_message``: every incarnation of the
+    ECU, a bundled or an external one), which the log must hold exactly as
+    often (the recorder logs every frame once), and ``ecu.json``'s count of
+    the last incarnation, which it must not miss; in realtime ``ecu.json``'s
+    count, none missing (an external ECU reports none). The value is the
+    number of frames missing plus those in excess; the description names the
+    node and the messages.
     """
-    sent: Counter[str] = Counter()
-    for node in (plant, ecu):
-        for name, n in (node.get("frames_sent_by_message") or {}).items():
-            sent[name] += int(n)
-    if not sent:
+    checks: list[tuple[str, dict[str, Any], bool]] = [
+        ("plant", plant.get("frames_sent_by_message") or {}, lockstep)]
+    if lockstep and "answer_frames_by_message" in plant:
+        checks.append(("ECU", plant.get("answer_frames_by_message") or {}, True))
+    if ecu is not None:
+        checks.append(("ECU", ecu.get("frames_sent_by_message") or {}, False))
+    if not any(sent for _, sent, _ in checks):
         return Criterion("recorder_complete", "every frame the nodes sent is in bus.log",
                          None, 0, False, note="the node reports carry no per-message counts")
-    missing = {n: c - log_counts.get(n, 0) for n, c in sent.items() if log_counts.get(n, 0) < c}
-    total_missing = sum(missing.values())
-    worst = ", ".join(f"{n} {c}" for n, c in sorted(missing.items())[:6])
+    wrong = 0
+    parts: list[str] = []
+    for node, sent, exact in checks:
+        missing = {n: int(c) - log_counts.get(n, 0) for n, c in sent.items()
+                   if log_counts.get(n, 0) < int(c)}
+        extra = {n: log_counts.get(n, 0) - int(c) for n, c in sent.items()
+                 if exact and log_counts.get(n, 0) > int(c)}
+        wrong += sum(missing.values()) + sum(extra.values())
+        if missing:
+            parts.append(f"{node}: {sum(missing.values())} missing ("
+                         + ", ".join(f"{n} {c}" for n, c in sorted(missing.items())[:6]) + ")")
+        if extra:
+            parts.append(f"{node}: {sum(extra.values())} more than sent ("
+                         + ", ".join(f"{n} {c}" for n, c in sorted(extra.items())[:6]) + ")")
+    unplaced = int(rec.get("missing_in_segments", 0)) + int(rec.get("segments_missing", 0))
+    if unplaced:
+        parts.append(f"recorder: {unplaced} frame(s) or segment(s) it could not place")
     return Criterion(
         "recorder_complete",
-        f"frames {who} report{'s' if who == 'the plant' else ''} sending that are missing "
-        "from bus.log"
-        + (f" ({worst})" if worst else ""),
-        total_missing, 0, total_missing == 0 and not int(rec.get("missing_in_segments", 0)),
+        "frames the plant and the ECU sent that bus.log misses or holds too often"
+        + (f" ({'; '.join(parts)})" if parts else ""),
+        wrong, 0, wrong == 0 and not unplaced,
     )
+
+
+def ecu_alive(plant: dict[str, Any], mode: Mode) -> Criterion:
+    """``ecu_alive`` from what the plant saw (an external ECU is judged the same way).
+
+    Lockstep: the value is the number of ``ANSWER`` ticks the plant got no
+    answer to (0 to pass, and the ECU never declared lost); realtime: the time
+    the ECU was lost at (None to pass: no command timeout standing at the end).
+    """
+    lost = plant.get("peer_lost_at_s")
+    if mode is Mode.LOCKSTEP and "answer_ticks" in plant:
+        unanswered = int(plant["answer_ticks"]) - int(plant.get("answered", 0))
+        return Criterion(
+            "ecu_alive", "ANSWER ticks the ECU did not answer"
+            + (f" (lost at {float(lost):.3f} s)" if lost is not None else ""),
+            unanswered, 0, unanswered == 0 and lost is None)
+    return Criterion("ecu_alive", "the ECU answered until the end of the run (lost at, s)",
+                     lost, None, lost is None and bool(plant))
 
 
 def analyse(
@@ -278,9 +317,7 @@ def analyse(
                   e2e_total, c.e2e_errors_max, e2e_total <= c.e2e_errors_max),
         Criterion("lost_frames", "transport losses the protocol could not recover",
                   lost, c.lost_frames_max, lost <= c.lost_frames_max),
-        Criterion("ecu_alive", "the ECU answered until the end of the run (lost at, s)",
-                  plant.get("peer_lost_at_s"), None,
-                  plant.get("peer_lost_at_s") is None and bool(plant)),
+        ecu_alive(plant, mode),
     ]
     if mode is Mode.REALTIME:
         overruns = int((plant.get("timing") or {}).get("overruns", 0)) + int(
@@ -299,11 +336,8 @@ def analyse(
     expected_ticks = round(scen.duration_s / ctx.dt_s)
     criteria.append(Criterion("completed", "the plant ran every tick of the scenario",
                               ticks, expected_ticks, ticks == expected_ticks))
-    if has_ecu_report:
-        criteria.append(recorder_completeness(plant, ecu, rec, data.frame_counts))
-    else:  # an external ECU reports nothing: the plant's frames at least
-        criteria.append(recorder_completeness(plant, {}, rec, data.frame_counts,
-                                              who="the plant"))
+    criteria.append(recorder_completeness(plant, ecu if has_ecu_report else None, rec,
+                                          data.frame_counts, lockstep=mode is Mode.LOCKSTEP))
 
     sim_t = float(plant.get("sim_time_s", 0.0))
     wall_t = float(plant.get("wall_time_s", 0.0))

@@ -65,7 +65,7 @@ from steer_sil.harness.nodes.ecu import (
     load_ecu_class,
     make_ecu,
 )
-from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S
+from steer_sil.harness.nodes.lockstep import PEER_TIMEOUT_S, ProtocolVersionError
 from steer_sil.harness.nodes.node import (
     Lifeline,
     Mode,
@@ -113,6 +113,10 @@ RT_PRIORITY = 50
 """Default SCHED_FIFO priority of plant and ECU in realtime mode (asked for, if permitted)."""
 
 Progress = Callable[[Mapping[str, Any]], None]
+
+
+EXIT_PROTOCOL = 2
+"""Exit status of a node whose peer speaks another version of the lockstep protocol."""
 
 
 class RunError(RuntimeError):
@@ -241,7 +245,8 @@ def node_main(
     every node at once and lets the plant go once the others are ready.
 
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
-    (peer lost), 130 interrupted (signal, or the launcher gone).
+    (peer lost), :data:`EXIT_PROTOCOL` (2) the peer speaks another version of the
+    lockstep protocol, 130 interrupted (signal, or the launcher gone).
     """
 
     if lifeline:
@@ -305,7 +310,11 @@ def node_main(
             announce_ready(role)
         if wait_go and watch is not None and not watch.wait_go():
             return 130  # stopped before the run began: nothing was sent
-        res = node.run()
+        try:
+            res = node.run()
+        except ProtocolVersionError as e:  # the peer speaks another version: one line
+            sys.stderr.write(f"{e}\n")
+            return EXIT_PROTOCOL
         data = res.to_dict()
         if role == "plant":
             assert system is not None
@@ -504,6 +513,10 @@ def _run_processes(
             codes["ecu"] = ecu.reap(30.0)
         rec.tell("STOP")
         codes["recorder"] = rec.reap(120.0)
+        for c in children:
+            if codes.get(c.name) == EXIT_PROTOCOL:
+                raise RunError(_tail(c.stderr_path, 1) or f"{c.name}: lockstep protocol "
+                               "version mismatch")
     finally:
         for c in children:  # whatever happened: nobody is left behind
             if c.name not in codes:
@@ -634,6 +647,8 @@ def _run_threads(
         name, e = next(iter(errors.items()))
         if not isinstance(e, Exception):
             raise e
+        if isinstance(e, ProtocolVersionError):
+            raise RunError(str(e)) from e
         raise RunError(f"{name} failed: {type(e).__name__}: {e}") from e
     return codes
 

@@ -91,6 +91,9 @@ def format_report(report: BusLoadReport) -> str:
         )
     if report.sporadic:
         lines.append(f"sporadic, not in the total: {', '.join(report.sporadic)}")
+    if report.lockstep:
+        lines.append("lockstep only, not in the total: " + ", ".join(
+            f"{f.name} ({f.bits} bits{' CAN FD' if f.dlc > 8 else ''})" for f in report.lockstep))
     lines.append(
         f"total {100.0 * report.total:.2f} % of {report.bitrate} bit/s "
         f"({report.bits_per_second:.0f} bit/s, worst-case stuffing)"
