@@ -32,6 +32,7 @@ from steer_sil.harness.can.sil import (
     SIL_FRAMES,
     TICK_ANSWER,
     TICK_END,
+    SilAck,
     SilRequest,
     SilTick,
 )
@@ -196,7 +197,7 @@ def test_decode_types_and_round_trip_with_e2e_keys(eps: Matrix) -> None:
     # a decoded dict (E2E signals included) encodes back to the same payload
     assert m.encode(values, counter=9) == data
     assert m.check(data) == (9, True)
-    assert eps.message("SIL_Tick").check(bytes(8)) == (None, None)
+    assert eps.message("SIL_Tick").check(bytes(12)) == (None, None)
 
 
 def test_sign_recomputes_the_crc(eps: Matrix) -> None:
@@ -803,10 +804,16 @@ def test_post_init_of_a_frame_type_runs_on_decode(tmp_path: Path) -> None:
 
 def test_sil_frames_of_the_lockstep_protocol() -> None:
     codec = bundled_codec("eps")
-    tick = SilTick(tick=41, flags=TICK_ANSWER | TICK_END, count=5, gap=3)
+    tick = SilTick(tick=41, flags=TICK_ANSWER | TICK_END, count=5, gap=3, digest=0x12345678)
     msg = codec.encode(tick)
-    assert bytes(msg.data) == bytes([41, 0, 0, 0, 3, 5, 3, 0])
+    # flags in bits 32-35, the protocol version (2) in 36-39, the digest in bytes 8-11
+    assert bytes(msg.data) == bytes([41, 0, 0, 0, 0x23, 5, 3, 0, 0x78, 0x56, 0x34, 0x12])
+    assert msg.is_fd and msg.dlc == 12
     assert codec.decode(msg).frame == tick
+    ack = SilAck(tick=7, count=2, digest=0xCAFEF00D)
+    msg = codec.encode(ack)
+    assert bytes(msg.data) == bytes([7, 0, 0, 0, 2, 0x20, 0x0D, 0xF0, 0xFE, 0xCA, 0, 0])
+    assert codec.decode(msg).frame == ack
     request = SilRequest(after_tick=NO_TICK, kind=REQUEST_FRAMES_MISSING)
     msg = codec.encode(request)
     assert (msg.arbitration_id, bytes(msg.data)) == (0x7F3, b"\xff\xff\xff\xff\x01")

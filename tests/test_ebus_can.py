@@ -76,7 +76,9 @@ def test_same_messages_and_signal_names_as_eps(db: Any, eps_db: Any) -> None:
 
     assert shape(db) == shape(eps_db)
     for m in db.messages:
-        assert m.length <= 8 and not m.is_extended_frame and not m.is_fd, m.name
+        # classic frames, except the lockstep markers (12-byte CAN FD)
+        fd = m.name in ("SIL_Tick", "SIL_Ack")
+        assert (m.length <= 8) != fd and not m.is_extended_frame and m.is_fd == fd, m.name
         assert m.comment, m.name
 
 
@@ -142,10 +144,11 @@ def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 1_000_000
-    # same schedule as eps: 1 ms 95 + 115 + 135 + 135 + 115 bits, 10 ms 115 + 135 + 135 + 135
-    # (worst-case stuffing, Davis et al. 2007); SIL_Control and SIL_Request are spontaneous
-    assert report.total == pytest.approx((595 + 52) / 1000)
-    assert report.total == pytest.approx(0.647)
+    # same schedule as eps: 1 ms 95 + 115 + 135 bits, 10 ms 115 + 135 + 135 + 135
+    # (worst-case stuffing, Davis et al. 2007); SIL_Control and SIL_Request are spontaneous,
+    # the lockstep markers SIL_Tick and SIL_Ack never on a realtime bus
+    assert report.total == pytest.approx((345 + 52) / 1000)
+    assert [f.name for f in report.lockstep] == ["SIL_Tick", "SIL_Ack"]
     assert report.sporadic == ("SIL_Control", "SIL_Request")
     assert report.total <= 0.70
 
@@ -215,7 +218,7 @@ def test_round_trip_within_half_a_step(
     msg = codec.encode(frame, counter=counter, timestamp=0.5)
     name = codec.message_name(type(frame))
     message = codec.db.get_message_by_name(name)
-    assert msg.dlc == message.length == len(msg.data) <= 8
+    assert msg.dlc == message.length == len(msg.data) <= (12 if message.is_fd else 8)
     decoded = codec.decode(msg)
     assert (decoded.name, decoded.counter, decoded.timestamp) == (name, counter, 0.5)
     assert decoded.crc_ok is (None if counter is None else True)

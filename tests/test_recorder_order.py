@@ -18,6 +18,7 @@ import can
 import pytest
 
 from steer_sil.harness import systems
+from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.nodes.plant_core import plant_outputs
 from steer_sil.harness.nodes.recorder import Recorder
@@ -70,16 +71,21 @@ def _rerecord(tmp_path: Path, arrivals: list[can.Message], plant_ids: set[int],
     return path.read_bytes()
 
 
+def _split(recorded: Path) -> tuple[Codec, set[int], list[can.Message], list[can.Message]]:
+    """The eps codec, the plant's ids, and the log without and with only ``SIL_Control``."""
+    codec = systems.codec_for(systems.get("eps"))
+    plant_ids = {codec.frame_id(n) for n in plant_outputs(systems.get("eps"), codec)} | {
+        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
+    frames = list(can.LogReader(str(recorded)))
+    ctrl = codec.frame_id("SIL_Control")
+    return (codec, plant_ids, [m for m in frames if m.arbitration_id != ctrl],
+            [m for m in frames if m.arbitration_id == ctrl])
+
+
 @pytest.mark.parametrize("how", ["answer-first", "marker-last", "in-order"])
 def test_answers_heard_before_the_plant_segment_are_logged_after_it(
         tmp_path: Path, recorded: Path, how: str) -> None:
-    codec = systems.codec_for(systems.get("eps"))
-    system = systems.get("eps")
-    plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
-        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
-    frames = list(can.LogReader(str(recorded)))
-    control = [m for m in frames if m.arbitration_id == codec.frame_id("SIL_Control")]
-    body = [m for m in frames if m.arbitration_id != codec.frame_id("SIL_Control")]
+    codec, plant_ids, body, control = _split(recorded)
     ticks = _ticks(body, plant_ids, codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Ack"))
     assert len(ticks) > 50
     arrivals: list[can.Message] = []
@@ -102,13 +108,7 @@ def test_frames_shuffled_and_repeated_on_the_way_are_logged_once_at_their_tick(
     # writes the original log, byte for byte
     import random
 
-    codec = systems.codec_for(systems.get("eps"))
-    system = systems.get("eps")
-    plant_ids = {codec.frame_id(n) for n in plant_outputs(system, codec)} | {
-        codec.frame_id("SIL_Tick"), codec.frame_id("SIL_Control")}
-    frames = list(can.LogReader(str(recorded)))
-    control = [m for m in frames if m.arbitration_id == codec.frame_id("SIL_Control")]
-    body = [m for m in frames if m.arbitration_id != codec.frame_id("SIL_Control")]
+    codec, plant_ids, body, control = _split(recorded)
     rng = random.Random(seed)
     keyed = sorted(((i + rng.uniform(0, 5), m) for i, m in enumerate(body)),
                    key=lambda p: p[0])

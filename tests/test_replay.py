@@ -99,7 +99,7 @@ def eps_log(path: Path, seconds: float) -> int:
     GenMsgCycleTime, E2E counter and CRC as the matrix defines them, signals at 0 (or
     their minimum), and one SIL_Control STOP frame at the end. Returns the frame count."""
     db = load_database("eps")
-    events: list[tuple[float, int, bytes]] = []
+    events: list[tuple[float, int, bytes, bool]] = []
     for m in db.messages:
         if not m.cycle_time or m.name == "SIL_Control":
             continue
@@ -114,13 +114,13 @@ def eps_log(path: Path, seconds: float) -> int:
             data = m.encode(values, strict=True)
             if data_id is not None:
                 data = apply_profile2_crc(data, data_id)
-            events.append((k * m.cycle_time / 1000, int(m.frame_id), bytes(data)))
+            events.append((k * m.cycle_time / 1000, int(m.frame_id), bytes(data), m.is_fd))
     stop = db.get_message_by_name("SIL_Control")
     events.append((seconds, int(stop.frame_id),
-                   bytes(stop.encode({"SilCommand": 2, "SilReason": 1}))))
+                   bytes(stop.encode({"SilCommand": 2, "SilReason": 1})), False))
     events.sort(key=lambda e: (e[0], e[1]))
-    write_log(path, [can.Message(timestamp=t, arbitration_id=i, is_extended_id=False, data=d)
-                     for t, i, d in events])
+    write_log(path, [can.Message(timestamp=t, arbitration_id=i, is_extended_id=False, data=d,
+                                 is_fd=fd) for t, i, d, fd in events])
     return len(events)
 
 

@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -16,6 +17,7 @@ import can
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hypothesis.configuration import set_hypothesis_home_dir
 from pace import realtime_pace
 
 from steer_sil.harness.cli.commands.bench import hogs
@@ -45,6 +47,9 @@ torque_tracking_rms_max = 1.0
 """
 
 RESULTS = ("bus.log", "decoded_signals.csv", "plant_truth.csv")
+
+_HYPOTHESIS_HOME = tempfile.TemporaryDirectory(prefix="steer-sil-hypothesis-")
+set_hypothesis_home_dir(_HYPOTHESIS_HOME.name)  # nothing written into the checkout
 
 
 def _scenario(tmp_path: Path, duration: float = 0.4, extra: str = "") -> Path:

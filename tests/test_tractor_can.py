@@ -39,8 +39,8 @@ EXPECTED = {
     "AS_ValveCmd": (0x100, "AS_ECU", {"VLV"}, 5, 10, True),
     "AS_Status": (0x108, "AS_ECU", {"SIL"}, 8, 10, True),
     "AS_Diag": (0x109, "AS_ECU", {"SIL"}, 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 8, 10, False),
-    "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 6, 10, False),
+    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 12, 10, False),
+    "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 12, 10, False),
     "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, None, False),
     "SIL_Request": (0x7F3, "AS_ECU", {"SIL"}, 5, None, False),  # spontaneous
 }
@@ -93,7 +93,7 @@ def test_messages_as_specified(db: Any) -> None:
             cycle,
         ), m.name
         assert set(m.signals[0].receivers) == receivers, m.name
-        assert not m.is_extended_frame and not m.is_fd
+        assert not m.is_extended_frame and m.is_fd == (m.name in ("SIL_Tick", "SIL_Ack"))
         assert m.send_type == ("Spontaneous" if cycle is None else "Cyclic"), m.name
         assert m.comment
 
@@ -225,11 +225,12 @@ def test_value_tables(db: Any) -> None:
 def test_bus_load_within_limit(db: Any) -> None:
     report = bus_load(db)
     assert report.bitrate == 250_000
-    assert len(report.frames) == 8
+    assert len(report.frames) == 6
     assert report.sporadic == ("SIL_Control", "SIL_Request")  # spontaneous: not in the total
-    # 10 ms: 95 + 115 + 105 + 135 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
-    assert report.total == pytest.approx((835 / 10e-3 + 95 / 100e-3) / 250_000)
-    assert report.total == pytest.approx(0.3378)
+    assert [f.name for f in report.lockstep] == ["SIL_Tick", "SIL_Ack"]  # lockstep only
+    # 10 ms: 95 + 105 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
+    assert report.total == pytest.approx((585 / 10e-3 + 95 / 100e-3) / 250_000)
+    assert report.total == pytest.approx(0.2378)
     assert report.total <= 0.70
 
 
@@ -239,7 +240,7 @@ def test_busload_cli_prints_the_total(capsys: pytest.CaptureFixture[str]) -> Non
     args = parser.parse_args(["busload", "tractor"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "total 33.78 % of 250000 bit/s" in out
+    assert "total 23.78 % of 250000 bit/s" in out
     assert "AS_ValveCmd" in out and "SIL_Tick" in out
 
 

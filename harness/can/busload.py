@@ -232,9 +232,9 @@ def bus_load(db: Any, bitrate: int | None = None) -> BusLoadReport:
         bitrate = int(float(attrs[BAUDRATE_ATTRIBUTE].value))
     if bitrate <= 0:
         raise BusLoadError(f"expected a bitrate > 0 bit/s, got {bitrate}")
-    frames = []
+    frames: list[FrameLoad] = []
     sporadic = []
-    lockstep = []
+    lockstep: list[FrameLoad] = []
     for message in db.messages:
         if (message.length > 8 and not message.is_fd) or message.length not in FD_LENGTHS:
             raise BusLoadError(
