@@ -135,8 +135,9 @@ class SocketCanTransport:
     def open(self, spec: BusSpec, *, receive_own_messages: bool, rcvbuf_bytes: int,
              batch: bool) -> can.BusABC:
         """python-can's socketcan bus with an enlarged receive buffer."""
+        # fd: the lockstep markers are CAN FD frames (a vcan interface carries them)
         bus = can.Bus(interface="socketcan", channel=spec.channel,
-                      receive_own_messages=receive_own_messages)
+                      receive_own_messages=receive_own_messages, fd=True)
         # A raw CAN socket drops frames just like UDP once its (default ~200 KiB,
         # ~280 frames) receive queue is full; measured on vcan0 with a 1000-frame burst.
         sock = getattr(bus, "socket", None)
