@@ -42,3 +42,17 @@ def test_an_unknown_format_is_a_usage_error(capsys: pytest.CaptureFixture[str]) 
         main(["run", "eps-standstill-sine", "--log-format", "mf5"])
     assert e.value.code == 2
     assert "invalid choice: 'mf5'" in capsys.readouterr().err
+
+
+def test_csv_and_trc_hold_every_frame_but_the_lockstep_markers(tmp_path: Path) -> None:
+    # neither format can store a CAN FD frame: the 12-byte SIL_Tick / SIL_Ack are left
+    # out (never written as classic frames that would read back wrong), the rest is there
+    scen = load_scenario("eps-standstill-sine").with_values({"duration_s": 0.05})
+    out = run_scenario(scen, bus="virtual", out_dir=tmp_path / "r", report=False,
+                       log_formats=("csv", "trc"))
+    frames = list(can.LogReader(str(out.run_dir / "bus.log")))
+    classic = [(m.arbitration_id, m.is_extended_id, bytes(m.data)) for m in frames
+               if not m.is_fd]
+    assert len(classic) < len(frames)  # the markers are FD frames
+    assert _frames(out.run_dir / "bus.csv") == classic
+    assert len(list(can.LogReader(str(out.run_dir / "bus.trc")))) == len(classic)

@@ -60,6 +60,7 @@ import can
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import TICK_ANSWER, SilAck, SilTick
+from steer_sil.harness.logs.copy import UNREPRESENTABLE
 from steer_sil.harness.nodes.lockstep import Pool
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.transport import BusSpec, log_channel
@@ -181,6 +182,7 @@ class Recorder:
         self.pace = pace
         self.also = tuple(also)
         self._extra: list[Any] = []
+        self._extra_fd: list[bool] = []  # per extra log: can it hold CAN FD frames
         self._first_plant_ts: float | None = None
         self._killed = False
         self._tick = codec.frame_id("SIL_Tick")
@@ -206,8 +208,9 @@ class Recorder:
             msg.timestamp = t
         msg.channel = self.channel
         self._writer.on_message_received(msg)
-        for w in self._extra:
-            w.on_message_received(msg)
+        for w, fd_ok in zip(self._extra, self._extra_fd, strict=True):
+            if fd_ok or not msg.is_fd:  # the format cannot hold it (.trc, .csv): left out
+                w.on_message_received(msg)
         r = self.result
         r.frames += 1
         if r.first_timestamp is None:
@@ -384,6 +387,7 @@ class Recorder:
         """Record until the run ends; returns the counts."""
         self._writer = can.Logger(str(self.path))
         self._extra = [can.Logger(str(p)) for p in self.also]
+        self._extra_fd = ["fd" not in UNREPRESENTABLE.get(p.suffix.lower(), ()) for p in self.also]
         canonical = self.mode is Mode.LOCKSTEP and self.plant_ids is not None
         self.result.canonical = canonical
         if self.mode is Mode.LOCKSTEP and not canonical:
