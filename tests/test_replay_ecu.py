@@ -483,3 +483,32 @@ def test_discrete_signals_are_exact_by_default() -> None:
     assert tol["ECU_MotorCmd.Counter"] == tol["ECU_Status.EcuState"] == 0.0
     assert tol["ECU_Status.DTC"] == tol["ECU_MotorCmd.InverterEnable"] == 0.0
     assert math.isclose(tol["ECU_MotorCmd.FieldAngle"], 2 * math.pi / 4096)
+
+
+def test_a_run_folder_of_lockstep_protocol_1_replays_bit_exact(runs: dict[str, Path],
+                                                               tmp_path: Path) -> None:
+    # a run recorded before the digest (8-byte SIL_Tick, 6-byte SIL_Ack, classic CAN):
+    # the replay reads its segments by their counts, as that version was
+    import shutil
+
+    old = tmp_path / "v1"
+    shutil.copytree(runs["eps"], old, ignore=shutil.ignore_patterns("replay-*"))
+    frames = []
+    for m in can.LogReader(str(runs["eps"] / "bus.log")):
+        d = bytes(m.data)
+        if m.arbitration_id == 0x7F0:  # TickIndex, TickFlags, FrameCount, TickGap
+            m = can.Message(timestamp=m.timestamp, arbitration_id=0x7F0,
+                            data=d[0:4] + bytes([d[4] & 0x0F]) + d[5:8], is_extended_id=False,
+                            channel=m.channel)
+        elif m.arbitration_id == 0x7F1:  # AckTickIndex, AckFrameCount, AckFlags
+            m = can.Message(timestamp=m.timestamp, arbitration_id=0x7F1,
+                            data=d[0:4] + bytes([d[4], 0]), is_extended_id=False,
+                            channel=m.channel)
+        frames.append(m)
+    assert sum(m.arbitration_id == 0x7F0 and len(m.data) == 8 for m in frames) > 100
+    with can.Logger(str(old / "bus.log")) as w:
+        for m in frames:
+            w.on_message_received(m)
+    r = replay_ecu(old)
+    assert r.recording.mode is Mode.LOCKSTEP
+    assert r.comparison.bit_exact and r.status == 0
