@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from importlib import metadata
+from pathlib import Path
+
+import pytest
 
 import steer_sil
 
@@ -50,3 +56,24 @@ def test_only_top_level_import_name_is_steer_sil() -> None:
 
 def test_version_matches_the_distribution() -> None:
     assert steer_sil.__version__ == _installed().version
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("name", ["plant", "ecu", "harness", "dbc"])
+def test_a_bare_folder_import_from_the_checkout_fails_with_one_line(name: str) -> None:
+    # as a user types it at the repository root: the root is on sys.path (no safe path)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONSAFEPATH", "PYTHONPATH")}
+    got = subprocess.run([sys.executable, "-c", f"import {name}"], cwd=REPO, env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert got.returncode != 0
+    assert got.stderr.strip().splitlines()[-1] == (
+        f"ImportError: import steer_sil.{name}, not {name}: this folder is part of steer_sil")
+
+
+def test_the_package_folders_are_the_checkouts_folders() -> None:
+    # a checkout's src/steer_sil links the top-level folders: one copy of every module
+    for name in ("plant", "ecu", "harness", "dbc"):
+        link = REPO / "src" / "steer_sil" / name
+        assert link.is_symlink() and link.resolve() == REPO / name
