@@ -31,11 +31,85 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, Protocol
 
+from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
 from steer_sil.plant.integrate import radau_tick
 from steer_sil.plant.kernel import KernelFunctions
 
-__all__ = ["DriveCommand", "InverterDrivePlant"]
+__all__ = ["DriveCommand", "InverterDrivePlant", "drive_rhs"]
+
+
+def drive_rhs(
+    psi: tuple[float, float, float, float],
+    zq: float,
+    zd: float,
+    ids_ref: float,
+    iqs_ref: float,
+    omega: float,
+    omega_r: float,
+    enabled: bool,
+    m: im.MachineParams,
+    gains: inv.PiGains,
+    u_max: float,
+) -> tuple[tuple[float, float, float, float], float, float, float,
+           tuple[float, float, float, float], float, float, bool]:
+    """Machine (eqs 13–16) behind the current regulators (:func:`steer_sil.plant.inverter.voltage`).
+
+    The readable form of :data:`steer_sil.plant.inverter.DRIVE_BODY`, which the plants'
+    readable right-hand sides share.
+
+    Parameters
+    ----------
+    psi : tuple of float
+        Flux linkages ``(Ψ_qs, Ψ_ds, Ψ_qr, Ψ_dr)`` in the field frame (Wb).
+    zq, zd : float
+        The regulators' integrator states (V).
+    ids_ref, iqs_ref : float
+        Held current references i*_ds, i*_qs (A).
+    omega : float
+        Held frame speed ω*_e, electrical (rad/s).
+    omega_r : float
+        Rotor speed, electrical (rad/s).
+    enabled : bool
+        Bridge on; off, the stator is open: i_s = 0, the rotor flux decays through
+        r'_r, Ψ_s = (L_m/L_r) Ψ_r, the integrators bleed off, no torque.
+    m : MachineParams
+        The machine.
+    gains : PiGains
+        The current regulators' gains.
+    u_max : float
+        Voltage limit |u_s| (V).
+
+    Returns
+    -------
+    tuple
+        ``(dΨ, dz_q, dz_d, m_E, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited)``.
+    """
+    psi_qs, psi_ds, psi_qr, psi_dr = psi
+    if enabled:
+        i_qs, i_ds, i_qr, i_dr = im.currents(psi_qs, psi_ds, psi_qr, psi_dr, m)
+        u_q, u_d, dzq, dzd, limited = inv.voltage(
+            iqs_ref - i_qs, ids_ref - i_ds, zq, zd, i_qs, i_ds, omega, gains, u_max
+        )
+        d_psi = im.derivative(psi, u_q, u_d, omega, omega_r, m)
+        m_e = im.torque(psi_qr, psi_dr, i_qr, i_dr, m.pole_pairs)
+    else:
+        # open stator (switches off, diodes blocking once the current is zero)
+        inv_lr = 1.0 / m.L_r_H
+        i_qs = i_ds = 0.0
+        i_qr = psi_qr * inv_lr
+        i_dr = psi_dr * inv_lr
+        slip = omega - omega_r
+        dqr = -slip * psi_dr - m.R_r_ohm * i_qr
+        ddr = slip * psi_qr - m.R_r_ohm * i_dr
+        k = m.L_m_H * inv_lr
+        d_psi = (k * dqr, k * ddr, dqr, ddr)
+        u_q = u_d = 0.0
+        dzq = -zq * 1e3
+        dzd = -zd * 1e3
+        limited = False
+        m_e = 0.0
+    return d_psi, dzq, dzd, m_e, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited
 
 
 class DriveCommand(Protocol):

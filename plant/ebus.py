@@ -136,7 +136,7 @@ from typing import NamedTuple
 
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
-from steer_sil.plant.drive import InverterDrivePlant
+from steer_sil.plant.drive import InverterDrivePlant, drive_rhs
 from steer_sil.plant.eps import EpsSensors
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 from steer_sil.plant.steering_axle import (
@@ -146,6 +146,7 @@ from steer_sil.plant.steering_axle import (
     resistance_moment,
     twist_rate_banded,
 )
+from steer_sil.plant.tyre import twist_kernel
 
 __all__ = [
     "E19101",
@@ -517,29 +518,10 @@ def _eval(
     M_w = ax.n_resisting_wheels * resistance_moment(z, ax.c_omega_Nm_rad, c.M_max, c.zA, c.zB)
     T_O = (M_w + lock_torque(theta, theta_rate, ax)) / ik
     omega_r = m.pole_pairs * x[IDX.w4]
-    if enabled:
-        i_qs, i_ds, i_qr, i_dr = im.currents(psi_qs, psi_ds, psi_qr, psi_dr, m)
-        u_q, u_d, dzq, dzd, limited = inv.voltage(
-            iqs_ref - i_qs, ids_ref - i_ds, zq, zd, i_qs, i_ds, omega, c.gains, c.u_max
-        )
-        d_psi = im.derivative((psi_qs, psi_ds, psi_qr, psi_dr), u_q, u_d, omega, omega_r, m)
-        m_e = im.torque(psi_qr, psi_dr, i_qr, i_dr, m.pole_pairs)
-    else:
-        # open stator, as steer_sil.plant.eps: i_s = 0, the rotor flux decays through r'_r
-        inv_lr = 1.0 / m.L_r_H
-        i_qs = i_ds = 0.0
-        i_qr = psi_qr * inv_lr
-        i_dr = psi_dr * inv_lr
-        slip = omega - omega_r
-        dqr = -slip * psi_dr - m.R_r_ohm * i_qr
-        ddr = slip * psi_qr - m.R_r_ohm * i_dr
-        k = m.L_m_H * inv_lr
-        d_psi = (k * dqr, k * ddr, dqr, ddr)
-        u_q = u_d = 0.0
-        dzq = -zq * 1e3
-        dzd = -zd * 1e3
-        limited = False
-        m_e = 0.0
+    d_psi, dzq, dzd, m_e, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited = drive_rhs(
+        (psi_qs, psi_ds, psi_qr, psi_dr), zq, zd, ids_ref, iqs_ref, omega, omega_r, enabled,
+        m, c.gains, c.u_max,
+    )
     dmech = mechanics_rhs(x[:8], T_k, T_O, m_e, d, m.J_kgm2)
     hand = d.c1_Nm_rad * (x[0] - x[2]) + d.beta1_Nms * (x[1] - x[3])
     dx = [*dmech, dz, *d_psi, dzq, dzd]
@@ -550,21 +532,7 @@ def _eval(
 _BODY = """
 # tyre twist and turning resistance (eq. 6 on the twist)
 th_rate = w3 * inv_ik
-az = z if z >= 0.0 else -z
-dz = th_rate
-if z * th_rate > 0.0:
-    s_slide = (az - zB) * inv_band + 1.0
-    if s_slide >= 1.0:
-        dz = 0.0
-    elif s_slide > 0.0:
-        dz = th_rate * (1.0 - s_slide)
-if az <= zA:
-    mt = cw * az
-elif az <= zB:
-    r_ab = (zB - az) * inv_dAB
-    mt = M - (M - cw * az) * r_ab * r_ab
-else:
-    mt = M
+{twist}
 M_w = nw * copysign(mt, z)
 th = p3 * inv_ik
 over = (th if th >= 0.0 else -th) - th_lock
@@ -580,7 +548,8 @@ t2 = c2 * (p2 - p3) + b2 * (w2 - w3)
 t3 = c3 * (p4 - ir * p2) + b3 * (w4 - ir * w2)
 """
 """Kernel statements of :func:`_eval` (:mod:`steer_sil.plant.kernel`); ``{drive}`` is
-:data:`steer_sil.plant.inverter.DRIVE_BODY`."""
+:data:`steer_sil.plant.inverter.DRIVE_BODY`, ``{twist}``
+:func:`steer_sil.plant.tyre.twist_kernel`."""
 
 _STATES = ("p1", "w1", "p2", "w2", "p3", "w3", "p4", "w4", "z",
            "psi_qs", "psi_ds", "psi_qr", "psi_dr", "zq", "zd")
@@ -605,8 +574,8 @@ def _kernel(c: _Const, driver: Callable[[float], float]) -> Kernel:
         "ir": d.i_r, "inv_ik": 1.0 / d.i_k,
         "iJ1": 1.0 / d.J1_kgm2, "iJ2": 1.0 / d.J2_kgm2, "iJ3": 1.0 / d.J3_kgm2,
         "iJ4": 1.0 / m.J_kgm2, "nw": float(ax.n_resisting_wheels),
-        "cw": ax.c_omega_Nm_rad, "M": c.M_max, "zA": c.zA, "zB": c.zB,
-        "inv_band": c.inv_band, "inv_dAB": 1.0 / (c.zB - c.zA),
+        "cz": ax.c_omega_Nm_rad, "Mmax": c.M_max, "zA": c.zA, "zB": c.zB,
+        "inv_band": c.inv_band, "inv_dzAB": 1.0 / (c.zB - c.zA),
         "th_lock": math.radians(ax.lock_deg), "k_lock": ax.k_lock_Nm_rad,
         "d_lock": ax.d_lock_Nms, "pp": float(m.pole_pairs),  # float: float × float is fast
     })
@@ -615,7 +584,8 @@ def _kernel(c: _Const, driver: Callable[[float], float]) -> Kernel:
         states=_STATES,
         derivatives=_DERIVATIVES,
         inputs=("ids_ref", "iqs_ref", "omega", "enabled"),
-        body=_BODY.replace("{drive}", drive.body.strip("\n")),
+        body=_BODY.replace("{drive}", drive.body.strip("\n")).replace(
+            "{twist}", twist_kernel("th_rate")),
         consts=consts,
         prelude=drive.prelude,
         sampled="T_k = driver(t)",

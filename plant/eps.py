@@ -49,7 +49,7 @@ from steer_sil.plant import inverter as inv
 from steer_sil.plant import rack as rk
 from steer_sil.plant import tyre as ty
 from steer_sil.plant.car import MovingCar
-from steer_sil.plant.drive import InverterDrivePlant
+from steer_sil.plant.drive import InverterDrivePlant, drive_rhs
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
@@ -277,30 +277,10 @@ def _eval(
     # machine + inverter
     omega_rm = c.k_rotor * vr
     omega_r = m.pole_pairs * omega_rm
-    if enabled:
-        i_qs, i_ds, i_qr, i_dr = im.currents(psi_qs, psi_ds, psi_qr, psi_dr, m)
-        u_q, u_d, dzq, dzd, limited = inv.voltage(
-            iqs_ref - i_qs, ids_ref - i_ds, zq, zd, i_qs, i_ds, omega, c.gains, c.u_max
-        )
-        d_psi = im.derivative((psi_qs, psi_ds, psi_qr, psi_dr), u_q, u_d, omega, omega_r, m)
-        m_e = im.torque(psi_qr, psi_dr, i_qr, i_dr, m.pole_pairs)
-    else:
-        # open stator (switches off, diodes blocking once the current is zero):
-        # i_s = 0, the rotor flux decays through r'_r, Ψ_s = (L_m/L_r) Ψ_r
-        inv_lr = 1.0 / m.L_r_H
-        i_qs = i_ds = 0.0
-        i_qr = psi_qr * inv_lr
-        i_dr = psi_dr * inv_lr
-        slip = omega - omega_r
-        dqr = -slip * psi_dr - m.R_r_ohm * i_qr
-        ddr = slip * psi_qr - m.R_r_ohm * i_dr
-        k = m.L_m_H * inv_lr
-        d_psi = (k * dqr, k * ddr, dqr, ddr)
-        u_q = u_d = 0.0
-        dzq = -zq * 1e3  # integrators bleed off while the bridge is off
-        dzd = -zd * 1e3
-        limited = False
-        m_e = 0.0
+    d_psi, dzq, dzd, m_e, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited = drive_rhs(
+        (psi_qs, psi_ds, psi_qr, psi_dr), zq, zd, ids_ref, iqs_ref, omega, omega_r, enabled,
+        m, c.gains, c.u_max,
+    )
 
     f_servo, f_fric, f_stop = rk.rack_forces(xr, vr, m_e, omega_rm, rp)
     dx = [
@@ -329,21 +309,7 @@ elif m_drv < -mlim:
 m_h = k_tb * (th_sw - xr * inv_r1) + d_tb * (w_sw - vr * inv_r1)
 # tyre twist (steer_sil.plant.tyre.twist_rate / bore_torque)
 d_rate = vr * inv_arm
-az = z if z >= 0.0 else -z  # abs(z) without a call (the same value downstream, ±0 too)
-dz = d_rate
-if z * d_rate > 0.0:
-    s_slide = (az - zB) * inv_band + 1.0
-    if s_slide >= 1.0:
-        dz = 0.0
-    elif s_slide > 0.0:
-        dz = d_rate * (1.0 - s_slide)
-if az <= zA:
-    mt = cz * az
-elif az <= zB:
-    r_ab = (zB - az) * inv_dzAB
-    mt = Mmax - (Mmax - cz * az) * r_ab * r_ab
-else:
-    mt = Mmax
+{twist}
 f_load = w_load * (copysign(mt, z) + dtyre * dz) + f_roll
 omega_rm = k_rotor * vr
 omega_r = pp * omega_rm
@@ -355,7 +321,8 @@ over = (xr if xr >= 0.0 else -xr) - x_stop
 f_stop = copysign(k_stop * over, xr) + d_stop * vr if over > 0.0 else 0.0
 """
 """Kernel statements of :func:`_eval` (:mod:`steer_sil.plant.kernel`); ``{drive}`` is
-:data:`steer_sil.plant.inverter.DRIVE_BODY`."""
+:data:`steer_sil.plant.inverter.DRIVE_BODY`, ``{twist}``
+:func:`steer_sil.plant.tyre.twist_kernel`."""
 
 _PRELUDE = """
 w_load = w_bore * load_k
@@ -399,7 +366,8 @@ def _kernel(c: _Const, ref: drv.AngleReference) -> Kernel:
         states=_STATES,
         derivatives=_DERIVATIVES,
         inputs=("ids_ref", "iqs_ref", "omega", "enabled", "w_bore", "f_road"),
-        body=_BODY.replace("{drive}", drive.body.strip("\n")),
+        body=_BODY.replace("{drive}", drive.body.strip("\n")).replace(
+            "{twist}", ty.twist_kernel("d_rate")),
         consts=consts,
         prelude=_PRELUDE + drive.prelude,
         sampled="th_ref, w_ref = ref(t)",

@@ -77,6 +77,7 @@ __all__ = [
     "lateral_force",
     "pneumatic_trail",
     "slip_angle_rate",
+    "twist_kernel",
     "twist_rate",
 ]
 
@@ -189,6 +190,40 @@ def twist_rate(z: float, steer_rate: float, p: BoreTorqueParams) -> float:
         if s > 0.0:
             return steer_rate * (1.0 - s)
     return steer_rate
+
+
+_TWIST_BODY = """
+az = z if z >= 0.0 else -z  # abs(z) without a call (the same value downstream, ±0 too)
+dz = {rate}
+if z * {rate} > 0.0:
+    s_slide = (az - zB) * inv_band + 1.0
+    if s_slide >= 1.0:
+        dz = 0.0
+    elif s_slide > 0.0:
+        dz = {rate} * (1.0 - s_slide)
+if az <= zA:
+    mt = cz * az
+elif az <= zB:
+    r_ab = (zB - az) * inv_dzAB
+    mt = Mmax - (Mmax - cz * az) * r_ab * r_ab
+else:
+    mt = Mmax
+"""
+
+
+def twist_kernel(rate: str) -> str:
+    """Kernel statements (:mod:`steer_sil.plant.kernel`) of the twist and its torque.
+
+    :func:`twist_rate` and :func:`bore_torque`'s elasto-plastic part for the twist
+    ``z`` driven by the steer rate named ``rate``: they set ``dz`` (its rate), ``az``
+    (``|z|``) and ``mt`` (the torque magnitude, to be signed as ``z``), with the
+    constants ``zA`` and ``zB`` (linear and breakaway twist), ``inv_band`` (1 / slide
+    band), ``inv_dzAB`` (1 / (zB − zA)), ``cz`` (stiffness) and ``Mmax`` (the maximum).
+
+    >>> "dz = w * (1.0 - s_slide)" in twist_kernel("w")
+    True
+    """
+    return _TWIST_BODY.replace("{rate}", rate).strip("\n")
 
 
 # --------------------------------------------------------------------------
