@@ -78,8 +78,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
-from steer_sil.ecu.controller import InputStats
-from steer_sil.ecu.diagnostics import INVALID_FRAME_REASONS, InputMonitor
+from steer_sil.ecu.controller import InputStats, RunCounts
+from steer_sil.ecu.diagnostics import InputMonitor
 from steer_sil.ecu.e2e import COUNTER_MODULUS, E2EMonitor, E2EStatus
 from steer_sil.ecu.safety import DutyLimiter
 from steer_sil.ecu.valve_control import ValveController, ValveOutput
@@ -159,14 +159,9 @@ class AutosteerOutput:
 
 
 @dataclass(frozen=True, slots=True)
-class AutosteerStats:
+class AutosteerStats(RunCounts):
     """Counts of one run (for ``summary.json``)."""
 
-    cycles: int
-    inputs: tuple[InputStats, ...]
-    dtc: int
-    dtc_ever: int
-    dtc_ever_names: tuple[str, ...]
     safe_state_entries: int
     stuck_faults: int
     safety: dict[str, int] | None = None
@@ -175,11 +170,7 @@ class AutosteerStats:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return {
-            "cycles": self.cycles,
-            "inputs": {s.name: s.counts() for s in self.inputs},
-            "dtc": self.dtc,
-            "dtc_ever": self.dtc_ever,
-            "dtc_ever_names": list(self.dtc_ever_names),
+            **self.common_dict(),
             "safe_state_entries": self.safe_state_entries,
             "stuck_faults": self.stuck_faults,
             "safety": dict(self.safety or {}),
@@ -377,17 +368,9 @@ class AutosteerController:
             raise ValueError(
                 f'expected a supervised input ({", ".join(INPUT_NAMES)}), got "{input_name}"'
             )
-        if reason not in INVALID_FRAME_REASONS:
-            raise ValueError(
-                f'expected an invalid-frame reason ({", ".join(INVALID_FRAME_REASONS)}), '
-                f'got "{reason}"'
-            )
-        if reason == "length":
-            mon.on_invalid_length(t)
-        else:
-            if mon is self._was:
-                mon.range_bit = self._bit_high
-            mon.on_out_of_range(t)
+        if reason == "range" and mon is self._was:
+            mon.range_bit = self._bit_high
+        mon.on_invalid_frame(t, reason)
 
     # -- state ----------------------------------------------------------------
 

@@ -22,6 +22,8 @@ from steer_sil.ecu.calibration_file import (
     CalibrationError,
     check_keys,
     check_pair,
+    check_positive,
+    check_supervision_counts,
     load_file,
     read_sections,
     read_table,
@@ -147,17 +149,7 @@ class AutosteerDiagnosticParams:
         return sm_config_of(self)
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (
-            ("timeout_cycles", 1, 100),
-            ("max_delta_counter", 1, 14),
-            ("recovery_frames", 1, 10000),
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-                raise ValueError(
-                    f"AutosteerDiagnosticParams.{name} must be an integer within "
-                    f"[{lo}, {hi}], got {value!r}"
-                )
+        check_supervision_counts("AutosteerDiagnosticParams", self)
         for name in (
             "was_cycle_s",
             "set_point_cycle_s",
@@ -166,11 +158,7 @@ class AutosteerDiagnosticParams:
             "stuck_noise_deg",
             "stuck_command_V",
         ):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(
-                    f"AutosteerDiagnosticParams.{name} must be finite and > 0, got {value:g}"
-                )
+            check_positive("AutosteerDiagnosticParams", name, getattr(self, name))
         check_pair("AutosteerDiagnosticParams", "ground_speed_range_kph",
                     self.ground_speed_range_kph, "km/h")  # fmt: skip
         check_pair("AutosteerDiagnosticParams", "target_angle_range_deg",

@@ -25,6 +25,7 @@ from steer_sil.ecu.calibration_file import (
     check_pair,
     check_positive,
     check_range,
+    check_supervision_counts,
     check_table,
     load_file,
     read_sections,
@@ -233,16 +234,7 @@ class DiagnosticParams:
     e2e_max_error_invalid: int = 0
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (
-            ("timeout_cycles", 1, 100),
-            ("max_delta_counter", 1, 14),
-            ("recovery_frames", 1, 10000),
-        ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-                raise ValueError(
-                    f"DiagnosticParams.{name} must be an integer within [{lo}, {hi}], got {value!r}"
-                )
+        check_supervision_counts("DiagnosticParams", self)
         try:
             self.sm_config()
         except ValueError as e:

@@ -54,6 +54,24 @@ def check_positive(cls: str, name: str, value: float) -> None:
         raise ValueError(f"{cls}.{name} must be finite and > 0, got {value:g}")
 
 
+SUPERVISION_COUNTS: tuple[tuple[str, int, int], ...] = (
+    ("timeout_cycles", 1, 100),
+    ("max_delta_counter", 1, 14),
+    ("recovery_frames", 1, 10000),
+)
+"""The integer counts of every input supervision (name, lowest, highest)."""
+
+
+def check_supervision_counts(cls: str, params: object) -> None:
+    """The :data:`SUPERVISION_COUNTS` of a diagnostic parameter set are integers in range."""
+    for name, lo, hi in SUPERVISION_COUNTS:
+        value = getattr(params, name)
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            raise ValueError(
+                f"{cls}.{name} must be an integer within [{lo}, {hi}], got {value!r}"
+            )
+
+
 def check_range(cls: str, name: str, value: float, lo: float, hi: float, unit: str) -> None:
     if not (math.isfinite(value) and lo <= value <= hi):
         u = f" {unit}" if unit else ""
@@ -126,19 +144,22 @@ def _convert(value: object, tp: Any) -> Any:
     raise TypeError  # pragma: no cover
 
 
+_TYPE_NAMES: tuple[tuple[type, str], ...] = (
+    (bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a string"),
+    (list, "an array"), (dict, "a table"),
+)
+"""What an error text calls a TOML value of each type (bool before int: a bool is an int)."""
+
+
 def type_name(value: object) -> str:
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
+    """The TOML type of ``value`` in words.
+
+    >>> type_name(True), type_name(3), type_name([1.0])
+    ('a boolean', 'an integer', 'an array')
+    """
+    for tp, name in _TYPE_NAMES:
+        if isinstance(value, tp):
+            return name
     return type(value).__name__
 
 

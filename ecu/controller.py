@@ -80,7 +80,7 @@ from steer_sil.ecu.compensation import TorqueLead
 from steer_sil.ecu.diagnostics import ROTOR_BITS, Diagnostics, Dtc, InputMonitor, dtc_names
 from steer_sil.ecu.safety import RotorPlausibility, TorqueLimiter
 
-__all__ = ["ControllerStats", "EcuOutput", "EcuState", "EpsController", "InputStats"]
+__all__ = ["ControllerStats", "EcuOutput", "EcuState", "EpsController", "InputStats", "RunCounts"]
 
 _HARD_BITS = ROTOR_BITS | int(Dtc.INVERTER_FAULT)
 
@@ -192,14 +192,30 @@ class InputStats:
 
 
 @dataclass(frozen=True, slots=True)
-class ControllerStats:
-    """Counts of one controller run (for ``summary.json``)."""
+class RunCounts:
+    """What every controller counts in a run: cycles, its inputs' counts, its DTCs."""
 
     cycles: int
     inputs: tuple[InputStats, ...]
     dtc: int
     dtc_ever: int
     dtc_ever_names: tuple[str, ...]
+
+    def common_dict(self) -> dict[str, Any]:
+        """The shared counts, JSON-ready, in ``summary.json``'s order."""
+        return {
+            "cycles": self.cycles,
+            "inputs": {s.name: s.counts() for s in self.inputs},
+            "dtc": self.dtc,
+            "dtc_ever": self.dtc_ever,
+            "dtc_ever_names": list(self.dtc_ever_names),
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerStats(RunCounts):
+    """Counts of one controller run (for ``summary.json``)."""
+
     fault_entries: int
     """How often RAMP_DOWN or FAULT was entered from a fault-free state."""
     safety: dict[str, int] | None = None
@@ -208,11 +224,7 @@ class ControllerStats:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return {
-            "cycles": self.cycles,
-            "inputs": {s.name: s.counts() for s in self.inputs},
-            "dtc": self.dtc,
-            "dtc_ever": self.dtc_ever,
-            "dtc_ever_names": list(self.dtc_ever_names),
+            **self.common_dict(),
             "fault_entries": self.fault_entries,
             "safety": dict(self.safety or {}),
         }

@@ -356,6 +356,26 @@ class InputMonitor:
         self.last_status = status
         self._check(status)
 
+    def on_invalid_frame(self, t: float, reason: str) -> None:
+        """A frame of this input at ``t`` (s) that no decoder read, for ``reason``.
+
+        ``"length"``: :meth:`on_invalid_length`; ``"range"``: :meth:`on_out_of_range`.
+
+        Raises
+        ------
+        ValueError
+            ``reason`` not one of :data:`INVALID_FRAME_REASONS`.
+        """
+        if reason not in INVALID_FRAME_REASONS:
+            raise ValueError(
+                f'expected an invalid-frame reason ({", ".join(INVALID_FRAME_REASONS)}), '
+                f'got "{reason}"'
+            )
+        if reason == "length":
+            self.on_invalid_length(t)
+        else:
+            self.on_out_of_range(t)
+
     def on_out_of_range(self, t: float) -> None:
         """A frame arrived at ``t`` (s) but a raw value lay outside the DBC's range.
 
@@ -528,15 +548,7 @@ class Diagnostics:
             Unknown input name or reason.
         """
         mon = self.monitor(input_name)
-        if reason not in INVALID_FRAME_REASONS:
-            raise ValueError(
-                f'expected an invalid-frame reason ({", ".join(INVALID_FRAME_REASONS)}), '
-                f'got "{reason}"'
-            )
-        if reason == "length":
-            mon.on_invalid_length(t)
-        else:
-            mon.on_out_of_range(t)
+        mon.on_invalid_frame(t, reason)
         pl = self.plausibility
         if pl is not None:
             if mon is self.rotor:
