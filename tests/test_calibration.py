@@ -304,3 +304,11 @@ def test_override_threshold_within_the_hand_torque_range(tmp_path: Path, eps_tex
         f"{p}: [diagnostics] DiagnosticParams: SmConfig.window_size_valid must be within "
         "[1, 10000], got 0"
     )
+
+
+def test_calibration_file_doctests() -> None:
+    import doctest
+
+    import steer_sil.ecu.calibration_file
+
+    assert doctest.testmod(steer_sil.ecu.calibration_file).failed == 0

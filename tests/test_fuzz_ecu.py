@@ -53,7 +53,6 @@ SIL_IDS = range(0x7F0, 0x7F4)
 """The harness's lockstep frames: not fuzzed (the protocol itself is not under test)."""
 
 
-
 @dataclass
 class Source:
     """One plant input of the ECU: its period (ticks) and how to make a plausible frame."""

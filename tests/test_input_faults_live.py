@@ -89,7 +89,6 @@ CASES = [(system, name, fault) for system, spec in SYSTEMS.items()
          for name in spec["signals"] for fault in FAULTS]
 
 
-
 @pytest.fixture(scope="module")
 def drives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One recorded drive per system (lockstep, simulated time stamps from 0)."""

@@ -34,7 +34,6 @@ def frame(t: float, fid: int, data: bytes = b"\x01\x02", **kw: Any) -> can.Messa
                        **kw)
 
 
-
 # ----------------------------------------------------------------------------- reading
 
 

@@ -124,7 +124,6 @@ def eps_log(path: Path, seconds: float) -> int:
     return len(events)
 
 
-
 # ----------------------------------------------------------------------------- kinds
 
 

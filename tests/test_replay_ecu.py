@@ -28,7 +28,6 @@ EPS_S = 1.0  # the hand starts at 0.5 s (fade-in 0.5 s): the inputs decide the o
 TRACTOR_S = 1.0
 
 
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("replay-ecu")
@@ -119,7 +118,6 @@ def test_whatif_calibration_names_the_exact_first_divergence(
     assert verdict["first_divergence"]["name"] == r1.comparison.first.name
     assert verdict["plot"] == "divergence.png"
     assert r1.comparison.first.name in verdict["diverging_signals"]
-
 
 
 def test_a_mutated_output_is_the_first_divergence(runs: dict[str, Path]) -> None:

@@ -30,7 +30,6 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     }
 
 
-
 @pytest.mark.parametrize("system", ["eps", "tractor", "ebus"])
 def test_lockstep_plant_replay_is_bit_exact(runs: dict[str, Path], system: str) -> None:
     run = runs[system]

@@ -119,7 +119,6 @@ print("sent", k, flush=True)
 """
 
 
-
 def _host_pace(bus: str) -> tuple[float, str]:
     """The largest pace of :data:`HOST_LADDER` this host keeps now, and the figures."""
     found: list[str] = []

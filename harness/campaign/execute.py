@@ -5,26 +5,19 @@ from __future__ import annotations
 import contextlib
 import copy
 import json
+import multiprocessing
 import os
 import signal
 import socket
-import sys
 import threading
 import time
 import traceback
 import uuid
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - Python 3.10
-    pass  # type: ignore[import-not-found, unused-ignore]
-
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from steer_sil.harness.campaign.spec import CampaignError, _plain
 from steer_sil.harness.nodes.node import Mode

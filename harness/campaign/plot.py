@@ -3,19 +3,11 @@
 from __future__ import annotations
 
 import json
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - Python 3.10
-    pass  # type: ignore[import-not-found, unused-ignore]
-
-
 
 from steer_sil.harness.campaign.execute import VariantResult
 from steer_sil.harness.campaign.faults import _rate

@@ -54,12 +54,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - Python 3.10
-    pass  # type: ignore[import-not-found, unused-ignore]
-
-
 from tqdm import tqdm
 
 from steer_sil.harness.campaign.execute import (

@@ -23,13 +23,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
-
-
 from steer_sil.harness import systems
 from steer_sil.harness.scenario.model import (
     Scenario,
     ScenarioError,
     build_table,
+    bundled_descriptions,
     load_scenario,
 )
 from steer_sil.harness.transport import TransportError, parse_bus_spec
@@ -532,16 +531,8 @@ def _plain(obj: Any) -> Any:
 
 def bundled_campaigns() -> dict[str, str]:
     """Names of the bundled campaign specs mapped to their descriptions."""
-    out: dict[str, str] = {}
-    root = resources.files("steer_sil.harness.campaign.bundled")
-    for entry in sorted(root.iterdir(), key=lambda p: p.name):
-        if entry.name.endswith(".toml"):
-            name = entry.name[:-5]
-            try:
-                out[name] = load_campaign(name).description
-            except CampaignError as e:  # pragma: no cover - a broken bundled file
-                out[name] = f"(broken: {e})"
-    return out
+    return bundled_descriptions("steer_sil.harness.campaign.bundled",
+                                lambda name: load_campaign(name).description, CampaignError)
 
 
 def load_campaign(spec: str | Path) -> CampaignSpec:

@@ -7,17 +7,9 @@ import datetime as _dt
 import io
 import math
 import os
-import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
-
-if sys.version_info >= (3, 11):
-    pass
-else:  # pragma: no cover - Python 3.10
-    pass  # type: ignore[import-not-found, unused-ignore]
-
-
 
 from steer_sil.harness.campaign.execute import VariantResult
 from steer_sil.harness.campaign.faults import run_fault_figures

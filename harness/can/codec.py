@@ -89,7 +89,6 @@ class Decoded:
     timestamp: float
 
 
-
 # ------------------------------------------------------------------------- Codec
 
 _FIELD_TYPES = {"float": float, "int": int, "bool": bool}

@@ -22,7 +22,6 @@ from steer_sil.harness.logs.ids import DbcIndex, SelectionError, resolve_ids
 __all__ = ["FrameSelection", "SelectionError", "build_selection"]
 
 
-
 # --------------------------------------------------------------------------- selection
 
 

@@ -55,7 +55,7 @@ import re
 import sys
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -84,6 +84,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "build_table",
+    "bundled_descriptions",
     "bundled_scenarios",
     "check",
     "load_scenario",
@@ -316,18 +317,28 @@ def _set_entry(data: dict[str, Any], table: str, index: int, name: str | None, v
 # ------------------------------------------------------------------------ loading
 
 
-def bundled_scenarios() -> dict[str, str]:
-    """Names of the bundled scenarios mapped to their one-line descriptions."""
+def bundled_descriptions(package: str, describe: Callable[[str], str],
+                         error: type[Exception]) -> dict[str, str]:
+    """The ``.toml`` files of a package of bundled files, by name, mapped to ``describe(name)``.
+
+    A file whose loading raises ``error`` is described as ``(broken: …)``.
+    """
     out: dict[str, str] = {}
-    root = resources.files("steer_sil.harness.scenario.bundled")
+    root = resources.files(package)
     for entry in sorted(root.iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".toml"):
             name = entry.name[:-5]
             try:
-                out[name] = load_scenario(name).description
-            except ScenarioError as exc:  # pragma: no cover - a broken bundled file
+                out[name] = describe(name)
+            except error as exc:  # pragma: no cover - a broken bundled file
                 out[name] = f"(broken: {exc})"
     return out
+
+
+def bundled_scenarios() -> dict[str, str]:
+    """Names of the bundled scenarios mapped to their one-line descriptions."""
+    return bundled_descriptions("steer_sil.harness.scenario.bundled",
+                                lambda name: load_scenario(name).description, ScenarioError)
 
 
 def _bundled_names() -> list[str]:

@@ -359,7 +359,6 @@ def _as_dict(m: can.Message) -> dict[str, Any]:
     }
 
 
-
 def _set_hop_limit(sock: socket.socket, hops: int) -> None:
     value = struct.pack("@I", hops)
     if sock.family == socket.AF_INET:

@@ -8,6 +8,7 @@ from typing import Any
 
 from steer_sil.harness.campaign.run import run_campaign
 from steer_sil.harness.campaign.spec import expand, load_campaign
+from steer_sil.harness.cli.commands._format import fmt
 from steer_sil.harness.cli.main import ConfigError
 
 __all__ = ["add_subparser", "run"]
@@ -50,16 +51,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
-
-
 def run(args: argparse.Namespace) -> int:
     """Handler of ``campaign``."""
 
@@ -70,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     spec = load_campaign(args.spec)
     if args.list:
         for v in expand(spec):
-            values = ", ".join(f"{k}={_fmt(x)}" for k, x in v.values.items())
+            values = ", ".join(f"{k}={fmt(x)}" for k, x in v.values.items())
             print(f"{v.id}  sweep {','.join(map(str, v.sweeps))}  {v.scenario}  {values}")
         return 0
     out = run_campaign(spec, out_dir=args.out, jobs=args.jobs, scheduler=args.scheduler,
@@ -94,19 +85,19 @@ def run(args: argparse.Namespace) -> int:
         lat = f["latency_cycles"]
         print(f"  faults: {f['detected']}/{f['injected']} detected ("
               + ", ".join(f"{k} {b['detected']}/{b['injected']}" for k, b in f["by_kind"].items())
-              + f"); latency cycles p50 {_fmt(lat['p50'])}, p99 {_fmt(lat['p99'])}, max "
-              f"{_fmt(lat['max'])}; recovered {f['recovered']}/{f['recovery_known']}; "
+              + f"); latency cycles p50 {fmt(lat['p50'])}, p99 {fmt(lat['p99'])}, max "
+              f"{fmt(lat['max'])}; recovered {f['recovered']}/{f['recovery_known']}; "
               f"safe state {f['safe_state']}/{f['injected']}; false positives "
               f"{f['false_positives']}/{f['clean_runs_reporting']} clean runs")
     if f["invalid"]:
         print(f"  malformed fault figures: {f['invalid']} ({f['invalid_examples'][0]})")
     for fl in s["verdict"]["floors"]:
         mark = "PASS" if fl["passed"] else "FAIL"
-        print(f"  [{mark}] {fl['name']}: {_fmt(fl['value'])} (limit {_fmt(fl['limit'])})"
+        print(f"  [{mark}] {fl['name']}: {fmt(fl['value'])} (limit {fmt(fl['limit'])})"
               + (f" — {fl['detail']}" if fl["detail"] else ""))
     vps = t["variants_per_s"]
     line = (f"wall time {t['wall_time_s']:.2f} s, {t['variants_run']} variants run, "
-            f"{_fmt(vps)} variants/s")
+            f"{fmt(vps)} variants/s")
     if t["speedup_vs_serial"] is not None:
         line += (f"; the runs took {t['variant_time_s']:.2f} s together: "
                  f"×{t['speedup_vs_serial']:.2f} over one after another on one core")

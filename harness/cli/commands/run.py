@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from steer_sil.harness.cli.commands._format import fmt_json
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.nodes.ecu import load_ecu_class
 from steer_sil.harness.nodes.node import Mode
@@ -91,16 +91,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
-def _fmt(v: Any) -> str:
-    if v is None:
-        return "n/a"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return json.dumps(v) if not isinstance(v, str) else v
-
-
 def _rt_priority(value: int) -> int:
     if not 0 <= value <= 99:
         raise ConfigError(f"--rt-priority must be in 0..99, got {value}")
@@ -178,14 +168,14 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"{s['scenario']['name']}: {s['mode']} on {s['bus']}, "
         f"{s['sim_time_s']:.3f} s simulated in {s['wall_time_s']:.3f} s "
-        f"(realtime factor {_fmt(rtf)})"
+        f"(realtime factor {fmt_json(rtf)})"
     )
     for c in s["criteria"]:
         mark = "PASS" if c["passed"] else "FAIL"
-        print(f"  [{mark}] {c['name']}: {_fmt(c['value'])} (limit {_fmt(c['limit'])})")
+        print(f"  [{mark}] {c['name']}: {fmt_json(c['value'])} (limit {fmt_json(c['limit'])})")
     both = s.get("metrics", {}).get("hand_torque_peak_both_Nm")
     if both:
         print("  peak hand torque: " + ", ".join(
-            f"{k} {_fmt(v)} N·m" for k, v in both.items()))
+            f"{k} {fmt_json(v)} N·m" for k, v in both.items()))
     print(("PASSED" if s["passed"] else "FAILED") + f": {s['reason']}")
     return outcome.status
