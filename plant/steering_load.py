@@ -37,6 +37,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from steer_sil.plant.checks import Range, check_ranges
+
 __all__ = [
     "PASSENGER_CAR_STEERING",
     "SteeringGeometryParams",
@@ -78,22 +80,14 @@ class SteeringGeometryParams:
     _inv_vb: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        ranges: tuple[tuple[str, float, float, bool, str], ...] = (
+        ranges: tuple[Range, ...] = (
             ("caster_trail_m", -0.05, 0.1, True, " m"),
             ("kingpin_inclination_rad", 0.0, 0.5, True, " rad"),
             ("scrub_radius_m", -0.1, 0.1, True, " m"),
             ("steering_arm_m", 0.01, 1.0, True, " m"),
             ("blend_speed_m_s", 0.0, 20.0, False, " m/s"),
         )
-        for name, lo, hi, lo_incl, unit in ranges:
-            value = getattr(self, name)
-            ok = math.isfinite(value) and (lo <= value if lo_incl else lo < value) and value <= hi
-            if not ok:
-                bracket = "[" if lo_incl else "("
-                raise ValueError(
-                    f"SteeringGeometryParams.{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, "
-                    f"got {value!r}"
-                )
+        check_ranges(self, ranges)
         object.__setattr__(
             self, "_lift", self.scrub_radius_m * math.sin(self.kingpin_inclination_rad)
         )

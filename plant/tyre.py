@@ -66,6 +66,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from steer_sil.plant.checks import Range, check_ranges
+
 __all__ = [
     "PASSENGER_CAR_BORE",
     "BoreTorqueParams",
@@ -265,7 +267,7 @@ class MagicFormulaParams:
     relaxation_length_m: float
 
     def __post_init__(self) -> None:
-        checks: tuple[tuple[str, float, float, bool, str], ...] = (
+        checks: tuple[Range, ...] = (
             # name, low, high, low inclusive, unit
             ("B", 0.0, 100.0, False, " 1/rad"),
             ("C", 0.0, 2.0, False, ""),
@@ -275,15 +277,7 @@ class MagicFormulaParams:
             ("trail_slip_rad", 0.0, _HALF_PI, False, " rad"),
             ("relaxation_length_m", 0.0, 5.0, False, " m"),
         )
-        for name, lo, hi, lo_incl, unit in checks:
-            value = getattr(self, name)
-            ok = math.isfinite(value) and (lo <= value if lo_incl else lo < value) and value <= hi
-            if not ok:
-                bracket = "[" if lo_incl else "("
-                raise ValueError(
-                    f"MagicFormulaParams.{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, "
-                    f"got {value!r}"
-                )
+        check_ranges(self, checks)
 
     @classmethod
     def for_cornering_stiffness(

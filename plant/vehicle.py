@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from steer_sil.plant import tyre as ty
+from steer_sil.plant.checks import Range, check_ranges
 from steer_sil.plant.kernel import Kernel, KernelFunctions, compile_kernel
 
 __all__ = [
@@ -214,7 +215,7 @@ class VehicleParams:
     _k: _K = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        ranges: tuple[tuple[str, float, float, bool, str], ...] = (
+        ranges: tuple[Range, ...] = (
             # name, low, high, low inclusive, unit
             ("mass_kg", 100.0, 50000.0, False, " kg"),
             ("wheelbase_m", 0.5, 10.0, False, " m"),
@@ -230,15 +231,7 @@ class VehicleParams:
             ("width_m", 0.5, 5.0, False, " m"),
             ("length_m", 1.0, 30.0, False, " m"),
         )
-        for name, lo, hi, lo_incl, unit in ranges:
-            value = getattr(self, name)
-            ok = math.isfinite(value) and (lo <= value if lo_incl else lo < value) and value <= hi
-            if not ok:
-                bracket = "[" if lo_incl else "("
-                raise ValueError(
-                    f"VehicleParams.{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, "
-                    f"got {value!r}"
-                )
+        check_ranges(self, ranges)
         a, L = self.cg_to_front_axle_m, self.wheelbase_m
         if not (math.isfinite(a) and 0.0 < a < L):
             raise ValueError(

@@ -219,3 +219,11 @@ def test_doctests() -> None:
     result = doctest.testmod(vh, raise_on_error=False)
     assert result.attempted > 0
     assert result.failed == 0
+
+
+def test_range_check_doctests() -> None:
+    import doctest
+
+    import steer_sil.plant.checks
+
+    assert doctest.testmod(steer_sil.plant.checks).failed == 0

@@ -1,7 +1,5 @@
 """Campaigns: many runs of scenario variants, one table."""
 
-from typing import Any
-
 from steer_sil.harness._deprecated import forward
 
 _OLD_NAMES = {
@@ -11,8 +9,4 @@ _OLD_NAMES = {
 }
 """Names the module of this name exported before it became a package (they warn)."""
 
-_forward = forward(__name__, _OLD_NAMES)
-
-
-def __getattr__(name: str) -> Any:
-    return _forward(name)
+__getattr__ = forward(__name__, _OLD_NAMES)

@@ -409,15 +409,21 @@ def _distribution(v: Any, where: str, src: str) -> Distribution:
     return Distribution(kind, (float(lo), float(hi)), rnd)
 
 
+def _only_known(src: str, table: Mapping[str, Any], allowed: tuple[str, ...],
+                what: Callable[[str], str]) -> None:
+    """Raise for the first key of ``table`` not in ``allowed`` (``what`` names it)."""
+    for key in table:
+        if key not in allowed:
+            raise CampaignError(f"{src}: unknown {what(key)}; expected one of "
+                                f"{', '.join(allowed)}")
+
+
 def _sweep(i: int, table: Any, src: str, default_scenarios: tuple[str, ...] | None,
            default_seed: int) -> Sweep:
     where = f"[[sweep]] {i}"
     if not isinstance(table, Mapping):
         raise CampaignError(f"{src}: {where} must be a table")
-    for key in table:
-        if key not in _SWEEP_KEYS:
-            raise CampaignError(f"{src}: unknown key {key!r} in {where}; expected one of "
-                                f"{', '.join(_SWEEP_KEYS)}")
+    _only_known(src, table, _SWEEP_KEYS, lambda key: f"key {key!r} in {where}")
     name = table.get("name", f"sweep {i}")
     if not isinstance(name, str) or not name:
         raise CampaignError(f"{src}: {where}: name must be a non-empty string, got {name!r}")
@@ -474,17 +480,11 @@ def campaign_from_dict(
         One line naming the source, the key and what was expected.
     """
     src = source
-    for key in data:
-        if key not in _TOP_TABLES:
-            raise CampaignError(f"{src}: unknown table [{key}]; expected one of "
-                                f"{', '.join(_TOP_TABLES)}")
+    _only_known(src, data, _TOP_TABLES, lambda key: f"table [{key}]")
     head = data.get("campaign")
     if not isinstance(head, Mapping):
         raise CampaignError(f"{src}: missing table [campaign]")
-    for key in head:
-        if key not in _CAMPAIGN_KEYS:
-            raise CampaignError(f"{src}: unknown key campaign.{key}; expected one of "
-                                f"{', '.join(_CAMPAIGN_KEYS)}")
+    _only_known(src, head, _CAMPAIGN_KEYS, lambda key: f"key campaign.{key}")
     name = head.get("name")
     if not isinstance(name, str) or not _NAME_RE.match(name):
         raise CampaignError(f"{src}: campaign.name must be a name of letters, digits, '.', '_' "

@@ -18,7 +18,12 @@ from steer_sil.harness.replay.recording import (
     Recording,
 )
 from steer_sil.harness.replay.snapshot import snapshot
-from steer_sil.harness.replay.verdict import exactness, exit_status, tolerances_dict, verdict_head
+from steer_sil.harness.replay.verdict import (
+    exit_status,
+    summary_line,
+    tolerances_dict,
+    verdict_head,
+)
 from steer_sil.harness.scenario.model import Scenario
 
 __all__ = ["REASON_CYCLE", "REASON_STAMPS", "EcuReplayResult", "TimingReport"]
@@ -137,16 +142,10 @@ class EcuReplayResult:
     def summary_line(self) -> str:
         """One line for the terminal."""
         c = self.comparison
-        mode = self.recording.mode.value
-        if c.same:
-            exact = exactness(c)
-            return (f"same: {c.frames.paired} frame pairs over {self.cycles} cycles "
-                    f"({mode}), {exact}")
-        assert c.first is not None
-        line = (f"different: {len(c.diverging())} signal(s) out of tolerance; first "
-                f"divergence {c.first.describe()}")
+        line = summary_line(c, f"{c.frames.paired} frame pairs over {self.cycles} cycles "
+                            f"({self.recording.mode.value})", "signal(s)")
         u = self.timing.unresolved_cycles
-        if u:
+        if u and not c.same:
             line += (f" — {u} cycle(s) whose inputs no assignment the log allows reproduced "
                      f"(first at cycle {self.timing.first_unresolved}): wall timing the log "
                      "cannot settle, or a changed ECU")

@@ -63,8 +63,8 @@ from steer_sil.harness.replay.recording import (
 )
 from steer_sil.harness.replay.snapshot import snapshot
 from steer_sil.harness.replay.verdict import (
-    exactness,
     exit_status,
+    summary_line,
     tolerances_dict,
     verdict_head,
     write_replay_verdict,
@@ -139,14 +139,9 @@ class PlantReplayResult:
         """One line for the terminal."""
         c = self.comparison
         truth = "frames and truth" if self.truth_compared else "frames (no plant_truth.csv)"
-        if c.same:
-            exact = exactness(c)
-            return (f"same: {truth} over {self.ticks} ticks "
-                    f"({self.recording.mode.value}), {exact}")
-        assert c.first is not None
-        line = (f"different: {len(c.diverging())} signal(s)/column(s) out of tolerance; "
-                f"first divergence {c.first.describe()}")
-        if self.unresolved_ticks:
+        line = summary_line(c, f"{truth} over {self.ticks} ticks ({self.recording.mode.value})",
+                            "signal(s)/column(s)")
+        if self.unresolved_ticks and not c.same:
             line += (f" — at {self.unresolved_ticks} tick(s) no read of the commands the log "
                      "allows reproduced the truth: wall timing the log cannot settle, or a "
                      "changed plant")

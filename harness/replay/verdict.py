@@ -15,7 +15,14 @@ from steer_sil.harness.logs.strict_json import write_strict_json
 from steer_sil.harness.replay.compare import Comparison, Tolerances, plot_divergence
 from steer_sil.harness.replay.recording import Recording
 
-__all__ = ["exactness", "exit_status", "tolerances_dict", "verdict_head", "write_replay_verdict"]
+__all__ = [
+    "exactness",
+    "exit_status",
+    "summary_line",
+    "tolerances_dict",
+    "verdict_head",
+    "write_replay_verdict",
+]
 
 
 def exit_status(comparison: Comparison) -> int:
@@ -28,6 +35,16 @@ def exactness(comparison: Comparison) -> str:
     if comparison.bit_exact:
         return "bit-exact"
     return f"{comparison.differences} difference(s) within tolerance"
+
+
+def summary_line(comparison: Comparison, matched: str, what: str) -> str:
+    """A replay's terminal line: ``same: <matched>, bit-exact`` (or the differences within
+    tolerance), or ``different: N <what> out of tolerance; first divergence …``."""
+    if comparison.same:
+        return f"same: {matched}, {exactness(comparison)}"
+    assert comparison.first is not None
+    return (f"different: {len(comparison.diverging())} {what} out of tolerance; first "
+            f"divergence {comparison.first.describe()}")
 
 
 def verdict_head(tool: str, comparison: Comparison, recording: Recording) -> dict[str, Any]:

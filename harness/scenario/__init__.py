@@ -1,7 +1,5 @@
 """Scenarios: the TOML description of a run, its loader and its key reference."""
 
-from typing import Any
-
 from steer_sil.harness._deprecated import forward
 
 _OLD_NAMES = {
@@ -16,8 +14,4 @@ _OLD_NAMES = {
 }
 """Names the module of this name exported before it became a package (they warn)."""
 
-_forward = forward(__name__, _OLD_NAMES)
-
-
-def __getattr__(name: str) -> Any:
-    return _forward(name)
+__getattr__ = forward(__name__, _OLD_NAMES)

@@ -272,10 +272,7 @@ class Scenario:
             tab = data.setdefault(table, {})
             if not isinstance(tab, dict):
                 raise ScenarioError(f"override {key!r}: [{table}] is not a table")
-            if value is None:
-                tab.pop(name, None)
-            else:
-                tab[name] = value
+            _set_or_remove(tab, name, value)
         return scenario_from_dict(data, source=self.source)
 
     def to_dict(self) -> dict[str, Any]:
@@ -308,10 +305,15 @@ def _set_entry(data: dict[str, Any], table: str, index: int, name: str | None, v
     entry = arr[index]
     if not isinstance(entry, dict):
         raise ScenarioError(f"override {key!r}: [[{table}]] entry {index} is not a table")
+    _set_or_remove(entry, name, value)
+
+
+def _set_or_remove(table: dict[str, Any], name: str, value: Any) -> None:
+    """``table[name] = value``; a value of None removes the key (its default applies)."""
     if value is None:
-        entry.pop(name, None)
+        table.pop(name, None)
     else:
-        entry[name] = value
+        table[name] = value
 
 
 # ------------------------------------------------------------------------ loading

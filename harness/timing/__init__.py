@@ -1,7 +1,5 @@
 """Bus timing: cycle times, jitter, E2E, load and latency of a log, judged against limits."""
 
-from typing import Any
-
 from steer_sil.harness._deprecated import forward
 
 _OLD_NAMES = {
@@ -10,8 +8,4 @@ _OLD_NAMES = {
 }
 """Names the module of this name exported before it became a package (they warn)."""
 
-_forward = forward(__name__, _OLD_NAMES)
-
-
-def __getattr__(name: str) -> Any:
-    return _forward(name)
+__getattr__ = forward(__name__, _OLD_NAMES)

@@ -45,14 +45,23 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                       help="what-if: replay with this calibration (bundled name or file)")
     what.add_argument("--ecu-class", default=None, metavar="X",
                       help="what-if: replay with this ECU class (package.module:ClassName)")
-    p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
-                   help="tolerance file (TOML: lsb = N, [signals] \"MSG.SIGNAL\" = abs)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="where verdict.json and divergence.png go (default: "
-                   "RUN_DIR/replay-ecu[-WHAT_IF] or beside the LOG)")
-    p.add_argument("--json", action="store_true", help="print the verdict as JSON")
+    add_verdict_arguments(p, "[signals] \"MSG.SIGNAL\" = abs",
+                          "RUN_DIR/replay-ecu[-WHAT_IF] or beside the LOG")
     p.set_defaults(func=run)
     return p
+
+
+def add_verdict_arguments(p: argparse.ArgumentParser, tables: str, out_default: str) -> None:
+    """A replay's ``--tolerances``, ``--out`` and ``--json``.
+
+    ``tables`` names the tolerance file's tables after ``lsb = N``; ``out_default``
+    where the verdict goes without ``--out``.
+    """
+    p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
+                   help=f"tolerance file (TOML: lsb = N, {tables})")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help=f"where verdict.json and divergence.png go (default: {out_default})")
+    p.add_argument("--json", action="store_true", help="print the verdict as JSON")
 
 
 def load_tolerance_arg(path: Path | None) -> Any:

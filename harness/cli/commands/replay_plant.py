@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from steer_sil.harness.cli.commands.replay_ecu import load_tolerance_arg
+from steer_sil.harness.cli.commands.replay_ecu import add_verdict_arguments, load_tolerance_arg
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.logs.read import LogError
 from steer_sil.harness.replay.compare import ToleranceError
@@ -38,12 +38,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                    help="a run folder (or a lockstep log with --scenario: frames only)")
     p.add_argument("--scenario", default=None, metavar="S",
                    help="the scenario that ran (needed for a log without a run folder)")
-    p.add_argument("--tolerances", type=Path, default=None, metavar="FILE",
-                   help="tolerance file (TOML: lsb = N, [signals], [truth])")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="where verdict.json and divergence.png go (default: "
-                   "RUN_DIR/replay-plant)")
-    p.add_argument("--json", action="store_true", help="print the verdict as JSON")
+    add_verdict_arguments(p, "[signals], [truth]", "RUN_DIR/replay-plant")
     p.set_defaults(func=run)
     return p
 
