@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 from steer_sil.plant import induction_machine as im
@@ -36,7 +37,7 @@ from steer_sil.plant import inverter as inv
 from steer_sil.plant.integrate import radau_tick
 from steer_sil.plant.kernel import KernelFunctions
 
-__all__ = ["DriveCommand", "InverterDrivePlant", "drive_rhs"]
+__all__ = ["DriveCommand", "EpsSensors", "InverterDrivePlant", "drive_rhs"]
 
 
 def drive_rhs(
@@ -112,6 +113,22 @@ def drive_rhs(
     return d_psi, dzq, dzd, m_e, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited
 
 
+@dataclass(frozen=True, slots=True)
+class EpsSensors:
+    """What an inverter-driven plant's sensor nodes measure at a tick (SI units)."""
+
+    hand_torque_Nm: float
+    rotor_speed_rad_s: float
+    rotor_angle_rad: float
+    inverter_state: int
+    ids_A: float
+    iqs_A: float
+    dc_voltage_V: float
+    inverter_fault_bits: int
+    vehicle_speed_kph: float
+    steering_wheel_angle_deg: float
+
+
 class DriveCommand(Protocol):
     """The motor command an inverter-driven plant latches (``EpsCommand``)."""
 
@@ -157,6 +174,42 @@ class InverterDrivePlant:
 
     def _cmd(self) -> Any:
         raise NotImplementedError
+
+    @property
+    def rotor_speed_rad_s(self) -> float:
+        """Rotor speed, mechanical (rad/s)."""
+        raise NotImplementedError
+
+    @property
+    def rotor_angle_rad(self) -> float:
+        """Rotor angle, mechanical (rad)."""
+        raise NotImplementedError
+
+    def _speed_kph(self) -> float:
+        """The vehicle speed the gateway reports (km/h)."""
+        raise NotImplementedError
+
+    def _steering_wheel_angle_rad(self) -> float:
+        """The steering-wheel angle the gateway reports (rad)."""
+        raise NotImplementedError
+
+    def sensors(self) -> EpsSensors:
+        """Sensor values at the current tick."""
+        aux = self._aux
+        assert aux is not None
+        bits = self.fault_bits | (0x10 if aux.limited else 0)
+        return EpsSensors(
+            hand_torque_Nm=aux.hand_torque,
+            rotor_speed_rad_s=self.rotor_speed_rad_s,
+            rotor_angle_rad=self.rotor_angle_rad,
+            inverter_state=self.inverter_state,
+            ids_A=aux.i_ds,
+            iqs_A=aux.i_qs,
+            dc_voltage_V=self.params.inverter.dc_voltage_V,
+            inverter_fault_bits=bits,
+            vehicle_speed_kph=self._speed_kph(),
+            steering_wheel_angle_deg=math.degrees(self._steering_wheel_angle_rad()),
+        )
 
     def _check_loop_settings(self) -> None:
         """``dt_s``, ``solver`` and ``substeps`` valid (errors name the plant class)."""

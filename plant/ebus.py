@@ -137,7 +137,6 @@ from typing import NamedTuple
 from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
 from steer_sil.plant.drive import InverterDrivePlant, drive_rhs
-from steer_sil.plant.eps import EpsSensors
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 from steer_sil.plant.steering_axle import (
     SteeringAxleParams,
@@ -664,23 +663,11 @@ class EbusPlant(InverterDrivePlant):
         """Mechanical rotor angle φ4 wrapped to [0, 2π) (rad)."""
         return self.x[IDX.phi4] % TWO_PI
 
-    def sensors(self) -> EpsSensors:
-        """Sensor values at the current tick (an :class:`steer_sil.plant.eps.EpsSensors`)."""
-        aux = self._aux
-        assert aux is not None
-        bits = self.fault_bits | (0x10 if aux.limited else 0)
-        return EpsSensors(
-            hand_torque_Nm=aux.hand_torque,
-            rotor_speed_rad_s=self.rotor_speed_rad_s,
-            rotor_angle_rad=self.rotor_angle_rad,
-            inverter_state=self.inverter_state,
-            ids_A=aux.i_ds,
-            iqs_A=aux.i_qs,
-            dc_voltage_V=self.params.inverter.dc_voltage_V,
-            inverter_fault_bits=bits,
-            vehicle_speed_kph=0.0,
-            steering_wheel_angle_deg=math.degrees(self.x[IDX.phi1]),
-        )
+    def _speed_kph(self) -> float:
+        return 0.0  # the bus stands: turning in place
+
+    def _steering_wheel_angle_rad(self) -> float:
+        return self.x[IDX.phi1]
 
     def truth(self) -> EbusTruth:
         """Internal quantities at the current tick (plant truth)."""

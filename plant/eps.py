@@ -49,7 +49,7 @@ from steer_sil.plant import inverter as inv
 from steer_sil.plant import rack as rk
 from steer_sil.plant import tyre as ty
 from steer_sil.plant.car import MovingCar
-from steer_sil.plant.drive import InverterDrivePlant, drive_rhs
+from steer_sil.plant.drive import EpsSensors, InverterDrivePlant, drive_rhs
 from steer_sil.plant.kernel import Kernel, compile_kernel, fast_callable, merge_consts
 
 __all__ = [
@@ -142,22 +142,6 @@ class EpsCommand:
     field_angle_rad: float
     field_speed_rad_s: float
     enable: bool
-
-
-@dataclass(frozen=True, slots=True)
-class EpsSensors:
-    """What the plant's sensor nodes measure at a tick (SI units)."""
-
-    hand_torque_Nm: float
-    rotor_speed_rad_s: float
-    rotor_angle_rad: float
-    inverter_state: int
-    ids_A: float
-    iqs_A: float
-    dc_voltage_V: float
-    inverter_fault_bits: int
-    vehicle_speed_kph: float
-    steering_wheel_angle_deg: float
 
 
 class EpsTruth(NamedTuple):
@@ -507,23 +491,8 @@ class EpsPlant(InverterDrivePlant):
         v = self.vehicle_speed_kph
         return float(v(self.t_s)) if callable(v) else float(v)
 
-    def sensors(self) -> EpsSensors:
-        """Sensor values at the current tick."""
-        aux = self._aux
-        assert aux is not None
-        bits = self.fault_bits | (0x10 if aux.limited else 0)
-        return EpsSensors(
-            hand_torque_Nm=aux.hand_torque,
-            rotor_speed_rad_s=self.rotor_speed_rad_s,
-            rotor_angle_rad=self.rotor_angle_rad,
-            inverter_state=self.inverter_state,
-            ids_A=aux.i_ds,
-            iqs_A=aux.i_qs,
-            dc_voltage_V=self.params.inverter.dc_voltage_V,
-            inverter_fault_bits=bits,
-            vehicle_speed_kph=self._speed_kph(),
-            steering_wheel_angle_deg=math.degrees(self.x[IDX.th_sw]),
-        )
+    def _steering_wheel_angle_rad(self) -> float:
+        return self.x[IDX.th_sw]
 
     def truth(self) -> EpsTruth:
         """Internal quantities at the current tick (plant truth)."""
