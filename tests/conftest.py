@@ -19,7 +19,6 @@ import contextlib
 import multiprocessing
 import os
 import signal
-import socket
 import threading
 from collections.abc import Iterator
 from multiprocessing import forkserver, resource_tracker
@@ -28,6 +27,7 @@ from typing import Any
 
 import can.interfaces.virtual
 import pytest
+from helpers import free_udp_port, strict_json
 
 from steer_sil.harness import transport
 from steer_sil.harness.transport.udp_multicast import DEFAULT_UDP_GROUP
@@ -123,21 +123,12 @@ def udp_bus_spec() -> transport.BusSpec:
     Tests and concurrent runs on the same host would hear each other on the default
     group and port; a port the kernel just handed out as free keeps them apart.
     """
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.bind(("", 0))
-        port = int(sock.getsockname()[1])
-    return transport.BusSpec("udp_multicast", DEFAULT_UDP_GROUP, port)
-
-
-def _raise_on_constant(name: str) -> None:
-    raise ValueError(f"summary.json holds the non-JSON constant {name}")
+    return transport.BusSpec("udp_multicast", DEFAULT_UDP_GROUP, free_udp_port())
 
 
 def _check_summaries(root: Path) -> list[str]:
     """summary.json files under ``root`` that are not strict JSON, or, in a run folder, do
     not validate against the run summary's schema (messages)."""
-    import json
-
     import jsonschema
 
     from steer_sil.harness.run.summary import summary_schema
@@ -146,7 +137,7 @@ def _check_summaries(root: Path) -> list[str]:
     problems = []
     for path in sorted(root.rglob("summary.json")):
         try:
-            data = json.loads(path.read_text(encoding="utf-8"), parse_constant=_raise_on_constant)
+            data = strict_json(path)
             if path.with_name("scenario.toml").is_file():  # a run folder: the run summary
                 jsonschema.validate(data, schema)
         except (ValueError, jsonschema.ValidationError) as e:

@@ -34,11 +34,12 @@ def bundled_codec(dbc: str) -> Codec:
 
 
 def _no_constant(name: str) -> Any:
-    raise AssertionError(f"non-strict JSON constant {name}")
+    raise ValueError(f"non-strict JSON constant {name}")
 
 
 def loads_strict_json(text: str) -> Any:
-    """JSON text parsed strictly: ``NaN``, ``Infinity`` and ``-Infinity`` fail the test."""
+    """JSON text parsed strictly: ``NaN``, ``Infinity`` and ``-Infinity`` raise ``ValueError``
+    (and so fail the test)."""
     return json.loads(text, parse_constant=_no_constant)
 
 
