@@ -15,7 +15,7 @@ import math
 import os
 import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -171,6 +171,43 @@ class LogFaultSpec:
         return self.start_s <= rel_s and (self.end_s is None or rel_s < self.end_s)
 
 
+def _duration(text: str, arg: str) -> float:
+    d = _DURATION_RE.match(arg)
+    if d is None:
+        raise FaultSpecError(
+            f"{text!r}: expected a duration with a unit (5ms, 250us, 0.01s), got {arg!r}"
+        )
+    return float(d["value"]) * _UNIT_S[d["unit"]]
+
+
+def _number(text: str, arg: str) -> float:
+    try:
+        return float(arg)
+    except ValueError:
+        raise FaultSpecError(f"{text!r}: expected a number after ':', got {arg!r}") from None
+
+
+def _count(what: str) -> Callable[[str, str], int]:
+    def parse(text: str, arg: str) -> int:
+        if not arg.isdigit():
+            raise FaultSpecError(f"{text!r}: expected {what} after ':', got {arg!r}")
+        return int(arg)
+
+    return parse
+
+
+_LOG_ARGS: dict[str, Callable[[str, str], Any]] = {
+    "delay_s": _duration,
+    "value": _number,
+    "factor": _number,
+    "length": _count("a byte count"),
+    "jump": _count("a counter step"),
+    "side": lambda text, arg: arg,
+}
+"""How the ``:ARG`` of a fault spec is read, by the kind's ``log_arg``
+(:data:`steer_sil.harness.faults.kinds.KINDS`)."""
+
+
 def parse_fault(text: str) -> LogFaultSpec:
     """Parse a fault spec ``KIND:MESSAGE[.SIGNAL]@START-[END][:ARG]``.
 
@@ -196,28 +233,11 @@ delay_s=0.005, value=None, factor=None, length=None, side=None, jump=None)
     kind, arg = m["kind"], m["arg"]
     fields: dict[str, Any] = {}
     if arg is not None and arg != "":
-        if kind == "delay":
-            d = _DURATION_RE.match(arg)
-            if d is None:
-                raise FaultSpecError(
-                    f"{text!r}: expected a duration with a unit (5ms, 250us, 0.01s), got {arg!r}"
-                )
-            fields["delay_s"] = float(d["value"]) * _UNIT_S[d["unit"]]
-        elif kind in ("offset", "scale", "stuck"):
-            try:
-                fields["factor" if kind == "scale" else "value"] = float(arg)
-            except ValueError:
-                raise FaultSpecError(f"{text!r}: expected a number after ':', got {arg!r}") \
-                    from None
-        elif kind in ("length", "counter-jump"):
-            if not arg.isdigit():
-                what = "a byte count" if kind == "length" else "a counter step"
-                raise FaultSpecError(f"{text!r}: expected {what} after ':', got {arg!r}")
-            fields["length" if kind == "length" else "jump"] = int(arg)
-        elif kind == "out-of-range":
-            fields["side"] = arg
-        else:
+        row = KINDS.get(kind)
+        field_name = row.log_arg if row is not None else None
+        if field_name is None:
             raise FaultSpecError(f"{text!r}: {kind} takes no argument, got {arg!r}")
+        fields[field_name] = _LOG_ARGS[field_name](text, arg)
     return LogFaultSpec(
         kind=kind, message=m["message"], signal=m["signal"], start_s=float(m["start"]),
         end_s=None if m["end"] is None else float(m["end"]), **fields,
