@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Protocol
 
 import can
 
@@ -16,7 +17,14 @@ from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import System
 from steer_sil.harness.transport.sendpath import SendPath, TransportFaults
 
-__all__ = ["NodeBase"]
+__all__ = ["NodeBase", "SendCounts"]
+
+
+class SendCounts(Protocol):
+    """The counts of a node's result that :meth:`NodeBase._send` keeps."""
+
+    frames_sent: int
+    frames_resent: int
 
 
 class NodeBase:
@@ -38,6 +46,8 @@ class NodeBase:
     pace: float
     injector: FaultInjector | None
     faults: SendPath
+    now: float
+    result: SendCounts
 
     def _setup(self, bus: can.BusABC, scenario: Scenario, mode: Mode, stop: StopFlag,
                dt_s: float, system: System | None, codec: Codec | None) -> None:
@@ -70,3 +80,12 @@ class NodeBase:
             if self.injector.active:
                 path = self.injector
         self.faults = path
+
+    def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
+        """Send ``msgs`` through the send path at the node's time, counted as sent or resent
+        (a resend is not counted again by the injector)."""
+        self.faults.send(self.bus, msgs, counted=not resend, t=self.now)
+        if resend:
+            self.result.frames_resent += len(msgs)
+        else:
+            self.result.frames_sent += len(msgs)

@@ -416,18 +416,11 @@ class EcuNode(NodeBase):
         self._kill_at = kill.start_s if kill is not None else None
         self.now = 0.0
         """The node's current time (run time, simulated seconds), for the send path."""
-        self.result = EcuResult(incarnation=incarnation)
+        self.result: EcuResult = EcuResult(incarnation=incarnation)
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
     # -- output ------------------------------------------------------------------
-    def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
-        self.faults.send(self.bus, msgs, counted=not resend, t=self.now)
-        if resend:
-            self.result.frames_resent += len(msgs)
-        else:
-            self.result.frames_sent += len(msgs)
-
     def _request(self, after: int | None, kind: int) -> None:
         """A lockstep request (protocol traffic: not counted among the frames sent)."""
         self.faults.send(self.bus, [self.codec.encode(

@@ -242,7 +242,7 @@ class PlantNode(NodeBase):
                            else kill.start_s + kill.restart_after_s)
         self.now = 0.0
         """The node's current time (simulated seconds), for the send path."""
-        self.result = PlantResult()
+        self.result: PlantResult = PlantResult()
         self.n_ticks = round(scenario.duration_s / dt_s)
         self.answer_every = max(1, round(self.core.command_period_s / dt_s))
         self._stop_sent = False
@@ -262,13 +262,6 @@ class PlantNode(NodeBase):
         self._rx_last: can.Message | None = None
 
     # -- sending ---------------------------------------------------------------
-    def _send(self, msgs: list[can.Message], *, resend: bool = False) -> None:
-        self.faults.send(self.bus, msgs, counted=not resend, t=self.now)
-        if resend:
-            self.result.frames_resent += len(msgs)
-        else:
-            self.result.frames_sent += len(msgs)
-
     def _send_stop(self) -> None:
         """Tell the ECU and the recorder that the run is over (once)."""
         if self._stop_sent:
