@@ -54,6 +54,19 @@ def _to_float_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
         ) from e
 
 
+def _cell(axis: Sequence[float], x: float) -> tuple[int, float]:
+    """The grid cell of ``x`` (≥ ``axis[0]``) on an ascending axis and the fraction into it;
+    beyond the last point the last cell at fraction 1 (the map is held constant there).
+
+    >>> _cell((0.0, 1.0, 3.0), 2.0), _cell((0.0, 1.0, 3.0), 5.0)
+    ((1, 0.5), (1, 1.0))
+    """
+    if x >= axis[-1]:
+        return len(axis) - 2, 1.0
+    i = bisect_right(axis, x) - 1
+    return i, (x - axis[i]) / (axis[i + 1] - axis[i])
+
+
 @dataclass(frozen=True, slots=True)
 class SupportMap:
     """Characteristic field M*_E(M_H, v) with odd symmetry in M_H.
@@ -209,22 +222,8 @@ class SupportMap:
             sign = -1.0
         if v < 0.0:
             v = -v
-        xs = self.hand_torque_Nm
-        ys = self.vehicle_speed_kph
-        nx = len(xs) - 2
-        ny = len(ys) - 2
-        if mh >= xs[-1]:
-            i = nx
-            tx = 1.0
-        else:
-            i = bisect_right(xs, mh) - 1
-            tx = (mh - xs[i]) / (xs[i + 1] - xs[i])
-        if v >= ys[-1]:
-            j = ny
-            ty = 1.0
-        else:
-            j = bisect_right(ys, v) - 1
-            ty = (v - ys[j]) / (ys[j + 1] - ys[j])
+        i, tx = _cell(self.hand_torque_Nm, mh)
+        j, ty = _cell(self.vehicle_speed_kph, v)
         r0 = self.support_Nm[j]
         r1 = self.support_Nm[j + 1]
         a = r0[i] + tx * (r0[i + 1] - r0[i])

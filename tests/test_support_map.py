@@ -242,3 +242,11 @@ def test_validation_errors(
 def test_frozen(smap: SupportMap) -> None:
     with pytest.raises(AttributeError):
         smap.max_support_Nm = 1.0  # type: ignore[misc]
+
+
+def test_doctests() -> None:
+    import doctest
+
+    import steer_sil.ecu.support_map
+
+    assert doctest.testmod(steer_sil.ecu.support_map).failed == 0
