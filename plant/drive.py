@@ -29,13 +29,104 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
+from steer_sil.plant import induction_machine as im
 from steer_sil.plant import inverter as inv
 from steer_sil.plant.integrate import radau_tick
 from steer_sil.plant.kernel import KernelFunctions
 
-__all__ = ["DriveCommand", "InverterDrivePlant"]
+__all__ = ["DriveCommand", "EpsSensors", "InverterDrivePlant", "drive_rhs"]
+
+
+def drive_rhs(
+    psi: tuple[float, float, float, float],
+    zq: float,
+    zd: float,
+    ids_ref: float,
+    iqs_ref: float,
+    omega: float,
+    omega_r: float,
+    enabled: bool,
+    m: im.MachineParams,
+    gains: inv.PiGains,
+    u_max: float,
+) -> tuple[tuple[float, float, float, float], float, float, float,
+           tuple[float, float, float, float], float, float, bool]:
+    """Machine (eqs 13–16) behind the current regulators (:func:`steer_sil.plant.inverter.voltage`).
+
+    The readable form of :data:`steer_sil.plant.inverter.DRIVE_BODY`, which the plants'
+    readable right-hand sides share.
+
+    Parameters
+    ----------
+    psi : tuple of float
+        Flux linkages ``(Ψ_qs, Ψ_ds, Ψ_qr, Ψ_dr)`` in the field frame (Wb).
+    zq, zd : float
+        The regulators' integrator states (V).
+    ids_ref, iqs_ref : float
+        Held current references i*_ds, i*_qs (A).
+    omega : float
+        Held frame speed ω*_e, electrical (rad/s).
+    omega_r : float
+        Rotor speed, electrical (rad/s).
+    enabled : bool
+        Bridge on; off, the stator is open: i_s = 0, the rotor flux decays through
+        r'_r, Ψ_s = (L_m/L_r) Ψ_r, the integrators bleed off, no torque.
+    m : MachineParams
+        The machine.
+    gains : PiGains
+        The current regulators' gains.
+    u_max : float
+        Voltage limit |u_s| (V).
+
+    Returns
+    -------
+    tuple
+        ``(dΨ, dz_q, dz_d, m_E, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited)``.
+    """
+    psi_qs, psi_ds, psi_qr, psi_dr = psi
+    if enabled:
+        i_qs, i_ds, i_qr, i_dr = im.currents(psi_qs, psi_ds, psi_qr, psi_dr, m)
+        u_q, u_d, dzq, dzd, limited = inv.voltage(
+            iqs_ref - i_qs, ids_ref - i_ds, zq, zd, i_qs, i_ds, omega, gains, u_max
+        )
+        d_psi = im.derivative(psi, u_q, u_d, omega, omega_r, m)
+        m_e = im.torque(psi_qr, psi_dr, i_qr, i_dr, m.pole_pairs)
+    else:
+        # open stator (switches off, diodes blocking once the current is zero)
+        inv_lr = 1.0 / m.L_r_H
+        i_qs = i_ds = 0.0
+        i_qr = psi_qr * inv_lr
+        i_dr = psi_dr * inv_lr
+        slip = omega - omega_r
+        dqr = -slip * psi_dr - m.R_r_ohm * i_qr
+        ddr = slip * psi_qr - m.R_r_ohm * i_dr
+        k = m.L_m_H * inv_lr
+        d_psi = (k * dqr, k * ddr, dqr, ddr)
+        u_q = u_d = 0.0
+        dzq = -zq * 1e3
+        dzd = -zd * 1e3
+        limited = False
+        m_e = 0.0
+    return d_psi, dzq, dzd, m_e, (i_qs, i_ds, i_qr, i_dr), u_q, u_d, limited
+
+
+@dataclass(frozen=True, slots=True)
+class EpsSensors:
+    """What an inverter-driven plant's sensor nodes measure at a tick (SI units)."""
+
+    hand_torque_Nm: float
+    rotor_speed_rad_s: float
+    rotor_angle_rad: float
+    inverter_state: int
+    ids_A: float
+    iqs_A: float
+    dc_voltage_V: float
+    inverter_fault_bits: int
+    vehicle_speed_kph: float
+    steering_wheel_angle_deg: float
 
 
 class DriveCommand(Protocol):
@@ -83,6 +174,42 @@ class InverterDrivePlant:
 
     def _cmd(self) -> Any:
         raise NotImplementedError
+
+    @property
+    def rotor_speed_rad_s(self) -> float:
+        """Rotor speed, mechanical (rad/s)."""
+        raise NotImplementedError
+
+    @property
+    def rotor_angle_rad(self) -> float:
+        """Rotor angle, mechanical (rad)."""
+        raise NotImplementedError
+
+    def _speed_kph(self) -> float:
+        """The vehicle speed the gateway reports (km/h)."""
+        raise NotImplementedError
+
+    def _steering_wheel_angle_rad(self) -> float:
+        """The steering-wheel angle the gateway reports (rad)."""
+        raise NotImplementedError
+
+    def sensors(self) -> EpsSensors:
+        """Sensor values at the current tick."""
+        aux = self._aux
+        assert aux is not None
+        bits = self.fault_bits | (0x10 if aux.limited else 0)
+        return EpsSensors(
+            hand_torque_Nm=aux.hand_torque,
+            rotor_speed_rad_s=self.rotor_speed_rad_s,
+            rotor_angle_rad=self.rotor_angle_rad,
+            inverter_state=self.inverter_state,
+            ids_A=aux.i_ds,
+            iqs_A=aux.i_qs,
+            dc_voltage_V=self.params.inverter.dc_voltage_V,
+            inverter_fault_bits=bits,
+            vehicle_speed_kph=self._speed_kph(),
+            steering_wheel_angle_deg=math.degrees(self._steering_wheel_angle_rad()),
+        )
 
     def _check_loop_settings(self) -> None:
         """``dt_s``, ``solver`` and ``substeps`` valid (errors name the plant class)."""

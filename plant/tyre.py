@@ -66,6 +66,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from steer_sil.plant.checks import Range, check_ranges
+
 __all__ = [
     "PASSENGER_CAR_BORE",
     "BoreTorqueParams",
@@ -77,6 +79,7 @@ __all__ = [
     "lateral_force",
     "pneumatic_trail",
     "slip_angle_rate",
+    "twist_kernel",
     "twist_rate",
 ]
 
@@ -191,6 +194,40 @@ def twist_rate(z: float, steer_rate: float, p: BoreTorqueParams) -> float:
     return steer_rate
 
 
+_TWIST_BODY = """
+az = z if z >= 0.0 else -z  # abs(z) without a call (the same value downstream, ±0 too)
+dz = {rate}
+if z * {rate} > 0.0:
+    s_slide = (az - zB) * inv_band + 1.0
+    if s_slide >= 1.0:
+        dz = 0.0
+    elif s_slide > 0.0:
+        dz = {rate} * (1.0 - s_slide)
+if az <= zA:
+    mt = cz * az
+elif az <= zB:
+    r_ab = (zB - az) * inv_dzAB
+    mt = Mmax - (Mmax - cz * az) * r_ab * r_ab
+else:
+    mt = Mmax
+"""
+
+
+def twist_kernel(rate: str) -> str:
+    """Kernel statements (:mod:`steer_sil.plant.kernel`) of the twist and its torque.
+
+    :func:`twist_rate` and :func:`bore_torque`'s elasto-plastic part for the twist
+    ``z`` driven by the steer rate named ``rate``: they set ``dz`` (its rate), ``az``
+    (``|z|``) and ``mt`` (the torque magnitude, to be signed as ``z``), with the
+    constants ``zA`` and ``zB`` (linear and breakaway twist), ``inv_band`` (1 / slide
+    band), ``inv_dzAB`` (1 / (zB − zA)), ``cz`` (stiffness) and ``Mmax`` (the maximum).
+
+    >>> "dz = w * (1.0 - s_slide)" in twist_kernel("w")
+    True
+    """
+    return _TWIST_BODY.replace("{rate}", rate).strip("\n")
+
+
 # --------------------------------------------------------------------------
 # Rolling tyre: Magic Formula side force, aligning torque, relaxation
 # --------------------------------------------------------------------------
@@ -230,7 +267,7 @@ class MagicFormulaParams:
     relaxation_length_m: float
 
     def __post_init__(self) -> None:
-        checks: tuple[tuple[str, float, float, bool, str], ...] = (
+        checks: tuple[Range, ...] = (
             # name, low, high, low inclusive, unit
             ("B", 0.0, 100.0, False, " 1/rad"),
             ("C", 0.0, 2.0, False, ""),
@@ -240,15 +277,7 @@ class MagicFormulaParams:
             ("trail_slip_rad", 0.0, _HALF_PI, False, " rad"),
             ("relaxation_length_m", 0.0, 5.0, False, " m"),
         )
-        for name, lo, hi, lo_incl, unit in checks:
-            value = getattr(self, name)
-            ok = math.isfinite(value) and (lo <= value if lo_incl else lo < value) and value <= hi
-            if not ok:
-                bracket = "[" if lo_incl else "("
-                raise ValueError(
-                    f"MagicFormulaParams.{name} must be in {bracket}{lo:g}, {hi:g}]{unit}, "
-                    f"got {value!r}"
-                )
+        check_ranges(self, checks)
 
     @classmethod
     def for_cornering_stiffness(

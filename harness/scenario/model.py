@@ -55,7 +55,7 @@ import re
 import sys
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -84,6 +84,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "build_table",
+    "bundled_descriptions",
     "bundled_scenarios",
     "check",
     "load_scenario",
@@ -271,10 +272,7 @@ class Scenario:
             tab = data.setdefault(table, {})
             if not isinstance(tab, dict):
                 raise ScenarioError(f"override {key!r}: [{table}] is not a table")
-            if value is None:
-                tab.pop(name, None)
-            else:
-                tab[name] = value
+            _set_or_remove(tab, name, value)
         return scenario_from_dict(data, source=self.source)
 
     def to_dict(self) -> dict[str, Any]:
@@ -307,27 +305,42 @@ def _set_entry(data: dict[str, Any], table: str, index: int, name: str | None, v
     entry = arr[index]
     if not isinstance(entry, dict):
         raise ScenarioError(f"override {key!r}: [[{table}]] entry {index} is not a table")
+    _set_or_remove(entry, name, value)
+
+
+def _set_or_remove(table: dict[str, Any], name: str, value: Any) -> None:
+    """``table[name] = value``; a value of None removes the key (its default applies)."""
     if value is None:
-        entry.pop(name, None)
+        table.pop(name, None)
     else:
-        entry[name] = value
+        table[name] = value
 
 
 # ------------------------------------------------------------------------ loading
 
 
-def bundled_scenarios() -> dict[str, str]:
-    """Names of the bundled scenarios mapped to their one-line descriptions."""
+def bundled_descriptions(package: str, describe: Callable[[str], str],
+                         error: type[Exception]) -> dict[str, str]:
+    """The ``.toml`` files of a package of bundled files, by name, mapped to ``describe(name)``.
+
+    A file whose loading raises ``error`` is described as ``(broken: …)``.
+    """
     out: dict[str, str] = {}
-    root = resources.files("steer_sil.harness.scenario.bundled")
+    root = resources.files(package)
     for entry in sorted(root.iterdir(), key=lambda p: p.name):
         if entry.name.endswith(".toml"):
             name = entry.name[:-5]
             try:
-                out[name] = load_scenario(name).description
-            except ScenarioError as exc:  # pragma: no cover - a broken bundled file
+                out[name] = describe(name)
+            except error as exc:  # pragma: no cover - a broken bundled file
                 out[name] = f"(broken: {exc})"
     return out
+
+
+def bundled_scenarios() -> dict[str, str]:
+    """Names of the bundled scenarios mapped to their one-line descriptions."""
+    return bundled_descriptions("steer_sil.harness.scenario.bundled",
+                                lambda name: load_scenario(name).description, ScenarioError)
 
 
 def _bundled_names() -> list[str]:
