@@ -255,7 +255,8 @@ def test_own_stalls_count_absence_not_slow_work_nor_planned_sleep() -> None:
     assert st.warp_at(start) == 0.0 and st.warp_at(wall) == pytest.approx(0.0145)
     assert st.warp_at(wall - 0.029 + 0.010) == pytest.approx(0.005)  # inside: node time stood still
     assert st.to_dict() == {"count": 1, "total_s": pytest.approx(0.029),
-                            "max_s": pytest.approx(0.029)}
+                            "max_s": pytest.approx(0.029),
+                            "spans": [[pytest.approx(wall - 0.029), wall]]}
 
 
 def test_a_suspended_monitor_times_out_only_after_the_receivers_absence() -> None:

@@ -245,14 +245,20 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     assert len(timing["unknown_ids"]) > 500
     assert load is not None and load["value"] > load["limit"], bt["bus_load"]
     assert crit["e2e_errors"]["passed"] and crit["recorder_complete"]["passed"]
-    # the run's own frame timing holds at its pace, except where the host stalled
+    # the run's own frame timing holds at its pace, except where the host stalled: seen
+    # by the witnesses, or by a node itself (its own absences: not scheduled, though its
+    # work was done and its sleep over; clock.OwnStalls)
     broken = _broken_gaps(tmp_path / "run", timing)
     slack = 3e-3 / pace  # a few cycles: the gap after a stall's catch-up
-    ours = [g for g in broken if not _host_stall_near(stalls, g[1], g[2], slack)]
+    absent = [(float(a), float(b)) for node in ("plant", "ecu")
+              for a, b in (s["nodes"].get(node, {}).get("own_stalls") or {}).get("spans", [])]
+    ours = [g for g in broken if not _host_stall_near(stalls + absent, g[1], g[2], slack)]
     host = len(broken) - len(ours)
     figures("STRESS", f"background 50 %: {len(broken)} broken gaps of the run's frames, {host} "
           f"during a host stall ({len(stalls)} witness stalls, longest "
-          f"{max((b - a for a, b in stalls), default=0.0) * 1e3:.2f} ms)")
+          f"{max((b - a for a, b in stalls), default=0.0) * 1e3:.2f} ms; {len(absent)} "
+          f"absences of the nodes themselves, longest "
+          f"{max((b - a for a, b in absent), default=0.0) * 1e3:.2f} ms)")
     assert not ours, f"frame timing broken under background load, no host stall: {ours[:5]}"
     others = {k: v for k, v in failed.items() if k != ("bus", "load_max")
               and not (host and k[1] in ("violations", "timeouts"))}

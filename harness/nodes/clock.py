@@ -614,6 +614,8 @@ class OwnStalls:
                 return before + (wall_s - start) * self._pace
         return self._spans[0][2] if self._spans else self.warp_s
 
-    def to_dict(self) -> dict[str, float | int]:
-        """Count, total and longest absence (s) for the node's report."""
-        return {"count": self.count, "total_s": self.total_s, "max_s": self.max_s}
+    def to_dict(self) -> dict[str, Any]:
+        """Count, total and longest absence (s) for the node's report, and the last 64
+        absences as [start, end] on the clock the node was woken on (s)."""
+        return {"count": self.count, "total_s": self.total_s, "max_s": self.max_s,
+                "spans": [[start, end] for start, end, _ in self._spans]}

@@ -344,7 +344,7 @@ class EcuResult:
     timing: dict[str, Any] = field(default_factory=dict)
     incarnation: int = 0
     faults: list[dict[str, Any]] = field(default_factory=list)
-    own_stalls: dict[str, float | int] = field(default_factory=dict)
+    own_stalls: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""

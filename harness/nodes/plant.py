@@ -536,6 +536,7 @@ class PlantNode(NodeBase):
         self.result.own_stalls = stalls.to_dict()
         with RealtimeLoop(period, self.rt_priority, max(1, self.n_ticks)) as rt:
             epoch0 = 0.0
+            d0 = 0.0
             k0: int | None = None
             k = 0  # the next tick to step
             progress_at = 500
@@ -547,6 +548,7 @@ class PlantNode(NodeBase):
                     info = rt.sched.wait_next()
                     if k0 is None:
                         k0 = info.k
+                        d0 = info.deadline
                         epoch0 = time.time() - (time.perf_counter() - info.deadline)
                     # deadlines the plant missed (an overrun skips them): the physics does
                     # not wait. It steps through them with the actuator held and no frames
@@ -564,7 +566,9 @@ class PlantNode(NodeBase):
                         self.result.ticks = k
                     t = k * dt
                     self.now = t
-                    away = stalls.wake(info.wake, time.thread_time(), info.idle_s)
+                    # on the epoch, as the ECU's: the report's absences compare with stamps
+                    away = stalls.wake(epoch0 + (info.wake - d0), time.thread_time(),
+                                       info.idle_s)
                     if away:
                         # the plant itself did not run: the ECU's silence over that
                         # time (up to this tick's lateness) is not a lost command

@@ -254,7 +254,7 @@ class PlantResult:
     unrecovered_losses: int = 0
     peer_lost_at_s: float | None = None
     command_timeouts: int = 0
-    own_stalls: dict[str, float | int] = field(default_factory=dict)
+    own_stalls: dict[str, Any] = field(default_factory=dict)
     command_crc_errors: int = 0
     command_sequence_errors: int = 0
     command_repeats: int = 0
