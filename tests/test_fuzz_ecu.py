@@ -35,7 +35,15 @@ from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
-from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
+from steer_sil.harness.can.sil import (
+    SilAck,
+    SilControl,
+    SilRequest,
+    SilTick,
+    canonical,
+    digest,
+    frame_record,
+)
 from steer_sil.harness.nodes.lockstep import NO_TICK, TICK_ANSWER, frame_key
 from steer_sil.harness.systems.eps.frames import InvRotor, InvStatus, TasTorque, VgwVehicle
 from steer_sil.harness.systems.tractor.frames import GuidanceSetPoint, TgwVehicle, WasAngle
@@ -165,9 +173,10 @@ def _drive(fuzz: Fuzzer, system: str, scenario: str, tmp: Path, n_fuzz: int,
         phase = 0
         while fuzz.fuzzed < n_fuzz:
             in_burst = phase % (clean + burst) >= clean
-            frames = fuzz.segment(tick, in_burst)
+            frames = canonical(fuzz.segment(tick, in_burst))  # a segment goes out so
             mark = codec.encode(SilTick(tick=tick, flags=TICK_ANSWER, count=len(frames),
-                                        gap=0 if tick == 0 else tick - prev))
+                                        gap=0 if tick == 0 else tick - prev,
+                                        digest=digest(frame_record(m) for m in frames)))
             seg = [*frames, mark]
             send_frames(bus, seg)
             answer: list[can.Message] = []
