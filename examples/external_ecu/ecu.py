@@ -41,6 +41,7 @@ import random
 import sys
 import time
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NoReturn
@@ -329,13 +330,22 @@ def digest(records: list[bytes]) -> int:
     return zlib.crc32(b"".join(records))
 
 
-def orders(records: tuple[bytes, ...] | list[bytes]) -> list[list[bytes]]:
-    """The canonical orders of a set: ascending id (and flags), every order within one id."""
+def orders(records: tuple[bytes, ...] | list[bytes]) -> Iterator[list[bytes]]:
+    """The canonical orders of a set, lazily: ascending id (and flags), then every order
+    within one id, the order they came in first (at most 4096)."""
     groups: dict[bytes, list[bytes]] = {}
     for r in sorted(records, key=lambda r: r[:5]):
         groups.setdefault(r[:5], []).append(r)
-    return [[r for part in combo for r in part] for combo in
-            itertools.product(*(itertools.permutations(g) for g in groups.values()))]
+
+    def each(parts: list[list[bytes]]) -> Iterator[list[bytes]]:
+        if not parts:
+            yield []
+            return
+        for head in itertools.permutations(parts[0]):
+            for tail in each(parts[1:]):
+                yield [*head, *tail]
+
+    return itertools.islice(each(list(groups.values())), 4096)
 
 
 class Pool:

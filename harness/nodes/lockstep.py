@@ -39,7 +39,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
-from itertools import chain, combinations, permutations, product
+from itertools import chain, combinations, permutations
 
 import can
 
@@ -263,11 +263,22 @@ def _orders(records: Sequence[bytes]) -> Iterator[list[bytes]]:
     groups: dict[bytes, list[bytes]] = {}
     for r in sorted(records, key=lambda r: r[:5]):  # id and flags; stable: arrival order
         groups.setdefault(r[:5], []).append(r)
-    if all(len(g) == 1 for g in groups.values()):
-        yield [g[0] for g in groups.values()]
+    parts = list(groups.values())
+    if all(len(g) == 1 for g in parts):
+        yield [g[0] for g in parts]
         return
-    for combo in product(*(permutations(g) for g in groups.values())):
-        yield [r for part in combo for r in part]
+    yield from _lazy_orders(parts)
+
+
+def _lazy_orders(parts: list[list[bytes]]) -> Iterator[list[bytes]]:
+    """Every order of each part, parts in sequence, lazily (a babbling sender's dozens
+    of frames of one id have more orders than memory: the caller stops early)."""
+    if not parts:
+        yield []
+        return
+    for head in permutations(parts[0]):  # the order they came in first
+        for tail in _lazy_orders(parts[1:]):
+            yield [*head, *tail]
 
 
 def frame_key(msg: can.Message) -> tuple[int, bool, bytes]:
