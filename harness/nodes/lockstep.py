@@ -69,7 +69,6 @@ __all__ = [
     "WAITING_MAX_S",
     "Pool",
     "ProtocolVersionError",
-    "Segment",
     "frame_key",
 ]
 
@@ -284,48 +283,3 @@ def _lazy_orders(parts: list[list[bytes]]) -> Iterator[list[bytes]]:
 def frame_key(msg: can.Message) -> tuple[int, bool, bytes]:
     """What makes a frame a repeat of another: id, id kind and payload."""
     return (msg.arbitration_id, msg.is_extended_id, bytes(msg.data))
-
-
-class Segment:
-    """Frames received since the last closing marker, without repeats.
-
-    >>> s = Segment()
-    >>> m = can.Message(arbitration_id=0xA0, data=b"\\x01\\x02", is_extended_id=False)
-    >>> s.add(m), s.add(m), len(s)
-    (True, False, 1)
-    """
-
-    __slots__ = ("_seen", "frames")
-
-    def __init__(self) -> None:
-        self.frames: list[can.Message] = []
-        self._seen: set[tuple[int, bool, bytes]] = set()
-
-    def add(self, msg: can.Message) -> bool:
-        """Add a frame; False (not added) when an identical one is already here."""
-        key = frame_key(msg)
-        if key in self._seen:
-            return False
-        self._seen.add(key)
-        self.frames.append(msg)
-        return True
-
-    def extend(self, msgs: Iterable[can.Message]) -> None:
-        """Add several frames (repeats dropped)."""
-        for m in msgs:
-            self.add(m)
-
-    def take(self) -> list[can.Message]:
-        """The frames, in arrival order; the segment is empty afterwards."""
-        out = self.frames
-        self.frames = []
-        self._seen = set()
-        return out
-
-    def clear(self) -> None:
-        """Drop the frames."""
-        self.frames = []
-        self._seen = set()
-
-    def __len__(self) -> int:
-        return len(self.frames)
