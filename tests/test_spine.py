@@ -3,6 +3,7 @@ environment errors, no orphans, a rebuildable run folder, progress output."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -23,7 +24,7 @@ from pace import realtime_pace
 from steer_sil.harness.cli.commands.bench import hogs
 from steer_sil.harness.cli.commands.run import ProgressLine
 from steer_sil.harness.cli.main import main
-from steer_sil.harness.nodes.node import Mode
+from steer_sil.harness.nodes.node import Mode, StopFlag, progress_writer
 from steer_sil.harness.run.launcher import RunOutDirError, prepare_out_dir, run_scenario
 from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus, open_bus
 
@@ -419,6 +420,26 @@ def test_sigkilled_launcher_leaves_no_process_and_report_rebuilds(
     assert status == 1 and not summary["passed"]  # it did not complete
     assert any(c["name"] == "completed" and not c["passed"] for c in summary["criteria"])
     assert summary["frames"]["in_log"] > 0
+
+
+def test_a_progress_line_to_a_dead_launcher_stops_the_node_instead_of_ending_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A SIGKILLed launcher leaves the plant's stdout a pipe nobody reads: the next
+    # PROGRESS line fails with EPIPE. That must stop the node ("launcher gone", so it
+    # still writes plant.json), not raise out of its loop.
+    r, w = os.pipe()
+    out = io.TextIOWrapper(io.FileIO(w, "w", closefd=True), line_buffering=True)
+    monkeypatch.setattr(sys, "stdout", out)
+    stop = StopFlag()
+    write = progress_writer(stop)
+    write({"sim_time_s": 0.5})  # the launcher reads: the line arrives, nothing stops
+    assert os.read(r, 4096) == b'PROGRESS {"sim_time_s": 0.5}\n' and not stop.is_set()
+    os.close(r)  # the launcher is gone
+    write({"sim_time_s": 1.0})
+    assert stop.is_set() and stop.reason == "launcher gone"
+    write({"sim_time_s": 1.5})  # later lines go nowhere, without an error
+    out.close()
 
 
 def test_report_rebuilds_a_folder_made_by_hand(tmp_path: Path,

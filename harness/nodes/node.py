@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -35,6 +35,7 @@ __all__ = [
     "StopFlag",
     "announce_ready",
     "install_stop_handlers",
+    "progress_writer",
     "write_json",
 ]
 
@@ -143,6 +144,30 @@ def announce_ready(name: str) -> None:
     """Tell the launcher (which reads our stdout) that the bus is open."""
     sys.stdout.write(f"READY {name} {os.getpid()}\n")
     sys.stdout.flush()
+
+
+def progress_writer(stop: StopFlag) -> Callable[[Mapping[str, Any]], None]:
+    """A writer of ``PROGRESS`` lines (JSON) to the launcher, which reads our stdout.
+
+    When the launcher has died (SIGKILL) its end of the pipe is closed and a
+    write fails with EPIPE. The node then stops as it does when its lifeline
+    breaks (``"launcher gone"``), and its stdout goes to ``/dev/null`` so that
+    nothing later (nor the flush at exit) fails again: a failed progress line
+    must never end the run by an exception, which would lose the node's report.
+    """
+
+    def write(p: Mapping[str, Any]) -> None:
+        try:
+            sys.stdout.write("PROGRESS " + json.dumps(p) + "\n")
+            sys.stdout.flush()
+        except (OSError, ValueError):  # EPIPE; ValueError: stdout already closed
+            stop.set("launcher gone")
+            with contextlib.suppress(OSError, ValueError):
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, sys.stdout.fileno())
+                os.close(null)
+
+    return write
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> None:

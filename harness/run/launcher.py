@@ -72,6 +72,7 @@ from steer_sil.harness.nodes.node import (
     StopFlag,
     announce_ready,
     install_stop_handlers,
+    progress_writer,
     write_json,
 )
 from steer_sil.harness.nodes.plant import PlantNode
@@ -271,11 +272,7 @@ def node_main(
             assert scen is not None and system is not None
             if not (out_dir / "scenario.toml").exists():
                 (out_dir / "scenario.toml").write_text(to_toml(scen.data), encoding="utf-8")
-
-            def report(p: Mapping[str, Any]) -> None:
-                sys.stdout.write("PROGRESS " + json.dumps(p) + "\n")
-                sys.stdout.flush()
-
+            report = progress_writer(stop)
             node = PlantNode(b, scen, mode, out_dir, stop, dt_s=DT_S, system=system,
                              codec=codec, peer_pid=peer_pid, peer_timeout_s=timeout,
                              rt_priority=rt_priority, pace=pace,
