@@ -270,7 +270,10 @@ def test_socketcan_interface_missing_or_down(tmp_path: Path,
 
 
 def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
-    status = main(argv)
+    try:
+        status = main(argv)
+    except SystemExit as e:  # a usage error found by the argument parser
+        status = int(e.code or 0)
     err = capsys.readouterr().err
     return status, err
 
@@ -321,11 +324,53 @@ def test_out_dir_problems_are_one_line(tmp_path: Path, capsys: pytest.CaptureFix
     assert (full / "report.png").read_text() == "stale"  # nothing mixed, nothing lost
     status, err = _cli(["run", scen, "--bus", "virtual", "--out", "/proc/steer-sil-run"], capsys)
     assert status == 2 and "cannot be written" in err and err.count("\n") == 1
-    status, _ = _cli(["run", scen, "--bus", "virtual", "--out", str(full), "--overwrite",
-                      "--no-report", "--quiet"], capsys)
+    status, err = _cli(["run", scen, "--bus", "virtual", "--out", str(full), "--overwrite",
+                        "--no-report", "--quiet"], capsys)  # a folder made by hand: kept
+    assert status == 2 and "not made by steer-sil" in err and err.count("\n") == 1
+    assert (full / "report.png").read_text() == "stale"
+    made = tmp_path / "made"
+    assert _cli(["run", scen, "--bus", "virtual", "--out", str(made), "--no-report",
+                 "--quiet"], capsys)[0] == 0
+    (made / "report.png").write_text("stale")
+    status, _ = _cli(["run", scen, "--bus", "virtual", "--out", str(made), "--overwrite",
+                      "--no-report", "--quiet"], capsys)  # a run folder: emptied, run again
     assert status == 0
-    assert not (full / "report.png").exists()
-    assert (full / "summary.json").is_file()
+    assert not (made / "report.png").exists()
+    assert (made / "summary.json").is_file()
+
+
+def test_overwrite_never_empties_the_current_folder_its_parents_or_the_scenarios_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    scen = _scenario(work)  # the scenario file lives in the folder
+    (work / "notes.txt").write_text("mine")
+    monkeypatch.chdir(work)
+    for out in ("", ".", str(work), str(tmp_path)):
+        status, err = _cli(["run", str(scen), "--bus", "virtual", "--out", out, "--overwrite",
+                            "--no-report", "--quiet"], capsys)
+        assert status == 2 and err.count("\n") == 1, (out, err)
+        assert "empty" in err or "current folder" in err, (out, err)
+    # a run folder steer-sil made, that the scenario was then put into by hand
+    run = tmp_path / "run"
+    assert _cli(["run", str(scen), "--bus", "virtual", "--out", str(run), "--no-report",
+                 "--quiet"], capsys)[0] == 0
+    moved = run / "mine.toml"
+    moved.write_text(scen.read_text())
+    status, err = _cli(["run", str(moved), "--bus", "virtual", "--out", str(run), "--overwrite",
+                        "--no-report", "--quiet"], capsys)
+    assert status == 2 and "which this run reads" in err
+    assert sorted(p.name for p in work.iterdir()) == ["notes.txt", scen.name]
+    assert moved.is_file() and (work / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("argv", [["run", "x", "--mode", "fast"], ["bogus"], [],
+                                  ["run", "x", "--out", ""], ["timing"]])
+def test_usage_errors_are_one_line(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    status, err = _cli(argv, capsys)
+    assert status == 2 and err.startswith("error: steer-sil") and err.count("\n") == 1, err
+    assert "--help" in err and "usage:" not in err
 
 
 def test_prepare_out_dir_under_a_file(tmp_path: Path) -> None:

@@ -11,6 +11,7 @@ import importlib
 import pkgutil
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from steer_sil.ecu.calibration import CalibrationError
 from steer_sil.harness.can.database import CodecError
@@ -40,9 +41,16 @@ class ConfigError(Exception):
     """Raised by subcommands for a usage/configuration error (exit status 2)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one ``error:`` line (exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="steer-sil",
         description="Software-in-the-loop ECU emulator for vehicle steering over CAN.",
     )

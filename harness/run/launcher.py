@@ -99,6 +99,7 @@ from steer_sil.harness.transport.sendpath import TransportFaults
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
     "LOG_FORMATS",
+    "RUN_MARKER",
     "RunError",
     "RunOutDirError",
     "RunOutcome",
@@ -166,14 +167,46 @@ def default_run_dir(scen: Scenario, root: Path = Path("runs")) -> Path:
     return path
 
 
-def prepare_out_dir(path: Path, *, overwrite: bool = False) -> Path:
+RUN_MARKER = ".steer-sil-run"
+"""The file every run folder holds from its start: ``--overwrite`` empties only a
+folder that holds it, that is one that steer-sil made."""
+
+
+def _overwrite_refusal(path: Path, keep: Sequence[Path]) -> str | None:
+    """Why ``--overwrite`` must not empty ``path`` (None: it may)."""
+    here = path.resolve()
+    cwd = Path.cwd().resolve()
+    if here == cwd or here in cwd.parents:
+        return "is the current folder or one of its parents"
+    for k in keep:
+        kept = Path(k).resolve()
+        if here == kept or here in kept.parents:
+            return f"holds {str(k)!r}, which this run reads"
+    if not (path / RUN_MARKER).is_file():
+        return (f"was not made by steer-sil (it has no {RUN_MARKER} marker); "
+                "empty or delete it yourself")
+    return None
+
+
+def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path] = ()) -> Path:
     """Create the run folder, refusing what would mix or lose runs.
+
+    Parameters
+    ----------
+    path
+        The run folder.
+    overwrite
+        Empty ``path`` first when it is not empty. Only a folder steer-sil made
+        (one holding :data:`RUN_MARKER`) is emptied; never the current folder,
+        one of its parents, or a folder holding one of ``keep``.
+    keep
+        Files the run reads (its scenario file): a folder holding one is never emptied.
 
     Raises
     ------
     RunOutDirError
-        ``path`` is a file; cannot be created or written; or is a non-empty
-        folder and ``overwrite`` is False (with ``overwrite`` it is emptied).
+        ``path`` is a file; cannot be created or written; is a non-empty folder
+        and ``overwrite`` is False; or ``overwrite`` is refused (see above).
     """
     if path.exists() and not path.is_dir():
         raise RunOutDirError(f"--out {str(path)!r} is a file; expected a folder for the run")
@@ -181,17 +214,21 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False) -> Path:
         if not overwrite:
             raise RunOutDirError(
                 f"--out {str(path)!r} is not empty; expected a new or empty folder "
-                "(--overwrite empties it first)")
+                "(--overwrite empties a run folder steer-sil made)")
+        refusal = _overwrite_refusal(path, keep)
+        if refusal is not None:
+            raise RunOutDirError(f"--overwrite refused: {str(path)!r} {refusal}")
         for entry in path.iterdir():
+            if entry.name == RUN_MARKER:
+                continue
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry)
             else:
                 entry.unlink()
     try:
         path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".steer-sil-write-test"
-        probe.write_text("")
-        probe.unlink()
+        (path / RUN_MARKER).write_text(
+            "steer-sil run folder: `steer-sil run --overwrite` may empty it\n", encoding="utf-8")
     except OSError as e:
         raise RunOutDirError(
             f"--out {str(path)!r} cannot be written: {e.strerror or e}; expected a "
@@ -725,8 +762,12 @@ def run_scenario(
         raise ScenarioError(f"log format {bad[0]!r} is not one of "
                             f"{', '.join(('log', *LOG_FORMATS))}")
     check_bus(spec)
+    if out_dir is not None and str(out_dir) == "":
+        raise RunOutDirError("--out '' is empty; expected a folder path")
+    keep = [Path(scenario)] if isinstance(scenario, (str, Path)) and Path(scenario).is_file() \
+        else []
     run_dir = prepare_out_dir(Path(out_dir) if out_dir is not None else default_run_dir(scen),
-                              overwrite=overwrite)
+                              overwrite=overwrite, keep=keep)
     if on_start is not None:
         on_start(run_dir)
     scen_file = run_dir / "scenario.toml"

@@ -64,7 +64,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     add_mode_argument(p)
     add_rt_priority_argument(p)
     add_pace_argument(p)
-    p.add_argument("--out", type=Path, default=None,
+    p.add_argument("--out", type=_folder_path, default=None,
                    help="run folder (default runs/<scenario>-<timestamp>/); must be new or empty")
     p.add_argument("--overwrite", action="store_true",
                    help="empty a non-empty --out folder first")
@@ -89,6 +89,13 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.set_defaults(func=run)
     return p
+
+
+def _folder_path(text: str) -> Path:
+    """``--out``: a folder path; an empty one would be the current folder."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is empty; expected a folder path")
+    return Path(text)
 
 
 def _rt_priority(value: int) -> int:
