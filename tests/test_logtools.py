@@ -252,3 +252,47 @@ def test_doctests() -> None:
     assert doctest.testmod(ids).failed == 0
     assert doctest.testmod(mutate).failed == 0
     assert doctest.testmod(replay).failed == 0
+
+
+def _write_log(path: Path, n: int = 20) -> None:
+    with can.Logger(str(path)) as w:
+        for i in range(n):
+            w.on_message_received(can.Message(timestamp=1.0 + i / 100, arbitration_id=0x100 + i,
+                                              data=bytes([i] * 8), is_extended_id=False))
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".trc", ".csv", ".blf", ".db", ".asc.gz",
+                                    ".log.gz"])
+def test_each_format_is_recognised_by_its_content(tmp_path: Path, suffix: str) -> None:
+    from steer_sil.harness.logs.read import sniff_format
+
+    path = tmp_path / f"x{suffix}"
+    _write_log(path)
+    assert sniff_format(path) == suffix.removesuffix(".gz")
+    assert sum(1 for _ in read_log(path)) == 20
+
+
+@pytest.mark.parametrize(("holds", "named"), [(".log", ".asc"), (".asc", ".log"),
+                                              (".blf", ".asc"), (".trc", ".csv"), (".log", ".blf")])
+def test_a_log_whose_content_is_another_format_is_refused_in_one_line_by_every_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], holds: str, named: str
+) -> None:
+    # candump text in a .asc read as 0 frames, exit 0, and `log convert` wrote an empty file
+    real = tmp_path / f"real{holds}"
+    _write_log(real)
+    wrong = tmp_path / f"drive{named}"
+    wrong.write_bytes(real.read_bytes())
+    out = tmp_path / "out.log"
+    for argv in (["log", "info", str(wrong)], ["log", "convert", str(wrong), str(out)],
+                 ["log", "cut", str(wrong), str(tmp_path / "cut.log"), "--start", "0"],
+                 ["replay", str(wrong), "--bus", "virtual"], ["timing", str(wrong), "--dbc", "eps"]):
+        try:
+            status = main(argv)
+        except SystemExit as e:
+            status = int(e.code or 0)
+        err = capsys.readouterr().err
+        assert status == 2 and err.count("\n") == 1, (argv, err)
+        assert "holds" in err and f"drive{holds}" in err, (argv, err)
+        assert not out.exists() and not (tmp_path / "cut.log").exists()
+    with pytest.raises(LogFormatError, match="rename it"):
+        read_log(wrong)

@@ -9,12 +9,18 @@ whose header state must be re-read) drops the frames it already delivered. Each
 such line is counted in :attr:`ReadStats.malformed`; the first one is kept as a
 one-line description. A binary log (BLF, ...) that cannot be read further ends with
 one :class:`LogFormatError` naming the file and the frame count so far.
+
+The suffix selects the reader, and the content must agree: :func:`sniff_format`
+recognises each format by its first bytes or lines, and a log whose content is
+another format than its suffix says (candump text in a ``.asc``, which python-can's
+ASC reader would read as 0 frames) is refused in one line that names both.
 """
 
 from __future__ import annotations
 
 import gzip
 import os
+import re
 from collections.abc import Generator
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +31,14 @@ from can.io.canutils import CanutilsLogReader
 from can.io.generic import TextIOMessageReader
 from can.io.player import MESSAGE_READERS
 
-__all__ = ["MAX_MALFORMED_LINES", "LogError", "LogFormatError", "ReadStats", "read_log"]
+__all__ = [
+    "MAX_MALFORMED_LINES",
+    "LogError",
+    "LogFormatError",
+    "ReadStats",
+    "read_log",
+    "sniff_format",
+]
 
 
 #: Malformed lines tolerated in one text log before reading gives up.
@@ -111,6 +124,74 @@ def _reader_class(path: Path) -> type[can.io.generic.MessageReader]:
     return cls
 
 
+_MAGIC: tuple[tuple[bytes, str], ...] = (
+    (b"LOGG", ".blf"),
+    (b"MDF     ", ".mf4"),
+    (b"SQLite format 3\x00", ".db"),
+)
+"""First bytes of the binary formats."""
+
+_TEXT_SIGNS: tuple[tuple[str, re.Pattern[str]], ...] = (
+    (".log", re.compile(r"^\(\s*\d+(?:\.\d+)?\)\s+\S+\s+[0-9A-Fa-f]{1,8}#")),
+    (".asc", re.compile(r"^(?:date\s|base\s+(?:hex|dec)|begin\s+triggerblock|"
+                        r"\d+(?:\.\d+)?\s+(?:\d+|CANFD)\s+\S+\s+(?:Rx|Tx))", re.IGNORECASE)),
+    (".trc", re.compile(r"^;\s*(?:\$FILEVERSION|\$STARTTIME|\$COLUMNS|#{3,}|\s*Start time:)")),
+    (".csv", re.compile(r"^timestamp,arbitration_id,")),
+)
+"""A line that only a log of that format holds (candump frame, ASC header or frame,
+PCAN-View header, python-can's CSV header)."""
+
+_FORMAT_NAMES = {".log": "candump text", ".asc": "ASC (Vector)", ".trc": "PCAN TRC",
+                 ".csv": "python-can CSV", ".blf": "BLF (Vector, binary)", ".mf4": "MDF4 (binary)",
+                 ".db": "SQLite"}
+
+
+def sniff_format(path: str | os.PathLike[str], lines: int = 64) -> str | None:
+    """The log format ``path`` holds by its content, as a suffix (``".asc"``), or None.
+
+    Binary formats are known by their first bytes; text ones by the first of their
+    first ``lines`` non-blank lines that only one format writes. None: nothing
+    tells (an empty file, or only comments and frames of no known shape).
+    """
+    p = Path(path)
+    try:
+        if p.suffix.lower() == ".gz":
+            with gzip.open(p, "rb") as fz:
+                head = fz.read(65536)
+        else:
+            with p.open("rb") as fb:
+                head = fb.read(65536)
+    except (OSError, EOFError, gzip.BadGzipFile):
+        return None
+    for magic, fmt in _MAGIC:
+        if head.startswith(magic):
+            return fmt
+    seen = 0
+    for raw in head.decode("utf-8", errors="replace").splitlines():
+        line = raw.strip()
+        if not line:
+            continue
+        for fmt, sign in _TEXT_SIGNS:
+            if sign.match(line):
+                return fmt
+        seen += 1
+        if seen >= lines:
+            break
+    return None
+
+
+def _check_content(path: Path, cls: type[can.io.generic.MessageReader]) -> None:
+    found = sniff_format(path)
+    if found is None or MESSAGE_READERS[found] is cls:
+        return
+    said = next((s for s, c in MESSAGE_READERS.items() if c is cls), "?")
+    stem = path.name[: -len("".join(path.suffixes))] if path.suffixes else path.name
+    raise LogFormatError(
+        f"cannot read {str(path)!r}: its suffix says {_FORMAT_NAMES.get(said, said)} but it "
+        f"holds {_FORMAT_NAMES[found]}; expected a matching suffix (rename it to "
+        f"{stem}{found})")
+
+
 def _describe(e: BaseException) -> str:
     """``Type: first line of the message`` (``struct.error`` rather than ``error``)."""
     cls = type(e)
@@ -154,14 +235,16 @@ def read_log(
     FileNotFoundError
         No such file.
     LogFormatError
-        Unknown suffix (at the call); while iterating: a binary log that breaks off,
-        or too many malformed lines. The message is one line and names the file.
+        Unknown suffix, or content of another format (at the call); while
+        iterating: a binary log that breaks off, or too many malformed lines.
+        The message is one line and names the file.
     """
     p = Path(path)
     st = stats if stats is not None else ReadStats()
     if not p.is_file():
         raise FileNotFoundError(f"no such log file: {str(p)!r}")
     cls = _reader_class(p)
+    _check_content(p, cls)
     if issubclass(cls, TextIOMessageReader):
         return _read_text(p, cls, st, max_malformed, bad_lines)
     return _read_binary(p, st)
