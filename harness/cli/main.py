@@ -75,10 +75,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:  # Ctrl-C, or a signal during a run's analysis (its line)
         if args.debug:
             raise
-        print("error: interrupted", file=sys.stderr)
+        print(f"error: {e or 'interrupted'}", file=sys.stderr)
         return 130
     return status
 

@@ -26,6 +26,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from steer_sil.harness.logs.strict_json import atomic_output
+
 __all__ = [
     "LOCKSTEP",
     "REALTIME",
@@ -171,14 +173,12 @@ def progress_writer(stop: StopFlag) -> Callable[[Mapping[str, Any]], None]:
 
 
 def write_json(path: Path, data: Mapping[str, Any]) -> None:
-    """Write ``data`` as indented JSON atomically (temp file + rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with tmp.open("w", encoding="utf-8") as fh:
+    """Write ``data`` as indented JSON atomically (temp file + rename; none left on failure)."""
+    with atomic_output(path) as tmp, tmp.open("w", encoding="utf-8") as fh:
         json.dump(data, fh, indent=2, sort_keys=False, default=_json_default)
         fh.write("\n")
         fh.flush()
         os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def _json_default(obj: object) -> object:

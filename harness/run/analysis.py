@@ -18,6 +18,7 @@ the recorder complete, overruns in realtime, bus timing when the scenario has a
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -34,6 +35,7 @@ import numpy.typing as npt
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.logs.read import read_log
+from steer_sil.harness.logs.strict_json import atomic_output
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import Criterion, System
@@ -151,8 +153,11 @@ def decode_log(
     rows = 0
     started = False
     last_t: float | None = None
-    fh = out_csv.open("w", newline="", encoding="utf-8") if out_csv is not None else None
-    try:
+    with contextlib.ExitStack() as files:
+        fh = None
+        if out_csv is not None:  # complete or not at all: written under NAME.tmp, renamed
+            fh = files.enter_context(files.enter_context(atomic_output(out_csv)).open(
+                "w", newline="", encoding="utf-8"))
         w = csv.writer(fh) if fh is not None else None
         if w is not None:
             w.writerow(columns)
@@ -190,9 +195,6 @@ def decode_log(
             if started and w is not None:
                 w.writerow(current)
                 rows += 1
-    finally:
-        if fh is not None:
-            fh.close()
     return RunData(
         messages={m: {k: np.asarray(v, float) for k, v in s.items()} for m, s in series.items()},
         frame_counts=dict(sorted(counts.items())),

@@ -100,6 +100,7 @@ __all__ = [
     "DEFAULT_START_TIMEOUT_S",
     "LOG_FORMATS",
     "RUN_MARKER",
+    "AnalysisInterruptedError",
     "RunError",
     "RunOutDirError",
     "RunOutcome",
@@ -123,6 +124,49 @@ EXIT_PROTOCOL = 2
 
 class RunError(RuntimeError):
     """A run could not be carried out (a node failed to start, ...): exit status 2."""
+
+
+class AnalysisInterruptedError(KeyboardInterrupt):
+    """SIGINT or SIGTERM after the nodes had finished, while the run was analysed.
+
+    The logs are complete and no partial output stands (each is written under a
+    temporary name): ``steer-sil report RUN`` writes the summary and the report.
+    A :class:`KeyboardInterrupt`, so that nothing catching ``Exception`` stops it;
+    the CLI prints its one line and exits with status 130.
+    """
+
+    def __init__(self, signal_name: str, run_dir: Path) -> None:
+        super().__init__(
+            f"interrupted by {signal_name} while analysing {str(run_dir)!r}; its logs are "
+            f"complete: `steer-sil report {run_dir}` writes summary.json and report.png")
+
+
+#: Free bytes below which the disk of a run folder counts as full after the nodes ended.
+DISK_FULL_BYTES = 64 * 1024
+
+
+def _check_disk_left(run_dir: Path) -> None:
+    """A run whose disk filled up while the nodes wrote is an environment error."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return
+    if free < DISK_FULL_BYTES:
+        raise RunError(
+            f"the disk holding {str(run_dir)!r} is full ({free} bytes free): the nodes could "
+            "not write their logs; expected room for the run (free space and run it again)")
+
+
+def _write_failure(run_dir: Path, e: OSError, codes: Mapping[str, int]) -> str:
+    """The one line for an OS error while the results of a run were written."""
+    what = (f"cannot write {str(e.filename)!r}" if e.filename
+            else f"cannot write the results of {str(run_dir)!r}")
+    complete = all(c in (0, 1) for c in codes.values()) and all(
+        (run_dir / f).is_file() for f in ("plant.json", "recorder.json"))
+    cure = (f"the logs are complete: free the space (or fix the folder) and run "
+            f"`steer-sil report {run_dir}`" if complete
+            else "the run's logs are incomplete: fix that and run it again")
+    return f"{what}: {e.strerror or e}; {cure}"
 
 
 def _check_work_factor() -> None:
@@ -672,8 +716,9 @@ def _run_threads(
                 codes[name] = -1
                 if name in errors:
                     e = errors[name]
-                    (lau.run_dir / f"{name}.stderr.log").write_text(
-                        f"{type(e).__name__}: {e}\n", encoding="utf-8")
+                    with contextlib.suppress(OSError):  # a full disk may be what failed
+                        (lau.run_dir / f"{name}.stderr.log").write_text(
+                            f"{type(e).__name__}: {e}\n", encoding="utf-8")
     finally:
         for b in buses.values():
             b.shutdown()
@@ -683,6 +728,8 @@ def _run_threads(
             raise e
         if isinstance(e, ProtocolVersionError):
             raise RunError(str(e)) from e
+        if isinstance(e, OSError):
+            raise RunError(f"{name} failed: {_write_failure(lau.run_dir, e, {name: -1})}") from e
         raise RunError(f"{name} failed: {type(e).__name__}: {e}") from e
     return codes
 
@@ -789,45 +836,65 @@ def run_scenario(
     )
     interrupted = StopFlag()
     old: dict[int, Any] = {}
-    if handle_signals and threading.current_thread() is threading.main_thread():
-        def handler(signum: int, frame: FrameType | None) -> None:
-            interrupted.set("SIGINT" if signum == signal.SIGINT else "SIGTERM")
+    analysing = False
 
+    def analyse(codes: dict[str, int], launcher_wall: float) -> dict[str, Any]:
+        summary, data = build_summary(
+            run_dir, scen, mode=mode, bus=str(spec), codes=codes,
+            interrupted=interrupted.reason if interrupted.is_set() else None,
+            launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
+            ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
+        )
+        if scen.compare is not None and not interrupted.is_set():
+            other = run_scenario(
+                scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
+                report=report, handle_signals=handle_signals, rt_priority=rt_priority,
+                shared_port=shared_port, overwrite=True, pace=pace,
+                start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+            )
+            o = other.summary
+            mine = summary["metrics"].get("hand_torque_peak_Nm")
+            theirs = o["metrics"].get("hand_torque_peak_Nm")
+            summary["metrics"]["hand_torque_peak_both_Nm"] = {
+                scen.name: mine, o["scenario"]["name"]: theirs}
+            summary["comparison"] = {
+                "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
+                "passed": o["passed"], "hand_torque_peak_Nm": theirs,
+                "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
+            }
+        write_outputs(run_dir, scen, summary, data, report=report)
+        return summary
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        name = "SIGINT" if signum == signal.SIGINT else "SIGTERM"
+        interrupted.set(name)
+        if analysing:  # the nodes are done: stop the analysis, the logs stay complete
+            raise AnalysisInterruptedError(name, run_dir)
+
+    if handle_signals and threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             old[sig] = signal.signal(sig, handler)
-    t0 = time.perf_counter()
     try:
-        if capabilities(spec).in_process:
-            codes = _run_threads(launch, scen, interrupted, progress)
-        else:
-            codes = _run_processes(launch, scen_file, interrupted, progress)
+        t0 = time.perf_counter()
+        try:
+            if capabilities(spec).in_process:
+                codes = _run_threads(launch, scen, interrupted, progress)
+            else:
+                codes = _run_processes(launch, scen_file, interrupted, progress)
+        except OSError as e:  # the launcher's own writes (the nodes' reports in process)
+            _check_disk_left(run_dir)
+            raise RunError(_write_failure(run_dir, e, {"launcher": -1})) from None
+        launcher_wall = time.perf_counter() - t0
+        _check_disk_left(run_dir)
+        analysing = not interrupted.is_set()
+        try:
+            summary = analyse(codes, launcher_wall)
+        except OSError as e:
+            raise RunError(_write_failure(run_dir, e, codes)) from None
+        finally:
+            analysing = False
     finally:
         for signum, h in old.items():
             signal.signal(signum, h)
-    launcher_wall = time.perf_counter() - t0
-    summary, data = build_summary(
-        run_dir, scen, mode=mode, bus=str(spec), codes=codes,
-        interrupted=interrupted.reason if interrupted.is_set() else None,
-        launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
-        ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
-    )
-    if scen.compare is not None and not interrupted.is_set():
-        other = run_scenario(
-            scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
-            report=report, handle_signals=handle_signals, rt_priority=rt_priority,
-            shared_port=shared_port, overwrite=True, pace=pace,
-            start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
-        )
-        o = other.summary
-        mine = summary["metrics"].get("hand_torque_peak_Nm")
-        theirs = o["metrics"].get("hand_torque_peak_Nm")
-        summary["metrics"]["hand_torque_peak_both_Nm"] = {
-            scen.name: mine, o["scenario"]["name"]: theirs}
-        summary["comparison"] = {
-            "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
-            "passed": o["passed"], "hand_torque_peak_Nm": theirs,
-            "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
-        }
-    write_outputs(run_dir, scen, summary, data, report=report)
     status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
     return RunOutcome(status, run_dir, summary)

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from steer_sil.harness.logs.strict_json import atomic_output
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
@@ -88,5 +90,8 @@ def write_report(
         ax.grid(True, lw=0.3)
     if last_time is not None:
         last_time.set_xlabel("time (s)")
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    try:
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, dpi=80, format="png")
+    finally:
+        plt.close(fig)
