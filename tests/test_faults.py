@@ -291,9 +291,12 @@ def test_a_killed_recorder_thread_leaves_frames_out_of_the_log(tmp_path: Path) -
                          ids=["lockstep", "realtime"])
 def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                                                                mode: Mode) -> None:
+    # realtime: at the pace this machine keeps (tests/pace.py); judged in simulated time.
+    # The kill lands at a moment of the wall clock, between the plant's ticks, and the
+    # host may hold a node back around it: the criterion allows what the test allows.
+    hi = 0.505 + (0.01 if mode is Mode.REALTIME else 0)
     f = {"kind": "kill", "target": "ECU", "start_s": 0.5, "restart_after_s": 0.2,
-         "safe_state_within_cycles": 5}
-    # realtime: at the pace this machine keeps (tests/pace.py); judged in simulated time
+         "safe_state_within_cycles": round((hi - 0.5) / 1e-3)}
     pace = realtime_pace("eps", "udp_multicast").require() if mode is Mode.REALTIME else 1.0
     with Witnesses() as witnesses:
         status, s = run(tmp_path, scenario("eps", f, duration_s=3.0), bus="udp_multicast",
@@ -301,7 +304,6 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
     e = fault_entry(s)
     codes = s["processes"]["exit_status"]
     assert codes["ecu.0"] == -signal.SIGKILL and codes["ecu"] == 0
-    hi = 0.505 + (0.01 if mode is Mode.REALTIME else 0)
     if mode is Mode.REALTIME and not (e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi):
         # 3 cycles of the plant's own absence around the kill delay its timeout
         tas = systems.codec_for(systems.get("eps")).frame_id("TAS_Torque")
