@@ -117,3 +117,61 @@ def test_a_signal_during_the_analysis_leaves_complete_logs_and_names_the_rebuild
     status, _ = _cli(["report", str(out)], capsys)  # the line's cure works
     assert status == 0 and (out / "summary.json").is_file()
     assert (out / "decoded_signals.csv").is_file()
+
+
+def _small_log(tmp_path: Path) -> Path:
+    import can
+
+    log = tmp_path / "drive.log"
+    with can.Logger(str(log)) as w:
+        for i in range(500):
+            w.on_message_received(can.Message(timestamp=i / 100, arbitration_id=0x100 + i % 7,
+                                              data=bytes([i % 256] * 8), is_extended_id=False))
+    return log
+
+
+def test_a_scenario_that_is_not_utf8_is_one_line_for_every_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(SCENARIO.replace("robustness test", "Lenkung prüfen").encode("latin-1"))
+    log = _small_log(tmp_path)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    for argv in (["run", str(bad), "--bus", "virtual", "--out", str(tmp_path / "o")],
+                 ["report", str(run_dir), "--scenario", str(bad)],
+                 ["timing", str(log), "--scenario", str(bad)],
+                 ["campaign", str(bad), "--list"]):
+        status, err = _cli(argv, capsys)
+        assert status == 2 and err.startswith("error: ") and err.count("\n") == 1, (argv, err)
+        assert "UTF-8" in err and "Traceback" not in err, (argv, err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_folder_where_a_file_is_expected_is_one_line_and_leaves_no_tmp(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = _small_log(tmp_path)
+    folder = tmp_path / "adir"
+    folder.mkdir()
+    for argv in (["log", "info", str(log), "--json", str(folder)],
+                 ["run", str(folder), "--bus", "virtual"]):
+        status, err = _cli(argv, capsys)
+        assert status == 2 and err.startswith("error: ") and err.count("\n") == 1, (argv, err)
+        assert "folder" in err, (argv, err)
+    assert _tmp_files(tmp_path) == [] and list(folder.iterdir()) == []
+
+
+def test_output_into_a_closed_pipe_is_one_line_not_a_traceback(tmp_path: Path) -> None:
+    import sys
+
+    log = _small_log(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "steer_sil.harness.cli", "log", "info",
+                             str(log)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # as `| head -0` does
+    err = proc.stderr.read().decode()
+    proc.wait(60)
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.count("\n") <= 1, err

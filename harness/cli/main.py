@@ -7,7 +7,9 @@ status 2; ``--debug`` shows the traceback instead (as cantools' ``_main``).
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -22,7 +24,7 @@ from steer_sil.harness.scenario.model import ScenarioError
 from steer_sil.harness.systems import SystemNotFoundError
 from steer_sil.harness.transport import TransportError
 
-__all__ = ["main", "subcommand_modules"]
+__all__ = ["main", "os_error_line", "subcommand_modules"]
 
 
 def subcommand_modules() -> list[str]:
@@ -48,6 +50,36 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
 
 
+_CURES = {
+    errno.ENOSPC: "free space and try again",
+    errno.EACCES: "expected a path you may read or write",
+    errno.EPERM: "expected a path you may read or write",
+    errno.EISDIR: "expected a file, not a folder",
+    errno.ENOTDIR: "a part of the path is a file, expected a folder",
+    errno.EROFS: "the file system is read-only, expected a writable path",
+    errno.ENOENT: "expected an existing path",
+    errno.EEXIST: "expected a path that does not exist yet",
+}
+
+
+def os_error_line(e: OSError) -> str:
+    """One line for an OS error: the path(s), what went wrong and the cure."""
+    where = " -> ".join(repr(str(f)) for f in (e.filename, e.filename2) if f is not None)
+    what = e.strerror or str(e)
+    cure = _CURES.get(e.errno or 0)
+    return f"{where + ': ' if where else ''}{what}{'; ' + cure if cure else ''}"
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so the flush at exit does not fail on the closed pipe."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (OSError, ValueError):
+        pass
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = _Parser(
@@ -70,10 +102,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         status = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe is found here, not at exit
     except usage_errors as e:
         if args.debug:
             raise
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # `steer-sil log info | head`: the reader has gone
+        _quiet_stdout()
+        print("error: the output pipe was closed before all was written", file=sys.stderr)
+        return 2
+    except OSError as e:  # EACCES, EISDIR, ENOSPC, ... of a path the user gave
+        if args.debug:
+            raise
+        print(f"error: {os_error_line(e)}", file=sys.stderr)
+        return 2
+    except UnicodeDecodeError as e:
+        if args.debug:
+            raise
+        print(f"error: a file given is not UTF-8 text (byte 0x{e.object[e.start]:02x} at "
+              f"offset {e.start}); expected UTF-8", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:  # Ctrl-C, or a signal during a run's analysis (its line)
         if args.debug:

@@ -348,19 +348,35 @@ def _bundled_names() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
 
 
+def _read_scenario_file(path: Path) -> str:
+    """The text of a scenario file; not UTF-8 or unreadable is a :class:`ScenarioError`."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(
+            f"scenario file {str(path)!r} is not UTF-8 text (byte 0x{e.object[e.start]:02x} "
+            f"at offset {e.start}); expected a UTF-8 .toml file") from None
+    except OSError as e:
+        raise ScenarioError(
+            f"scenario file {str(path)!r} cannot be read: {e.strerror or e}; expected a "
+            "readable .toml file") from None
+
+
 def _resolve(name_or_path: str | Path) -> tuple[str, str]:
     text_name = str(name_or_path)
     path = Path(text_name)
     if path.suffix == ".toml" or path.exists() or "/" in text_name:
+        if path.is_dir():
+            raise ScenarioError(f"scenario {text_name!r} is a folder; expected a .toml file")
         if not path.is_file():
             raise ScenarioError(f"scenario file {text_name!r} not found")
-        return str(path), path.read_text(encoding="utf-8")
+        return str(path), _read_scenario_file(path)
     entry = resources.files("steer_sil.harness.scenario.bundled") / f"{text_name}.toml"
     if not entry.is_file():
         extra = system_scenarios()
         if text_name in extra:
             found = Path(extra[text_name])
-            return str(found), found.read_text(encoding="utf-8")
+            return str(found), _read_scenario_file(found)
         raise ScenarioError(
             f"unknown scenario {text_name!r}; expected a bundled name "
             f"({', '.join([*_bundled_names(), *sorted(extra)])}) or a path to a .toml file"
