@@ -175,3 +175,33 @@ def test_output_into_a_closed_pipe_is_one_line_not_a_traceback(tmp_path: Path) -
     proc.wait(60)
     assert "Traceback" not in err and "Exception ignored" not in err, err
     assert err.count("\n") <= 1, err
+
+
+@pytest.mark.parametrize(("edit", "expected"), [
+    (('name = "robust"', 'name = "../../escaped"'), "must be a plain name"),
+    (('name = "robust"', 'name = ".hidden"'), "must be a plain name"),
+    (('name = "robust"', 'name = "a/b"'), "must be a plain name"),
+])
+def test_a_scenario_name_cannot_put_the_run_folder_elsewhere(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+    edit: tuple[str, str], expected: str,
+) -> None:
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO.replace(*edit), encoding="utf-8")
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    status, err = _cli(["run", str(scen), "--bus", "virtual"], capsys)
+    assert status == 2 and expected in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "s.toml"]
+    assert list(work.iterdir()) == []
+
+
+def test_a_pace_beyond_any_machine_is_refused(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO, encoding="utf-8")
+    status, err = _cli(["run", str(scen), "--bus", "virtual", "--mode", "realtime", "--pace",
+                        "1e9", "--out", str(tmp_path / "o")], capsys)
+    assert status == 2 and "pace must be a value in (0, 100]" in err, err
+    assert not (tmp_path / "o").exists()

@@ -99,6 +99,7 @@ from steer_sil.harness.transport.sendpath import TransportFaults
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
     "LOG_FORMATS",
+    "MAX_PACE",
     "RUN_MARKER",
     "AnalysisInterruptedError",
     "RunError",
@@ -111,6 +112,9 @@ __all__ = [
 ]
 
 DEFAULT_START_TIMEOUT_S = 120.0
+
+MAX_PACE = 100.0
+"""The fastest ``--pace``: simulated seconds per wall second (a 1 kHz tick every 10 µs)."""
 """How long a child may take to open its bus (a software-emulated VM needs tens of s)."""
 RT_PRIORITY = 50
 """Default SCHED_FIFO priority of plant and ECU in realtime mode (asked for, if permitted)."""
@@ -801,8 +805,8 @@ def run_scenario(
     if own is not None:  # a channel of this run alone: concurrent runs never hear each other
         spec = own
         private = True
-    if not (math.isfinite(pace) and pace > 0.0):
-        raise ScenarioError(f"pace must be a finite value > 0, got {pace!r}")
+    if not (math.isfinite(pace) and 0.0 < pace <= MAX_PACE):
+        raise ScenarioError(f"pace must be a value in (0, {MAX_PACE:g}], got {pace!r}")
     formats = tuple(dict.fromkeys(f for f in log_formats if f != "log"))
     bad = [f for f in formats if f not in LOG_FORMATS]
     if bad:
