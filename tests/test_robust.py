@@ -205,3 +205,24 @@ def test_a_pace_beyond_any_machine_is_refused(tmp_path: Path,
                         "1e9", "--out", str(tmp_path / "o")], capsys)
     assert status == 2 and "pace must be a value in (0, 100]" in err, err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(("extra", "expected"), [
+    ('\n[timing.message.TAS_Torqe]\njitter_p99_max_ms = 0.25\n', "TAS_Torqe"),
+    ('\n[timing.defaults]\nuper_factor = 2.0\n', "uper_factor"),
+    ('\n[compare]\nscenario = "no-such-scenario"\n', "no-such-scenario"),
+    ('\n[ecu]\nclass = "no_such_module:Ecu"\n', "no_such_module"),
+])
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_every_scenario_setting_is_checked_before_anything_starts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: str, expected: str, mode: str,
+) -> None:
+    # they were found only after the whole run (a traceback, or exit 2 and a half folder),
+    # or never (a [timing] typo in lockstep)
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO + extra, encoding="utf-8")
+    status, err = _cli(["run", str(scen), "--bus", "virtual", "--mode", mode, "--out",
+                        str(tmp_path / "o")], capsys)
+    assert status == 2 and err.startswith("error: ") and err.count("\n") == 1, err
+    assert expected in err, err
+    assert not (tmp_path / "o").exists()

@@ -85,6 +85,9 @@ from steer_sil.harness.run.summary import (
     write_outputs,
 )
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario, to_toml
+from steer_sil.harness.timing.build import build_spec
+from steer_sil.harness.timing.limits import TimingLimitsError, limits_from_dict
+from steer_sil.harness.timing.spec import TimingConfigError
 from steer_sil.harness.transport import (
     BusSpec,
     capabilities,
@@ -147,6 +150,37 @@ class AnalysisInterruptedError(KeyboardInterrupt):
 
 #: Free bytes below which the disk of a run folder counts as full after the nodes ended.
 DISK_FULL_BYTES = 64 * 1024
+
+
+def _check_before_run(scen: Scenario, ecu_class: type | None, *, external_ecu: bool,
+                      in_process: bool) -> None:
+    """Every scenario-level setting that is used only later, checked before any folder or
+    process is made: the ``[timing]`` limits against the system's DBC, the ``[compare]``
+    scenario, the ECU class (given, or the scenario's ``[ecu] class``).
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the scenario, the table and what was wrong.
+    """
+    system = systems.get(scen.system)
+    codec = systems.codec_for(system)
+    if scen.timing is not None:
+        try:
+            build_spec(codec.db, limits_from_dict(scen.timing, f"{scen.source}: [timing]"))
+        except TimingLimitsError as e:
+            raise ScenarioError(str(e)) from None
+        except TimingConfigError as e:
+            raise ScenarioError(f"{scen.source}: [timing]: {e}") from None
+    if scen.compare is not None:
+        try:
+            load_scenario(scen.compare.scenario)
+        except ScenarioError as e:
+            raise ScenarioError(f"{scen.source}: [compare] scenario: {e}") from None
+    if not external_ecu:
+        make_ecu(system, scen, codec, ecu_class)  # imports and builds it: fails early, clearly
+        if ecu_class is not None and not in_process:
+            ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
 
 def _check_disk_left(run_dir: Path) -> None:
@@ -813,6 +847,8 @@ def run_scenario(
         raise ScenarioError(f"log format {bad[0]!r} is not one of "
                             f"{', '.join(('log', *LOG_FORMATS))}")
     check_bus(spec)
+    _check_before_run(scen, ecu_class, external_ecu=external_ecu,
+                      in_process=capabilities(spec).in_process)
     if out_dir is not None and str(out_dir) == "":
         raise RunOutDirError("--out '' is empty; expected a folder path")
     keep = [Path(scenario)] if isinstance(scenario, (str, Path)) and Path(scenario).is_file() \
@@ -823,11 +859,6 @@ def run_scenario(
         on_start(run_dir)
     scen_file = run_dir / "scenario.toml"
     scen_file.write_text(to_toml(scen.data), encoding="utf-8")
-    if ecu_class is not None:
-        system = systems.get(scen.system)
-        make_ecu(system, scen, systems.codec_for(system), ecu_class)  # fail early, clearly
-        if not capabilities(spec).in_process:
-            ecu_class_spec(ecu_class)  # the ECU process must be able to import it
 
     kill = ecu_kill(scen)
     launch = _Launch(
