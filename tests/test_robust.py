@@ -226,3 +226,53 @@ def test_every_scenario_setting_is_checked_before_anything_starts(
     assert status == 2 and err.startswith("error: ") and err.count("\n") == 1, err
     assert expected in err, err
     assert not (tmp_path / "o").exists()
+
+
+def _has_open(pid: int, path: Path) -> bool:
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:
+        return False
+    for fd in fds:
+        with contextlib.suppress(OSError):
+            if os.readlink(fd) == str(path):
+                return True
+    return False
+
+
+def test_sigterm_ends_a_replay_with_its_summary(tmp_path: Path) -> None:
+    import json
+    import sys
+    import time
+
+    log = _small_log(tmp_path)
+    summary = tmp_path / "replay.json"
+    proc = subprocess.Popen([sys.executable, "-m", "steer_sil.harness.cli", "replay", str(log),
+                             "--bus", "virtual", "--loop", "0", "--summary", str(summary)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not _has_open(proc.pid, log):  # it is playing the log
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, (out, err)
+    assert "Traceback" not in err and out.strip(), (out, err)
+    assert json.loads(summary.read_text())["end_reason"] == "interrupted"
+
+
+def test_a_replay_summary_that_cannot_be_written_is_refused_before_playing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    log = _small_log(tmp_path)
+    for bad, expected in ((tmp_path / "nodir" / "x.json", "does not exist"),
+                          (tmp_path, "is a folder")):
+        status = main(["replay", str(log), "--bus", "virtual", "--fast", "--summary", str(bad)])
+        out, err = capsys.readouterr()
+        assert status == 2 and expected in err and err.count("\n") == 1, err
+        assert out == ""  # nothing was played (a replay prints its summary)

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
+import signal
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 from steer_sil.harness.cli.main import ConfigError
@@ -162,7 +167,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--only-mapped needs --channel-map")
     if not args.log.is_file():
         raise ConfigError(f"no such log file: {str(args.log)!r}")
+    if args.summary is not None:
+        _check_summary_path(args.summary)  # before the log is played, not after
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_sigterm_interrupts())
         opened: dict[str, Any] = {}
 
         def bus_for(spec: Any) -> Any:
@@ -191,6 +199,35 @@ def run(args: argparse.Namespace) -> int:
     if summary.end_reason == "interrupted":
         return 130
     return 1 if summary.send_errors else 0
+
+
+def _check_summary_path(path: Path) -> None:
+    """``--summary FILE`` must be writable: its folder exists, it is not a folder."""
+    if path.is_dir():
+        raise ConfigError(f"--summary {str(path)!r} is a folder; expected a file path")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(f"--summary {str(path)!r}: folder {str(parent)!r} does not exist; "
+                          "expected a path in an existing folder")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"--summary {str(path)!r}: folder {str(parent)!r} is not writable")
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM ends the replay as Ctrl-C does: the summary is still printed and written."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _check_range(flag: str, value: float | None, low: float, *, strict: bool) -> None:
