@@ -276,3 +276,39 @@ def test_a_replay_summary_that_cannot_be_written_is_refused_before_playing(
         out, err = capsys.readouterr()
         assert status == 2 and expected in err and err.count("\n") == 1, err
         assert out == ""  # nothing was played (a replay prints its summary)
+
+
+def test_a_second_run_into_a_folder_another_run_writes_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sys
+
+    from steer_sil.harness.run.launcher import RUN_MARKER, prepare_out_dir, release_run_dir
+
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO, encoding="utf-8")
+    out = tmp_path / "run"
+    assert _cli(["run", str(scen), "--bus", "virtual", "--out", str(out), "--no-report",
+                 "--quiet"], capsys)[0] == 0
+    # another process holds the folder as a run does while it writes there
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, os, sys; fd = os.open(sys.argv[1], os.O_RDWR); "
+         "fcntl.flock(fd, fcntl.LOCK_EX); print('held', flush=True); sys.stdin.read()",
+         str(out / RUN_MARKER)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        status, err = _cli(["run", str(scen), "--bus", "virtual", "--out", str(out),
+                            "--overwrite", "--no-report", "--quiet"], capsys)
+        assert status == 2 and "in use by another run" in err and err.count("\n") == 1, err
+        assert (out / "summary.json").is_file()  # the other run's folder was not emptied
+    finally:
+        holder.communicate("")
+    # within one process too; and released at the end, so the next run may have it
+    prepare_out_dir(out, overwrite=True, lock=True)
+    try:
+        with pytest.raises(Exception, match="in use by another run"):
+            prepare_out_dir(out, overwrite=True, lock=True)
+    finally:
+        release_run_dir(out)
+    assert _cli(["run", str(scen), "--bus", "virtual", "--out", str(out), "--overwrite",
+                 "--no-report", "--quiet"], capsys)[0] == 0

@@ -55,6 +55,11 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: run folders are not locked
+    fcntl = None  # type: ignore[assignment]
+
 from steer_sil.harness import systems
 from steer_sil.harness.faults.inject import ecu_kill, recorder_kill
 from steer_sil.harness.nodes import spawn
@@ -111,6 +116,7 @@ __all__ = [
     "default_run_dir",
     "node_main",
     "prepare_out_dir",
+    "release_run_dir",
     "run_scenario",
 ]
 
@@ -270,7 +276,8 @@ def _overwrite_refusal(path: Path, keep: Sequence[Path]) -> str | None:
     return None
 
 
-def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path] = ()) -> Path:
+def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path] = (),
+                    lock: bool = False) -> Path:
     """Create the run folder, refusing what would mix or lose runs.
 
     Parameters
@@ -283,6 +290,9 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path]
         one of its parents, or a folder holding one of ``keep``.
     keep
         Files the run reads (its scenario file): a folder holding one is never emptied.
+    lock
+        Hold an exclusive lock on the folder (its marker) until :func:`release_run_dir`:
+        a second run into the same folder is refused while the first writes there.
 
     Raises
     ------
@@ -300,6 +310,8 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path]
         refusal = _overwrite_refusal(path, keep)
         if refusal is not None:
             raise RunOutDirError(f"--overwrite refused: {str(path)!r} {refusal}")
+        if lock:  # another run writing there keeps its folder
+            _lock_run_dir(path)
         for entry in path.iterdir():
             if entry.name == RUN_MARKER:
                 continue
@@ -315,7 +327,38 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path]
         raise RunOutDirError(
             f"--out {str(path)!r} cannot be written: {e.strerror or e}; expected a "
             "writable folder") from None
+    if lock and path.resolve() not in _HELD:
+        _lock_run_dir(path)
     return path
+
+
+_HELD: dict[Path, int] = {}
+"""Run folders this process writes into, with the descriptor of their locked marker."""
+
+
+def _lock_run_dir(path: Path) -> None:
+    """Hold an exclusive lock on the folder's marker while the run writes there."""
+    if fcntl is None:  # pragma: no cover - not on POSIX
+        return
+    key = path.resolve()
+    if key in _HELD:
+        raise RunOutDirError(f"--out {str(path)!r} is in use by another run of this process")
+    fd = os.open(path / RUN_MARKER, os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise RunOutDirError(
+            f"--out {str(path)!r} is in use by another run; expected a folder no other run "
+            "writes into") from None
+    _HELD[key] = fd
+
+
+def release_run_dir(path: Path) -> None:
+    """Let other runs use ``path`` again (the end of :func:`run_scenario`)."""
+    fd = _HELD.pop(path.resolve(), None)
+    if fd is not None:
+        os.close(fd)
 
 
 #: Formats of the bus log besides candump ``bus.log`` (``run --log-format``): the
@@ -854,82 +897,85 @@ def run_scenario(
     keep = [Path(scenario)] if isinstance(scenario, (str, Path)) and Path(scenario).is_file() \
         else []
     run_dir = prepare_out_dir(Path(out_dir) if out_dir is not None else default_run_dir(scen),
-                              overwrite=overwrite, keep=keep)
-    if on_start is not None:
-        on_start(run_dir)
-    scen_file = run_dir / "scenario.toml"
-    scen_file.write_text(to_toml(scen.data), encoding="utf-8")
-
-    kill = ecu_kill(scen)
-    launch = _Launch(
-        spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
-        start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
-        external_ecu=external_ecu, batch=private and not external_ecu,
-        inject=dict(inject or {}), ecu_class=ecu_class,
-        ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
-        log_formats=formats,
-    )
-    interrupted = StopFlag()
-    old: dict[int, Any] = {}
-    analysing = False
-
-    def analyse(codes: dict[str, int], launcher_wall: float) -> dict[str, Any]:
-        summary, data = build_summary(
-            run_dir, scen, mode=mode, bus=str(spec), codes=codes,
-            interrupted=interrupted.reason if interrupted.is_set() else None,
-            launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
-            ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
-        )
-        if scen.compare is not None and not interrupted.is_set():
-            other = run_scenario(
-                scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
-                report=report, handle_signals=handle_signals, rt_priority=rt_priority,
-                shared_port=shared_port, overwrite=True, pace=pace,
-                start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
-            )
-            o = other.summary
-            mine = summary["metrics"].get("hand_torque_peak_Nm")
-            theirs = o["metrics"].get("hand_torque_peak_Nm")
-            summary["metrics"]["hand_torque_peak_both_Nm"] = {
-                scen.name: mine, o["scenario"]["name"]: theirs}
-            summary["comparison"] = {
-                "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
-                "passed": o["passed"], "hand_torque_peak_Nm": theirs,
-                "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
-            }
-        write_outputs(run_dir, scen, summary, data, report=report)
-        return summary
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        name = "SIGINT" if signum == signal.SIGINT else "SIGTERM"
-        interrupted.set(name)
-        if analysing:  # the nodes are done: stop the analysis, the logs stay complete
-            raise AnalysisInterruptedError(name, run_dir)
-
-    if handle_signals and threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            old[sig] = signal.signal(sig, handler)
+                              overwrite=overwrite, keep=keep, lock=True)
     try:
-        t0 = time.perf_counter()
+        if on_start is not None:
+            on_start(run_dir)
+        scen_file = run_dir / "scenario.toml"
+        scen_file.write_text(to_toml(scen.data), encoding="utf-8")
+
+        kill = ecu_kill(scen)
+        launch = _Launch(
+            spec=spec, mode=mode, run_dir=run_dir, rt_priority=rt_priority, pace=pace,
+            start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+            external_ecu=external_ecu, batch=private and not external_ecu,
+            inject=dict(inject or {}), ecu_class=ecu_class,
+            ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
+            log_formats=formats,
+        )
+        interrupted = StopFlag()
+        old: dict[int, Any] = {}
+        analysing = False
+
+        def analyse(codes: dict[str, int], launcher_wall: float) -> dict[str, Any]:
+            summary, data = build_summary(
+                run_dir, scen, mode=mode, bus=str(spec), codes=codes,
+                interrupted=interrupted.reason if interrupted.is_set() else None,
+                launcher_wall_s=launcher_wall, external_ecu=external_ecu, pace=pace,
+                ecu_class=None if ecu_class is None else _ecu_label(ecu_class), plots=report,
+            )
+            if scen.compare is not None and not interrupted.is_set():
+                other = run_scenario(
+                    scen.compare.scenario, bus=bus, mode=mode, out_dir=run_dir / "compare",
+                    report=report, handle_signals=handle_signals, rt_priority=rt_priority,
+                    shared_port=shared_port, overwrite=True, pace=pace,
+                    start_timeout_s=start_timeout_s, peer_timeout_s=peer_timeout_s,
+                )
+                o = other.summary
+                mine = summary["metrics"].get("hand_torque_peak_Nm")
+                theirs = o["metrics"].get("hand_torque_peak_Nm")
+                summary["metrics"]["hand_torque_peak_both_Nm"] = {
+                    scen.name: mine, o["scenario"]["name"]: theirs}
+                summary["comparison"] = {
+                    "scenario": o["scenario"]["name"], "run_dir": str(other.run_dir),
+                    "passed": o["passed"], "hand_torque_peak_Nm": theirs,
+                    "hand_torque_ratio": mine / theirs if mine is not None and theirs else None,
+                }
+            write_outputs(run_dir, scen, summary, data, report=report)
+            return summary
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            name = "SIGINT" if signum == signal.SIGINT else "SIGTERM"
+            interrupted.set(name)
+            if analysing:  # the nodes are done: stop the analysis, the logs stay complete
+                raise AnalysisInterruptedError(name, run_dir)
+
+        if handle_signals and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                old[sig] = signal.signal(sig, handler)
         try:
-            if capabilities(spec).in_process:
-                codes = _run_threads(launch, scen, interrupted, progress)
-            else:
-                codes = _run_processes(launch, scen_file, interrupted, progress)
-        except OSError as e:  # the launcher's own writes (the nodes' reports in process)
+            t0 = time.perf_counter()
+            try:
+                if capabilities(spec).in_process:
+                    codes = _run_threads(launch, scen, interrupted, progress)
+                else:
+                    codes = _run_processes(launch, scen_file, interrupted, progress)
+            except OSError as e:  # the launcher's own writes (the nodes' reports in process)
+                _check_disk_left(run_dir)
+                raise RunError(_write_failure(run_dir, e, {"launcher": -1})) from None
+            launcher_wall = time.perf_counter() - t0
             _check_disk_left(run_dir)
-            raise RunError(_write_failure(run_dir, e, {"launcher": -1})) from None
-        launcher_wall = time.perf_counter() - t0
-        _check_disk_left(run_dir)
-        analysing = not interrupted.is_set()
-        try:
-            summary = analyse(codes, launcher_wall)
-        except OSError as e:
-            raise RunError(_write_failure(run_dir, e, codes)) from None
+            analysing = not interrupted.is_set()
+            try:
+                summary = analyse(codes, launcher_wall)
+            except OSError as e:
+                raise RunError(_write_failure(run_dir, e, codes)) from None
+            finally:
+                analysing = False
         finally:
-            analysing = False
+            for signum, h in old.items():
+                signal.signal(signum, h)
+        status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
+        return RunOutcome(status, run_dir, summary)
     finally:
-        for signum, h in old.items():
-            signal.signal(signum, h)
-    status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
-    return RunOutcome(status, run_dir, summary)
+        release_run_dir(run_dir)
