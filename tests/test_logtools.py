@@ -296,3 +296,69 @@ def test_a_log_whose_content_is_another_format_is_refused_in_one_line_by_every_c
         assert not out.exists() and not (tmp_path / "cut.log").exists()
     with pytest.raises(LogFormatError, match="rename it"):
         read_log(wrong)
+
+
+def _corrupt(suffix: str, line: str) -> str:
+    """``line`` of a log of that format made unparsable for its reader."""
+    if suffix == ".csv":
+        return "x" + line
+    parts = line.split()
+    parts[-1] = "ZZ"  # a data byte that is not hex
+    return " ".join(parts) + "\n"
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".trc", ".csv", ".log"])
+def test_malformed_lines_cost_linear_time_and_keep_every_other_frame_exact(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, suffix: str
+) -> None:
+    # each bad line made the stateful readers start again from the top (quadratic: an
+    # 82 558-frame ASC took 3.7 s clean, 70.4 s with 40 bad lines)
+    from steer_sil.harness.logs import read as read_mod
+
+    clean = tmp_path / f"clean{suffix}"
+    with can.Logger(str(clean)) as w:
+        for i in range(4000):
+            w.on_message_received(can.Message(timestamp=100.0 + i / 1000,
+                                              arbitration_id=0x100 + i % 50,
+                                              data=bytes([i % 256] * 8), is_extended_id=False))
+    lines = clean.read_text(encoding="utf-8").splitlines(keepends=True)
+    frame_lines = [k for k, ln in enumerate(lines)
+                   if any(f"{0x100 + j:X}" in ln.upper() for j in range(50))
+                   and not ln.startswith((";", "timestamp", "date", "base"))]
+    bad_at = frame_lines[100::90][:40]
+    assert len(bad_at) == 40
+    for k in bad_at:
+        lines[k] = _corrupt(suffix, lines[k])
+    dirty = tmp_path / f"dirty{suffix}"
+    dirty.write_text("".join(lines), encoding="utf-8")
+
+    read_lines = [0]
+    real_open = read_mod._open_bytes
+
+    class Counting:
+        def __init__(self, f: Any) -> None:
+            self.f = f
+
+        def readline(self) -> bytes:
+            read_lines[0] += 1
+            return bytes(self.f.readline())
+
+        def seek(self, offset: int) -> int:
+            return int(self.f.seek(offset))
+
+        def close(self) -> None:
+            self.f.close()
+
+        @property
+        def closed(self) -> bool:
+            return bool(self.f.closed)
+
+    monkeypatch.setattr(read_mod, "_open_bytes", lambda p: Counting(real_open(p)))
+    want = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in read_log(clean)]
+    read_lines[0] = 0
+    stats = ReadStats()
+    got = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in read_log(dirty, stats)]
+    assert stats.malformed == 40 and len(got) == len(want) - 40
+    gone = {lines_k for lines_k in bad_at}
+    assert got == [w for w, k in zip(want, frame_lines) if k not in gone]
+    assert read_lines[0] <= len(lines) + 2 * 41, (read_lines[0], len(lines))  # each line once

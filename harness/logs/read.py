@@ -4,9 +4,11 @@ Every format python-can reads (:func:`can.LogReader`: ``.log`` candump, ``.asc``
 ``.blf``, ``.csv``, ``.trc``, ``.db``, ``.mf4``, and gzip of the text ones) can be
 read. python-can's text readers raise on a line they cannot parse, which ends the
 iteration. :func:`read_log` survives that: it remembers the number of the offending
-line, opens the file again without it, and (for the stateful ASC/TRC/CSV readers,
-whose header state must be re-read) drops the frames it already delivered. Each
-such line is counted in :attr:`ReadStats.malformed`; the first one is kept as a
+line and starts a new reader right after it (at its byte offset), giving the
+stateful ASC/TRC/CSV readers first the lines before the log's first frame (their
+header state) and for ASC the last trigger block line (its time origin): each bad
+line costs the header, not the file, so reading stays linear in the file's size.
+Each such line is counted in :attr:`ReadStats.malformed`; the first one is kept as a
 one-line description. A binary log (BLF, ...) that cannot be read further ends with
 one :class:`LogFormatError` naming the file and the frame count so far.
 
@@ -21,7 +23,7 @@ from __future__ import annotations
 import gzip
 import os
 import re
-from collections.abc import Generator
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TextIO, cast
@@ -76,23 +78,55 @@ class ReadStats:
 
 
 class _Lines:
-    """The lines of a text log minus the known malformed ones; tracks the line number."""
+    """The lines of a text log minus the known malformed ones; tracks line and offset.
 
-    def __init__(self, path: Path, skip: set[int], after: int = 0) -> None:
-        self._file = _open_text(path)
+    ``replay`` lines are given first (with line number 0: they were read before, the
+    header state of a stateful reader), then the file's lines from byte ``offset``,
+    which starts line ``after + 1``. With ``record``, every line given out is kept in
+    :attr:`recorded` until :meth:`stop_recording`; after that, the last trigger line
+    in :attr:`trigger`. The file is read as bytes (undecodable bytes become U+FFFD,
+    so such a line is a malformed line, not a crash), so that :attr:`offset` is exact.
+    """
+
+    def __init__(self, path: Path, skip: set[int], after: int = 0, offset: int = 0,
+                 replay: Sequence[str] = (), *, record: bool = False) -> None:
+        self._file = _open_bytes(path)
+        if offset:
+            self._file.seek(offset)
         self._skip = skip
-        self._after = after
-        self.lineno = 0
+        self._replay = list(replay)
+        self.lineno = after
+        self.offset = offset
+        self.recorded: list[str] | None = [] if record else None
+        self.trigger: str | None = None  # the last ASC "Begin Triggerblock" line given out
 
     def __iter__(self) -> _Lines:
         return self
 
     def __next__(self) -> str:
+        if self._replay:
+            return self._replay.pop(0)
         while True:
-            line = next(self._file)
+            raw = self._file.readline()
+            if not raw:
+                raise StopIteration
+            self.offset += len(raw)
             self.lineno += 1
-            if self.lineno > self._after and self.lineno not in self._skip:
-                return line
+            if self.lineno in self._skip:
+                continue
+            line = raw.decode("utf-8", errors="replace")
+            if line.endswith("\r\n"):
+                line = line[:-2] + "\n"
+            if self.recorded is not None:
+                self.recorded.append(line)
+            elif _TRIGGER.match(line):
+                self.trigger = line
+            return line
+
+    def stop_recording(self) -> list[str]:
+        """The lines given out so far; from now on only trigger lines are kept."""
+        got, self.recorded = self.recorded or [], None
+        return got
 
     def close(self) -> None:
         self._file.close()
@@ -102,11 +136,14 @@ class _Lines:
         return self._file.closed
 
 
-def _open_text(path: Path) -> IO[str]:
-    # Undecodable bytes become U+FFFD, so such a line is a malformed line, not a crash.
+_TRIGGER = re.compile(r"\s*begin\s+triggerblock", re.IGNORECASE)
+"""An ASC trigger block's first line: it sets the reader's time origin."""
+
+
+def _open_bytes(path: Path) -> IO[bytes]:
     if path.suffix.lower() == ".gz":
-        return gzip.open(path, "rt", encoding="utf-8", errors="replace")
-    return path.open("r", encoding="utf-8", errors="replace")
+        return cast(IO[bytes], gzip.open(path, "rb"))
+    return path.open("rb")
 
 
 def _reader_class(path: Path) -> type[can.io.generic.MessageReader]:
@@ -279,23 +316,25 @@ def _read_text(
     max_malformed: int,
     known_bad: set[int] | None,
 ) -> Generator[can.Message, None, None]:
-    # candump lines are independent: after a bad line the new reader need not
-    # re-deliver anything. ASC/TRC/CSV keep header state, so they re-read from the
-    # top and the frames already delivered are dropped (same lines, same frames).
+    # After a bad line a new reader goes on right after it, so a malformed line costs
+    # the header, not the file (linear time). candump lines are independent; the
+    # ASC/TRC/CSV readers keep header state, so the new one is first given the lines
+    # before the log's first frame (its header), and for ASC the last trigger block
+    # line seen (its time origin), exactly as they were read.
     stateless = issubclass(cls, CanutilsLogReader)
     skip: set[int] = known_bad if known_bad is not None else set()
-    delivered = 0
-    after = 0
+    header: list[str] | None = None  # the lines before the first frame, once known
+    trigger: str | None = None
+    after = offset = 0
+    replay: list[str] = []
     while True:
-        lines = _Lines(path, skip, after)
-        seen = 0
+        lines = _Lines(path, skip, after, offset, replay,
+                       record=header is None and not stateless)
         try:
             reader = cls(cast(TextIO, lines))
             for msg in reader:
-                seen += 1
-                if seen <= delivered:
-                    continue
-                delivered += 1
+                if header is None:
+                    header = lines.stop_recording()[:-1]
                 st.frames += 1
                 yield msg
             return
@@ -312,9 +351,11 @@ def _read_text(
             st.malformed += 1
             if st.first_malformed is None:
                 st.first_malformed = f"line {bad}: {_describe(e)}"
-            if stateless:
-                # the new reader starts right after the bad line; nothing to re-deliver
-                after = bad
-                delivered = 0
+            if header is None and not stateless:
+                after, offset, replay = 0, 0, []  # a bad header line: the header is read again
+            else:
+                trigger = lines.trigger or trigger
+                after, offset = bad, lines.offset  # the bad line was the last one given out
+                replay = [*(header or []), *([trigger] if trigger else [])]
         finally:
             lines.close()
