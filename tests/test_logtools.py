@@ -362,3 +362,22 @@ def test_malformed_lines_cost_linear_time_and_keep_every_other_frame_exact(
     gone = {lines_k for lines_k in bad_at}
     assert got == [w for w, k in zip(want, frame_lines) if k not in gone]
     assert read_lines[0] <= len(lines) + 2 * 41, (read_lines[0], len(lines))  # each line once
+
+
+def test_lines_the_reader_drops_with_a_warning_are_counted_and_warned_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a TRC whose lines the reader cannot split printed one warning line each (67 589)
+    good = tmp_path / "good.trc"
+    _write_log(good, 30)
+    lines = good.read_text(encoding="utf-8").splitlines(keepends=True)
+    frame_at = [k for k, ln in enumerate(lines) if ln.strip() and not ln.startswith(";")]
+    for k in frame_at[5:25]:
+        lines[k] = "      7)\n"  # too few columns: the reader drops the line and warns
+    bad = tmp_path / "bad.trc"
+    bad.write_text("".join(lines), encoding="utf-8")
+    stats = ReadStats()
+    assert len(list(read_log(bad, stats))) == 10
+    assert stats.malformed == 20 and stats.first_malformed is not None
+    assert "dropped by the reader" in stats.first_malformed
+    assert capsys.readouterr().err.count("Failed to parse") == 0

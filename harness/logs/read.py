@@ -21,6 +21,7 @@ ASC reader would read as 0 frames) is refused in one line that names both.
 from __future__ import annotations
 
 import gzip
+import logging
 import os
 import re
 from collections.abc import Generator, Sequence
@@ -283,8 +284,56 @@ def read_log(
     cls = _reader_class(p)
     _check_content(p, cls)
     if issubclass(cls, TextIOMessageReader):
-        return _read_text(p, cls, st, max_malformed, bad_lines)
-    return _read_binary(p, st)
+        return _quiet(_read_text(p, cls, st, max_malformed, bad_lines), st)
+    return _quiet(_read_binary(p, st), st)
+
+
+def _quiet(frames: Generator[can.Message, None, None],
+           st: ReadStats) -> Generator[can.Message, None, None]:
+    with _ReaderWarnings(st):
+        yield from frames
+
+
+_READER_LOGGERS = ("can.io.asc", "can.io.trc", "can.io.csv", "can.io.canutils", "can.io.blf",
+                   "can.io.sqlite", "can.io.mf4")
+"""python-can's reader loggers (a warning a line: a long log could print thousands)."""
+
+_DROPPED = "TRCReader: Failed to parse message"
+"""The TRC reader's warning for a line it drops: a malformed line, counted as one."""
+
+
+class _ReaderWarnings(logging.Filter):
+    """While a log is read: the first warning of each kind goes through, the rest are
+    counted (and said in one line at the end); a line the reader dropped is a
+    malformed line of :class:`ReadStats`."""
+
+    def __init__(self, stats: ReadStats) -> None:
+        super().__init__()
+        self.stats = stats
+        self.kinds: dict[str, int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        kind = str(record.msg)
+        if kind.startswith(_DROPPED):
+            self.stats.malformed += 1
+            if self.stats.first_malformed is None:
+                self.stats.first_malformed = f"dropped by the reader: {record.getMessage()}"
+            return False
+        n = self.kinds.get(kind, 0)
+        self.kinds[kind] = n + 1
+        return n == 0
+
+    def __enter__(self) -> _ReaderWarnings:
+        for name in _READER_LOGGERS:
+            logging.getLogger(name).addFilter(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for name in _READER_LOGGERS:
+            logging.getLogger(name).removeFilter(self)
+        for kind, n in self.kinds.items():
+            if n > 1:
+                logging.getLogger("can.io").warning("(%d more like: %s)", n - 1, kind)
 
 
 def _read_binary(p: Path, st: ReadStats) -> Generator[can.Message, None, None]:
