@@ -805,9 +805,24 @@ def test_progress_bar_on_request_leaves_no_thread(tmp_path: Path,
     assert "tiny: 100%" in err and "4/4" in err and "passed=4" in err
 
 
+def test_without_a_terminal_progress_is_a_line_every_few_seconds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # in CI or under nohup a campaign printed nothing until its end
+    spec = load_campaign(_write_spec(tmp_path))
+    fake = Recording(fake=lambda t: VariantResult(t.variant_id, "passed", {
+        "passed": True, "reason": "ok", "criteria": [], "metrics": {}}))
+    run_campaign(spec, out_dir=tmp_path / "out", executor=fake)  # stderr is no terminal here
+    err = capsys.readouterr().err
+    assert "tiny: 4/4 variants (passed 4, failed 0, errors 0)" in err and "ended" in err
+    assert "\r" not in err
+
+
 def test_doctests() -> None:
     import doctest
 
-    for module in (cp_spec, cp_faults):
+    from steer_sil.harness.campaign import run as cp_run
+
+    for module in (cp_spec, cp_faults, cp_run):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module.__name__

@@ -312,3 +312,12 @@ def test_a_second_run_into_a_folder_another_run_writes_is_refused(
         release_run_dir(out)
     assert _cli(["run", str(scen), "--bus", "virtual", "--out", str(out), "--overwrite",
                  "--no-report", "--quiet"], capsys)[0] == 0
+
+
+def test_bench_says_on_stderr_what_it_is_measuring(capsys: pytest.CaptureFixture[str]) -> None:
+    # it printed nothing for minutes
+    assert main(["bench", "--system", "tractor", "--repeat", "1", "--plant-seconds", "0.1",
+                 "--skip-e2e"]) == 0
+    out, err = capsys.readouterr()
+    assert "bench (idle): tractor, in process, 1 runs" in err
+    assert "plant alone" in out and "bench (" not in out

@@ -135,6 +135,52 @@ class _NoBar:
         """Nothing."""
 
 
+class _LineBar:
+    """The progress where stderr is no terminal (CI, ``nohup``): a line every few seconds.
+
+    >>> import io
+    >>> t = [0.0]
+    >>> out = io.StringIO()
+    >>> bar = _LineBar("sweep", 3, out, clock=lambda: t[0])
+    >>> bar.update(); t[0] = 6.0; bar.set_postfix(passed=1, failed=0); bar.update()
+    >>> bar.close()
+    >>> print(out.getvalue(), end="")
+    sweep: 2/3 variants (passed 1, failed 0), 6 s
+    sweep: 2/3 variants (passed 1, failed 0), 6 s, ended
+    """
+
+    def __init__(self, name: str, total: int, stream: Any, *, every_s: float = 5.0,
+                 clock: Any = time.monotonic) -> None:
+        self.name, self.total, self.stream = name, total, stream
+        self.every_s, self.clock = every_s, clock
+        self.done = 0
+        self.post: dict[str, Any] = {}
+        self.t0 = clock()
+        self.last = self.t0
+
+    def _line(self) -> str:
+        post = ", ".join(f"{k} {v}" for k, v in self.post.items())
+        return (f"{self.name}: {self.done}/{self.total} variants"
+                f"{f' ({post})' if post else ''}, {self.clock() - self.t0:.0f} s")
+
+    def update(self, n: int = 1) -> None:
+        """``n`` more variants done; a line when the last one is old enough."""
+        self.done += n
+        if self.clock() - self.last >= self.every_s:
+            self.last = self.clock()
+            self.stream.write(self._line() + "\n")
+            self.stream.flush()
+
+    def set_postfix(self, refresh: bool = False, **kw: Any) -> None:
+        """The counts shown after the figures."""
+        self.post = dict(kw)
+
+    def close(self) -> None:
+        """The last line."""
+        self.stream.write(self._line() + ", ended\n")
+        self.stream.flush()
+
+
 def _read_manifest(out_dir: Path, spec: CampaignSpec) -> dict[str, Any] | None:
     """The folder's manifest (None for a new or empty folder); refuse other content."""
     if out_dir.exists() and not out_dir.is_dir():
@@ -267,10 +313,12 @@ def run_campaign(
     _atomic_write(manifest_path, json.dumps(
         _manifest(spec, variants, results, old, session, run_bus), indent=1) + "\n")
 
-    show = progress if progress is not None else bool(getattr(sys.stderr, "isatty",
-                                                              lambda: False)())
+    tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    show = progress if progress is not None else tty
     bar: Any = _NoBar()
-    if show:
+    if progress is None and not tty:  # CI, nohup: a line every few seconds instead
+        bar = _LineBar(spec.name, len(tasks), sys.stderr)
+    elif show:
         class Bar(tqdm):  # type: ignore[misc]
             # no monitor thread (tqdm starts one per process, even for a disabled bar, and
             # never ends it): variants finish seconds apart, nothing for it to adjust

@@ -25,6 +25,7 @@ import argparse
 import contextlib
 import multiprocessing
 import statistics
+import sys
 import tempfile
 import time
 from collections.abc import Iterator
@@ -193,12 +194,19 @@ def _med(xs: list[float]) -> float:
     return statistics.median(xs) if xs else float("nan")
 
 
+def _say(line: str) -> None:
+    """A progress line on stderr (the figures take minutes; stdout gets the results)."""
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
 def _measure(args: argparse.Namespace, names: list[str], tmp: Path, tag: str) -> dict[str, Any]:
     out: dict[str, Any] = {"codec": bench_codec(codec_samples(), repeat=max(3, args.repeat),
                                                 number=4000)}
     for name in names:
         scen = bench_scenario(name)
         alone, loop, ecu_us, e2e = [], [], [], []
+        _say(f"bench ({tag}): {name}, in process, {args.repeat} runs")
         for _ in range(args.repeat):
             a, b, c = bench_plant(scen, args.plant_seconds)
             alone.append(a)
@@ -206,6 +214,7 @@ def _measure(args: argparse.Namespace, names: list[str], tmp: Path, tag: str) ->
             ecu_us.append(c)
         if not args.skip_e2e:
             for i in range(args.repeat):
+                _say(f"bench ({tag}): {name}, end-to-end lockstep, run {i + 1} of {args.repeat}")
                 e2e.append(_e2e(scen, args.e2e_seconds, args.bus, tmp, f"{tag}-{name}-{i}"))
         out[name] = {"scenario": scen, "alone": alone, "loop": loop, "ecu_us": ecu_us,
                      "e2e": e2e}
