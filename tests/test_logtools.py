@@ -227,7 +227,9 @@ def test_convert_counts_what_the_format_cannot_store(
     assert r.unrepresentable == {"error": 4, "remote": 4, "fd": 2}
     assert r.frames_written == 10 == len(list(read_log(tmp_path / "a.trc")))
     assert main(["log", "convert", str(ASC), str(tmp_path / "b.trc")]) == 1
-    assert "cannot store, left out: error 4, fd 2, remote 4" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "(left out: frames a .trc file cannot store: error 4, fd 2, remote 4)" in out
+    assert out.count("left out") == 1  # it said "(left out: none)" and then the kinds
     assert main(["log", "convert", str(BLF_FD), str(tmp_path / "fd.blf")]) == 0
     assert sum(m.is_fd for m in read_log(tmp_path / "fd.blf")) == 22
 

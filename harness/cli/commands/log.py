@@ -103,16 +103,17 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _report_copy(what: str, args: argparse.Namespace, result: Any) -> int:
-    rejected = ", ".join(f"{k} {v}" for k, v in sorted(result.rejected.items())) or "none"
+    # one account of every frame read and not written: the selection's and the format's
+    rejected = ", ".join(f"{k} {v}" for k, v in sorted(result.rejected.items()))
+    kinds = ", ".join(f"{k} {v}" for k, v in sorted(result.unrepresentable.items()))
+    left = "; ".join(part for part in (
+        f"by the selection: {rejected}" if rejected else "",
+        f"frames a {args.out.suffix} file cannot store: {kinds}" if kinds else "") if part)
     print(f"{what} {result.frames_written} of {result.frames_read} frames from {args.log} "
-          f"to {args.out} (left out: {rejected})")
+          f"to {args.out} (left out: {left or 'none'})")
     if result.malformed_lines:
         print(f"malformed lines skipped: {result.malformed_lines}")
-    status = 0
-    if result.unrepresentable:
-        kinds = ", ".join(f"{k} {v}" for k, v in sorted(result.unrepresentable.items()))
-        print(f"frames a {args.out.suffix} file cannot store, left out: {kinds}")
-        status = 1
+    status = 1 if result.unrepresentable else 0
     if result.write_errors:
         print(f"frames the {args.out.suffix} writer refused: {result.write_errors} "
               f"(first: {result.first_write_error})")
