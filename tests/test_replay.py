@@ -380,6 +380,17 @@ def test_non_monotonic_timestamps_are_sent_at_once_and_counted(tmp_path: Path) -
     assert t == pytest.approx([0.0, 0.5, 0.5, 1.0], abs=1e-5)
 
 
+def test_replay_and_log_info_count_the_same_steps_back(tmp_path: Path) -> None:
+    # one step back, then frames that stay behind the latest stamp: replay counted every
+    # frame behind it (388 on a real log where `log info` counted 1)
+    from steer_sil.harness.logs.info import log_info
+
+    frames = [(1.0, 1), (1.5, 2), (1.2, 3), (1.3, 4), (1.4, 5), (2.0, 6)]
+    log = write_log(tmp_path / "a.log", frames)
+    s, _ = _replay(log, FakeClock(), ReplayOptions(loops=2))
+    assert s.non_monotonic == log_info(log).non_monotonic == 1
+
+
 def test_max_gap_shortens_pauses(tmp_path: Path) -> None:
     log = write_log(tmp_path / "a.log", [(0.0, 1), (0.01, 2), (100.0, 3), (100.01, 4)])
     clock = FakeClock()

@@ -416,11 +416,15 @@ class Replayer:
                 prev_pos = 0.0
                 compressed = 0.0
                 played = 0
+                last_ts: float | None = None
                 for msg in frames:
                     s.frames_read += 1
                     ts = float(msg.timestamp)
                     if log_start is None:
                         log_start = ts
+                    if p == 0 and last_ts is not None and ts < last_ts:
+                        s.non_monotonic += 1  # a step back in the log, as `log info` counts
+                    last_ts = ts
                     log_end = max(log_end, ts)
                     why = sel.reject(msg, log_start)
                     if why is not None:
@@ -440,7 +444,6 @@ class Replayer:
                     # beyond max_gap_s taken out, never before the previous frame
                     rel = ts - log_start - sel.origin_s
                     if rel < prev_rel:
-                        s.non_monotonic += 1
                         pos = prev_pos
                     else:
                         gap = rel - prev_rel
