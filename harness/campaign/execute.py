@@ -21,7 +21,7 @@ from typing import Any, Protocol
 
 from steer_sil.harness.campaign.spec import CampaignError, _plain
 from steer_sil.harness.nodes.node import Mode
-from steer_sil.harness.run.launcher import run_scenario
+from steer_sil.harness.run.launcher import mark_run_dir, run_scenario
 from steer_sil.harness.run.summary import SCHEMA_VERSION
 from steer_sil.harness.scenario.model import (
     scenario_from_dict,
@@ -172,11 +172,11 @@ def execute_task(task: VariantTask, handle_signals: bool = False) -> VariantResu
     except Exception as e:
         status, error = "error", _one_line(e)
         with contextlib.suppress(OSError):
-            run_dir.mkdir(parents=True, exist_ok=True)
+            mark_run_dir(run_dir)  # the campaign's folder: its re-run may empty it
             (run_dir / "variant-error.log").write_text(traceback.format_exc(), encoding="utf-8")
     wall = time.perf_counter() - t0
     with contextlib.suppress(OSError):
-        run_dir.mkdir(parents=True, exist_ok=True)
+        mark_run_dir(run_dir)
         (run_dir / "variant.json").write_text(
             json.dumps({"id": task.variant_id, "params": task.params, "status": status,
                         "error": error}, indent=1) + "\n", encoding="utf-8")

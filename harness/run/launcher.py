@@ -114,6 +114,7 @@ __all__ = [
     "RunOutDirError",
     "RunOutcome",
     "default_run_dir",
+    "mark_run_dir",
     "node_main",
     "prepare_out_dir",
     "release_run_dir",
@@ -320,9 +321,7 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path]
             else:
                 entry.unlink()
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        (path / RUN_MARKER).write_text(
-            "steer-sil run folder: `steer-sil run --overwrite` may empty it\n", encoding="utf-8")
+        mark_run_dir(path)
     except OSError as e:
         raise RunOutDirError(
             f"--out {str(path)!r} cannot be written: {e.strerror or e}; expected a "
@@ -330,6 +329,20 @@ def prepare_out_dir(path: Path, *, overwrite: bool = False, keep: Sequence[Path]
     if lock and path.resolve() not in _HELD:
         _lock_run_dir(path)
     return path
+
+
+def mark_run_dir(path: Path) -> None:
+    """Make ``path`` (and its parents) a folder steer-sil made: it gets :data:`RUN_MARKER`.
+
+    For the folders that hold a run's files without :func:`prepare_out_dir` (a
+    campaign variant that raised before its run began), so that ``--overwrite`` and
+    a campaign's re-run may empty them later.
+    """
+    path.mkdir(parents=True, exist_ok=True)
+    marker = path / RUN_MARKER
+    if not marker.exists():
+        marker.write_text(
+            "steer-sil run folder: `steer-sil run --overwrite` may empty it\n", encoding="utf-8")
 
 
 _HELD: dict[Path, int] = {}
