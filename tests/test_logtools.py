@@ -383,3 +383,17 @@ def test_lines_the_reader_drops_with_a_warning_are_counted_and_warned_once(
     assert stats.malformed == 20 and stats.first_malformed is not None
     assert "dropped by the reader" in stats.first_malformed
     assert capsys.readouterr().err.count("Failed to parse") == 0
+
+
+def test_a_truncated_blf_is_read_as_far_as_it_goes_and_said_so(tmp_path: Path) -> None:
+    # it was read with no warning
+    data = BLF_FD.read_bytes()
+    cut = tmp_path / "cut.blf"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    whole = ReadStats()
+    n_whole = len(list(read_log(BLF_FD, whole)))
+    stats = ReadStats()
+    n_cut = len(list(read_log(cut, stats)))
+    assert whole.malformed == 0 and 0 < n_cut < n_whole
+    assert stats.malformed == 1 and stats.first_malformed is not None
+    assert stats.first_malformed.startswith(f"truncated: its header says {len(data)} bytes")

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import IO, TextIO, cast
 
 import can
+from can.io.blf import FILE_HEADER_STRUCT
 from can.io.canutils import CanutilsLogReader
 from can.io.generic import TextIOMessageReader
 from can.io.player import MESSAGE_READERS
@@ -336,7 +337,28 @@ class _ReaderWarnings(logging.Filter):
                 logging.getLogger("can.io").warning("(%d more like: %s)", n - 1, kind)
 
 
+def _blf_truncation(p: Path) -> str | None:
+    """Why a BLF file is shorter than its header says (None: it is not)."""
+    try:
+        with p.open("rb") as fh:
+            head = fh.read(FILE_HEADER_STRUCT.size)
+        size = p.stat().st_size
+    except OSError:
+        return None
+    if len(head) < FILE_HEADER_STRUCT.size:
+        return None  # the reader says what is wrong with it
+    declared = int(FILE_HEADER_STRUCT.unpack(head)[10])
+    if 0 < size < declared:
+        return f"truncated: its header says {declared} bytes, the file has {size}"
+    return None
+
+
 def _read_binary(p: Path, st: ReadStats) -> Generator[can.Message, None, None]:
+    if p.suffix.lower() == ".blf":
+        cut = _blf_truncation(p)
+        if cut is not None:  # what is there is read; the lost tail is a malformed part
+            st.malformed += 1
+            st.first_malformed = st.first_malformed or cut
     try:
         reader = can.LogReader(p)
     except Exception as e:  # ImportError (mf4 without asammdf), struct.error, OSError, ...
