@@ -10,9 +10,11 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -826,3 +828,82 @@ def test_doctests() -> None:
     for module in (cp_spec, cp_faults, cp_run):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module.__name__
+
+
+# ------------------------------------------------------------------ Ctrl-C stops the cluster
+
+LONG_SPEC = SPEC.replace('scenario = "tiny.toml"', 'scenario = "long.toml"')
+
+DASK_SIGINT_SCRIPT = """\
+import sys
+from distributed import Client, LocalCluster
+from steer_sil.harness.cli.main import main
+
+if __name__ == "__main__":
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, local_directory=sys.argv[3]) as cluster:
+        rc = main(["campaign", sys.argv[1], "--out", sys.argv[2], "--scheduler",
+                   cluster.scheduler_address, "--quiet"])
+        with Client(cluster.scheduler_address) as client:
+            busy = sum(len(keys) for keys in client.processing().values())
+        print(f"still processing: {busy}", flush=True)
+    sys.exit(rc)
+"""
+
+
+def _interrupt_when_running(cmd: list[str], out: Path, tmp_path: Path,
+                            env: dict[str, str] | None = None) -> tuple[int, str, str, float]:
+    """Start a campaign, SIGINT it once two variants run; (status, out, err, s to exit)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path, env=env)
+    try:
+        deadline = time.monotonic() + 300.0
+        while len(list(out.glob("runs/*/plant_truth.csv"))) < 2:  # two variants are running
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        stdout, stderr = proc.communicate(timeout=120)
+        return proc.returncode, stdout, stderr, time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _long_spec(tmp_path: Path) -> Path:
+    spec = _write_spec(tmp_path, LONG_SPEC)
+    (tmp_path / "long.toml").write_text(TINY.replace("duration_s = 0.3", "duration_s = 120.0"),
+                                        encoding="utf-8")
+    return spec
+
+
+@pytest.mark.multiprocess
+def test_ctrl_c_stops_the_running_variants_of_a_local_pool(tmp_path: Path) -> None:
+    # the pool waited for its running variants: 25-68 s of silence before exit
+    spec = _long_spec(tmp_path)
+    out = tmp_path / "out"
+    status, _, err, took = _interrupt_when_running(
+        [sys.executable, "-m", "steer_sil.harness.cli", "campaign", str(spec), "--out", str(out),
+         "--jobs", "2", "--quiet"], out, tmp_path)
+    assert status == 130, err
+    assert "campaign interrupted: 4 unfinished variant(s) cancelled" in err, err
+    assert took < 30.0, took  # not the 120 s of a variant
+    assert "Traceback" not in err
+
+
+@pytest.mark.multiprocess
+def test_ctrl_c_of_a_dask_campaign_leaves_no_task_running_on_the_cluster(tmp_path: Path) -> None:
+    pytest.importorskip("distributed", reason="the dask extra (in the test extra) is missing")
+    spec = _long_spec(tmp_path)
+    script = tmp_path / "dask_sigint.py"
+    script.write_text(DASK_SIGINT_SCRIPT, encoding="utf-8")
+    out = tmp_path / "dask"
+    scratch = tmp_path / "dask-scratch"
+    status, stdout, err, took = _interrupt_when_running(
+        [sys.executable, str(script), str(spec), str(out), str(scratch)], out, tmp_path,
+        env={**os.environ, "DASK_TEMPORARY_DIRECTORY": str(scratch)})
+    assert status == 130, stdout + err
+    assert "campaign interrupted: 4 unfinished variant(s) cancelled" in err, err
+    assert "still processing: 0" in stdout, stdout + err
+    assert took < 60.0, took

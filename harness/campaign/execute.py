@@ -9,6 +9,7 @@ import multiprocessing
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 import traceback
@@ -144,12 +145,22 @@ def _run_bus(bus: str, vid: str) -> str:
     return variant_spec(bus, vid)
 
 
-def execute_task(task: VariantTask, handle_signals: bool = False) -> VariantResult:
+def execute_task(task: VariantTask, handle_signals: bool = False,
+                 cancel_event: str | None = None) -> VariantResult:
     """Run one variant (on any worker); never raises for a failing run.
 
     The run folder gets ``variant.json`` (id and parameters) and, when the run
-    raised, ``variant-error.log`` with the traceback.
+    raised, ``variant-error.log`` with the traceback. The run stops early
+    (``interrupted``) when the campaign is interrupted: in a local pool's worker
+    through the pool's event, on a Dask worker through the Dask event named
+    ``cancel_event``.
     """
+    cancel: Any = _CANCEL
+    if cancel_event is not None:
+        # optional heavy dependency (the dask extra), only on a Dask worker
+        from distributed import Event
+
+        cancel = Event(cancel_event)
 
     run_dir = Path(task.run_dir)
     worker = _worker_name()
@@ -162,6 +173,7 @@ def execute_task(task: VariantTask, handle_signals: bool = False) -> VariantResu
         outcome = run_scenario(
             scen, bus=_run_bus(task.bus, task.variant_id), mode=Mode.LOCKSTEP, out_dir=run_dir,
             report=task.report, overwrite=True, handle_signals=handle_signals, progress=None,
+            cancel=cancel,
         )
         # the table is made from the file (as for a resumed variant): the same values
         summary = compact_summary(json.loads((run_dir / "summary.json").read_text("utf-8")))
@@ -219,9 +231,21 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _worker_init() -> None:
-    """Pool workers leave Ctrl-C to the campaign (it stops handing out variants)."""
+_CANCEL: Any = None
+"""In a local pool's worker: the pool's event, set when the campaign is interrupted."""
+
+
+def _worker_init(cancel: Any = None) -> None:
+    """Pool workers leave Ctrl-C to the campaign, which sets ``cancel`` to stop their runs."""
+    global _CANCEL
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _CANCEL = cancel
+
+
+def _say_stopped(unfinished: int) -> None:
+    sys.stderr.write(f"campaign interrupted: {unfinished} unfinished variant(s) cancelled, "
+                     "the running ones stopped (a later run of the campaign does them)\n")
+    sys.stderr.flush()
 
 
 class LocalExecutor:
@@ -258,17 +282,24 @@ class LocalExecutor:
                     raise KeyboardInterrupt
             return
 
+        ctx = multiprocessing.get_context("spawn")
+        cancel = ctx.Event()
         pool = ProcessPoolExecutor(max_workers=self._workers, initializer=_worker_init,
-                                   mp_context=multiprocessing.get_context("spawn"))
+                                   initargs=(cancel,), mp_context=ctx)
         try:
             futures = {pool.submit(execute_task, t): t for t in tasks}
-            for fut in as_completed(futures):
-                task = futures[fut]
-                try:
-                    res = fut.result()
-                except Exception as e:  # the worker died (BrokenProcessPool), pickling, ...
-                    res = _failed(task, f"worker failed: {_one_line(e)}")
-                on_result(res)
+            try:
+                for fut in as_completed(futures):
+                    task = futures[fut]
+                    try:
+                        res = fut.result()
+                    except Exception as e:  # the worker died (BrokenProcessPool), pickling, ...
+                        res = _failed(task, f"worker failed: {_one_line(e)}")
+                    on_result(res)
+            except KeyboardInterrupt:
+                cancel.set()  # the running runs stop within a second, as on Ctrl-C
+                _say_stopped(sum(1 for f in futures if not f.done()))
+                raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
@@ -317,7 +348,9 @@ class DaskExecutor:
             self._workers = sum(int(w.get("nthreads", 1)) for w in info["workers"].values())
             token = uuid.uuid4().hex[:8]
             keys = [f"steer-sil-variant-{t.variant_id}-{token}" for t in tasks]
-            futures = client.map(execute_task, list(tasks), key=keys, pure=False)
+            stop_name = f"steer-sil-cancel-{token}"
+            futures = client.map(execute_task, list(tasks), key=keys, pure=False,
+                                 cancel_event=stop_name)
             by_key = {f.key: t for f, t in zip(futures, tasks)}
             try:
                 for fut in as_completed(futures, loop=client.loop):
@@ -329,9 +362,24 @@ class DaskExecutor:
                     on_result(res)
                     fut.release()
             except KeyboardInterrupt:
-                client.cancel(futures)
+                self._stop(client, futures, stop_name, set(keys))
                 raise
         finally:
             client.close()
+
+    def _stop(self, client: Any, futures: Sequence[Any], stop_name: str,
+              keys: set[str], wait_s: float = 30.0) -> None:
+        """Stop the running variants (the event their runs watch), drop the waiting ones."""
+        from distributed import Event  # optional heavy dependency, as above
+
+        left = [f for f in futures if not f.done()]
+        Event(stop_name, client=client).set()
+        client.cancel(left)
+        _say_stopped(len(left))
+        deadline = time.monotonic() + wait_s
+        while time.monotonic() < deadline:  # until no variant of ours runs on the cluster
+            if not {k for ws in client.processing().values() for k in ws} & keys:
+                return
+            time.sleep(0.2)
 
 

@@ -53,7 +53,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 try:
     import fcntl
@@ -110,6 +110,7 @@ __all__ = [
     "MAX_PACE",
     "RUN_MARKER",
     "AnalysisInterruptedError",
+    "Cancel",
     "RunError",
     "RunOutDirError",
     "RunOutcome",
@@ -157,6 +158,38 @@ class AnalysisInterruptedError(KeyboardInterrupt):
 
 #: Free bytes below which the disk of a run folder counts as full after the nodes ended.
 DISK_FULL_BYTES = 64 * 1024
+
+
+class Cancel(Protocol):
+    """What :func:`run_scenario` asks whether the run is to stop (an event)."""
+
+    def is_set(self) -> bool:
+        """Whether the run is to stop."""
+        ...
+
+
+class _CancelWatch:
+    """A thread that raises the run's stop flag once ``cancel`` is set."""
+
+    def __init__(self, cancel: Cancel, flag: StopFlag, poll_s: float = 0.5) -> None:
+        self._done = threading.Event()
+
+        def watch() -> None:
+            while not self._done.wait(poll_s):
+                try:
+                    if cancel.is_set():
+                        flag.set("cancelled")
+                        return
+                except Exception:  # the event's owner is gone (a lost scheduler): go on
+                    return
+
+        self._thread = threading.Thread(target=watch, name="cancel-watch", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """End the thread."""
+        self._done.set()
+        self._thread.join(5.0)
 
 
 def _check_before_run(scen: Scenario, ecu_class: type | None, *, external_ecu: bool,
@@ -848,6 +881,7 @@ def run_scenario(
     on_start: Callable[[Path], None] | None = None,
     inject: Mapping[str, str] | None = None,
     log_formats: Sequence[str] = (),
+    cancel: Cancel | None = None,
 ) -> RunOutcome:
     """Run a scenario and build its run folder.
 
@@ -881,6 +915,10 @@ def run_scenario(
     log_formats
         Further formats of the bus log, written beside ``bus.log`` with the same
         frames (:data:`LOG_FORMATS`: ``"asc"``, ``"blf"``, ``"trc"``, ``"csv"``).
+    cancel
+        Asked about twice a second while the nodes run; when its ``is_set()`` is true
+        the run stops as on SIGINT ("cancelled"): a campaign stops its running
+        variants that way (a ``multiprocessing`` or Dask event).
 
     Raises
     ------
@@ -966,6 +1004,7 @@ def run_scenario(
         if handle_signals and threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old[sig] = signal.signal(sig, handler)
+        watch = _CancelWatch(cancel, interrupted) if cancel is not None else None
         try:
             t0 = time.perf_counter()
             try:
@@ -986,6 +1025,8 @@ def run_scenario(
             finally:
                 analysing = False
         finally:
+            if watch is not None:
+                watch.stop()
             for signum, h in old.items():
                 signal.signal(signum, h)
         status = 130 if interrupted.is_set() else (0 if summary["passed"] else 1)
