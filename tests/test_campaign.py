@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -907,3 +908,108 @@ def test_ctrl_c_of_a_dask_campaign_leaves_no_task_running_on_the_cluster(tmp_pat
     assert "campaign interrupted: 4 unfinished variant(s) cancelled" in err, err
     assert "still processing: 0" in stdout, stdout + err
     assert took < 60.0, took
+
+
+# ------------------------------------------------------------------ no shared file system
+
+
+def _wait_for(path: Path, proc: subprocess.Popen[str], what: str, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.is_file():
+        assert proc.poll() is None, f"{what} ended: {proc.communicate()}"
+        assert time.monotonic() < deadline, f"no {what} after {timeout_s} s"
+        time.sleep(0.05)
+
+
+@pytest.mark.multiprocess
+def test_a_worker_without_the_campaign_folder_ships_its_run_folders_back(
+    serial: cp.CampaignOutcome, tmp_path: Path
+) -> None:
+    # with a worker in its own mount namespace the campaign exited 0 PASSED with runs/
+    # empty on the client, run_dir pointing nowhere, and the next run redid everything
+    pytest.importorskip("distributed", reason="the dask extra (in the test extra) is missing")
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        pytest.skip("a worker in a mount namespace of its own needs root and unshare")
+    hidden = tmp_path / "client-only"  # the worker sees an empty tmpfs here
+    hidden.mkdir()
+    sched_file = tmp_path / "scheduler.json"
+    scratch = tmp_path / "scratch"
+    env = {**os.environ, "DASK_TEMPORARY_DIRECTORY": str(scratch)}
+    dask_cli = [sys.executable, "-m", "dask"]
+    sched = subprocess.Popen([*dask_cli, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                              "--no-dashboard", "--scheduler-file", str(sched_file)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+    worker = None
+    try:
+        _wait_for(sched_file, sched, "scheduler")
+        probe = subprocess.run(["unshare", "-m", "true"], capture_output=True, check=False)
+        if probe.returncode != 0:
+            pytest.skip(f"no mount namespace here: {probe.stderr.decode().strip()}")
+        worker = subprocess.Popen(
+            ["unshare", "-m", "--propagation", "private", "sh", "-c",
+             f"mount -t tmpfs tmpfs '{hidden}' && exec \"$@\"", "sh", *dask_cli, "worker",
+             "--scheduler-file", str(sched_file), "--nthreads", "1", "--nworkers", "1",
+             "--no-dashboard", "--host", "127.0.0.1"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+        addr = json.loads(sched_file.read_text())["address"]
+        spec = serial.out_dir.parent / "tiny-campaign.toml"
+        out = hidden / "campaign"
+        deadline = time.monotonic() + 120.0
+        while True:  # until the worker has joined
+            from distributed import Client
+
+            with Client(addr, timeout="30s") as c:
+                if c.scheduler_info()["workers"]:
+                    break
+            assert worker.poll() is None, worker.communicate()
+            assert time.monotonic() < deadline, "the worker did not join"
+            time.sleep(0.2)
+        proc = subprocess.run(
+            [sys.executable, "-m", "steer_sil.harness.cli", "campaign", str(spec), "--out",
+             str(out), "--scheduler", addr, "--quiet"],
+            capture_output=True, text=True, timeout=600, env=env)
+        assert proc.returncode == serial.status, proc.stdout + proc.stderr
+        assert (out / "results.csv").read_bytes() == (serial.out_dir / "results.csv").read_bytes()
+        for row in _read_csv(out / "results.csv"):  # every run folder is on the client
+            assert (out / row["run_dir"] / "summary.json").is_file(), row["run_dir"]
+            assert (out / row["run_dir"] / "bus.log").is_file()
+        again = subprocess.run(
+            [sys.executable, "-m", "steer_sil.harness.cli", "campaign", str(spec), "--out",
+             str(out), "--scheduler", addr, "--quiet"],
+            capture_output=True, text=True, timeout=600, env=env)
+        assert again.returncode == serial.status, again.stdout + again.stderr
+        session = json.loads((out / "campaign.json").read_text())["sessions"][-1]
+        assert session["resumed"] == 4 and session["ran"] == 0, session  # nothing redone
+    finally:
+        for p in (worker, sched):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+
+def test_workers_of_another_version_or_without_steer_sil_are_one_line_at_start() -> None:
+    mine = cp_execute.worker_versions()
+
+    class Fake:
+        def __init__(self, answer: Any) -> None:
+            self.answer = answer
+
+        def run(self, fn: Any) -> Any:
+            if isinstance(self.answer, Exception):
+                raise self.answer
+            return self.answer
+
+    cp_execute._check_workers(Fake({"tcp://w1:1": mine, "tcp://w2:2": mine}), "tcp://s:1")
+    with pytest.raises(CampaignError, match=r"worker tcp://w2:2 has steer-sil 0\.0\.1, Python "
+                                            r"3\.9; expected steer-sil .* as the client"):
+        cp_execute._check_workers(Fake({"tcp://w1:1": mine,
+                                        "tcp://w2:2": "steer-sil 0.0.1, Python 3.9"}), "tcp://s:1")
+    with pytest.raises(CampaignError, match="cannot run steer-sil: ModuleNotFoundError"):
+        cp_execute._check_workers(Fake(ModuleNotFoundError("No module named 'steer_sil'")),
+                                  "tcp://s:1")
+    with pytest.raises(CampaignError, match="has no worker"):
+        cp_execute._check_workers(Fake({}), "tcp://s:1")

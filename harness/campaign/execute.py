@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
+import io
 import json
 import multiprocessing
 import os
+import shutil
 import signal
 import socket
 import sys
+import tarfile
+import tempfile
 import threading
 import time
 import traceback
@@ -17,6 +22,7 @@ import uuid
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -38,7 +44,11 @@ __all__ = [
     "compact_summary",
     "default_jobs",
     "execute_task",
+    "pack_run_dir",
+    "sees_campaign_folder",
     "stored_summary",
+    "unpack_run_dir",
+    "worker_versions",
 ]
 
 
@@ -56,6 +66,10 @@ class VariantTask:
     bus: str
     run_dir: str
     report: bool = False
+    probe: str = ""
+    """``PATH=TOKEN``: a file of the campaign folder and its content. A worker that
+    cannot read it there shares no file system with the client: it runs the variant
+    in a folder of its own and ships the folder back in the result (:func:`execute_task`)."""
 
 
 @dataclass
@@ -78,6 +92,9 @@ class VariantResult:
         Taken from a run folder of an earlier session (not run now).
     worker : str
         ``host:pid`` that ran it.
+    archive : bytes or None
+        The run folder as a gzip'ed tar, from a worker that shares no file system with
+        the client (:func:`unpack_run_dir` puts it in place); None otherwise.
     """
 
     variant_id: str
@@ -87,6 +104,36 @@ class VariantResult:
     wall_s: float | None = None
     resumed: bool = False
     worker: str = ""
+    archive: bytes | None = None
+
+
+def sees_campaign_folder(probe: str) -> bool:
+    """Whether this process reads the client's probe file (``PATH=TOKEN``) as written."""
+    if not probe:
+        return True
+    path, _, token = probe.partition("=")
+    try:
+        return Path(path).read_text(encoding="utf-8") == token
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def pack_run_dir(run_dir: Path) -> bytes:
+    """A run folder as a gzip'ed tar (its files at the top level)."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w:gz") as tar:
+        for p in sorted(run_dir.rglob("*")):
+            tar.add(p, arcname=str(p.relative_to(run_dir)), recursive=False)
+    return buf.getvalue()
+
+
+def unpack_run_dir(archive: bytes, run_dir: Path) -> None:
+    """Put a shipped run folder in place (emptied first; only plain files and folders)."""
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True)
+    with tarfile.open(fileobj=io.BytesIO(archive), mode="r:gz") as tar:
+        tar.extractall(run_dir, filter="data")
 
 
 _COMPACT_KEYS = ("passed", "reason", "criteria", "metrics", "faults", "false_positive",
@@ -162,6 +209,17 @@ def execute_task(task: VariantTask, handle_signals: bool = False,
 
         cancel = Event(cancel_event)
 
+    if not sees_campaign_folder(task.probe):
+        # no shared file system: run in a folder of this worker, ship the folder back
+        local = Path(tempfile.mkdtemp(prefix="steer-sil-variant-"))
+        try:
+            res = execute_task(dataclasses.replace(task, run_dir=str(local / "run"), probe=""),
+                               handle_signals, cancel_event)
+            if (local / "run").is_dir():
+                res.archive = pack_run_dir(local / "run")
+            return res
+        finally:
+            shutil.rmtree(local, ignore_errors=True)
     run_dir = Path(task.run_dir)
     worker = _worker_name()
     t0 = time.perf_counter()
@@ -304,6 +362,31 @@ class LocalExecutor:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def worker_versions() -> str:
+    """What a worker must share with the client: steer-sil's and Python's versions."""
+    try:
+        dist = metadata.version("steer-sil")
+    except metadata.PackageNotFoundError:
+        dist = "not installed"
+    return f"steer-sil {dist}, Python {sys.version_info[0]}.{sys.version_info[1]}"
+
+
+def _check_workers(client: Any, address: str) -> None:
+    """Every worker of the cluster imports steer-sil, of the client's version (one line)."""
+    mine = worker_versions()
+    try:
+        theirs = client.run(worker_versions)
+    except Exception as e:  # a worker that cannot import steer-sil cannot unpickle the call
+        raise CampaignError(f"a worker of {address} cannot run steer-sil: {_one_line(e)}; "
+                            "expected steer-sil installed on every worker") from None
+    if not theirs:
+        raise CampaignError(f"the Dask scheduler {address} has no worker; expected at least one")
+    for worker, version in sorted(theirs.items()):
+        if version != mine:
+            raise CampaignError(f"worker {worker} has {version}; expected {mine} as the client "
+                                "(the same steer-sil and Python on every worker)")
+
+
 class DaskExecutor:
     """A ``dask.distributed`` scheduler (``tcp://HOST:PORT``): variants on many machines.
 
@@ -344,6 +427,7 @@ class DaskExecutor:
             raise CampaignError(f"cannot reach the Dask scheduler {self.address}: "
                                 f"{_one_line(e)}; expected a running scheduler") from None
         try:
+            _check_workers(client, self.address)
             info = client.scheduler_info()
             self._workers = sum(int(w.get("nthreads", 1)) for w in info["workers"].values())
             token = uuid.uuid4().hex[:8]

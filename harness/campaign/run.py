@@ -49,6 +49,7 @@ import json
 import math
 import sys
 import time
+import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +65,7 @@ from steer_sil.harness.campaign.execute import (
     VariantTask,
     compact_summary,
     stored_summary,
+    unpack_run_dir,
 )
 from steer_sil.harness.campaign.faults import _rate, aggregate_faults, judge
 from steer_sil.harness.campaign.plot import _groups, _numeric, _swept, write_plot
@@ -71,6 +73,7 @@ from steer_sil.harness.campaign.spec import (
     FORMAT,
     MANIFEST,
     PLOT_PNG,
+    PROBE,
     RESULTS_CSV,
     RESULTS_PARQUET,
     RUNS,
@@ -283,6 +286,10 @@ def run_campaign(
     old = _read_manifest(out, spec)
     out.mkdir(parents=True, exist_ok=True)
     (out / RUNS).mkdir(exist_ok=True)
+    probe_file = out / PROBE  # a worker that cannot read it ships its run folders back
+    token = uuid.uuid4().hex
+    probe_file.write_text(token, encoding="utf-8")
+    probe = f"{probe_file.resolve()}={token}"
     notes: list[str] = []
     if old is not None and old.get("spec_sha256") != spec.sha256:
         notes.append(f"the spec changed since the last session of {out} (hash "
@@ -302,7 +309,7 @@ def run_campaign(
                 resumed=True)
         else:
             tasks.append(VariantTask(v.id, _plain(v.params), _plain(v.scenario_data), v.source,
-                                     run_bus, str(rd.resolve()), report))
+                                     run_bus, str(rd.resolve()), report, probe))
     parallel = executor.kind != "local" or (isinstance(executor, LocalExecutor)
                                             and min(executor.jobs, len(tasks)) > 1)
     _check_parallel_bus(run_bus, parallel)
@@ -330,6 +337,9 @@ def run_campaign(
     last_write = [time.monotonic()]
 
     def on_result(res: VariantResult) -> None:
+        if res.archive is not None:  # from a worker without the campaign folder
+            unpack_run_dir(res.archive, out / RUNS / res.variant_id)
+            res.archive = None
         results[res.variant_id] = res
         session["ran"] += 1
         if res.status in counts:

@@ -60,6 +60,9 @@ TIMINGS_CSV = "timings.csv"
 SUMMARY_JSON = "campaign-summary.json"
 PLOT_PNG = "campaign.png"
 RUNS = "runs"
+PROBE = ".steer-sil-probe"
+"""A file of the campaign folder with a token of the session: a worker that cannot read it
+shares no file system with the client and ships its run folders back."""
 
 DIST_KINDS = ("uniform", "loguniform", "int", "choice")
 """Distributions of ``[sweep.random]``: ``{uniform = [lo, hi]}``, ``{loguniform = [lo, hi]}``,
