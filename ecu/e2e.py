@@ -564,7 +564,6 @@ class E2EStateMachine:
         "_e1",
         "_e2",
         "_err",
-        "_filled",
         "_i",
         "_k0",
         "_k1",
@@ -603,7 +602,6 @@ class E2EStateMachine:
         self._k0 = self._k1 = self._k2 = 0  # OK statuses in the INIT/VALID/INVALID windows
         self._e0 = self._e1 = self._e2 = 0  # errors in them
         self._i = 0
-        self._filled = 0
         self.state = _NODATA
         self.valid_holds = True
 
@@ -622,50 +620,31 @@ class E2EStateMachine:
         return 0 if s is _INIT or s is _NODATA else (1 if s is _VALID else 2)
 
     def _add(self, ok: bool, err: bool) -> None:
-        """Append one status to the ring; update the three windows' counts (unrolled)."""
+        """Append one status to the ring; update the three windows' counts (unrolled).
+
+        The status that leaves a window of ``w`` statuses is the one ``w`` places
+        back, ``ring[i - w]`` (a negative index wraps the ring). Until the ring has
+        taken ``w`` statuses that slot has never been written and still holds its
+        initial ``False``, so nothing leaves the window while it fills.
+        """
         i = self._i
-        n = self._size
-        filled = self._filled
         oka = self._ok
         erra = self._err
-        w = self._w0
-        if filled >= w:
-            j = i - w
-            if j < 0:
-                j += n
-            self._k0 += ok - oka[j]
-            self._e0 += err - erra[j]
-        else:
-            self._k0 += ok
-            self._e0 += err
-        w = self._w1
-        if filled >= w:
-            j = i - w
-            if j < 0:
-                j += n
-            k1 = self._k1 + ok - oka[j]
-            e1 = self._e1 + err - erra[j]
-        else:
-            k1 = self._k1 + ok
-            e1 = self._e1 + err
+        j = i - self._w0
+        self._k0 += ok - oka[j]
+        self._e0 += err - erra[j]
+        j = i - self._w1
+        k1 = self._k1 + ok - oka[j]
+        e1 = self._e1 + err - erra[j]
         self._k1 = k1
         self._e1 = e1
-        w = self._w2
-        if filled >= w:
-            j = i - w
-            if j < 0:
-                j += n
-            self._k2 += ok - oka[j]
-            self._e2 += err - erra[j]
-        else:
-            self._k2 += ok
-            self._e2 += err
+        j = i - self._w2
+        self._k2 += ok - oka[j]
+        self._e2 += err - erra[j]
         oka[i] = ok
         erra[i] = err
         i += 1
-        self._i = 0 if i == n else i
-        if filled < n:
-            self._filled = filled + 1
+        self._i = 0 if i == self._size else i
         self.valid_holds = e1 <= self._max_e1 and k1 >= self._min_k1
 
     def check(self, status: ProfileStatus) -> SmState:
