@@ -211,6 +211,33 @@ class InverterDrivePlant:
             steering_wheel_angle_deg=math.degrees(self._steering_wheel_angle_rad()),
         )
 
+    def _drive_truth(self) -> dict[str, Any]:
+        """The machine's and the inverter's plant-truth columns at the current tick.
+
+        The same in every inverter-driven plant's truth record (its other columns
+        are the plant's own): air-gap torque (N·m), field-frame currents (A) and
+        voltages (V), rotor flux (Wb), the held command and the bridge's state.
+        """
+        aux = self._aux
+        h = self.drive
+        k = self._PSI_QS
+        return dict(
+            air_gap_torque_Nm=aux.m_E,
+            i_qs_A=aux.i_qs,
+            i_ds_A=aux.i_ds,
+            i_qr_A=aux.i_qr,
+            i_dr_A=aux.i_dr,
+            rotor_flux_Wb=math.hypot(self.x[k + 2], self.x[k + 3]),
+            u_qs_V=aux.u_q,
+            u_ds_V=aux.u_d,
+            voltage_limited=int(aux.limited),
+            ids_ref_A=h.ids,
+            iqs_ref_A=h.iqs,
+            field_speed_rad_s=h.omega,
+            inverter_state=self.inverter_state,
+            inverter_fault_bits=self.fault_bits,
+        )
+
     def _check_loop_settings(self) -> None:
         """``dt_s``, ``solver`` and ``substeps`` valid (errors name the plant class)."""
         name = type(self).__name__

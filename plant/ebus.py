@@ -675,7 +675,6 @@ class EbusPlant(InverterDrivePlant):
         assert aux is not None
         x = self.x
         d = self.params.drive
-        h = self.drive
         p1, w1, p2, w2, p3, w3, p4, w4 = x[:8]
         return EbusTruth(
             t_s=self.t_s,
@@ -697,21 +696,8 @@ class EbusPlant(InverterDrivePlant):
             T3_Nm=d.c3_Nm_rad * (p4 - d.i_r * p2),
             turning_resistance_Nm=aux.M_wheels,
             turning_resistance_reduced_Nm=aux.T_O,
-            air_gap_torque_Nm=aux.m_E,
             rotor_speed_rpm=w4 * 30.0 / math.pi,
-            i_qs_A=aux.i_qs,
-            i_ds_A=aux.i_ds,
-            i_qr_A=aux.i_qr,
-            i_dr_A=aux.i_dr,
             stator_current_A=math.hypot(aux.i_qs, aux.i_ds),
             rotor_current_A=math.hypot(aux.i_qr, aux.i_dr),
-            rotor_flux_Wb=math.hypot(x[IDX.psi_qr], x[IDX.psi_dr]),
-            u_qs_V=aux.u_q,
-            u_ds_V=aux.u_d,
-            voltage_limited=int(aux.limited),
-            ids_ref_A=h.ids,
-            iqs_ref_A=h.iqs,
-            field_speed_rad_s=h.omega,
-            inverter_state=self.inverter_state,
-            inverter_fault_bits=self.fault_bits,
+            **self._drive_truth(),
         )

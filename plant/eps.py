@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from steer_sil.plant import driver as drv
 from steer_sil.plant import induction_machine as im
@@ -499,7 +499,6 @@ class EpsPlant(InverterDrivePlant):
         aux = self._aux
         assert aux is not None
         x = self.x
-        h = self.drive
         return EpsTruth(
             t_s=self.t_s,
             steering_wheel_angle_rad=x[IDX.th_sw],
@@ -512,28 +511,15 @@ class EpsPlant(InverterDrivePlant):
             tyre_twist_rad=x[IDX.z],
             rack_load_N=aux.rack_load,
             rotor_speed_rad_s=self.rotor_speed_rad_s,
-            air_gap_torque_Nm=aux.m_E,
-            i_qs_A=aux.i_qs,
-            i_ds_A=aux.i_ds,
-            i_qr_A=aux.i_qr,
-            i_dr_A=aux.i_dr,
             psi_qr_Wb=x[IDX.psi_qr],
             psi_dr_Wb=x[IDX.psi_dr],
-            rotor_flux_Wb=math.hypot(x[IDX.psi_qr], x[IDX.psi_dr]),
-            u_qs_V=aux.u_q,
-            u_ds_V=aux.u_d,
-            voltage_limited=int(aux.limited),
-            ids_ref_A=h.ids,
-            iqs_ref_A=h.iqs,
-            field_speed_rad_s=h.omega,
-            inverter_state=self.inverter_state,
             bore_weight=self.w_bore,
             road_force_N=self.f_road_N,
+            **self._drive_truth(),
             **self._car_truth(),
-            inverter_fault_bits=self.fault_bits,
         )
 
-    def _car_truth(self) -> dict[str, float]:
+    def _car_truth(self) -> dict[str, Any]:
         car = self.car
         if car is None:
             return {}
