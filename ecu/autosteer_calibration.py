@@ -17,7 +17,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from steer_sil.ecu.calibration import sm_config_of
+from steer_sil.ecu.calibration import SupervisionParams
 from steer_sil.ecu.calibration_file import (
     CalibrationError,
     check_keys,
@@ -29,7 +29,6 @@ from steer_sil.ecu.calibration_file import (
     read_table,
     read_toml,
 )
-from steer_sil.ecu.e2e import SmConfig
 from steer_sil.ecu.safety import TRACTOR_SAFETY, DutySafetyParams
 from steer_sil.ecu.valve_control import ValveControlParams
 
@@ -94,15 +93,15 @@ class SensorCalibration:
 
 
 @dataclass(frozen=True, slots=True)
-class AutosteerDiagnosticParams:
+class AutosteerDiagnosticParams(SupervisionParams):
     """Input supervision of the autosteer ECU.
+
+    The fields of :class:`steer_sil.ecu.calibration.SupervisionParams` (here
+    ``recovery_frames`` 20 by default), then:
 
     =============================  ======  ============================================
     field                          unit    meaning
     =============================  ======  ============================================
-    timeout_cycles                 –       missed cycles before a timeout (E2E)
-    max_delta_counter              –       largest accepted alive-counter step
-    recovery_frames                –       consecutive good frames that clear a DTC
     was_cycle_s                    s       WAS_Angle cycle (DBC: 10 ms)
     set_point_cycle_s              s       GUI_SetPoint cycle (DBC: 10 ms)
     vehicle_cycle_s                s       TGW_Vehicle cycle (DBC: 100 ms)
@@ -112,16 +111,9 @@ class AutosteerDiagnosticParams:
     ground_speed_range_kph         km/h    plausible ground speed (lo, hi)
     target_angle_range_deg         deg     plausible set-point (lo, hi)
     test_voltage_range_V           V       plausible open-loop test voltage (lo, hi)
-    e2e_window_init ...            –       E2E state machine thresholds, as
-    e2e_max_error_invalid                  :class:`steer_sil.ecu.calibration.DiagnosticParams`
     =============================  ======  ============================================
-
-    ``recovery_frames`` is also the state machine's WindowSizeInvalid and
-    MinOkStateInvalid (:meth:`sm_config`).
     """
 
-    timeout_cycles: int = 3
-    max_delta_counter: int = 1
     recovery_frames: int = 20
     was_cycle_s: float = 0.01
     set_point_cycle_s: float = 0.01
@@ -132,21 +124,6 @@ class AutosteerDiagnosticParams:
     ground_speed_range_kph: tuple[float, float] = (0.0, 60.0)
     target_angle_range_deg: tuple[float, float] = (-45.0, 45.0)
     test_voltage_range_V: tuple[float, float] = (-10.0, 10.0)
-    e2e_window_init: int = 1
-    e2e_min_ok_init: int = 1
-    e2e_max_error_init: int = 0
-    e2e_window_valid: int = 3
-    e2e_min_ok_valid: int = 1
-    e2e_max_error_valid: int = 0
-    e2e_max_error_invalid: int = 0
-
-    def sm_config(self) -> SmConfig:
-        """The E2E state machine thresholds of every input.
-
-        >>> AutosteerDiagnosticParams().sm_config().min_ok_state_invalid
-        20
-        """
-        return sm_config_of(self)
 
     def __post_init__(self) -> None:
         check_supervision_counts("AutosteerDiagnosticParams", self)

@@ -45,28 +45,10 @@ __all__ = [
     "FocParams",
     "GearParams",
     "MotorParams",
+    "SupervisionParams",
     "bundled_calibrations",
     "load_calibration",
 ]
-
-
-def sm_config_of(p: Any) -> SmConfig:
-    """:class:`steer_sil.ecu.e2e.SmConfig` of a diagnostics parameter set with the ``e2e_*`` fields.
-
-    WindowSizeInvalid and MinOkStateInvalid are ``recovery_frames``.
-    """
-    n = p.recovery_frames
-    return SmConfig(
-        window_size_init=p.e2e_window_init,
-        window_size_valid=p.e2e_window_valid,
-        window_size_invalid=n,
-        min_ok_state_init=p.e2e_min_ok_init,
-        max_error_state_init=p.e2e_max_error_init,
-        min_ok_state_valid=p.e2e_min_ok_valid,
-        max_error_state_valid=p.e2e_max_error_valid,
-        min_ok_state_invalid=n,
-        max_error_state_invalid=p.e2e_max_error_invalid,
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,8 +160,8 @@ class FocParams:
 
 
 @dataclass(frozen=True, slots=True)
-class DiagnosticParams:
-    """Input monitoring (E2E, range checks) and the safe-state ramps.
+class SupervisionParams:
+    """The E2E supervision of an ECU's inputs: the part every ECU's diagnostics share.
 
     ==============================  ======  ==========================================
     field                           unit    meaning
@@ -187,15 +169,6 @@ class DiagnosticParams:
     timeout_cycles                  –       missed cycles before a timeout (E2E)
     max_delta_counter               –       largest accepted alive-counter step
     recovery_frames                 –       consecutive good frames that clear a DTC
-    ramp_down_s                     s       assist factor 1 → 0 on a fault
-    ramp_up_s                       s       assist factor 0 → 1 after recovery
-    hand_torque_range_Nm            N·m     plausible hand torque (lo, hi)
-    rotor_speed_range_rad_s         rad/s   plausible mechanical rotor speed (lo, hi)
-    vehicle_speed_range_kph         km/h    plausible vehicle speed (lo, hi)
-    tas_cycle_s                     s       TAS_Torque cycle time (DBC)
-    rotor_cycle_s                   s       INV_Rotor cycle time (DBC)
-    vehicle_cycle_s                 s       VGW_Vehicle cycle time (DBC)
-    inverter_status_cycle_s         s       INV_Status cycle time (DBC)
     e2e_window_init                 –       E2E state machine: WindowSizeInit
     e2e_min_ok_init                 –       MinOkStateInit
     e2e_max_error_init              –       MaxErrorStateInit
@@ -208,14 +181,68 @@ class DiagnosticParams:
     The E2E state machine (:class:`steer_sil.ecu.e2e.E2EStateMachine`) of each input uses
     ``recovery_frames`` as WindowSizeInvalid and MinOkStateInvalid: a faulty
     input is VALID again after that many consecutive OK frames
-    (:meth:`sm_config`). With the defaults a VALID input tolerates two
-    consecutive repeated or missing frames (window 3, one OK) and no CRC,
-    length or sequence error; the third repetition in a row raises its DTC.
+    (:meth:`sm_config`). A subclass adds its ECU's range checks and cycle times
+    and validates the whole set in its ``__post_init__``.
     """
 
     timeout_cycles: int = 3
     max_delta_counter: int = 1
     recovery_frames: int = 50
+    e2e_window_init: int = 1
+    e2e_min_ok_init: int = 1
+    e2e_max_error_init: int = 0
+    e2e_window_valid: int = 3
+    e2e_min_ok_valid: int = 1
+    e2e_max_error_valid: int = 0
+    e2e_max_error_invalid: int = 0
+
+    def sm_config(self) -> SmConfig:
+        """The E2E state machine thresholds of every input.
+
+        WindowSizeInvalid and MinOkStateInvalid are ``recovery_frames``.
+
+        >>> SupervisionParams().sm_config().min_ok_state_invalid
+        50
+        """
+        n = self.recovery_frames
+        return SmConfig(
+            window_size_init=self.e2e_window_init,
+            window_size_valid=self.e2e_window_valid,
+            window_size_invalid=n,
+            min_ok_state_init=self.e2e_min_ok_init,
+            max_error_state_init=self.e2e_max_error_init,
+            min_ok_state_valid=self.e2e_min_ok_valid,
+            max_error_state_valid=self.e2e_max_error_valid,
+            min_ok_state_invalid=n,
+            max_error_state_invalid=self.e2e_max_error_invalid,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class DiagnosticParams(SupervisionParams):
+    """Input monitoring (E2E, range checks) and the safe-state ramps of the EPS ECU.
+
+    The fields of :class:`SupervisionParams`, then:
+
+    ==============================  ======  ==========================================
+    field                           unit    meaning
+    ==============================  ======  ==========================================
+    ramp_down_s                     s       assist factor 1 → 0 on a fault
+    ramp_up_s                       s       assist factor 0 → 1 after recovery
+    hand_torque_range_Nm            N·m     plausible hand torque (lo, hi)
+    rotor_speed_range_rad_s         rad/s   plausible mechanical rotor speed (lo, hi)
+    vehicle_speed_range_kph         km/h    plausible vehicle speed (lo, hi)
+    tas_cycle_s                     s       TAS_Torque cycle time (DBC)
+    rotor_cycle_s                   s       INV_Rotor cycle time (DBC)
+    vehicle_cycle_s                 s       VGW_Vehicle cycle time (DBC)
+    inverter_status_cycle_s         s       INV_Status cycle time (DBC)
+    ==============================  ======  ==========================================
+
+    With the defaults a VALID input tolerates two
+    consecutive repeated or missing frames (window 3, one OK) and no CRC,
+    length or sequence error; the third repetition in a row raises its DTC.
+    """
+
     ramp_down_s: float = 0.2
     ramp_up_s: float = 0.5
     hand_torque_range_Nm: tuple[float, float] = (-15.0, 15.0)
@@ -225,13 +252,6 @@ class DiagnosticParams:
     rotor_cycle_s: float = 1e-3
     vehicle_cycle_s: float = 10e-3
     inverter_status_cycle_s: float = 10e-3
-    e2e_window_init: int = 1
-    e2e_min_ok_init: int = 1
-    e2e_max_error_init: int = 0
-    e2e_window_valid: int = 3
-    e2e_min_ok_valid: int = 1
-    e2e_max_error_valid: int = 0
-    e2e_max_error_invalid: int = 0
 
     def __post_init__(self) -> None:
         check_supervision_counts("DiagnosticParams", self)
@@ -255,14 +275,6 @@ class DiagnosticParams:
         check_pair(
             "DiagnosticParams", "vehicle_speed_range_kph", self.vehicle_speed_range_kph, "km/h"
         )
-
-    def sm_config(self) -> SmConfig:
-        """The E2E state machine thresholds of every input.
-
-        >>> DiagnosticParams().sm_config().window_size_invalid
-        50
-        """
-        return sm_config_of(self)
 
 
 @dataclass(frozen=True, slots=True)
