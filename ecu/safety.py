@@ -72,7 +72,23 @@ __all__ = [
     "EpsSafetyParams",
     "RotorPlausibility",
     "TorqueLimiter",
+    "clamp",
 ]
+
+
+def clamp(value: float, lo: float, hi: float) -> tuple[float, bool]:
+    """``value`` limited to ``[lo, hi]``, and whether the limit acted.
+
+    The upper limit is tested first; NaN passes unchanged and unflagged.
+
+    >>> clamp(5.0, -2.0, 2.0), clamp(-1.0, -2.0, 2.0)
+    ((2.0, True), (-1.0, False))
+    """
+    if value > hi:
+        return hi, True
+    if value < lo:
+        return lo, True
+    return value, False
 
 
 @dataclass(frozen=True, slots=True)
@@ -229,14 +245,8 @@ class TorqueLimiter:
             the frozen ramp-down support was computed from, so the two agree.
         """
         t_max = self._max
-        m = request_Nm
-        tl = dl = rl = False
-        if m > t_max:
-            m = t_max
-            tl = True
-        elif m < -t_max:
-            m = -t_max
-            tl = True
+        m, tl = clamp(request_Nm, -t_max, t_max)
+        dl = False
         ah = hand_torque_Nm if hand_torque_Nm >= 0.0 else -hand_torque_Nm
         if ah > self._allow:
             k = (self._over - ah) * self._inv_span
@@ -263,12 +273,7 @@ class TorqueLimiter:
         else:
             hi = up
             lo = -up
-        if m > hi:
-            m = hi
-            rl = True
-        elif m < lo:
-            m = lo
-            rl = True
+        m, rl = clamp(m, lo, hi)
         ov = ah >= self._over
         self.torque_limited = tl
         self.driver_limited = dl

@@ -73,6 +73,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import cont2discrete
 
+from steer_sil.ecu.safety import clamp
+
 __all__ = [
     "PREDICTORS",
     "U_FULL_V",
@@ -461,21 +463,10 @@ class ValveController:
         if (angle_deg >= lim and u > 0.0) or (angle_deg <= -lim and u < 0.0):
             u = 0.0
         umax = self._umax
-        duty_limited = rate_limited = False
-        if u > umax:
-            u = umax
-            duty_limited = True
-        elif u < -umax:
-            u = -umax
-            duty_limited = True
+        u, duty_limited = clamp(u, -umax, umax)
         du = self._du
         up = self._u
-        if u > up + du:
-            u = up + du
-            rate_limited = True
-        elif u < up - du:
-            u = up - du
-            rate_limited = True
+        u, rate_limited = clamp(u, up - du, up + du)
         limited = u != u2
         # integrator: conditional integration + back-calculation (in the v domain)
         i = self._i
