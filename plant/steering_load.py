@@ -150,18 +150,14 @@ def rolling_rack_force(
 
     Notes
     -----
-    ≈ 0.1 µs per call (CPython 3.11, timeit on the build host).
+    ≈ 0.2 µs per call (CPython 3.11, timeit on the build host).
 
     Examples
     --------
     >>> round(rolling_rack_force(3000.0, -90.0, 8900.0, 0.0, PASSENGER_CAR_STEERING))
     1490
     """
-    return -(
-        Mz_front_Nm
-        - p.caster_trail_m * Fy_front_N
-        - Fz_front_N * p._lift * math.sin(delta_rad)
-    ) * p._inv_arm
+    return -kingpin_moment(Fy_front_N, Mz_front_Nm, Fz_front_N, delta_rad, p) * p._inv_arm
 
 
 def blend_weight(v_x: float, p: SteeringGeometryParams) -> float:
