@@ -160,21 +160,18 @@ class AutosteerOutput:
 
 @dataclass(frozen=True, slots=True)
 class AutosteerStats(RunCounts):
-    """Counts of one run (for ``summary.json``)."""
+    """Counts of one autosteer run (for ``summary.json``).
+
+    Its ``safety`` counts: cycles with a duty / rate limit acting, wheel-angle-rate
+    faults.
+    """
 
     safe_state_entries: int
     stuck_faults: int
-    safety: dict[str, int] | None = None
-    """Cycles with a duty / rate limit acting, wheel-angle-rate faults."""
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
-        return {
-            **self.common_dict(),
-            "safe_state_entries": self.safe_state_entries,
-            "stuck_faults": self.stuck_faults,
-            "safety": dict(self.safety or {}),
-        }
+    def own_dict(self) -> dict[str, Any]:
+        """``safe_state_entries`` and ``stuck_faults``, JSON-ready."""
+        return {"safe_state_entries": self.safe_state_entries, "stuck_faults": self.stuck_faults}
 
 
 class AutosteerController:

@@ -71,7 +71,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from steer_sil.ecu import foc
@@ -193,41 +193,51 @@ class InputStats:
 
 @dataclass(frozen=True, slots=True)
 class RunCounts:
-    """What every controller counts in a run: cycles, its inputs' counts, its DTCs."""
+    """What every controller counts in a run: cycles, its inputs' counts, its DTCs.
+
+    A subclass adds its controller's own counts as fields and names them in
+    :meth:`own_dict`; ``safety`` (keyword only) holds its safety layer's counts.
+    """
 
     cycles: int
     inputs: tuple[InputStats, ...]
     dtc: int
     dtc_ever: int
     dtc_ever_names: tuple[str, ...]
+    safety: dict[str, int] | None = field(default=None, kw_only=True)
+    """The safety layer's counts by name (cycles with each limit acting, checks, faults)."""
 
-    def common_dict(self) -> dict[str, Any]:
-        """The shared counts, JSON-ready, in ``summary.json``'s order."""
+    def own_dict(self) -> dict[str, Any]:
+        """The counts only this controller keeps, JSON-ready (none here)."""
+        return {}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary in ``summary.json``'s order: shared, own, safety counts."""
         return {
             "cycles": self.cycles,
             "inputs": {s.name: s.counts() for s in self.inputs},
             "dtc": self.dtc,
             "dtc_ever": self.dtc_ever,
             "dtc_ever_names": list(self.dtc_ever_names),
+            **self.own_dict(),
+            "safety": dict(self.safety or {}),
         }
 
 
 @dataclass(frozen=True, slots=True)
 class ControllerStats(RunCounts):
-    """Counts of one controller run (for ``summary.json``)."""
+    """Counts of one EPS controller run (for ``summary.json``).
+
+    Its ``safety`` counts: cycles with each safety flag set, plausibility checks
+    and violations.
+    """
 
     fault_entries: int
     """How often RAMP_DOWN or FAULT was entered from a fault-free state."""
-    safety: dict[str, int] | None = None
-    """Cycles with each safety flag set, plausibility checks and violations."""
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary."""
-        return {
-            **self.common_dict(),
-            "fault_entries": self.fault_entries,
-            "safety": dict(self.safety or {}),
-        }
+    def own_dict(self) -> dict[str, Any]:
+        """``fault_entries``, JSON-ready."""
+        return {"fault_entries": self.fault_entries}
 
 
 class EpsController:
