@@ -234,7 +234,7 @@ def dL_dtheta_mm_per_deg(L_mm: float) -> float:
     float
         ``1 / dtheta_dL_deg_per_mm(L_mm)`` [mm/deg].
     """
-    return 1.0 / (-2.0 * QUAD_A_DEG_PER_MM2 * L_mm - QUAD_B_DEG_PER_MM)
+    return 1.0 / dtheta_dL_deg_per_mm(L_mm)
 
 
 def moment_arm_m_per_rad(L_mm: float) -> float:
@@ -261,7 +261,7 @@ def moment_arm_m_per_rad(L_mm: float) -> float:
     >>> round(moment_arm_m_per_rad(0.0), 5)
     -0.1718
     """
-    return 1e-3 * _DEG_PER_RAD / (-2.0 * QUAD_A_DEG_PER_MM2 * L_mm - QUAD_B_DEG_PER_MM)
+    return 1e-3 * _DEG_PER_RAD / dtheta_dL_deg_per_mm(L_mm)
 
 
 def steering_moment_Nm(force_N: float, L_mm: float) -> float:
@@ -390,8 +390,7 @@ def pot_to_ackermann_deg(V: float) -> float:
     float
         Ackermann angle [deg], positive = left.
     """
-    L = POT_GAIN_MM_PER_V * V + POT_OFFSET_MM
-    return -QUAD_A_DEG_PER_MM2 * L * L - QUAD_B_DEG_PER_MM * L
+    return ackermann_deg(pot_to_mm(V))
 
 
 def ackermann_to_pot(theta_deg: float) -> float:
@@ -412,4 +411,4 @@ def ackermann_to_pot(theta_deg: float) -> float:
     ValueError
         If ``theta_deg`` exceeds the maximum of eq (6).
     """
-    return (actuator_mm(theta_deg) - POT_OFFSET_MM) / POT_GAIN_MM_PER_V
+    return mm_to_pot(actuator_mm(theta_deg))
