@@ -321,3 +321,19 @@ def test_bench_says_on_stderr_what_it_is_measuring(capsys: pytest.CaptureFixture
     out, err = capsys.readouterr()
     assert "bench (idle): tractor, in process, 1 runs" in err
     assert "plant alone" in out and "bench (" not in out
+
+
+@pytest.mark.parametrize("name", ["bus.log", "plant_truth.csv"])
+def test_report_on_a_run_folder_with_a_binary_file_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str
+) -> None:
+    # a traceback and exit 1, which means "criteria failed"
+    scen = tmp_path / "s.toml"
+    scen.write_text(SCENARIO, encoding="utf-8")
+    run = tmp_path / "run"
+    assert _cli(["run", str(scen), "--bus", "virtual", "--out", str(run), "--quiet",
+                 "--no-report"], capsys)[0] == 0
+    (run / name).write_bytes(bytes(range(256)) * 8)
+    status, err = _cli(["report", str(run), "--no-report"], capsys)
+    assert status == 2 and err.count("\n") == 1 and name in err, err
+    assert _tmp_files(run) == []

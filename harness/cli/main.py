@@ -19,6 +19,7 @@ from steer_sil.ecu.calibration import CalibrationError
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.cli import commands
 from steer_sil.harness.nodes.ecu import EcuConfigError
+from steer_sil.harness.run.analysis import RunFolderError
 from steer_sil.harness.run.launcher import RunError
 from steer_sil.harness.scenario.model import ScenarioError
 from steer_sil.harness.systems import SystemNotFoundError
@@ -58,7 +59,7 @@ _CURES = {
     errno.ENOTDIR: "a part of the path is a file, expected a folder",
     errno.EROFS: "the file system is read-only, expected a writable path",
     errno.ENOENT: "expected an existing path",
-    errno.EEXIST: "expected a path that does not exist yet",
+    errno.EEXIST: "a file or folder of that name is in the way",
 }
 
 
@@ -97,7 +98,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
 
     usage_errors = (ScenarioError, TransportError, CalibrationError, ConfigError,
-                    FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError)
+                    FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError,
+                    RunFolderError)
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -24,6 +24,7 @@ import dataclasses
 import json
 import math
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,7 +46,7 @@ from steer_sil.harness.timing.limits import LatencyLimits, TimingLimits, limits_
 from steer_sil.harness.timing.report import write_json, write_outputs
 from steer_sil.harness.transport import TransportError, capabilities
 
-__all__ = ["RunContext", "RunData", "analyse", "decode_log", "load_truth"]
+__all__ = ["RunContext", "RunData", "RunFolderError", "analyse", "decode_log", "load_truth"]
 
 Array = npt.NDArray[np.float64]
 
@@ -105,21 +106,49 @@ class RunData:
         return out
 
 
+class RunFolderError(ValueError):
+    """A file of a run folder that is not what the run wrote (binary, not a table, ...)."""
+
+
 def load_truth(path: Path) -> dict[str, Array]:
-    """Columns of ``plant_truth.csv`` as float arrays (empty dict if absent)."""
+    """Columns of ``plant_truth.csv`` as float arrays (empty dict if absent).
+
+    Raises
+    ------
+    RunFolderError
+        The file is not UTF-8 text or not a table of numbers (one line naming it).
+    """
     if not path.is_file():
         return {}
-    with path.open(encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-        rows = [line for line in fh if line.strip()]
-    if not rows:
-        return {h: np.empty(0) for h in header}
-    data = np.loadtxt(rows, delimiter=",", ndmin=2)
+    try:
+        with path.open(encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+            rows = [line for line in fh if line.strip()]
+        if not rows:
+            return {h: np.empty(0) for h in header}
+        data = np.loadtxt(rows, delimiter=",", ndmin=2)
+    except (UnicodeDecodeError, ValueError) as e:
+        raise RunFolderError(f"{str(path)!r} is not the plant's truth table "
+                             f"({_first_line(e)}); expected the CSV the plant wrote") from None
     return {h: data[:, i] for i, h in enumerate(header)}
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
 
 
 def _fmt(v: float | int) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def _frames_of(log: Path) -> Iterator[can.Message]:
+    """The frames of the run's bus log; a log that is not one is a :class:`RunFolderError`."""
+    try:
+        yield from can.LogReader(str(log))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise RunFolderError(f"{str(log)!r} is not a readable bus log ({_first_line(e)}); "
+                             "expected the log the recorder wrote") from None
 
 
 def decode_log(
@@ -162,7 +191,7 @@ def decode_log(
         if w is not None:
             w.writerow(columns)
         if log.is_file():
-            for msg in can.LogReader(str(log)):
+            for msg in _frames_of(log):
                 ts = float(msg.timestamp)
                 if mode is Mode.LOCKSTEP:
                     opens = last_t is None or ts != last_t
