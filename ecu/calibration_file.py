@@ -264,6 +264,9 @@ def load_file(name_or_path: str | Path, parse: Callable[[str, str], T], *,
             text = path.read_text(encoding="utf-8")
         except OSError as e:
             raise CalibrationError(f"{path}: cannot read calibration: {e.strerror}") from e
+        except UnicodeDecodeError as e:
+            raise CalibrationError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start}); "
+                                   "expected a UTF-8 .toml calibration") from None
         return parse(str(path), text)
     res = resources.files("steer_sil.ecu.calibrations").joinpath(f"{s}.toml")
     if not res.is_file():

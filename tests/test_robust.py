@@ -141,10 +141,14 @@ def test_a_scenario_that_is_not_utf8_is_one_line_for_every_command(
     for argv in (["run", str(bad), "--bus", "virtual", "--out", str(tmp_path / "o")],
                  ["report", str(run_dir), "--scenario", str(bad)],
                  ["timing", str(log), "--scenario", str(bad)],
-                 ["campaign", str(bad), "--list"]):
+                 ["campaign", str(bad), "--list"],
+                 ["replay-ecu", str(log), "--tolerances", str(bad)],
+                 ["log", "mutate", str(log), str(tmp_path / "m.log"), "--dbc", "eps",
+                  "--faults", str(bad)]):
         status, err = _cli(argv, capsys)
         assert status == 2 and err.startswith("error: ") and err.count("\n") == 1, (argv, err)
-        assert "UTF-8" in err and "Traceback" not in err, (argv, err)
+        assert ("UTF-8" in err or "utf-8" in err) and "Traceback" not in err, (argv, err)
+        assert str(bad) in err, (argv, err)  # the line names the file
     assert not (tmp_path / "o").exists()
 
 

@@ -551,7 +551,12 @@ def load_campaign(spec: str | Path) -> CampaignSpec:
     if path.suffix == ".toml" or path.exists() or "/" in text_name:
         if not path.is_file():
             raise CampaignError(f"campaign spec {text_name!r} not found")
-        src, text, base = str(path), path.read_text(encoding="utf-8"), path.resolve().parent
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise CampaignError(f"campaign spec {text_name!r} is not UTF-8 text ({e.reason} at "
+                                f"byte {e.start}); expected a UTF-8 .toml file") from None
+        src, base = str(path), path.resolve().parent
     else:
         root = resources.files("steer_sil.harness.campaign.bundled")
         entry = root / f"{text_name}.toml"

@@ -258,7 +258,7 @@ def load_faults(path: str | os.PathLike[str]) -> list[LogFaultSpec]:
     p = Path(path)
     try:
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise FaultSpecError(f"{str(p)!r} is not valid TOML: {e}") from e
     extra = set(doc) - {"fault"}
     if extra:

@@ -224,7 +224,7 @@ def load_tolerances(path: str | os.PathLike[str]) -> Tolerances:
     src = str(p)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ToleranceError(f"{src}: not valid TOML: {e}") from None
     extra = sorted(set(data) - {"lsb", "signals", "truth"})
     if extra:
