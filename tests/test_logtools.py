@@ -397,3 +397,42 @@ def test_a_truncated_blf_is_read_as_far_as_it_goes_and_said_so(tmp_path: Path) -
     assert whole.malformed == 0 and 0 < n_cut < n_whole
     assert stats.malformed == 1 and stats.first_malformed is not None
     assert stats.first_malformed.startswith(f"truncated: its header says {len(data)} bytes")
+
+
+def test_copies_keep_channels_stamps_and_remote_dlcs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # each TRC copy added 1 to the channel; ASC moved the time origin (to the first frame)
+    # and dated the header at the conversion; candump dropped the DLC of remote frames
+    def key(m: can.Message) -> tuple[Any, ...]:
+        return (round(m.timestamp, 6), m.arbitration_id, m.channel, m.dlc, m.is_remote_frame,
+                bytes(m.data))
+
+    src = list(read_log(TRC))
+    convert_log(TRC, tmp_path / "a.trc")
+    convert_log(tmp_path / "a.trc", tmp_path / "b.trc")
+    want = [key(m) for m in src if not m.is_remote_frame]  # TRC cannot store remote frames
+    assert [key(m) for m in read_log(tmp_path / "b.trc")] == want
+
+    asc_src = list(read_log(ASC))
+    assert asc_src[0].timestamp > 1.0  # its first frame is not at the trigger block's start
+    convert_log(ASC, tmp_path / "a.asc")
+    assert [key(m) for m in read_log(tmp_path / "a.asc")] == [key(m) for m in asc_src]
+
+    r = convert_log(BLF_FD, tmp_path / "d.asc")  # absolute stamps: dated by the log
+    first = next(iter(read_log(BLF_FD))).timestamp
+    import datetime
+
+    day = datetime.datetime.fromtimestamp(first).strftime("%b %d")
+    assert (tmp_path / "d.asc").read_text(encoding="utf-8").splitlines()[0].startswith(
+        f"date {datetime.datetime.fromtimestamp(first).strftime('%a')} {day}")
+    assert r.time_shift_s != 0.0  # python-can reads ASC stamps from the trigger block: said
+    assert main(["log", "convert", str(BLF_FD), str(tmp_path / "e.asc")]) == 0
+    assert "note: read back, the stamps of" in capsys.readouterr().out
+
+    remote = tmp_path / "r.asc"
+    with can.Logger(str(remote)) as w:
+        w.on_message_received(can.Message(arbitration_id=0x123, is_remote_frame=True, dlc=5,
+                                          is_extended_id=False, timestamp=1.0))
+    convert_log(remote, tmp_path / "r.log")
+    assert [m.dlc for m in read_log(tmp_path / "r.log")] == [5]

@@ -34,6 +34,7 @@ from can.io.blf import FILE_HEADER_STRUCT
 from can.io.canutils import CanutilsLogReader
 from can.io.generic import TextIOMessageReader
 from can.io.player import MESSAGE_READERS
+from can.io.trc import TRCReader
 
 __all__ = [
     "MAX_MALFORMED_LINES",
@@ -393,6 +394,9 @@ def _read_text(
     # before the log's first frame (its header), and for ASC the last trigger block
     # line seen (its time origin), exactly as they were read.
     stateless = issubclass(cls, CanutilsLogReader)
+    # python-can's TRC reader keeps PCAN's bus numbers (from 1) and its writer adds 1:
+    # every copy moved a frame to the next bus. 0-based as ASC and BLF, a copy is exact.
+    one_based = issubclass(cls, TRCReader)
     skip: set[int] = known_bad if known_bad is not None else set()
     header: list[str] | None = None  # the lines before the first frame, once known
     trigger: str | None = None
@@ -406,6 +410,8 @@ def _read_text(
             for msg in reader:
                 if header is None:
                     header = lines.stop_recording()[:-1]
+                if one_based and isinstance(msg.channel, int) and msg.channel >= 1:
+                    msg.channel -= 1  # as the ASC and BLF readers number them
                 st.frames += 1
                 yield msg
             return

@@ -113,6 +113,10 @@ def _report_copy(what: str, args: argparse.Namespace, result: Any) -> int:
           f"to {args.out} (left out: {left or 'none'})")
     if result.malformed_lines:
         print(f"malformed lines skipped: {result.malformed_lines}")
+    if result.time_shift_s:
+        print(f"note: read back, the stamps of {args.out} are {result.time_shift_s:+.6f} s "
+              f"from the log's (its time origin does not survive a {args.out.suffix} file as "
+              "python-can writes and reads it)")
     status = 1 if result.unrepresentable else 0
     if result.write_errors:
         print(f"frames the {args.out.suffix} writer refused: {result.write_errors} "
