@@ -436,3 +436,18 @@ def test_copies_keep_channels_stamps_and_remote_dlcs(
                                           is_extended_id=False, timestamp=1.0))
     convert_log(remote, tmp_path / "r.log")
     assert [m.dlc for m in read_log(tmp_path / "r.log")] == [5]
+
+
+def test_long_reads_say_how_far_they_are(tmp_path: Path) -> None:
+    # a long replay or timing run printed nothing for minutes when stderr was no terminal
+    import io
+
+    from steer_sil.harness.logs.read import with_progress
+
+    ticks = iter(float(k) for k in range(10_000))
+    out = io.StringIO()
+    frames = (can.Message(arbitration_id=k % 100) for k in range(3000))
+    got = list(with_progress(frames, "timing big.log", out, every_s=5.0, clock=lambda: next(ticks)))
+    assert len(got) == 3000
+    lines = out.getvalue().splitlines()
+    assert lines and all(ln.startswith("timing big.log: ") for ln in lines)

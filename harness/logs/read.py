@@ -24,7 +24,9 @@ import gzip
 import logging
 import os
 import re
-from collections.abc import Generator, Sequence
+import sys
+import time
+from collections.abc import Callable, Generator, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TextIO, cast
@@ -43,6 +45,7 @@ __all__ = [
     "ReadStats",
     "read_log",
     "sniff_format",
+    "with_progress",
 ]
 
 
@@ -436,3 +439,44 @@ def _read_text(
                 replay = [*(header or []), *([trigger] if trigger else [])]
         finally:
             lines.close()
+
+
+def with_progress(
+    frames: Iterator[can.Message],
+    label: str,
+    stream: TextIO | None = None,
+    *,
+    every_s: float = 5.0,
+    clock: Callable[[], float] = time.monotonic,
+) -> Generator[can.Message, None, None]:
+    """``frames`` as they come, with a line on ``stream`` (stderr) every ``every_s`` s.
+
+    For commands that read a big log: ``"<label>: 1200000 frames, 10 s"``. A read
+    shorter than ``every_s`` prints nothing. Closing this generator closes ``frames``.
+
+    >>> import io
+    >>> t = iter([0.0, 1.0, 6.0, 7.0])
+    >>> out = io.StringIO()
+    >>> frames = [can.Message(), can.Message(), can.Message()]
+    >>> len(list(with_progress(iter(frames), "timing x.log", out, clock=lambda: next(t))))
+    3
+    >>> out.getvalue()
+    'timing x.log: 2 frames, 6 s\\n'
+    """
+    out = stream if stream is not None else sys.stderr
+    t0 = last = clock()
+    n = 0
+    try:
+        for msg in frames:
+            n += 1
+            if n & 1023 == 0 or n < 1024:
+                now = clock()
+                if now - last >= every_s:
+                    last = now
+                    out.write(f"{label}: {n} frames, {now - t0:.0f} s\n")
+                    out.flush()
+            yield msg
+    finally:
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()

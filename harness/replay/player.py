@@ -42,16 +42,16 @@ import math
 import os
 import time
 from array import array
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log, with_progress
 from steer_sil.harness.logs.select import FrameSelection
 from steer_sil.harness.nodes.clock import SPIN_NORMAL_S
 
@@ -320,6 +320,9 @@ class Replayer:
         Monotonic clock, s. Inject a fake in tests.
     sleep
         Sleep function, s. Inject a fake in tests.
+    progress
+        Where a line goes every few seconds while the log is read (the command line
+        passes stderr); None: nowhere.
 
     Examples
     --------
@@ -346,8 +349,10 @@ class Replayer:
         names: Mapping[can.BusABC, str] | None = None,
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
+        progress: TextIO | None = None,
     ) -> None:
         self.log = Path(log)
+        self._progress = progress
         self.bus = bus
         self.routes = dict(routes or {})
         self.options = options or ReplayOptions()
@@ -370,6 +375,12 @@ class Replayer:
         while now < deadline:
             now = self._clock()
         return now
+
+    def _read(self, frames: Generator[can.Message, None, None]
+              ) -> Generator[can.Message, None, None]:
+        if self._progress is None:
+            return frames
+        return with_progress(frames, f"replay {self.log.name}", self._progress)
 
     def run(self) -> ReplaySummary:
         """Play the log; never raises for the log's content.
@@ -397,7 +408,7 @@ class Replayer:
         bad_lines: set[int] = set()
         stats0 = ReadStats()
         # raises here, before anything is sent, for a missing file or an unknown format
-        frames = read_log(self.log, stats0, bad_lines=bad_lines)
+        frames = self._read(read_log(self.log, stats0, bad_lines=bad_lines))
         t_wall = time.perf_counter()
         t0: float | None = None
         period = 0.0
@@ -408,7 +419,7 @@ class Replayer:
         try:
             while o.loops == 0 or p < o.loops:
                 if p > 0:
-                    frames = read_log(self.log, ReadStats(), bad_lines=bad_lines)
+                    frames = self._read(read_log(self.log, ReadStats(), bad_lines=bad_lines))
                 s.passes = p + 1
                 log_start: float | None = None
                 log_end = -math.inf

@@ -7,6 +7,7 @@ import contextlib
 import math
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -187,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             summary = Replayer(
                 args.log, default, routes=routes, options=options,
-                names={bus: spec for spec, bus in opened.items()},
+                names={bus: spec for spec, bus in opened.items()}, progress=sys.stderr,
             ).run()
         except LogFormatError as e:
             raise ConfigError(str(e)) from e

@@ -14,7 +14,7 @@ import cantools
 from steer_sil import dbc as bundled
 from steer_sil.harness import systems
 from steer_sil.harness.cli.main import ConfigError
-from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
+from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log, with_progress
 from steer_sil.harness.run.analysis import load_truth, read_json
 from steer_sil.harness.scenario.model import load_scenario
 from steer_sil.harness.timing.build import build_spec
@@ -213,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
         spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes,
                           start_s=start, end_s=end)
         stats = ReadStats()
-        frames = read_log(log, stats)  # checks the file and its format here
+        frames = with_progress(read_log(log, stats), f"timing {log.name}")  # checks the file
         try:
             result = analyse(frames, spec)
         finally:
