@@ -1,7 +1,7 @@
 """steer-sil: a software-in-the-loop ECU emulator for vehicle steering over CAN.
 
 The one import package of the distribution ``steer-sil``. Its subpackages live in
-the repository's top-level folders (``setuptools`` ``package-dir`` maps them):
+the repository's top-level folders, linked into ``src/steer_sil/`` (the src layout):
 
 ``steer_sil.dbc``
     The CAN matrices (``*.dbc``) and their loader.
