@@ -95,17 +95,30 @@ class Witnesses:
         return max((b - a for a, b in self.stalls if a < hi and b > lo), default=0.0)
 
     def explain(self, at_least_s: float, what: str, start: float | None = None,
-                end: float | None = None) -> None:
+                end: float | None = None,
+                absences: list[tuple[float, float]] | None = None) -> None:
         """Skip the test when a stall of ``at_least_s`` or more overlapped the run.
 
         Call it where an assertion about a realtime run has failed, with the
         shortest host stall that could have caused that failure; if there was
-        none, it returns and the caller lets the failure stand.
+        none, it returns and the caller lets the failure stand. ``absences``: the
+        nodes' own absences (epoch spans from their reports' ``own_stalls``: a node
+        not scheduled though its work was done and its sleep over) count as stalls.
         """
         self.stop()
+        if absences:
+            self.stalls = sorted(self.stalls + list(absences))
         worst = self.longest(start, end)
         if worst >= at_least_s:
             n = sum(1 for a, b in self.stalls if b - a >= at_least_s)
             pytest.skip(f"host stall: the CPUs were taken away for {worst * 1e3:.1f} ms "
                         f"({n} stall(s) >= {at_least_s * 1e3:.1f} ms) during the run; {what}: "
                         "not a judgement of the product")
+
+
+def node_absences(summary: dict[str, object]) -> list[tuple[float, float]]:
+    """The own absences of the plant and the ECU (epoch spans) in a run's summary."""
+    nodes = summary.get("nodes") or {}
+    assert isinstance(nodes, dict)
+    return [(float(a), float(b)) for node in ("plant", "ecu")
+            for a, b in ((nodes.get(node) or {}).get("own_stalls") or {}).get("spans", [])]

@@ -855,8 +855,11 @@ if __name__ == "__main__":
 def _interrupt_when_running(cmd: list[str], out: Path, tmp_path: Path,
                             env: dict[str, str] | None = None) -> tuple[int, str, str, float]:
     """Start a campaign, SIGINT it once two variants run; (status, out, err, s to exit)."""
+    # SIGINT as a terminal's Ctrl-C delivers it (a test worker may start children with it
+    # ignored, and a program keeps an ignored SIGINT ignored)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            cwd=tmp_path, env=env)
+                            cwd=tmp_path, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 300.0
         while len(list(out.glob("runs/*/plant_truth.csv"))) < 2:  # two variants are running

@@ -10,7 +10,7 @@ from typing import Any
 
 import can
 import pytest
-from hoststall import Witnesses
+from hoststall import Witnesses, node_absences
 from pace import realtime_pace
 
 from steer_sil.harness import systems
@@ -311,7 +311,8 @@ def test_a_killed_ecu_process_is_started_again_by_the_launcher(tmp_path: Path,
                   if m.arbitration_id == tas)
         at = e["safe_state_at_s"] if e["safe_state_at_s"] is not None else 3.0
         witnesses.explain(3e-3 / pace, f"safe state at {e['safe_state_at_s']} s",
-                          start=t0 + 0.45 / pace, end=t0 + (max(at, hi) + 0.01) / pace)
+                          start=t0 + 0.45 / pace, end=t0 + (max(at, hi) + 0.01) / pace,
+                          absences=node_absences(s))
     assert e["safe_state"] and 0.5 < e["safe_state_at_s"] <= hi, s["nodes"]["plant"]
     assert e["recovered"], (s["reason"], e)
     assert crit(s, "fault_0")["passed"] and crit(s, "ecu_alive")["passed"], (

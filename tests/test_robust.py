@@ -182,9 +182,9 @@ def test_output_into_a_closed_pipe_is_one_line_not_a_traceback(tmp_path: Path) -
 
 
 @pytest.mark.parametrize(("edit", "expected"), [
-    (('name = "robust"', 'name = "../../escaped"'), "must be a plain name"),
-    (('name = "robust"', 'name = ".hidden"'), "must be a plain name"),
-    (('name = "robust"', 'name = "a/b"'), "must be a plain name"),
+    (('name = "robust"', 'name = "../../escaped"'), "must be one folder name"),
+    (('name = "robust"', 'name = ".hidden"'), "must be one folder name"),
+    (('name = "robust"', 'name = "a/b"'), "must be one folder name"),
 ])
 def test_a_scenario_name_cannot_put_the_run_folder_elsewhere(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,

@@ -383,12 +383,23 @@ def test_prepare_out_dir_under_a_file(tmp_path: Path) -> None:
 def test_a_child_that_fails_to_start_shows_its_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    scen = _scenario(tmp_path, extra='\n[ecu]\nclass = "no_such_module_xyz:Ecu"\n')
+    # an ECU class that the launcher builds (its check before the run) but that fails
+    # in its own process
+    (tmp_path / "child_fails.py").write_text(
+        "import os\n"
+        "from steer_sil.harness import systems\n"
+        f"PARENT = {os.getpid()}\n"
+        "class Ecu:  # the system's own ECU, but not in a process of its own\n"
+        "    def __new__(cls, scenario, codec):\n"
+        "        if os.getpid() != PARENT:\n"
+        "            raise RuntimeError('no_such_thing_in_the_child')\n"
+        "        return systems.get('eps').ecu(scenario, codec)\n", encoding="utf-8")
+    scen = _scenario(tmp_path, extra='\n[ecu]\nclass = "child_fails.py:Ecu"\n')
     status, err = _cli(["run", str(scen), "--bus", "udp_multicast", "--out",
                         str(tmp_path / "o"), "--quiet"], capsys)
     assert status == 2
-    assert err.startswith("error: ecu did not start") and err.count("\n") == 1
-    assert "no_such_module_xyz" in err  # the child's own error line, inline
+    assert err.startswith("error: ecu did not start") and err.count("\n") == 1, err
+    assert "no_such_thing_in_the_child" in err  # the child's own error line, inline
 
 
 # ------------------------------------------------------------------ no orphans, report

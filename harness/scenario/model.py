@@ -154,8 +154,9 @@ HARNESS_TABLES = ("scenario", "ecu", "faults", "criteria", "timing", "compare")
 """Tables every scenario may have, whatever its system."""
 
 _HEAD_KEYS = ("name", "system", "duration_s", "description")
-_NAME_RE = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9._-]{0,127}")
-"""A scenario name: a plain file name (no path, no leading dot), as it names the run folder."""
+_NAME_RE = re.compile(r"[^./\\\x00-\x1f][^/\\\x00-\x1f]{0,127}")
+"""A scenario name: one folder name (no path separator, no control character, not starting
+with a dot, at most 128 characters), as it names the run folder under ``runs/``."""
 
 
 @dataclass(frozen=True)
@@ -588,8 +589,8 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
     name, duration = head["name"], head["duration_s"]
     check(isinstance(name, str) and name != "", f"{src}: scenario.name must be a non-empty string")
     check(_NAME_RE.fullmatch(name) is not None,  # it names the run folder under runs/
-          f"{src}: scenario.name {name!r} must be a plain name (letters, digits, '.', '_', "
-          "'-'; not starting with '.'), it names the run folder")
+          f"{src}: scenario.name {name!r} must be one folder name (no '/' or '\\', no "
+          "control character, not starting with '.'; it names the run folder)")
     system = _system(head["system"], src)
     check(
         isinstance(duration, (int, float)) and not isinstance(duration, bool)
