@@ -75,7 +75,7 @@ from steer_sil.harness.nodes.lockstep import (
     WAITING_FIRST_S,
     WAITING_MAX_S,
     Pool,
-    check_version,
+    decode_marker,
 )
 from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
 from steer_sil.harness.scenario.model import Scenario
@@ -532,7 +532,7 @@ class EcuNode(NodeBase):
                     continue  # another ECU's ack or request
                 else:
                     started = True
-                    tick = self._decode_tick(msg)
+                    tick = decode_marker(self.codec, msg, SilTick, "the plant")
                     j = tick.tick
                     if last_complete is not None and j <= last_complete:
                         # a copy of a tick we hold: the plant lost (part of) our answer
@@ -570,17 +570,6 @@ class EcuNode(NodeBase):
                     cache, cache_tick = out, j
                     self.result.cycles += 1
                 stretch(t_work)
-
-    def _decode_tick(self, msg: can.Message) -> SilTick:
-        """A ``SIL_Tick`` of this protocol version (else :class:`ProtocolVersionError`)."""
-        try:
-            frame = self.codec.decode(msg).frame
-        except CodecError:
-            check_version("SIL_Tick", msg, None, "the plant")
-            raise
-        assert isinstance(frame, SilTick)
-        check_version("SIL_Tick", msg, frame.version, "the plant")
-        return frame
 
     def _run_realtime(self) -> None:
         period = self.core.period_s

@@ -40,9 +40,11 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterable, Iterator, Sequence
 from itertools import chain, combinations, permutations
+from typing import TYPE_CHECKING, TypeVar
 
 import can
 
+from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import (
     NO_TICK,
     PROTOCOL_VERSION,
@@ -50,9 +52,14 @@ from steer_sil.harness.can.sil import (
     REQUEST_WAITING,
     TICK_ANSWER,
     TICK_END,
+    SilAck,
+    SilTick,
     digest,
     frame_record,
 )
+
+if TYPE_CHECKING:
+    from steer_sil.harness.can.codec import Codec
 
 __all__ = [
     "CROSSING_S",
@@ -69,6 +76,8 @@ __all__ = [
     "WAITING_MAX_S",
     "Pool",
     "ProtocolVersionError",
+    "check_version",
+    "decode_marker",
     "frame_key",
 ]
 
@@ -112,6 +121,48 @@ def check_version(name: str, msg: can.Message, version: int | None, peer: str) -
     raise ProtocolVersionError(
         f"{peer} speaks lockstep protocol {version} ({name}); this steer-sil speaks "
         f"protocol {PROTOCOL_VERSION}: see docs/protocol.md")
+
+
+Marker = TypeVar("Marker", SilTick, SilAck)
+
+_MARKER_NAMES: dict[type, str] = {SilTick: "SIL_Tick", SilAck: "SIL_Ack"}
+
+
+def decode_marker(codec: Codec, msg: can.Message, kind: type[Marker], peer: str) -> Marker:
+    """Decode a ``SIL_Tick`` or ``SIL_Ack`` sent by ``peer`` (e.g. ``"the plant"``).
+
+    Parameters
+    ----------
+    codec : Codec
+        The system's codec.
+    msg : can.Message
+        A frame of the marker's id.
+    kind : type
+        :class:`~steer_sil.harness.can.sil.SilTick` or :class:`~steer_sil.harness.can.sil.SilAck`.
+    peer : str
+        The sender, as the error message names it.
+
+    Returns
+    -------
+    SilTick or SilAck
+        The marker, of this protocol version.
+
+    Raises
+    ------
+    ProtocolVersionError
+        The peer speaks another version of the protocol (:func:`check_version`).
+    CodecError
+        The frame does not decode and is no marker of an older version either.
+    """
+    name = _MARKER_NAMES[kind]
+    try:
+        frame = codec.decode(msg).frame
+    except CodecError:
+        check_version(name, msg, None, peer)
+        raise
+    assert isinstance(frame, kind)
+    check_version(name, msg, frame.version, peer)
+    return frame
 
 
 class Pool:

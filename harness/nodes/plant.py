@@ -69,7 +69,7 @@ from steer_sil.harness.nodes.lockstep import (
     TICK_ANSWER,
     TICK_END,
     Pool,
-    check_version,
+    decode_marker,
 )
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.nodes.plant_core import (
@@ -471,13 +471,7 @@ class PlantNode(NodeBase):
         if aid == self._sil_request and not msg.is_extended_id:
             return self._on_request(msg, k, answer, history)
         if aid == self._sil_ack and not msg.is_extended_id:
-            try:
-                ack = self.codec.decode(msg).frame
-            except CodecError:
-                check_version("SIL_Ack", msg, None, "the ECU")
-                raise
-            assert isinstance(ack, SilAck)
-            check_version("SIL_Ack", msg, ack.version, "the ECU")
+            ack = decode_marker(self.codec, msg, SilAck, "the ECU")
             if answer is not None and ack.tick == answer.tick:
                 answer.on_ack(ack.count, ack.digest)
             return False
