@@ -78,6 +78,7 @@ from steer_sil.harness.nodes.lockstep import (
     decode_marker,
 )
 from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
+from steer_sil.harness.nodes.outputs import OutputEncoder
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuAdapter, System
 from steer_sil.harness.transport.io import Waiter, recv_ready
@@ -269,11 +270,9 @@ class EcuCore:
         self._input_ids = {codec.frame_id(n): n for n in adapter.inputs}
         self.schedule = Periodic({n: _cycle(codec, n) for n in adapter.outputs},
                                  tolerance_s=0.5 * self.period_s)
-        self._counters: dict[str, int] = {}
-        self._modulus = {n: codec.counter_modulus(n) for n in adapter.outputs}
+        self.encoder = OutputEncoder(codec, adapter.outputs)
         self.frames_fed = 0
         self.invalid_frames = 0
-        self.sent_by_message: dict[str, int] = dict.fromkeys(adapter.outputs, 0)
 
     def feed(self, msg: can.Message, t: float) -> bool:
         """Give a received frame to the ECU software at ``t`` (s); False if not an input."""
@@ -295,21 +294,14 @@ class EcuCore:
     def cycle(self, t: float, due: Sequence[str]) -> list[can.Message]:
         """Run one control cycle at ``t`` (s); the encoded frames of the due outputs."""
         out: list[can.Message] = []
-        enc = self.codec.encode
+        encoder = self.encoder
         for f in self.adapter.cycle(t, due):
             name = self.codec.message_name(type(f))
-            mod = self._modulus.get(name)
-            if mod is None:
+            if name not in encoder.modulus:
                 raise EcuConfigError(
                     f"ECU {type(self.adapter).__name__} returned a {type(f).__name__} frame "
-                    f"({name}), which is not among its outputs {list(self._modulus)}")
-            if mod:
-                c = (self._counters.get(name, -1) + 1) % mod
-                self._counters[name] = c
-                out.append(enc(f, counter=c))
-            else:
-                out.append(enc(f))
-            self.sent_by_message[name] = self.sent_by_message.get(name, 0) + 1
+                    f"({name}), which is not among its outputs {list(encoder.modulus)}")
+            out.append(encoder.encode(name, f))
         return out
 
     def due_at_tick(self, k: int) -> list[str]:
@@ -467,7 +459,7 @@ class EcuNode(NodeBase):
             if self.injector is not None:
                 self.result.faults = self.injector.report()
             self.result.controller = dict(self.core.adapter.stats())
-            self.result.frames_sent_by_message = dict(self.core.sent_by_message)
+            self.result.frames_sent_by_message = dict(self.core.encoder.sent_by_message)
             if self.injector is not None:
                 self.result.frames_sent_by_message = self.injector.adjust(
                     self.result.frames_sent_by_message)

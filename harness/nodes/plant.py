@@ -315,7 +315,7 @@ class PlantNode(NodeBase):
             self._send_stop()
             r, core = self.result, self.core
             r.sim_time_s = r.ticks * self.dt_s
-            r.frames_sent_by_message = dict(core.sent_by_message)
+            r.frames_sent_by_message = dict(core.encoder.sent_by_message)
             r.command_crc_errors = core.monitor.crc_errors
             r.command_sequence_errors = core.monitor.sequence_errors
             r.command_repeats = core.monitor.repeats

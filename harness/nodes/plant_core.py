@@ -12,6 +12,7 @@ from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.nodes.node import Periodic
+from steer_sil.harness.nodes.outputs import OutputEncoder
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import (
     RECEIVER_FAULT_COUNTER,
@@ -104,8 +105,7 @@ class PlantCore:
         self.monitor = E2EMonitor(self.command_name, self.command_period_s,
                                   timeout_cycles=COMMAND_TIMEOUT_CYCLES)
         self.monitor.start(0.0)
-        self._counters: dict[str, int] = {}
-        self._modulus = {n: codec.counter_modulus(n) for n in self.outputs}
+        self.encoder = OutputEncoder(codec, self.outputs)
         self.faults = 0
         self._latest: object | None = None
         self._fresh = False
@@ -116,24 +116,14 @@ class PlantCore:
         self.length_errors = 0
         self.actuator_off_s: list[float] = []  # every episode's start (the first 1000)
         self._off_since: float | None = None
-        self.sent_by_message: dict[str, int] = dict.fromkeys(self.outputs, 0)
 
     # -- frames ----------------------------------------------------------------
     def frames(self, k: int, due: Sequence[str]) -> list[can.Message]:
         """Encoded frames of the due messages at tick ``k`` (counters advanced)."""
-        out: list[can.Message] = []
-        enc = self.codec.encode
-        for f in self.adapter.outputs(k, due, self.faults):
-            name = self.codec.message_name(type(f))
-            mod = self._modulus[name]
-            if mod:
-                c = (self._counters.get(name, -1) + 1) % mod
-                self._counters[name] = c
-                out.append(enc(f, counter=c))
-            else:
-                out.append(enc(f))
-            self.sent_by_message[name] += 1
-        return out
+        encode = self.encoder.encode
+        message_name = self.codec.message_name
+        return [encode(message_name(type(f)), f)
+                for f in self.adapter.outputs(k, due, self.faults)]
 
     def due_at_tick(self, k: int) -> list[str]:
         """Messages due at tick ``k`` in simulated time."""
