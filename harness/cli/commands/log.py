@@ -40,27 +40,23 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
                       help="also write the figures as JSON")
     info.set_defaults(func=_info)
 
-    cut = sub.add_parser(
-        "cut", help="write the selected frames of a log to another file",
+    cut = _add_copy_command(
+        sub, "cut", help="write the selected frames of a log to another file",
         description="Keep a time window [--start, --end) counted from the first frame, "
         "given ids, or the frames of given DBC sender nodes. Timestamps stay as recorded.",
     )
-    cut.add_argument("log", metavar="LOG", type=Path)
-    cut.add_argument("out", metavar="OUT", type=Path)
     add_selection_arguments(cut)
     cut.set_defaults(func=_cut)
 
-    conv = sub.add_parser(
-        "convert", help="copy a log into another format (the suffix of OUT decides)",
+    conv = _add_copy_command(
+        sub, "convert", help="copy a log into another format (the suffix of OUT decides)",
         description="Copy every frame of LOG to OUT, whose suffix selects the python-can "
         "writer (as can.Logger).",
     )
-    conv.add_argument("log", metavar="LOG", type=Path)
-    conv.add_argument("out", metavar="OUT", type=Path)
     conv.set_defaults(func=_convert)
 
-    mut = sub.add_parser(
-        "mutate", help="inject faults into a log, E2E-aware",
+    mut = _add_copy_command(
+        sub, "mutate", help="inject faults into a log, E2E-aware",
         description="Write a copy of LOG with faults injected. A fault is "
         "KIND:MESSAGE[.SIGNAL]@START-[END][:ARG], the window in seconds from the first frame "
         "([START, END), END empty: to the end). Kinds: drop, delay (:5ms), crc (CRC "
@@ -72,8 +68,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
         "edit the frame is re-signed (CRC recomputed, counter kept). Exit status 0 when every "
         "fault changed frames, 1 when one matched none or failed on some, 2 on a usage error.",
     )
-    mut.add_argument("log", metavar="LOG", type=Path)
-    mut.add_argument("out", metavar="OUT", type=Path)
     mut.add_argument("--dbc", required=True, metavar="DBC",
                      help="bundled matrix name or DBC file (encode, decode, E2E)")
     mut.add_argument("--fault", dest="faults", nargs="+", action="extend", default=[],
@@ -84,6 +78,15 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     mut.add_argument("--report", type=Path, default=None, metavar="FILE",
                      help="write the per-fault counts as JSON")
     mut.set_defaults(func=_mutate)
+    return p
+
+
+def _add_copy_command(sub: Any, name: str, *, help: str,
+                      description: str) -> argparse.ArgumentParser:
+    """A ``log`` subcommand that reads LOG and writes OUT (cut, convert, mutate)."""
+    p: argparse.ArgumentParser = sub.add_parser(name, help=help, description=description)
+    p.add_argument("log", metavar="LOG", type=Path)
+    p.add_argument("out", metavar="OUT", type=Path)
     return p
 
 
