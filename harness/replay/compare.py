@@ -55,7 +55,6 @@ from __future__ import annotations
 import fnmatch
 import math
 import os
-import sys
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -65,13 +64,9 @@ import can
 import numpy as np
 import numpy.typing as npt
 
+from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.matrix import Matrix
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
 
 __all__ = [
     "TRUTH_DIGITS",

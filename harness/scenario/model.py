@@ -52,7 +52,6 @@ import dataclasses
 import json
 import math
 import re
-import sys
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -61,12 +60,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
-
 from steer_sil.harness import systems
+from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.faults.inject import check_faults
 from steer_sil.harness.faults.kinds import FAULT_KINDS, SIGNAL_KINDS, FaultSpec
 from steer_sil.harness.scenario.errors import ScenarioError

@@ -1,0 +1,17 @@
+"""The TOML reader of the harness: the standard library's ``tomllib``, or ``tomli`` on Python 3.10.
+
+One place for the Python 3.10 fallback (was repeated in every module reading TOML):
+``from steer_sil.harness._tomllib import tomllib``, then ``tomllib.load`` and
+``tomllib.TOMLDecodeError`` as in the standard library.
+"""
+
+from __future__ import annotations
+
+import sys
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
+
+__all__ = ["tomllib"]
