@@ -431,6 +431,16 @@ def _field_types(cls: type) -> dict[str, Any]:
         return {f.name: f.type for f in dataclasses.fields(cls)}
 
 
+_PLAIN_TYPES: dict[type, tuple[tuple[type, ...], str]] = {
+    bool: ((bool,), "bool"),
+    int: ((int,), "int"),
+    float: ((int, float), "float"),
+    str: ((str,), "str"),
+}
+"""Field type → the TOML value types it takes, and its name in the error message.
+A TOML boolean is no number: ``int`` and ``float`` fields refuse it."""
+
+
 def _check_value(value: Any, hint: Any, where: str, key: str, src: str) -> Any:
     """Check one value against a field type hint; returns the converted value."""
     origin = typing.get_origin(hint)
@@ -442,29 +452,20 @@ def _check_value(value: Any, hint: Any, where: str, key: str, src: str) -> Any:
         if len(non_none) == 1:
             return _check_value(value, non_none[0], where, key, src)
         return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{src}: {where}.{key} must be bool, got {value!r}")
+    accepted: tuple[type, ...]
+    if origin is list:
+        accepted, name = (list,), "a list"
+    elif isinstance(hint, type) and hint in _PLAIN_TYPES:
+        accepted, name = _PLAIN_TYPES[hint]
+    else:
         return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{src}: {where}.{key} must be int, got {value!r}")
-        return value
+    taken = isinstance(value, accepted) and (hint is bool or not isinstance(value, bool))
+    if not taken:
+        raise ScenarioError(f"{src}: {where}.{key} must be {name}, got {value!r}")
     if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{src}: {where}.{key} must be float, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
             raise ScenarioError(f"{src}: {where}.{key} must be finite, got {value!r}")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{src}: {where}.{key} must be str, got {value!r}")
-        return value
-    if origin is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{src}: {where}.{key} must be a list, got {value!r}")
-        return value
     return value
 
 
