@@ -52,7 +52,6 @@ import dataclasses
 import json
 import math
 import re
-import sys
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -61,12 +60,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[import-not-found, unused-ignore]
-
 from steer_sil.harness import systems
+from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.faults.inject import check_faults
 from steer_sil.harness.faults.kinds import FAULT_KINDS, SIGNAL_KINDS, FaultSpec
 from steer_sil.harness.scenario.errors import ScenarioError
@@ -455,6 +450,16 @@ def _field_types(cls: type) -> dict[str, Any]:
         return {f.name: f.type for f in dataclasses.fields(cls)}
 
 
+_PLAIN_TYPES: dict[type, tuple[tuple[type, ...], str]] = {
+    bool: ((bool,), "bool"),
+    int: ((int,), "int"),
+    float: ((int, float), "float"),
+    str: ((str,), "str"),
+}
+"""Field type → the TOML value types it takes, and its name in the error message.
+A TOML boolean is no number: ``int`` and ``float`` fields refuse it."""
+
+
 def _check_value(value: Any, hint: Any, where: str, key: str, src: str) -> Any:
     """Check one value against a field type hint; returns the converted value."""
     origin = typing.get_origin(hint)
@@ -466,29 +471,20 @@ def _check_value(value: Any, hint: Any, where: str, key: str, src: str) -> Any:
         if len(non_none) == 1:
             return _check_value(value, non_none[0], where, key, src)
         return value
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ScenarioError(f"{src}: {where}.{key} must be bool, got {value!r}")
+    accepted: tuple[type, ...]
+    if origin is list:
+        accepted, name = (list,), "a list"
+    elif isinstance(hint, type) and hint in _PLAIN_TYPES:
+        accepted, name = _PLAIN_TYPES[hint]
+    else:
         return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{src}: {where}.{key} must be int, got {value!r}")
-        return value
+    taken = isinstance(value, accepted) and (hint is bool or not isinstance(value, bool))
+    if not taken:
+        raise ScenarioError(f"{src}: {where}.{key} must be {name}, got {value!r}")
     if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{src}: {where}.{key} must be float, got {value!r}")
         value = float(value)
         if not math.isfinite(value):
             raise ScenarioError(f"{src}: {where}.{key} must be finite, got {value!r}")
-        return value
-    if hint is str:
-        if not isinstance(value, str):
-            raise ScenarioError(f"{src}: {where}.{key} must be str, got {value!r}")
-        return value
-    if origin is list:
-        if not isinstance(value, list):
-            raise ScenarioError(f"{src}: {where}.{key} must be a list, got {value!r}")
-        return value
     return value
 
 
