@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from steer_sil.harness import systems
-from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.scenario.model import (
     Scenario,
     ScenarioError,
@@ -26,6 +25,7 @@ from steer_sil.harness.scenario.model import (
     bundled_descriptions,
     load_scenario,
 )
+from steer_sil.harness.scenario.tomlfile import tomllib
 from steer_sil.harness.transport import TransportError, parse_bus_spec
 
 __all__ = [

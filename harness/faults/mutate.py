@@ -21,13 +21,13 @@ from typing import Any
 
 import can
 
-from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.faults.edits import Frame
 from steer_sil.harness.faults.kinds import E2E_KINDS, EDIT_KINDS, KINDS, SIGNAL_KINDS
 from steer_sil.harness.logs.copy import _chain_first, _check_out, _writer
 from steer_sil.harness.logs.read import LogError, ReadStats, read_log
+from steer_sil.harness.scenario.tomlfile import tomllib
 
 # --------------------------------------------------------------------------- mutate
 

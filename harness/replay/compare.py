@@ -64,9 +64,9 @@ import can
 import numpy as np
 import numpy.typing as npt
 
-from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.matrix import Matrix
+from steer_sil.harness.scenario.tomlfile import tomllib
 
 __all__ = [
     "TRUTH_DIGITS",

@@ -61,10 +61,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from steer_sil.harness import systems
-from steer_sil.harness._tomllib import tomllib
 from steer_sil.harness.faults.inject import check_faults
 from steer_sil.harness.faults.kinds import FAULT_KINDS, SIGNAL_KINDS, FaultSpec
 from steer_sil.harness.scenario.errors import ScenarioError
+from steer_sil.harness.scenario.tomlfile import tomllib
 from steer_sil.harness.systems.base import System
 from steer_sil.harness.timing.limits import TimingLimitsError, limits_from_dict
 

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
-from steer_sil.harness._tomllib import tomllib
+from steer_sil.harness.scenario.tomlfile import tomllib
 
 __all__ = [
     "DEFAULT_LOAD_MAX",

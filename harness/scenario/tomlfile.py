@@ -1,7 +1,8 @@
 """The TOML reader of the harness: the standard library's ``tomllib``, or ``tomli`` on Python 3.10.
 
-One place for the Python 3.10 fallback (was repeated in every module reading TOML):
-``from steer_sil.harness._tomllib import tomllib``, then ``tomllib.load`` and
+One place for the Python 3.10 fallback of every TOML file the harness reads (scenarios,
+campaigns, timing limits, tolerances, fault lists):
+``from steer_sil.harness.scenario.tomlfile import tomllib``, then ``tomllib.loads`` and
 ``tomllib.TOMLDecodeError`` as in the standard library.
 """
 
