@@ -17,7 +17,7 @@ from typing import Any
 import can
 
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.e2e import _T1, _T2
+from steer_sil.harness.can.e2e import _T1, _T2, _affine_constant, _window_table
 
 # ---------------------------------------------------------------- signal layouts
 
@@ -188,7 +188,7 @@ _HELPERS: dict[str, Any] = {
 
 
 def _compile(source: str, name: str, filename: str, namespace: dict[str, Any]) -> Any:
-    ns = {**_HELPERS, **namespace}
+    ns = {**_HELPERS, **_TABLES, **namespace}
     exec(compile(source, filename, "exec"), ns)  # generated from the DBC, see module doc
     return ns[name]
 
@@ -234,7 +234,7 @@ def _value_of(lay: _Layout, nbytes: int) -> str:
     return x
 
 
-def _crc_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
+def _chain_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
     """Lines computing ``c``, the P02 CRC before its xor-out, of the payload integer ``var``.
 
     The CRC input is the payload bytes except ``crc_byte``, in order, then the
@@ -278,6 +278,74 @@ def _crc_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
             inner = f"{expr} | {const:#x}" if expr and const else (expr or f"{const:#x}")
             lines.append(f"    c = {table}[({inner}) ^ c]")
     return lines
+
+
+_WINDOWED_MAX = 8
+"""Payloads up to this many bytes get the CRC by position tables (512 KB per table:
+an FD payload is chained instead)."""
+
+_TABLES: dict[str, tuple[int, ...]] = {}
+"""The window tables the generated functions use, by their name in the source."""
+
+
+def _window_terms(crc_byte: int, nbytes: int, var: str, check: bool) -> list[str]:
+    """Source of the table lookups of the two-byte windows of the payload integer ``var``.
+
+    Their xor with :func:`~steer_sil.harness.can.e2e._affine_constant` is the P02
+    CRC; with ``check``, the CRC byte's value is xored in too (a good payload
+    gives the constant). A window holding only the CRC byte contributes nothing
+    to the CRC and is left out unless ``check``.
+    """
+
+    def after(i: int) -> int | None:  # input bytes following payload byte i
+        if i == crc_byte:
+            return None
+        return nbytes - 1 - (i if i < crc_byte else i - 1)
+
+    terms = []
+    for a in range(0, nbytes, 2):
+        two = a + 1 < nbytes
+        low, high = after(a), after(a + 1) if two else -1
+        if not check and low is None and high in (None, -1):
+            continue
+        crc = crc_byte - a if check and crc_byte in (a, a + 1) else -1
+        name = "_W_" + "_".join("c" if n is None else str(n) for n in (low, high) if n != -1)
+        name += f"_k{crc}" if crc >= 0 else ""
+        if name not in _TABLES:
+            _TABLES[name] = _window_table(low, high, crc)
+        x = f"{var} >> {8 * a}" if a else var
+        if a + (2 if two else 1) < nbytes:  # not the top window: masked
+            x = f"({x}) & " if a else f"{x} & "
+            x += "0xffff" if two else "0xff"
+        terms.append(f"{name}[{x}]")
+    return terms
+
+
+def _sign_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
+    """Lines that set the P02 CRC into byte ``crc_byte`` of the payload integer ``var``.
+
+    ``var`` holds the payload with a zero CRC byte.
+    """
+    shift = f" << {8 * crc_byte}" if crc_byte else ""
+    if nbytes > _WINDOWED_MAX:
+        lines = _chain_lines(crc_byte, data_id, nbytes, var)
+        return [*lines, f"    {var} |= (c ^ 0xff){shift}"]
+    const = _affine_constant(nbytes, data_id)
+    terms = " ^ ".join([*_window_terms(crc_byte, nbytes, var, False), f"{const:#x}"])
+    return [f"    {var} |= ({terms}){shift}" if shift else f"    {var} |= {terms}"]
+
+
+def _check_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> tuple[list[str], str]:
+    """(lines, expression): whether the payload integer ``var`` carries its P02 CRC."""
+    if nbytes > _WINDOWED_MAX:
+        lines = _chain_lines(crc_byte, data_id, nbytes, var)
+        shift = 8 * crc_byte
+        crc = f"({var} >> {shift})" if shift else var
+        if crc_byte < nbytes - 1:
+            crc = f"({crc} & 0xff)"
+        return lines, f"(c ^ 0xff) == {crc}"
+    const = _affine_constant(nbytes, data_id)
+    return [], f"({' ^ '.join(_window_terms(crc_byte, nbytes, var, True))}) == {const:#x}"
 
 
 # ------------------------------------------------------------------ error texts

@@ -18,11 +18,12 @@ from steer_sil.harness.can.database import (
 from steer_sil.harness.can.e2e import profile2_crc
 from steer_sil.harness.can.generate import (
     _build_layout,
+    _check_lines,
     _compile,
-    _crc_lines,
     _Errors,
     _Layout,
     _raw_of,
+    _sign_lines,
     _value_of,
 )
 
@@ -274,9 +275,7 @@ class MessageCodec:
             parts.append(f'_fb(({be}).to_bytes({self.length}, "big"), "little")')
         lines.append(f"    raw = {' | '.join(parts) if parts else '0'}")
         if self.e2e is not None:
-            lines += _crc_lines(self._crc_byte, self.e2e.data_id, self.length, "raw")
-            shift = 8 * self._crc_byte
-            lines.append(f"    raw |= (c ^ 0xff) << {shift}" if shift else "    raw |= c ^ 0xff")
+            lines += _sign_lines(self._crc_byte, self.e2e.data_id, self.length, "raw")
         return lines
 
     def _unpack_lines(self) -> list[str]:
@@ -295,16 +294,11 @@ class MessageCodec:
         return _value_of(self._layouts[signal], self.length)
 
     def _e2e_exprs(self) -> tuple[list[str], str, str]:
-        """(lines computing ``c``, counter expression, CRC-ok expression) from ``r``/``b``."""
+        """(lines before the CRC check, counter expression, CRC-ok expression) from ``r``/``b``."""
         if self.e2e is None:
             return [], "None", "None"
-        lines = _crc_lines(self._crc_byte, self.e2e.data_id, self.length, "r")
-        shift = 8 * self._crc_byte
-        crc = f"(r >> {shift})" if shift else "r"
-        if self._crc_byte < self.length - 1:
-            crc = f"({crc} & 0xff)"
-        counter = self._value_expr(self.e2e.counter_signal)
-        return lines, counter, f"(c ^ 0xff) == {crc}"
+        lines, ok = _check_lines(self._crc_byte, self.e2e.data_id, self.length, "r")
+        return lines, self._value_expr(self.e2e.counter_signal), ok
 
     def _gen_encode(self) -> tuple[Callable[[Mapping[str, Any], int | None], bytes], str]:
         order = self.data_signals()
