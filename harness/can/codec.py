@@ -56,7 +56,7 @@ import can
 
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.frames import FrameSpec, message_of_type
-from steer_sil.harness.can.generate import _compile
+from steer_sil.harness.can.generate import _compile, _message_lines
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.can.message import MessageCodec
 
@@ -347,11 +347,7 @@ class Codec:
         values = {s: f"frame.{field_of[s]}" for s in order}
         lines = ["def encode(frame, counter=None, timestamp=0.0):"]
         lines += mcodec._pack_lines(values, wrap, spec.saturate)
-        lines.append(
-            f"    return _Message(timestamp=timestamp, arbitration_id={mcodec.frame_id}, "
-            f"is_extended_id=False, is_fd={mcodec.is_fd}, dlc={mcodec.length}, "
-            f'data=raw.to_bytes({mcodec.length}, "little"))'
-        )
+        lines += _message_lines(mcodec.frame_id, mcodec.is_fd, mcodec.length, "raw")
         src_e = "\n".join(lines) + "\n"
         encode = _compile(src_e, "encode", f"<codec {cname} encode>", ns)
         # decode: payload integer straight into the dataclass and Decoded

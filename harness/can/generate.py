@@ -184,6 +184,7 @@ _HELPERS: dict[str, Any] = {
     "_int_raw": _int_raw,
     "_new": object.__new__,
     "_Message": can.Message,
+    "_bytearray": bytearray,
 }
 
 
@@ -346,6 +347,76 @@ def _check_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> tuple[li
         return lines, f"(c ^ 0xff) == {crc}"
     const = _affine_constant(nbytes, data_id)
     return [], f"({' ^ '.join(_window_terms(crc_byte, nbytes, var, True))}) == {const:#x}"
+
+
+# ------------------------------------------------------------------ can.Message
+
+_MESSAGE_DEFAULTS = {
+    "is_remote_frame": False,
+    "is_error_frame": False,
+    "channel": None,
+    "is_rx": True,
+    "bitrate_switch": False,
+    "error_state_indicator": False,
+}
+"""The attributes ``can.Message(...)`` sets that a codec leaves at their defaults."""
+
+
+def _slotwise_message() -> bool:
+    """Whether a ``can.Message`` can be built slot by slot, as its constructor builds it.
+
+    The constructor takes every argument by keyword and converts the payload to a
+    ``bytearray``: a third of an encode. Filling the slots of ``object.__new__``
+    straight from the generated source does the same when the constructor sets
+    exactly these slots (checked against this python-can: its slots, no
+    ``__setattr__``, and one message built both ways).
+    """
+    names = {"timestamp", "arbitration_id", "is_extended_id", "is_fd", "data", "dlc"}
+    names |= set(_MESSAGE_DEFAULTS)
+    if set(can.Message.__slots__) - {"__weakref__"} != names:
+        return False
+    if can.Message.__setattr__ is not object.__setattr__:
+        return False
+    lines = ["def build(raw, timestamp):", *_message_lines(0x123, True, 3, "raw", slotwise=True)]
+    a = _compile("\n".join(lines) + "\n", "build", "<can.Message check>", {})(0x0A0B0C, 1.5)
+    b = can.Message(
+        timestamp=1.5, arbitration_id=0x123, is_extended_id=False, is_fd=True, dlc=3,
+        data=(0x0A0B0C).to_bytes(3, "little"),
+    )  # fmt: skip
+    return all(
+        getattr(a, n) == getattr(b, n) and type(getattr(a, n)) is type(getattr(b, n))
+        for n in names
+    )
+
+
+def _message_lines(
+    frame_id: int, is_fd: bool, length: int, raw: str, slotwise: bool | None = None
+) -> list[str]:
+    """Lines returning the 11-bit ``can.Message`` of the payload integer ``raw``.
+
+    Slot by slot when :func:`_slotwise_message` holds (``slotwise``: its
+    result, default the one of this process), else through the constructor.
+    """
+    data = f'{raw}.to_bytes({length}, "little")'
+    if not (_SLOTWISE if slotwise is None else slotwise):
+        return [
+            f"    return _Message(timestamp=timestamp, arbitration_id={frame_id}, "
+            f"is_extended_id=False, is_fd={is_fd}, dlc={length}, data={data})"
+        ]
+    values = {
+        "timestamp": "timestamp",
+        "arbitration_id": str(frame_id),
+        "is_extended_id": "False",
+        **{k: repr(v) for k, v in _MESSAGE_DEFAULTS.items()},
+        "is_fd": str(is_fd),
+        "data": f"_bytearray({data})",
+        "dlc": str(length),
+    }
+    lines = [f"    m.{k} = {v}" for k, v in values.items()]
+    return ["    m = _new(_Message)", *lines, "    return m"]
+
+
+_SLOTWISE = _slotwise_message()
 
 
 # ------------------------------------------------------------------ error texts
