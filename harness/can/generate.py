@@ -209,7 +209,7 @@ def _raw_of(lay: _Layout, value: str) -> str:
         x = value if lay.offset == 0 else f"{value} - {lay.offset!r}"
         return f"_int_raw({x}, {lay.scale!r})"
     x = value if lay.offset == 0 else f"({value} - {lay.offset!r})"
-    return f"_round({x} / {lay.scale!r})"
+    return f"({x} / {lay.scale!r}).__round__()"  # what round() calls, without its lookup
 
 
 def _field_of(lay: _Layout, int_var: str, nbytes: int) -> str:

@@ -236,7 +236,7 @@ class MessageCodec:
                 lines.append(f"    if {v} - {v} != 0:")
                 lines.append(f"        raise _e.angle({i}, {v})")
                 modulus = 1 << lay.length
-                lines.append(f"    r{i} = _round(({v} % _TAU) / {lay.scale!r})")
+                lines.append(f"    r{i} = (({v} % _TAU) / {lay.scale!r}).__round__()")
                 lines.append(f"    if r{i} >= {modulus}:")
                 lines.append(f"        r{i} = 0")
                 raw = f"r{i}"
