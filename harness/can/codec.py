@@ -114,41 +114,60 @@ def _field_types(spec: FrameSpec) -> dict[str, type]:
     return out
 
 
-def _ctor_lines(var: str, cls_name: str, setters: list[str] | None, exprs: list[str]) -> list[str]:
-    """Lines constructing ``var``: positional call, or the slot setters (see _fast_setters)."""
-    if setters is None:
+def _ctor_lines(
+    var: str, cls_name: str, cls: type, ns: dict[str, Any], exprs: list[str]
+) -> list[str]:
+    """Lines constructing ``var``, an instance of ``cls`` (``cls_name`` in ``ns``).
+
+    Through its twin when it has one (:func:`_twin`), else by a positional call.
+    """
+    twin = _twin(cls)
+    if twin is None:
         return [f"    {var} = {cls_name}({', '.join(exprs)})"]
-    lines = [f"    {var} = _new({cls_name})"]
-    lines += [f"    {s}({var}, {x})" for s, x in zip(setters, exprs)]
-    return lines
+    ns[f"{cls_name}_twin"] = twin
+    lines = [f"    {var} = {cls_name}_twin()"]
+    lines += [f"    {var}.{f.name} = {x}" for f, x in zip(fields(cls), exprs)]
+    return [*lines, f"    {var}.__class__ = {cls_name}"]
 
 
-def _fast_setters(cls: type, prefix: str, ns: dict[str, Any]) -> list[str] | None:
-    """Slot setters of a plain frozen slotted dataclass, or None to call its ``__init__``.
+def _twin(cls: type) -> type | None:
+    """A plain class with the slots of the slotted dataclass ``cls``, or None.
 
     A frozen dataclass' ``__init__`` sets each field through
-    ``object.__setattr__``; setting the slots through their descriptors does the
-    same in about half the time. Only for dataclasses whose ``__init__`` is the
-    generated one and that have no ``__post_init__`` (nothing to skip).
+    ``object.__setattr__``: a call per field. The generated decoder fills an
+    instance of the twin by plain attribute stores instead and then assigns
+    its ``__class__`` (Python allows it between classes of the same slots):
+    the object is a ``cls`` like any other, in a third of the time. Only for a
+    dataclass whose ``__init__`` is the generated one, with no
+    ``__post_init__``, no base but ``object`` and a slot per field (nothing
+    else for ``__init__`` to do); the assignment is tried once here.
     """
     init = cls.__dict__.get("__init__")
     code = getattr(init, "__code__", None)
+    slots = cls.__dict__.get("__slots__")
+    names = [f.name for f in fields(cls)]
     if (
-        "__slots__" not in cls.__dict__
+        not isinstance(slots, tuple)
+        or cls.__bases__ != (object,)
         or code is None
         or code.co_filename != "<string>"  # written by dataclasses, not by hand
         or hasattr(cls, "__post_init__")
         or any(not f.init for f in fields(cls))
+        or sorted(set(slots) - {"__weakref__"}) != sorted(names)
     ):
         return None
-    names = []
-    for i, f in enumerate(fields(cls)):
-        descriptor = cls.__dict__.get(f.name)
-        if descriptor is None or not hasattr(descriptor, "__set__"):
-            return None
-        ns[f"{prefix}{i}"] = descriptor.__set__
-        names.append(f"{prefix}{i}")
-    return names
+    twin = type(f"_{cls.__name__}Twin", (), {"__slots__": slots, "__module__": __name__})
+    probe: Any = twin()
+    values = {n: object() for n in names}
+    try:
+        for n, v in values.items():
+            setattr(probe, n, v)
+        probe.__class__ = cls
+    except (TypeError, AttributeError):
+        return None
+    if type(probe) is not cls or any(getattr(probe, n) is not v for n, v in values.items()):
+        return None
+    return twin
 
 
 @dataclass(frozen=True, slots=True)
@@ -364,12 +383,9 @@ class Codec:
             exprs.append(x)
         crc_lines, counter, ok = mcodec._e2e_exprs()
         lines = ["def decode(msg):", "    data = msg.data", *mcodec._unpack_lines(), *crc_lines]
-        lines += _ctor_lines("f", "_C", _fast_setters(cls, "_s", ns), exprs)
+        lines += _ctor_lines("f", "_C", cls, ns, exprs)
         lines += _ctor_lines(
-            "o",
-            "_D",
-            _fast_setters(Decoded, "_d", ns),
-            ["f", repr(mcodec.name), counter, ok, "msg.timestamp"],
+            "o", "_D", Decoded, ns, ["f", repr(mcodec.name), counter, ok, "msg.timestamp"]
         )
         lines.append("    return o")
         src_d = "\n".join(lines) + "\n"
