@@ -374,13 +374,12 @@ class Codec:
         exprs = []
         for f in fields(cls):
             signal = spec.fields[f.name]
-            x = mcodec._value_expr(signal)
-            lay = mcodec._layout(signal)
+            convert = "{}"
             if types[f.name] is bool:
-                x = f"{x} != 0"
-            elif types[f.name] is float and lay.integer:
-                x = f"float({x})"
-            exprs.append(x)
+                convert = "{} != 0"
+            elif types[f.name] is float and mcodec._layout(signal).integer:
+                convert = "float({})"
+            exprs.append(mcodec._value_expr(signal, convert))
         crc_lines, counter, ok = mcodec._e2e_exprs()
         lines = ["def decode(msg):", "    data = msg.data", *mcodec._unpack_lines(), *crc_lines]
         lines += _ctor_lines("f", "_C", cls, ns, exprs)

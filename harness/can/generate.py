@@ -220,9 +220,8 @@ def _field_of(lay: _Layout, int_var: str, nbytes: int) -> str:
     return x
 
 
-def _value_of(lay: _Layout, nbytes: int) -> str:
-    """Source of the physical value of ``lay`` from ``r`` (little) / ``b`` (big endian)."""
-    x = _field_of(lay, "b" if lay.big_endian else "r", nbytes)
+def _scaled(lay: _Layout, x: str) -> str:
+    """Source of the physical value of ``lay`` from the source ``x`` of its raw field."""
     if lay.float_bits:
         x = f"_bits_f{lay.float_bits}({x})"
     elif lay.signed:
@@ -233,6 +232,36 @@ def _value_of(lay: _Layout, nbytes: int) -> str:
     if lay.offset != 0 or (not lay.integer and lay.scale < 0):
         x = f"{x} + {lay.offset!r}"
     return x
+
+
+_VALUE_TABLE_BITS = 12
+"""Signals up to this many bits decode by one lookup in a table of their values."""
+
+_VALUE_TABLES: dict[tuple[str, int], str] = {}
+"""Table name (in ``_TABLES``) by (value source of ``x``, signal length)."""
+
+
+def _value_of(lay: _Layout, nbytes: int, convert: str = "{}") -> str:
+    """Source of the physical value of ``lay`` from ``r`` (little) / ``b`` (big endian).
+
+    ``convert``: a format applied to the value source (e.g. ``"{} != 0"``). The
+    value of a signal of at most ``_VALUE_TABLE_BITS`` bits that takes any
+    arithmetic (sign, scale, offset, conversion) is a lookup, by its raw field,
+    in a table of what that very source gives for each raw value.
+    """
+    field = _field_of(lay, "b" if lay.big_endian else "r", nbytes)
+    expr = convert.format(_scaled(lay, "x"))
+    if expr == "x":
+        return field
+    if lay.length > _VALUE_TABLE_BITS:
+        return convert.format(_scaled(lay, field))
+    name = _VALUE_TABLES.get((expr, lay.length))
+    if name is None:
+        name = f"_V{len(_VALUE_TABLES)}"
+        value = eval(f"lambda x: {expr}", dict(_HELPERS))  # generated from the DBC
+        _TABLES[name] = tuple(value(x) for x in range(1 << lay.length))
+        _VALUE_TABLES[(expr, lay.length)] = name
+    return f"{name}[{field}]"
 
 
 def _chain_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:

@@ -289,9 +289,9 @@ class MessageCodec:
             lines.append('    b = _fb(data, "big")')
         return lines
 
-    def _value_expr(self, signal: str) -> str:
-        """Source of the physical value of ``signal`` from ``r``/``b``."""
-        return _value_of(self._layouts[signal], self.length)
+    def _value_expr(self, signal: str, convert: str = "{}") -> str:
+        """Source of the physical value of ``signal`` from ``r``/``b``, through ``convert``."""
+        return _value_of(self._layouts[signal], self.length, convert)
 
     def _e2e_exprs(self) -> tuple[list[str], str, str]:
         """(lines before the CRC check, counter expression, CRC-ok expression) from ``r``/``b``."""
