@@ -20,13 +20,28 @@ Timing
 ------
 ``steer-sil bench`` measures, in one run, the typed round trip (dataclass →
 ``can.Message`` → :class:`Decoded`, CRC included) against cantools'
-``Message.encode`` + ``Message.decode`` of the same frames. On the development
-machine (CPython 3.11, cantools 45.1, python-can 4.6; medians of 9 x 20 000 calls,
-idle machine): ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes, E2E) 3.7-3.9 µs per
-frame compiled vs 10.3-10.7 µs with cantools, which builds neither the
-``can.Message`` nor the CRC (the cantools-based codec this one replaced took
-15-22 µs for these frames). A constructed codec costs about 15 ms (the generated
-source is compiled once).
+``Message.encode`` + ``Message.decode`` of the same frames, which builds neither
+the ``can.Message`` nor the CRC. For ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes,
+E2E; CPython 3.11, cantools 45.1, python-can 4.6, a shared 2-core machine, the
+two measured alternately) the compiled round trip is 4.4-5.4 times as fast. What
+the generated source leaves to the interpreter is little besides the attribute
+reads, range comparisons and shifts themselves:
+
+* every shift, mask, scale and bound is a literal; a scaled value is rounded by
+  its quotient's ``__round__`` (what ``round()`` calls, without the lookup);
+* the E2E CRC is a xor of independent lookups in position tables, one per two
+  payload bytes (:mod:`steer_sil.harness.can.e2e`);
+* the ``can.Message`` is built slot by slot rather than through its keyword
+  constructor (checked against the installed python-can:
+  :mod:`steer_sil.harness.can.generate`);
+* a decoded signal of up to 12 bits is one lookup in a table of its values;
+* the frame dataclass and :class:`Decoded`, both frozen, are filled as
+  instances of a plain twin class with the same slots whose ``__class__`` is
+  then set (:func:`_twin`), instead of a ``object.__setattr__`` call per field.
+
+A constructed codec costs about 15 ms (the generated source is compiled once);
+the first codec of a process also builds the CRC and value tables it needs
+(some 7 ms per CRC table), which later codecs share.
 
 Examples
 --------
@@ -137,7 +152,8 @@ def _twin(cls: type) -> type | None:
     ``object.__setattr__``: a call per field. The generated decoder fills an
     instance of the twin by plain attribute stores instead and then assigns
     its ``__class__`` (Python allows it between classes of the same slots):
-    the object is a ``cls`` like any other, in a third of the time. Only for a
+    the object is a ``cls`` like any other, in half the time of the descriptors'
+    ``__set__`` and under a third of that of ``__init__``. Only for a
     dataclass whose ``__init__`` is the generated one, with no
     ``__post_init__``, no base but ``object`` and a slot per field (nothing
     else for ``__init__`` to do); the assignment is tried once here.
