@@ -4,6 +4,19 @@ Every shift, mask, scale, offset and range of a signal is a constant of the
 generated source (the spirit of cantools' ``generate_c_source``), ``exec``-ed once
 per message by :class:`~steer_sil.harness.can.message.MessageCodec` and per frame
 type by :class:`~steer_sil.harness.can.codec.Codec`.
+
+What keeps the generated functions short on interpreter work:
+
+* the P02 CRC of a classic frame is one expression, a xor of independent
+  lookups of its two-byte windows in tables of their positions
+  (:func:`_sign_lines`, :func:`_check_lines`; :mod:`steer_sil.harness.can.e2e`);
+* a signal of up to 12 bits decodes by one lookup in a table of the values its
+  expression gives (:func:`_value_of`);
+* a scaled value is rounded by its quotient's ``__round__``, the method
+  ``round()`` would look up;
+* the encoded ``can.Message`` is built slot by slot, not through its keyword
+  constructor (:func:`_message_lines`, checked against the installed
+  python-can at import).
 """
 
 from __future__ import annotations
@@ -188,6 +201,11 @@ _HELPERS: dict[str, Any] = {
 }
 
 
+_TABLES: dict[str, tuple[Any, ...]] = {}
+"""The CRC window and signal value tables of the generated functions, by their name
+in the source (built when a source first needs them, shared by all)."""
+
+
 def _compile(source: str, name: str, filename: str, namespace: dict[str, Any]) -> Any:
     ns = {**_HELPERS, **_TABLES, **namespace}
     exec(compile(source, filename, "exec"), ns)  # generated from the DBC, see module doc
@@ -313,10 +331,6 @@ def _chain_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str
 _WINDOWED_MAX = 8
 """Payloads up to this many bytes get the CRC by position tables (512 KB per table:
 an FD payload is chained instead)."""
-
-_TABLES: dict[str, tuple[int, ...]] = {}
-"""The window tables the generated functions use, by their name in the source."""
-
 
 def _window_terms(crc_byte: int, nbytes: int, var: str, check: bool) -> list[str]:
     """Source of the table lookups of the two-byte windows of the payload integer ``var``.
