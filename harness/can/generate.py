@@ -213,7 +213,7 @@ def _compile(source: str, name: str, filename: str, namespace: dict[str, Any]) -
 
 
 def _raw_of(lay: _Layout, value: str) -> str:
-    """Source of the raw integer (bits for floats) of a physical value expression."""
+    """Source of the raw integer (bits for floats) of the physical value in the local ``value``."""
     if lay.float_bits:
         x = value
         if lay.offset != 0:
@@ -222,8 +222,8 @@ def _raw_of(lay: _Layout, value: str) -> str:
             x = f"{x} / {lay.scale!r}"
         return f"_f{lay.float_bits}_bits({x})"
     if lay.integer:
-        if lay.scale == 1 and lay.offset == 0:
-            return f"_round({value})"
+        if lay.scale == 1 and lay.offset == 0:  # an int is its own round()
+            return f"({value} if {value}.__class__ is int else _round({value}))"
         x = value if lay.offset == 0 else f"{value} - {lay.offset!r}"
         return f"_int_raw({x}, {lay.scale!r})"
     x = value if lay.offset == 0 else f"({value} - {lay.offset!r})"
