@@ -23,7 +23,8 @@ Timing
 ``Message.encode`` + ``Message.decode`` of the same frames, which builds neither
 the ``can.Message`` nor the CRC. For ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes,
 E2E; CPython 3.11, cantools 45.1, python-can 4.6, a shared 2-core machine, the
-two measured alternately) the compiled round trip is 4.4-5.4 times as fast. What
+two measured alternately) the compiled round trip is 4.2-5.3 times as fast, 4.7
+times in the median of the bench figure (the slower frame's). What
 the generated source leaves to the interpreter is little besides the attribute
 reads, range comparisons and shifts themselves:
 
