@@ -20,13 +20,29 @@ Timing
 ------
 ``steer-sil bench`` measures, in one run, the typed round trip (dataclass →
 ``can.Message`` → :class:`Decoded`, CRC included) against cantools'
-``Message.encode`` + ``Message.decode`` of the same frames. On the development
-machine (CPython 3.11, cantools 45.1, python-can 4.6; medians of 9 x 20 000 calls,
-idle machine): ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes, E2E) 3.7-3.9 µs per
-frame compiled vs 10.3-10.7 µs with cantools, which builds neither the
-``can.Message`` nor the CRC (the cantools-based codec this one replaced took
-15-22 µs for these frames). A constructed codec costs about 15 ms (the generated
-source is compiled once).
+``Message.encode`` + ``Message.decode`` of the same frames, which builds neither
+the ``can.Message`` nor the CRC. For ``ECU_MotorCmd`` and ``AS_Status`` (8 bytes,
+E2E; CPython 3.11, cantools 45.1, python-can 4.6, a shared 2-core machine, the
+two measured alternately) the compiled round trip is 4.2-5.3 times as fast, 4.7
+times in the median of the bench figure (the slower frame's). What
+the generated source leaves to the interpreter is little besides the attribute
+reads, range comparisons and shifts themselves:
+
+* every shift, mask, scale and bound is a literal; a scaled value is rounded by
+  its quotient's ``__round__`` (what ``round()`` calls, without the lookup);
+* the E2E CRC is a xor of independent lookups in position tables, one per two
+  payload bytes (:mod:`steer_sil.harness.can.e2e`);
+* the ``can.Message`` is built slot by slot rather than through its keyword
+  constructor (checked against the installed python-can:
+  :mod:`steer_sil.harness.can.generate`);
+* a decoded signal of up to 12 bits is one lookup in a table of its values;
+* the frame dataclass and :class:`Decoded`, both frozen, are filled as
+  instances of a plain twin class with the same slots whose ``__class__`` is
+  then set (:func:`_twin`), instead of a ``object.__setattr__`` call per field.
+
+A constructed codec costs about 15 ms (the generated source is compiled once);
+the first codec of a process also builds the CRC and value tables it needs
+(some 7 ms per CRC table), which later codecs share.
 
 Examples
 --------
@@ -56,7 +72,7 @@ import can
 
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.frames import FrameSpec, message_of_type
-from steer_sil.harness.can.generate import _compile
+from steer_sil.harness.can.generate import _compile, _message_lines
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.can.message import MessageCodec
 
@@ -114,41 +130,61 @@ def _field_types(spec: FrameSpec) -> dict[str, type]:
     return out
 
 
-def _ctor_lines(var: str, cls_name: str, setters: list[str] | None, exprs: list[str]) -> list[str]:
-    """Lines constructing ``var``: positional call, or the slot setters (see _fast_setters)."""
-    if setters is None:
+def _ctor_lines(
+    var: str, cls_name: str, cls: type, ns: dict[str, Any], exprs: list[str]
+) -> list[str]:
+    """Lines constructing ``var``, an instance of ``cls`` (``cls_name`` in ``ns``).
+
+    Through its twin when it has one (:func:`_twin`), else by a positional call.
+    """
+    twin = _twin(cls)
+    if twin is None:
         return [f"    {var} = {cls_name}({', '.join(exprs)})"]
-    lines = [f"    {var} = _new({cls_name})"]
-    lines += [f"    {s}({var}, {x})" for s, x in zip(setters, exprs)]
-    return lines
+    ns[f"{cls_name}_twin"] = twin
+    lines = [f"    {var} = {cls_name}_twin()"]
+    lines += [f"    {var}.{f.name} = {x}" for f, x in zip(fields(cls), exprs)]
+    return [*lines, f"    {var}.__class__ = {cls_name}"]
 
 
-def _fast_setters(cls: type, prefix: str, ns: dict[str, Any]) -> list[str] | None:
-    """Slot setters of a plain frozen slotted dataclass, or None to call its ``__init__``.
+def _twin(cls: type) -> type | None:
+    """A plain class with the slots of the slotted dataclass ``cls``, or None.
 
     A frozen dataclass' ``__init__`` sets each field through
-    ``object.__setattr__``; setting the slots through their descriptors does the
-    same in about half the time. Only for dataclasses whose ``__init__`` is the
-    generated one and that have no ``__post_init__`` (nothing to skip).
+    ``object.__setattr__``: a call per field. The generated decoder fills an
+    instance of the twin by plain attribute stores instead and then assigns
+    its ``__class__`` (Python allows it between classes of the same slots):
+    the object is a ``cls`` like any other, in half the time of the descriptors'
+    ``__set__`` and under a third of that of ``__init__``. Only for a
+    dataclass whose ``__init__`` is the generated one, with no
+    ``__post_init__``, no base but ``object`` and a slot per field (nothing
+    else for ``__init__`` to do); the assignment is tried once here.
     """
     init = cls.__dict__.get("__init__")
     code = getattr(init, "__code__", None)
+    slots = cls.__dict__.get("__slots__")
+    names = [f.name for f in fields(cls)]
     if (
-        "__slots__" not in cls.__dict__
+        not isinstance(slots, tuple)
+        or cls.__bases__ != (object,)
         or code is None
         or code.co_filename != "<string>"  # written by dataclasses, not by hand
         or hasattr(cls, "__post_init__")
         or any(not f.init for f in fields(cls))
+        or sorted(set(slots) - {"__weakref__"}) != sorted(names)
     ):
         return None
-    names = []
-    for i, f in enumerate(fields(cls)):
-        descriptor = cls.__dict__.get(f.name)
-        if descriptor is None or not hasattr(descriptor, "__set__"):
-            return None
-        ns[f"{prefix}{i}"] = descriptor.__set__
-        names.append(f"{prefix}{i}")
-    return names
+    twin = type(f"_{cls.__name__}Twin", (), {"__slots__": slots, "__module__": __name__})
+    probe: Any = twin()
+    values = {n: object() for n in names}
+    try:
+        for n, v in values.items():
+            setattr(probe, n, v)
+        probe.__class__ = cls
+    except (TypeError, AttributeError):
+        return None
+    if type(probe) is not cls or any(getattr(probe, n) is not v for n, v in values.items()):
+        return None
+    return twin
 
 
 @dataclass(frozen=True, slots=True)
@@ -347,11 +383,7 @@ class Codec:
         values = {s: f"frame.{field_of[s]}" for s in order}
         lines = ["def encode(frame, counter=None, timestamp=0.0):"]
         lines += mcodec._pack_lines(values, wrap, spec.saturate)
-        lines.append(
-            f"    return _Message(timestamp=timestamp, arbitration_id={mcodec.frame_id}, "
-            f"is_extended_id=False, is_fd={mcodec.is_fd}, dlc={mcodec.length}, "
-            f'data=raw.to_bytes({mcodec.length}, "little"))'
-        )
+        lines += _message_lines(mcodec.frame_id, mcodec.is_fd, mcodec.length, "raw")
         src_e = "\n".join(lines) + "\n"
         encode = _compile(src_e, "encode", f"<codec {cname} encode>", ns)
         # decode: payload integer straight into the dataclass and Decoded
@@ -359,21 +391,17 @@ class Codec:
         exprs = []
         for f in fields(cls):
             signal = spec.fields[f.name]
-            x = mcodec._value_expr(signal)
-            lay = mcodec._layout(signal)
+            convert = "{}"
             if types[f.name] is bool:
-                x = f"{x} != 0"
-            elif types[f.name] is float and lay.integer:
-                x = f"float({x})"
-            exprs.append(x)
+                convert = "{} != 0"
+            elif types[f.name] is float and mcodec._layout(signal).integer:
+                convert = "float({})"
+            exprs.append(mcodec._value_expr(signal, convert))
         crc_lines, counter, ok = mcodec._e2e_exprs()
         lines = ["def decode(msg):", "    data = msg.data", *mcodec._unpack_lines(), *crc_lines]
-        lines += _ctor_lines("f", "_C", _fast_setters(cls, "_s", ns), exprs)
+        lines += _ctor_lines("f", "_C", cls, ns, exprs)
         lines += _ctor_lines(
-            "o",
-            "_D",
-            _fast_setters(Decoded, "_d", ns),
-            ["f", repr(mcodec.name), counter, ok, "msg.timestamp"],
+            "o", "_D", Decoded, ns, ["f", repr(mcodec.name), counter, ok, "msg.timestamp"]
         )
         lines.append("    return o")
         src_d = "\n".join(lines) + "\n"

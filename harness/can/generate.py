@@ -4,6 +4,19 @@ Every shift, mask, scale, offset and range of a signal is a constant of the
 generated source (the spirit of cantools' ``generate_c_source``), ``exec``-ed once
 per message by :class:`~steer_sil.harness.can.message.MessageCodec` and per frame
 type by :class:`~steer_sil.harness.can.codec.Codec`.
+
+What keeps the generated functions short on interpreter work:
+
+* the P02 CRC of a classic frame is one expression, a xor of independent
+  lookups of its two-byte windows in tables of their positions
+  (:func:`_sign_lines`, :func:`_check_lines`; :mod:`steer_sil.harness.can.e2e`);
+* a signal of up to 12 bits decodes by one lookup in a table of the values its
+  expression gives (:func:`_value_of`);
+* a scaled value is rounded by its quotient's ``__round__``, the method
+  ``round()`` would look up;
+* the encoded ``can.Message`` is built slot by slot, not through its keyword
+  constructor (:func:`_message_lines`, checked against the installed
+  python-can at import).
 """
 
 from __future__ import annotations
@@ -17,7 +30,7 @@ from typing import Any
 import can
 
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.e2e import _T1, _T2
+from steer_sil.harness.can.e2e import _T1, _T2, _affine_constant, _window_table
 
 # ---------------------------------------------------------------- signal layouts
 
@@ -184,17 +197,23 @@ _HELPERS: dict[str, Any] = {
     "_int_raw": _int_raw,
     "_new": object.__new__,
     "_Message": can.Message,
+    "_bytearray": bytearray,
 }
 
 
+_TABLES: dict[str, tuple[Any, ...]] = {}
+"""The CRC window and signal value tables of the generated functions, by their name
+in the source (built when a source first needs them, shared by all)."""
+
+
 def _compile(source: str, name: str, filename: str, namespace: dict[str, Any]) -> Any:
-    ns = {**_HELPERS, **namespace}
+    ns = {**_HELPERS, **_TABLES, **namespace}
     exec(compile(source, filename, "exec"), ns)  # generated from the DBC, see module doc
     return ns[name]
 
 
 def _raw_of(lay: _Layout, value: str) -> str:
-    """Source of the raw integer (bits for floats) of a physical value expression."""
+    """Source of the raw integer (bits for floats) of the physical value in the local ``value``."""
     if lay.float_bits:
         x = value
         if lay.offset != 0:
@@ -203,12 +222,12 @@ def _raw_of(lay: _Layout, value: str) -> str:
             x = f"{x} / {lay.scale!r}"
         return f"_f{lay.float_bits}_bits({x})"
     if lay.integer:
-        if lay.scale == 1 and lay.offset == 0:
-            return f"_round({value})"
+        if lay.scale == 1 and lay.offset == 0:  # an int is its own round()
+            return f"({value} if {value}.__class__ is int else _round({value}))"
         x = value if lay.offset == 0 else f"{value} - {lay.offset!r}"
         return f"_int_raw({x}, {lay.scale!r})"
     x = value if lay.offset == 0 else f"({value} - {lay.offset!r})"
-    return f"_round({x} / {lay.scale!r})"
+    return f"({x} / {lay.scale!r}).__round__()"  # what round() calls, without its lookup
 
 
 def _field_of(lay: _Layout, int_var: str, nbytes: int) -> str:
@@ -219,9 +238,8 @@ def _field_of(lay: _Layout, int_var: str, nbytes: int) -> str:
     return x
 
 
-def _value_of(lay: _Layout, nbytes: int) -> str:
-    """Source of the physical value of ``lay`` from ``r`` (little) / ``b`` (big endian)."""
-    x = _field_of(lay, "b" if lay.big_endian else "r", nbytes)
+def _scaled(lay: _Layout, x: str) -> str:
+    """Source of the physical value of ``lay`` from the source ``x`` of its raw field."""
     if lay.float_bits:
         x = f"_bits_f{lay.float_bits}({x})"
     elif lay.signed:
@@ -234,7 +252,37 @@ def _value_of(lay: _Layout, nbytes: int) -> str:
     return x
 
 
-def _crc_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
+_VALUE_TABLE_BITS = 12
+"""Signals up to this many bits decode by one lookup in a table of their values."""
+
+_VALUE_TABLES: dict[tuple[str, int], str] = {}
+"""Table name (in ``_TABLES``) by (value source of ``x``, signal length)."""
+
+
+def _value_of(lay: _Layout, nbytes: int, convert: str = "{}") -> str:
+    """Source of the physical value of ``lay`` from ``r`` (little) / ``b`` (big endian).
+
+    ``convert``: a format applied to the value source (e.g. ``"{} != 0"``). The
+    value of a signal of at most ``_VALUE_TABLE_BITS`` bits that takes any
+    arithmetic (sign, scale, offset, conversion) is a lookup, by its raw field,
+    in a table of what that very source gives for each raw value.
+    """
+    field = _field_of(lay, "b" if lay.big_endian else "r", nbytes)
+    expr = convert.format(_scaled(lay, "x"))
+    if expr == "x":
+        return field
+    if lay.length > _VALUE_TABLE_BITS:
+        return convert.format(_scaled(lay, field))
+    name = _VALUE_TABLES.get((expr, lay.length))
+    if name is None:
+        name = f"_V{len(_VALUE_TABLES)}"
+        value = eval(f"lambda x: {expr}", dict(_HELPERS))  # generated from the DBC
+        _TABLES[name] = tuple(value(x) for x in range(1 << lay.length))
+        _VALUE_TABLES[(expr, lay.length)] = name
+    return f"{name}[{field}]"
+
+
+def _chain_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
     """Lines computing ``c``, the P02 CRC before its xor-out, of the payload integer ``var``.
 
     The CRC input is the payload bytes except ``crc_byte``, in order, then the
@@ -278,6 +326,140 @@ def _crc_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
             inner = f"{expr} | {const:#x}" if expr and const else (expr or f"{const:#x}")
             lines.append(f"    c = {table}[({inner}) ^ c]")
     return lines
+
+
+_WINDOWED_MAX = 8
+"""Payloads up to this many bytes get the CRC by position tables (512 KB per table:
+an FD payload is chained instead)."""
+
+def _window_terms(crc_byte: int, nbytes: int, var: str, check: bool) -> list[str]:
+    """Source of the table lookups of the two-byte windows of the payload integer ``var``.
+
+    Their xor with :func:`~steer_sil.harness.can.e2e._affine_constant` is the P02
+    CRC; with ``check``, the CRC byte's value is xored in too (a good payload
+    gives the constant). A window holding only the CRC byte contributes nothing
+    to the CRC and is left out unless ``check``.
+    """
+
+    def after(i: int) -> int | None:  # input bytes following payload byte i
+        if i == crc_byte:
+            return None
+        return nbytes - 1 - (i if i < crc_byte else i - 1)
+
+    terms = []
+    for a in range(0, nbytes, 2):
+        two = a + 1 < nbytes
+        low, high = after(a), after(a + 1) if two else -1
+        if not check and low is None and high in (None, -1):
+            continue
+        crc = crc_byte - a if check and crc_byte in (a, a + 1) else -1
+        name = "_W_" + "_".join("c" if n is None else str(n) for n in (low, high) if n != -1)
+        name += f"_k{crc}" if crc >= 0 else ""
+        if name not in _TABLES:
+            _TABLES[name] = _window_table(low, high, crc)
+        x = f"{var} >> {8 * a}" if a else var
+        if a + (2 if two else 1) < nbytes:  # not the top window: masked
+            x = f"({x}) & " if a else f"{x} & "
+            x += "0xffff" if two else "0xff"
+        terms.append(f"{name}[{x}]")
+    return terms
+
+
+def _sign_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> list[str]:
+    """Lines that set the P02 CRC into byte ``crc_byte`` of the payload integer ``var``.
+
+    ``var`` holds the payload with a zero CRC byte.
+    """
+    shift = f" << {8 * crc_byte}" if crc_byte else ""
+    if nbytes > _WINDOWED_MAX:
+        lines = _chain_lines(crc_byte, data_id, nbytes, var)
+        return [*lines, f"    {var} |= (c ^ 0xff){shift}"]
+    const = _affine_constant(nbytes, data_id)
+    terms = " ^ ".join([*_window_terms(crc_byte, nbytes, var, False), f"{const:#x}"])
+    return [f"    {var} |= ({terms}){shift}" if shift else f"    {var} |= {terms}"]
+
+
+def _check_lines(crc_byte: int, data_id: int, nbytes: int, var: str) -> tuple[list[str], str]:
+    """(lines, expression): whether the payload integer ``var`` carries its P02 CRC."""
+    if nbytes > _WINDOWED_MAX:
+        lines = _chain_lines(crc_byte, data_id, nbytes, var)
+        shift = 8 * crc_byte
+        crc = f"({var} >> {shift})" if shift else var
+        if crc_byte < nbytes - 1:
+            crc = f"({crc} & 0xff)"
+        return lines, f"(c ^ 0xff) == {crc}"
+    const = _affine_constant(nbytes, data_id)
+    return [], f"({' ^ '.join(_window_terms(crc_byte, nbytes, var, True))}) == {const:#x}"
+
+
+# ------------------------------------------------------------------ can.Message
+
+_MESSAGE_DEFAULTS = {
+    "is_remote_frame": False,
+    "is_error_frame": False,
+    "channel": None,
+    "is_rx": True,
+    "bitrate_switch": False,
+    "error_state_indicator": False,
+}
+"""The attributes ``can.Message(...)`` sets that a codec leaves at their defaults."""
+
+
+def _slotwise_message() -> bool:
+    """Whether a ``can.Message`` can be built slot by slot, as its constructor builds it.
+
+    The constructor takes every argument by keyword and converts the payload to a
+    ``bytearray``: a third of an encode. Filling the slots of ``object.__new__``
+    straight from the generated source does the same when the constructor sets
+    exactly these slots (checked against this python-can: its slots, no
+    ``__setattr__``, and one message built both ways).
+    """
+    names = {"timestamp", "arbitration_id", "is_extended_id", "is_fd", "data", "dlc"}
+    names |= set(_MESSAGE_DEFAULTS)
+    if set(can.Message.__slots__) - {"__weakref__"} != names:
+        return False
+    if can.Message.__setattr__ is not object.__setattr__:
+        return False
+    lines = ["def build(raw, timestamp):", *_message_lines(0x123, True, 3, "raw", slotwise=True)]
+    a = _compile("\n".join(lines) + "\n", "build", "<can.Message check>", {})(0x0A0B0C, 1.5)
+    b = can.Message(
+        timestamp=1.5, arbitration_id=0x123, is_extended_id=False, is_fd=True, dlc=3,
+        data=(0x0A0B0C).to_bytes(3, "little"),
+    )  # fmt: skip
+    return all(
+        getattr(a, n) == getattr(b, n) and type(getattr(a, n)) is type(getattr(b, n))
+        for n in names
+    )
+
+
+def _message_lines(
+    frame_id: int, is_fd: bool, length: int, raw: str, slotwise: bool | None = None
+) -> list[str]:
+    """Lines returning the 11-bit ``can.Message`` of the payload integer ``raw``.
+
+    Slot by slot when :func:`_slotwise_message` holds (``slotwise``: its
+    result, default the one of this process), else through the constructor.
+    """
+    data = f'{raw}.to_bytes({length}, "little")'
+    if not (_SLOTWISE if slotwise is None else slotwise):
+        return [
+            f"    return _Message(timestamp=timestamp, arbitration_id={frame_id}, "
+            f"is_extended_id=False, is_fd={is_fd}, dlc={length}, data={data})"
+        ]
+    values = {
+        "timestamp": "timestamp",
+        "arbitration_id": str(frame_id),
+        "is_extended_id": "False",
+        **{k: repr(v) for k, v in _MESSAGE_DEFAULTS.items()},
+        "is_fd": str(is_fd),
+        "data": f"_bytearray({data})",
+        "dlc": str(length),
+    }
+    lines = [f"    m.{k} = {v}" for k, v in values.items()]
+    return ["    m = _new(_Message)", *lines, "    return m"]
+
+
+_SLOTWISE = _slotwise_message()
 
 
 # ------------------------------------------------------------------ error texts
