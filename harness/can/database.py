@@ -1,4 +1,10 @@
-"""A CAN matrix loaded strictly with cantools, and the E2E attributes it may set.
+"""A CAN matrix loaded with cantools, and the E2E attributes it may set.
+
+:func:`load_database` loads strictly (the codec of a system, fault injection:
+frames are encoded). :func:`load_dbc` is the rule of every command that only
+reads a DBC (``timing``, ``busload``, ``log info``, ``log cut``, ``replay``):
+strictly, else non-strictly with a note, so that a third-party matrix with
+overlapping signals or a signal past its message's end is still read.
 
 A message is E2E protected iff it sets the attribute ``E2EDataID`` explicitly.
 Its parameters are message attributes with DBC-wide defaults: ``E2EProfile``
@@ -24,6 +30,7 @@ __all__ = [
     "CodecError",
     "E2ESpec",
     "load_database",
+    "load_dbc",
 ]
 
 
@@ -96,10 +103,55 @@ def load_database(dbc: str | Path) -> Any:
     try:
         db = cantools.database.load_file(str(path), strict=True)
     except Exception as e:  # cantools raises parser, KeyError and ValueError variants
-        raise CodecError(f"cannot load CAN matrix {str(path)!r}: {e}") from e
+        raise CodecError(f"cannot load CAN matrix {str(path)!r}: {_one_line(e)}") from e
     if not isinstance(db, cantools.database.can.Database):
         raise CodecError(f"{str(path)!r} is not a CAN database, got {type(db).__name__}")
     return db
+
+
+def load_dbc(dbc: str | Path) -> tuple[Any, tuple[str, ...]]:
+    """Load a CAN matrix strictly with cantools, else non-strictly with a note.
+
+    The commands that read a DBC for its ids, lengths, senders, cycle times and
+    E2E signals, not to encode frames, take it this way: a matrix that cantools
+    rejects strictly (overlapping signals, a signal that does not fit its
+    message, ...) but parses non-strictly is read, and the note says why.
+
+    Parameters
+    ----------
+    dbc : str or Path
+        A bundled matrix name or a file path, as for :func:`load_database`.
+
+    Returns
+    -------
+    (cantools.database.can.Database, tuple of str)
+        The database and its notes: ``"<file> loaded non-strictly: <cantools'
+        strict error>"``, or none.
+
+    Raises
+    ------
+    FileNotFoundError
+        Neither a bundled name nor an existing file.
+    CodecError
+        Not a CAN database even non-strictly (cantools' message included).
+    """
+    path = _resolve(dbc)
+    try:
+        return load_database(path), ()
+    except CodecError as e:
+        strict_error = e.__cause__ if e.__cause__ is not None else e
+    try:
+        db = cantools.database.load_file(str(path), strict=False)
+    except Exception as e:  # cantools raises parser, KeyError and ValueError variants
+        raise CodecError(f"cannot load CAN matrix {str(path)!r}: {_one_line(e)}") from e
+    if not isinstance(db, cantools.database.can.Database):
+        raise CodecError(f"{str(path)!r} is not a CAN database, got {type(db).__name__}")
+    return db, (f"{path.name} loaded non-strictly: {_one_line(strict_error)}",)
+
+
+def _one_line(error: BaseException) -> str:
+    """cantools' message on one line (an "unused VAL_ entries" list spans several)."""
+    return " ".join(str(error).split())
 
 
 def _resolve(dbc: str | Path) -> Path:
@@ -111,6 +163,7 @@ def _resolve(dbc: str | Path) -> Path:
     path = Path(dbc)
     if not path.is_file():
         raise FileNotFoundError(
-            f"no CAN matrix {str(dbc)!r}: neither a file nor a bundled name {_dbc.available()}"
+            f"no CAN matrix {str(dbc)!r}: neither a file nor a bundled name "
+            f"({', '.join(_dbc.available())})"
         )
     return path

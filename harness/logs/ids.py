@@ -7,7 +7,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.can.database import CodecError, load_dbc
 from steer_sil.harness.logs.read import LogError
 
 __all__ = ["DbcIndex", "SelectionError", "format_frame_id", "parse_frame_id", "resolve_ids"]
@@ -50,7 +50,7 @@ def format_frame_id(frame_id: int, extended: bool) -> str:
 class DbcIndex:
     """A DBC's messages by (id, extended flag), and its nodes.
 
-    Plain cantools on the strictly loaded database rather than the compiled
+    Plain cantools on the loaded database rather than the compiled
     :class:`~steer_sil.harness.can.matrix.Matrix`: selecting frames by id, name or
     sender and checking lengths works for any DBC, also one the Matrix does not
     compile (multiplexed or container messages).
@@ -58,13 +58,20 @@ class DbcIndex:
     Parameters
     ----------
     dbc
-        Bundled matrix name (``"eps"``) or DBC path, loaded strictly
-        (:func:`steer_sil.harness.can.database.load_database`).
+        Bundled matrix name (``"eps"``) or DBC path, loaded strictly, else
+        non-strictly with a note (:func:`steer_sil.harness.can.database.load_dbc`,
+        as every command that reads a DBC).
+
+    Attributes
+    ----------
+    notes : tuple of str
+        The loading notes (``"<file> loaded non-strictly: ..."``), or none.
     """
 
     def __init__(self, dbc: str | os.PathLike[str]) -> None:
         try:
-            self.db: Any = load_database(dbc if isinstance(dbc, str) else Path(dbc))
+            self.db: Any
+            self.db, self.notes = load_dbc(dbc if isinstance(dbc, str) else Path(dbc))
         except CodecError as e:
             raise SelectionError(str(e)) from e
         self.name = str(dbc)

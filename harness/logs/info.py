@@ -75,6 +75,7 @@ class LogInfo:
     channels: dict[str, int] = field(default_factory=dict)
     ids: dict[tuple[int, bool], IdStats] = field(default_factory=dict)
     dbc: str | None = None
+    dbc_notes: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -121,6 +122,7 @@ class LogInfo:
             "channels": dict(self.channels),
             "ids": [s.to_dict() for _, s in sorted(self.ids.items())],
             "dbc_coverage": self.coverage(),
+            "dbc_notes": list(self.dbc_notes),
         }
 
     def format(self) -> str:
@@ -166,6 +168,7 @@ class LogInfo:
                 f"length mismatch {cov['length_mismatch_frames']} frames, "
                 f"bad E2E CRC {cov['crc_bad_frames']} frames"
             )
+        lines.extend(f"note: {note}" for note in self.dbc_notes)
         return "\n".join(lines)
 
 
@@ -187,7 +190,8 @@ def log_info(path: str | os.PathLike[str], dbc: str | os.PathLike[str] | None = 
     path
         Any log python-can reads.
     dbc
-        Bundled matrix name or DBC path (optional).
+        Bundled matrix name or DBC path (optional), loaded strictly, else non-strictly
+        with a note in :attr:`LogInfo.dbc_notes`.
 
     Returns
     -------
@@ -196,7 +200,8 @@ def log_info(path: str | os.PathLike[str], dbc: str | os.PathLike[str] | None = 
     """
     index = DbcIndex(dbc) if dbc is not None else None
     matrix = _try_matrix(index)
-    info = LogInfo(path=str(path), dbc=None if index is None else index.name)
+    info = LogInfo(path=str(path), dbc=None if index is None else index.name,
+                   dbc_notes=() if index is None else index.notes)
     stats = ReadStats()
     last_ts: float | None = None
     for msg in read_log(path, stats):

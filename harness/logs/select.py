@@ -41,6 +41,8 @@ class FrameSelection:
     sender_keys
         Keep only frames whose (id, extended) is a message of these DBC senders
         (``None``: no node filter); see :meth:`DbcIndex.sender_keys`.
+    notes
+        Remarks on the DBC the selection was built from (a non-strict load).
 
     Raises
     ------
@@ -53,6 +55,7 @@ class FrameSelection:
     ids: frozenset[int] | None = None
     exclude_ids: frozenset[int] = frozenset()
     sender_keys: frozenset[tuple[int, bool]] | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("start_s", "end_s"):
@@ -122,6 +125,7 @@ def build_selection(
             exclude_ids=resolve_ids(exclude_ids, index),
             sender_keys=index.sender_keys(from_nodes) if index is not None and from_nodes
             else None,
+            notes=index.notes if index is not None else (),
         )
     except ValueError as e:
         if isinstance(e, SelectionError):

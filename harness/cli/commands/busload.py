@@ -17,7 +17,7 @@ from typing import Any
 
 from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, BusLoadReport, bus_load
-from steer_sil.harness.can.database import CodecError, load_database
+from steer_sil.harness.can.database import CodecError, load_dbc
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.transport import add_bus_argument, open_bus
 
@@ -33,7 +33,8 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
         help="worst-case CAN bus load of a DBC schedule",
         description=(
             "Worst-case bus load of all periodic frames of a DBC (bit stuffing per "
-            "Davis et al. 2007, interframe space included). Exit status 1 when the "
+            "Davis et al. 2007, interframe space included). The DBC is loaded strictly, else "
+            "non-strictly with a note. Exit status 1 when the "
             "total exceeds --limit. With --generate PCT: background traffic on --bus at PCT % "
             "of the DBC's bitrate (ids above and below the DBC's, random lengths and payloads, "
             "an absolute schedule); prints the achieved load and exits 0."
@@ -129,7 +130,9 @@ def generate(args: argparse.Namespace) -> int:
         raise ConfigError(f"expected --duration S > 0, got {args.duration}")
     if not (math.isfinite(args.pace) and args.pace > 0):
         raise ConfigError(f"expected --pace R > 0, got {args.pace}")
-    db = load_database(_dbc_name(args))
+    db, notes = load_dbc(_dbc_name(args))
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr, flush=True)
     bitrate = args.bitrate
     if bitrate is None:
         attrs = db.dbc.attributes if db.dbc is not None else {}
@@ -176,12 +179,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: expected --limit in (0, 1], got {args.limit}", file=sys.stderr)
         return 2
     try:
-        db = load_database(_dbc_name(args))
+        db, notes = load_dbc(_dbc_name(args))
         report = bus_load(db, bitrate=args.bitrate)
     except (FileNotFoundError, CodecError, BusLoadError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(format_report(report))
+    for note in notes:
+        print(f"note: {note}")
     if report.total > args.limit:
         print(
             f"FAIL: total bus load {100.0 * report.total:.2f} % exceeds the limit "

@@ -7,6 +7,7 @@ import contextlib
 import math
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -53,14 +54,20 @@ def add_selection_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def selection_from_args(args: argparse.Namespace) -> Any:
-    """The :class:`~steer_sil.harness.logs.select.FrameSelection` of the parsed options."""
+    """The :class:`~steer_sil.harness.logs.select.FrameSelection` of the parsed options.
+
+    The notes of the DBC load (a non-strict load) go to stderr, one ``note:`` line each.
+    """
 
     try:
-        return build_selection(start_s=args.start, end_s=args.end, ids=args.ids,
-                               exclude_ids=args.exclude_ids, dbc=args.dbc,
-                               from_nodes=args.from_nodes)
+        selection = build_selection(start_s=args.start, end_s=args.end, ids=args.ids,
+                                    exclude_ids=args.exclude_ids, dbc=args.dbc,
+                                    from_nodes=args.from_nodes)
     except SelectionError as e:
         raise ConfigError(str(e)) from e
+    for note in selection.notes:  # stderr: stdout holds the summary of the copy or replay
+        print(f"note: {note}", file=sys.stderr, flush=True)
+    return selection
 
 
 def add_subparser(subparsers: Any) -> argparse.ArgumentParser:

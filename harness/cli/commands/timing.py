@@ -9,10 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import cantools
-
-from steer_sil import dbc as bundled
 from steer_sil.harness import systems
+from steer_sil.harness.can.database import load_dbc
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.logs.read import LogFormatError, ReadStats, read_log
 from steer_sil.harness.run.analysis import load_truth, read_json
@@ -29,7 +27,7 @@ from steer_sil.harness.timing.limits import (
 from steer_sil.harness.timing.report import format_report, write_outputs
 from steer_sil.harness.timing.spec import TimingConfigError
 
-__all__ = ["add_subparser", "load_dbc", "run", "run_window", "scenario_limits"]
+__all__ = ["add_subparser", "run", "run_window", "scenario_limits"]
 
 
 def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
@@ -83,42 +81,6 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     )
     parser.set_defaults(func=run)
     return parser
-
-
-def load_dbc(text: str) -> tuple[Any, list[str]]:
-    """A bundled matrix name or a DBC path, loaded strictly, else non-strictly with a note.
-
-    Timing needs ids, lengths, cycle times and the E2E signals, not a layout
-    free of overlaps, so a third-party DBC that cantools rejects strictly
-    (overlapping signals, ...) is still analysed.
-
-    Raises
-    ------
-    ConfigError
-        Neither a bundled name nor a readable CAN database.
-    """
-    stem = text[:-4] if text.endswith(".dbc") else text
-    if "/" not in text and "\\" not in text and stem in bundled.available():
-        path = bundled.dbc_path(stem)
-    else:
-        path = Path(text)
-        if not path.is_file():
-            raise ConfigError(
-                f"no CAN matrix {text!r}: neither a file nor a bundled name "
-                f"({', '.join(bundled.available())})"
-            )
-    notes: list[str] = []
-    try:
-        db = cantools.database.load_file(str(path), strict=True)
-    except Exception as strict_error:  # cantools raises parser, KeyError, ValueError variants
-        try:
-            db = cantools.database.load_file(str(path), strict=False)
-        except Exception as e:
-            raise ConfigError(f"cannot load CAN matrix {str(path)!r}: {e}") from e
-        notes.append(f"{path.name} loaded non-strictly: {strict_error}")
-    if not isinstance(db, cantools.database.can.Database):
-        raise ConfigError(f"{str(path)!r} is not a CAN database, got {type(db).__name__}")
-    return db, notes
 
 
 def scenario_limits(scenario: str) -> tuple[TimingLimits, str]:
@@ -210,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
         limits = _limits(args)
         db, notes = load_dbc(args.dbc)
         start, end = run_window(args.window) if args.window is not None else (None, None)
-        spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=notes,
+        spec = build_spec(db, limits, time_scale=args.pace, dbc_name=args.dbc, notes=list(notes),
                           start_s=start, end_s=end)
         stats = ReadStats()
         frames = read_log(log, stats)  # checks the file and its format here
