@@ -71,6 +71,13 @@ def test_replay_reads_it_with_the_note(log: Path, capsys: pytest.CaptureFixture[
     assert captured.err.startswith(f"note: {NOTE}\n")
 
 
+def test_busload_reads_it_with_the_note(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["busload", str(VW_MQB), "--bitrate", "500000"]) == 0
+    out = capsys.readouterr().out
+    assert f"note: {NOTE}" in out
+    assert "no cycle time, not in the total: 2 of 2 messages (PLA_01, Airbag_03)" in out
+
+
 def test_timing_reads_it_with_the_same_note(log: Path, tmp_path: Path,
                                             capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["timing", str(log), "--dbc", str(VW_MQB), "--out", str(tmp_path / "t")]) in (0, 1)

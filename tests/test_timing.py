@@ -598,7 +598,7 @@ def test_cli_exit_codes(tmp_path: Path, db: cantools.database.can.Database, dbc_
         (["--dbc", "{dbc}", "--latency", "Sensor:Nope"], "error: limits: latency[0].response "
                                                          "names 'Nope'"),
         (["--dbc", "{dbc}", "--limits", "{limits}"], "error: {limits}: unknown key bus.speed; "
-                                                     "expected one of bitrate, load_max"),
+                                                     "expected one of bitrate, data_bitrate, load_max"),
         (["--dbc", "{dbc}", "--limits", "missing.toml"], "error: no timing limits file"),
     ],
     ids=["dbc", "pace", "factor", "latency-form", "latency-name", "limits-key", "limits-file"],
@@ -683,3 +683,32 @@ def test_doctests() -> None:
     for module in (steer_sil.harness.timing.spec, steer_sil.harness.timing.limits):
         result = doctest.testmod(module)
         assert result.attempted > 0 and result.failed == 0, module.__name__
+
+
+def test_schedule_load_of_an_all_fd_matrix(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """opendbc's ford_lincoln_base_pt (excerpt): every message CAN FD; the schedule load
+    counts them (it said "no DBC message has a cycle time"), by the limits' bitrates."""
+    from steer_sil.harness.can.busload import fd_frame_bits, fd_frame_phase_bits
+
+    dbc = Path(__file__).parent / "data" / "opendbc" / "ford_lincoln_base_pt_excerpt.dbc"
+    log = tmp_path / "bus.log"
+    log.write_text("(0.000000) vcan0 20C##00000000000000000\n"
+                   "(0.010000) vcan0 20C##00000000000000000\n", encoding="utf-8")
+    limits = tmp_path / "limits.toml"
+    limits.write_text("[bus]\nbitrate = 500000\n", encoding="utf-8")
+    out = tmp_path / "out"
+    main(["timing", str(log), "--dbc", str(dbc), "--limits", str(limits), "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert "no DBC message has a cycle time" not in printed
+    bus = json.loads((out / "timing.json").read_text())["bus"]
+    per_s = 3 / 0.010 + 1 / 0.500  # three 10 ms frames, one 500 ms frame
+    assert bus["schedule_load"] == pytest.approx(fd_frame_bits(8) * per_s / 500_000)
+    assert "schedule load over 4 of 5 messages (1 without a cycle time)" in bus["note"]
+    assert "4 CAN FD frames counted at the nominal bitrate all through" in bus["note"]
+    limits.write_text("[bus]\nbitrate = 500000\ndata_bitrate = 2000000\n", encoding="utf-8")
+    main(["timing", str(log), "--dbc", str(dbc), "--limits", str(limits), "--out", str(out)])
+    nominal, data = fd_frame_phase_bits(8)
+    bus = json.loads((out / "timing.json").read_text())["bus"]
+    assert bus["schedule_load"] == pytest.approx((nominal / 500_000 + data / 2_000_000) * per_s)
+    assert bus["note"] == "schedule load over 4 of 5 messages (1 without a cycle time)"

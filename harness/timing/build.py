@@ -191,7 +191,7 @@ def build_spec(
             )
         )
 
-    bitrate, schedule, bus_note = _bus(db, lim.bus.bitrate, frames)
+    bitrate, schedule, bus_note = _bus(db, lim.bus.bitrate, frames, lim.bus.data_bitrate)
     return TimingSpec(
         frames=tuple(frames),
         upper_factor=d.upper_factor,
@@ -212,13 +212,14 @@ def build_spec(
 
 
 def _bus(
-    db: Any, bitrate: int | None, frames: Sequence[FrameSpec]
+    db: Any, bitrate: int | None, frames: Sequence[FrameSpec], data_bitrate: int | None = None
 ) -> tuple[int | None, float | None, str | None]:
     """Bitrate (override or DBC ``Baudrate``) and the schedule load of the expected cycles.
 
     The schedule is :func:`~steer_sil.harness.can.busload.bus_load` over the DBC's
-    classic messages with an expected cycle time (``GenMsgCycleTime``, or the
-    limits' ``cycle_ms`` instead), at pace 1.
+    messages with an expected cycle time (``GenMsgCycleTime``, or the limits'
+    ``cycle_ms`` instead), classic and CAN FD alike (the data bitrate: the limits'
+    ``data_bitrate`` or the DBC's ``BaudrateCANFD``), at pace 1.
     """
     if bitrate is None:
         attrs = db.dbc.attributes if db.dbc is not None else {}
@@ -233,26 +234,24 @@ def _bus(
     cyclic = []
     for m in db.messages:
         cycle_s = expected.get((int(m.frame_id), bool(m.is_extended_frame)))
-        if cycle_s is not None and not m.is_fd and m.length <= 8:
+        if cycle_s is not None:
             # bus_load reads these attributes of a cantools message; a view with the
             # expected cycle time instead of GenMsgCycleTime
             cyclic.append(types.SimpleNamespace(
                 name=m.name, frame_id=m.frame_id, is_extended_frame=m.is_extended_frame,
-                length=m.length, is_fd=False, cycle_time=cycle_s * 1000.0,
+                length=m.length, is_fd=m.is_fd, dbc=m.dbc, cycle_time=cycle_s * 1000.0,
             ))
     if not cyclic:
         return bitrate, None, "no schedule load: no DBC message has a cycle time"
-    left_out = len(db.messages) - len(cyclic)
-    note = (
-        f"schedule load over {len(cyclic)} of {len(db.messages)} messages "
-        f"({left_out} without a cycle time or not classic CAN)"
-        if left_out
-        else None
-    )
     try:
-        report = bus_load(types.SimpleNamespace(messages=cyclic, dbc=db.dbc), bitrate=bitrate)
-    except BusLoadError as e:  # pragma: no cover - the view holds valid frames only
-        return bitrate, None, str(e)
-    return bitrate, report.total, note
-
-
+        report = bus_load(types.SimpleNamespace(messages=cyclic, dbc=db.dbc), bitrate=bitrate,
+                          data_bitrate=data_bitrate)
+    except BusLoadError as e:  # a message longer than 64 bytes, a bad BaudrateCANFD
+        return bitrate, None, f"no schedule load: {e}"
+    left_out = len(db.messages) - len(cyclic)
+    remarks = [
+        f"schedule load over {len(cyclic)} of {len(db.messages)} messages "
+        f"({left_out} without a cycle time)"
+    ] if left_out else []
+    remarks += report.notes
+    return bitrate, report.total, "; ".join(remarks) or None

@@ -63,9 +63,9 @@ bus load
     summed per window ``[origin + k w, origin + (k+1) w)`` of ``w`` = 1 s from
     the log start, divided by ``bitrate * w``; a last partial window is divided
     by its own length and is left out of the maximum unless it is the only one.
-    CAN FD frames are counted and left out. The schedule load is
-    :func:`steer_sil.harness.can.busload.bus_load` of the DBC's classic messages
-    with their expected cycle times (``GenMsgCycleTime``, or the limits'
+    CAN FD frames of the log are counted and left out. The schedule load is
+    :func:`steer_sil.harness.can.busload.bus_load` of the DBC's messages, classic
+    and CAN FD, with their expected cycle times (``GenMsgCycleTime``, or the limits'
     ``cycle_ms``); at pace ``R`` the expected load is ``R`` times that.
 latency
     For a pair request -> response: each request frame is answered by the

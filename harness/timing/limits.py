@@ -40,6 +40,7 @@ Example::
     [bus]
     load_max = 0.70               # fraction of the bitrate, per 1 s window
     bitrate = 1000000             # instead of the DBC attribute Baudrate
+    data_bitrate = 2000000        # CAN FD data phase, instead of the DBC's BaudrateCANFD
 
 >>> limits = limits_from_dict({"defaults": {"upper_factor": 2.0}, "bus": {"load_max": 0.5}})
 >>> limits.defaults.upper_factor, limits.defaults.lower_factor, limits.bus.load_max
@@ -297,12 +298,18 @@ class BusLimits:
         None = :data:`DEFAULT_LOAD_MAX`.
     bitrate : int or None
         Bitrate, bit/s, instead of the DBC attribute ``Baudrate``.
+    data_bitrate : int or None
+        Data bitrate of the CAN FD frames with bit-rate switch, bit/s, for the
+        schedule load, instead of the DBC attribute ``BaudrateCANFD``.
     """
 
     load_max: float | None = field(
         default=None, metadata=_rule("a fraction in (0, 1]", float, lambda v: 0 < v <= 1)
     )
     bitrate: int | None = field(
+        default=None, metadata=_rule("an integer > 0 bit/s", int, lambda v: v > 0)
+    )
+    data_bitrate: int | None = field(
         default=None, metadata=_rule("an integer > 0 bit/s", int, lambda v: v > 0)
     )
 

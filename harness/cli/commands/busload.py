@@ -13,6 +13,7 @@ import math
 import secrets
 import signal
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
@@ -33,8 +34,10 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
         help="worst-case CAN bus load of a DBC schedule",
         description=(
             "Worst-case bus load of all periodic frames of a DBC (bit stuffing per "
-            "Davis et al. 2007, interframe space included). The DBC is loaded strictly, else "
-            "non-strictly with a note. Exit status 1 when the "
+            "Davis et al. 2007, interframe space included; CAN FD frames by VFrameFormat, "
+            "CANFD_BRS and the nominal and data bitrates). Messages without a cycle time "
+            "(event, spontaneous) are counted and left out of the total. The DBC is loaded "
+            "strictly, else non-strictly with a note. Exit status 1 when the "
             "total exceeds --limit. With --generate PCT: background traffic on --bus at PCT % "
             "of the DBC's bitrate (ids above and below the DBC's, random lengths and payloads, "
             "an absolute schedule); prints the achieved load and exits 0."
@@ -51,7 +54,15 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
         "--bitrate",
         type=int,
         default=None,
-        help="bitrate in bit/s (default: the DBC attribute Baudrate)",
+        help="(nominal) bitrate in bit/s (default: the DBC attribute Baudrate)",
+    )
+    parser.add_argument(
+        "--data-bitrate",
+        type=int,
+        default=None,
+        metavar="BIT/S",
+        help="data bitrate of CAN FD frames with bit-rate switch (default: the DBC attribute "
+        "BaudrateCANFD; without either every frame is counted at the nominal bitrate)",
     )
     parser.add_argument(
         "--limit",
@@ -79,26 +90,34 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
-def format_report(report: BusLoadReport) -> str:
-    """The per-frame table and the total as text."""
+def format_report(report: BusLoadReport, notes: Sequence[str] = ()) -> str:
+    """The per-frame table, the frames left out, the total and the notes as text."""
+    width = max([16, *(len(f.name) for f in report.frames)])
     lines = [
-        f"{'message':<16} {'id':>10} {'dlc':>3} {'cycle/ms':>8} {'bits':>5} {'load/%':>7}",
+        f"{'message':<{width}} {'id':>10} {'frame':>6} {'dlc':>3} {'cycle/ms':>8} {'bits':>5} "
+        f"{'load/%':>7}",
     ]
     for f in report.frames:
         ident = f"0x{f.frame_id:08X}" if f.extended else f"0x{f.frame_id:03X}"
         lines.append(
-            f"{f.name:<16} {ident:>10} {f.dlc:>3} {f.cycle_ms:>8g} {f.bits:>5} "
+            f"{f.name:<{width}} {ident:>10} {f.kind:>6} {f.dlc:>3} {f.cycle_ms:>8g} {f.bits:>5} "
             f"{100.0 * f.load:>7.2f}"
         )
     if report.sporadic:
-        lines.append(f"sporadic, not in the total: {', '.join(report.sporadic)}")
+        shown = ", ".join(report.sporadic[:10])
+        more = f" and {len(report.sporadic) - 10} more" if len(report.sporadic) > 10 else ""
+        lines.append(f"no cycle time, not in the total: {len(report.sporadic)} of "
+                     f"{report.messages} messages ({shown}{more})")
     if report.lockstep:
         lines.append("lockstep only, not in the total: " + ", ".join(
-            f"{f.name} ({f.bits} bits{' CAN FD' if f.dlc > 8 else ''})" for f in report.lockstep))
+            f"{f.name} ({f.bits} bits{' CAN FD' if f.fd else ''})" for f in report.lockstep))
+    data = (f", CAN FD data phase at {report.data_bitrate} bit/s"
+            if any(f.data_bits for f in report.frames) else "")
     lines.append(
-        f"total {100.0 * report.total:.2f} % of {report.bitrate} bit/s "
+        f"total {100.0 * report.total:.2f} % of {report.bitrate} bit/s{data} "
         f"({report.bits_per_second:.0f} bit/s, worst-case stuffing)"
     )
+    lines.extend(f"note: {note}" for note in (*notes, *report.notes))
     return "\n".join(lines)
 
 
@@ -180,13 +199,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         db, notes = load_dbc(_dbc_name(args))
-        report = bus_load(db, bitrate=args.bitrate)
+        report = bus_load(db, bitrate=args.bitrate, data_bitrate=args.data_bitrate)
     except (FileNotFoundError, CodecError, BusLoadError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(format_report(report))
-    for note in notes:
-        print(f"note: {note}")
+    print(format_report(report, notes))
     if report.total > args.limit:
         print(
             f"FAIL: total bus load {100.0 * report.total:.2f} % exceeds the limit "
