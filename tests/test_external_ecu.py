@@ -29,6 +29,8 @@ from steer_sil.harness.transport import BusSpec
 ROOT = Path(__file__).resolve().parents[1]
 ECU_SCRIPT = ROOT / "examples" / "external_ecu" / "ecu.py"
 PROTOCOL = ROOT / "docs" / "protocol.md"
+RUN_ID = 0x2E17
+"""The RunId of these runs (the ECU adopts it): two runs log byte-identical frames."""
 
 
 def _steer_sil() -> list[str]:
@@ -78,7 +80,7 @@ def _run(scen: Path, bus: str, out: Path, mode: str,
     return subprocess.Popen(
         [*_steer_sil(), "run", str(scen), "--ecu", "external", "--bus", bus, "--mode", mode,
          "--pace", repr(pace), "--out", str(out), "--no-report", "--quiet",
-         "--peer-timeout", "20"],
+         "--peer-timeout", "20", "--run-id", str(RUN_ID)],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=scen.parent)
 
 

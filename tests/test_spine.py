@@ -3,6 +3,7 @@ environment errors, no orphans, a rebuildable run folder, progress output."""
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
@@ -25,7 +26,8 @@ from steer_sil.harness.cli.commands.bench import hogs
 from steer_sil.harness.cli.commands.run import ProgressLine
 from steer_sil.harness.cli.main import main
 from steer_sil.harness.nodes.node import Mode, StopFlag, progress_writer
-from steer_sil.harness.run.launcher import RunOutDirError, prepare_out_dir, run_scenario
+from steer_sil.harness.run.launcher import RunOutDirError, prepare_out_dir
+from steer_sil.harness.run.launcher import run_scenario as _run_scenario
 from steer_sil.harness.transport import BusSpec, BusUnavailableError, check_bus, open_bus
 
 SCENARIO = """
@@ -48,6 +50,10 @@ torque_tracking_rms_max = 1.0
 """
 
 RESULTS = ("bus.log", "decoded_signals.csv", "plant_truth.csv")
+RUN_ID = 0x5A17
+"""The RunId of the runs compared here: runs of one scenario with the same RunId log
+byte-identical frames (with others their SIL_* frames differ in that field)."""
+run_scenario = functools.partial(_run_scenario, run_id=RUN_ID)
 
 _HYPOTHESIS_HOME = tempfile.TemporaryDirectory(prefix="steer-sil-hypothesis-")
 set_hypothesis_home_dir(_HYPOTHESIS_HOME.name)  # nothing written into the checkout
@@ -193,7 +199,7 @@ def test_an_ecu_of_another_protocol_version_is_one_line_and_exit_2(
     assert status == 2
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert "the ECU speaks lockstep protocol 1 (SIL_Ack of 6 bytes)" in err
-    assert "speaks protocol 2" in err
+    assert "speaks protocol 3" in err
 
 
 def test_a_plant_of_another_protocol_version_stops_the_ecu_with_one_line() -> None:
@@ -201,11 +207,16 @@ def test_a_plant_of_another_protocol_version_stops_the_ecu_with_one_line() -> No
 
     v1_tick = can.Message(arbitration_id=0x7F0, data=bytes(8), is_extended_id=False)
     with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 1 "
-                       r"\(SIL_Tick of 8 bytes\); this steer-sil speaks protocol 2"):
+                       r"\(SIL_Tick of 8 bytes\); this steer-sil speaks protocol 3 "
+                       r"\(SIL_Tick of 16 bytes"):
         check_version("SIL_Tick", v1_tick, None, "the plant")
-    with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 3 "):
-        check_version("SIL_Tick", v1_tick, 3, "the plant")
-    check_version("SIL_Tick", v1_tick, 2, "the plant")  # this version: no error
+    v2_tick = can.Message(arbitration_id=0x7F0, data=bytes(12), is_extended_id=False)
+    with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 2 "
+                       r"\(SIL_Tick of 12 bytes\)"):
+        check_version("SIL_Tick", v2_tick, None, "the plant")
+    with pytest.raises(ProtocolVersionError, match=r"^the plant speaks lockstep protocol 2 "):
+        check_version("SIL_Tick", v1_tick, 2, "the plant")
+    check_version("SIL_Tick", v1_tick, 3, "the plant")  # this version: no error
 
 
 def test_a_slow_peer_is_waited_for_not_retransmitted_to(tmp_path: Path, reference: Path) -> None:

@@ -14,7 +14,7 @@ and indirect rotor-flux-oriented control with a rotor-flux current model and flu
 weakening above 110 rad/s. Parameters: the ``eps`` plant's motor (a derived 12 V
 EPS-class set) and engineering estimates for the assist; see :class:`Params`.
 
-Protocol (docs/protocol.md, version 2): E2E profile 2 on every protected frame
+Protocol (docs/protocol.md, version 3): E2E profile 2 on every protected frame
 (section 2), the lockstep rules of section 3 (a pool of plant frames without
 repeats; a segment is the ``FrameCount`` frames of the pool whose CRC-32 digest
 is ``SegmentDigest``, and its ``TickGap`` must fit; the answer, then ``SIL_Ack``
@@ -52,7 +52,7 @@ from cantools.autosar import compute_profile2_crc
 
 NODE = "EPS_ECU"
 DT_S = 1e-3  # base tick, s (docs/protocol.md section 1)
-PROTOCOL_VERSION = 2  # docs/protocol.md: SIL_Tick.ProtocolVersion, SIL_Ack.AckProtocolVersion
+PROTOCOL_VERSION = 3  # docs/protocol.md: SIL_Tick.ProtocolVersion, SIL_Ack.AckProtocolVersion
 NO_TICK = 0xFFFF_FFFF
 ANSWER, END = 0x01, 0x02
 FRAMES_MISSING, WAITING = 1, 2
@@ -293,9 +293,12 @@ class Ecu:
         e = self.by_id[msg.arbitration_id]
         return {k: int(v) for k, v in e.msg.decode(bytes(msg.data), decode_choices=False).items()}
 
-    def is_stop(self, msg: can.Message) -> bool:
-        return msg.arbitration_id == self.id["SIL_Control"] and not msg.is_extended_id \
-            and self.decode_sil(msg)["SilCommand"] in (STOP, ABORT)
+    def is_stop(self, msg: can.Message, run_id: int) -> bool:
+        """STOP/ABORT of our run (of any run while we have none: 0)."""
+        if msg.arbitration_id != self.id["SIL_Control"] or msg.is_extended_id:
+            return False
+        ctrl = self.decode_sil(msg)
+        return ctrl["SilCommand"] in (STOP, ABORT) and run_id in (0, ctrl["ControlRunId"])
 
 
 # ------------------------------------------------------------------ the two modes
@@ -393,10 +396,12 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
     wait_s = 0.020
     t_start = last_rx = time.monotonic()
     started = False
+    run_id = 0  # none yet: the RunId of the first SIL_Tick heard (section 1)
 
     def request(kind: int) -> None:
         after = NO_TICK if last_complete is None else last_complete
-        bus.send(ecu.sil("SIL_Request", {"RequestAfterTick": after, "RequestKind": kind}))
+        bus.send(ecu.sil("SIL_Request", {"RequestAfterTick": after, "RequestKind": kind,
+                                         "RequestRunId": run_id}))
 
     while True:
         msg = bus.recv(timeout=wait_s)
@@ -423,13 +428,11 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         else:
             if msg.is_extended_id or aid in ecu.own_ids:
                 continue  # our own echo, or another ECU's ack/request
-            last_rx = time.monotonic()
-            if ecu.is_stop(msg):
+            if ecu.is_stop(msg, run_id):
                 return 0
             if aid != tick_id:
                 continue
-            started = True
-            if len(msg.data) != 12:
+            if len(msg.data) != 16:
                 print(f"the plant speaks another lockstep protocol (SIL_Tick of "
                       f"{len(msg.data)} bytes); this ECU speaks {PROTOCOL_VERSION}",
                       file=sys.stderr)
@@ -439,6 +442,12 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
                 print(f"the plant speaks lockstep protocol {tick['ProtocolVersion']}; this "
                       f"ECU speaks {PROTOCOL_VERSION}", file=sys.stderr)
                 return 2
+            if run_id == 0:
+                run_id = tick["RunId"]  # our run from now on
+            if tick["RunId"] != run_id:
+                continue  # another run's plant on the same bus
+            started = True
+            last_rx = time.monotonic()
             k = tick["TickIndex"]
             if last_complete is not None and k <= last_complete:
                 if cache and cache_tick == k:  # rule 1: a copy; the plant lost our answer
@@ -466,7 +475,7 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             out.append(ecu.sil("SIL_Ack", {
                 "AckTickIndex": k, "AckFrameCount": len(out), "AckFlags": 0,
                 "AckProtocolVersion": PROTOCOL_VERSION,
-                "AckDigest": digest([record(m) for m in out])}))
+                "AckDigest": digest([record(m) for m in out]), "AckRunId": run_id}))
             sender.send_all(out)
             cache, cache_tick = out, k
 
@@ -484,7 +493,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         msg = bus.recv(timeout=0.1)
         if msg is not None and ecu.is_plant_frame(msg):
             break
-        if msg is not None and ecu.is_stop(msg):
+        if msg is not None and ecu.is_stop(msg, 0):
             return 0
         if time.monotonic() - t0 > start_timeout_s:
             print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
@@ -506,7 +515,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             if ecu.is_plant_frame(m):
                 ecu.feed(m, t)
                 last_rx = now
-            elif ecu.is_stop(m):
+            elif ecu.is_stop(m, 0):
                 return 0
         if now - last_rx > peer_timeout_s:
             print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)

@@ -8,6 +8,7 @@ them besides its own (:func:`steer_sil.harness.systems.codec_for`).
 
 from __future__ import annotations
 
+import secrets
 import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -17,10 +18,12 @@ import can
 from steer_sil.harness.can.frames import FrameSpec
 
 __all__ = [
+    "NO_RUN",
     "NO_TICK",
     "PROTOCOL_VERSION",
     "REQUEST_FRAMES_MISSING",
     "REQUEST_WAITING",
+    "RUN_ID_BITS",
     "SIL_FRAMES",
     "TICK_ANSWER",
     "TICK_END",
@@ -30,6 +33,7 @@ __all__ = [
     "SilTick",
     "canonical",
     "digest",
+    "draw_run_id",
     "frame_record",
     "id_key",
 ]
@@ -47,13 +51,25 @@ REQUEST_WAITING = 2
 """``SIL_Request.RequestKind``: the ECU waits for the next tick."""
 NO_TICK = 0xFFFF_FFFF
 """``SIL_Request.RequestAfterTick`` when the ECU holds no complete tick yet."""
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 """Version of the lockstep protocol (``SIL_Tick.ProtocolVersion``, ``SIL_Ack.AckProtocolVersion``).
 
 Version 1 closed a segment by its frame count alone (an 8-byte ``SIL_Tick``,
-a 6-byte ``SIL_Ack``); version 2 adds the CRC-32 digest of the frames, which
-identifies them (CAN FD markers of 12 bytes).
+a 6-byte ``SIL_Ack``); version 2 added the CRC-32 digest of the frames, which
+identifies them (CAN FD markers of 12 bytes); version 3 adds the run's id to
+every ``SIL_*`` frame (a 16-byte ``SIL_Tick``; ``SIL_Ack`` keeps 12 bytes), so
+that a node acts only on its own run's frames on a shared bus.
 """
+NO_RUN = 0
+"""``RunId`` of a node that has no run (yet): an ECU started by hand adopts the
+first one it hears (docs/protocol.md)."""
+RUN_ID_BITS = 16
+"""Width of the ``RunId`` signals."""
+
+
+def draw_run_id() -> int:
+    """A random ``RunId``, 1..65535 (never :data:`NO_RUN`), from the OS's entropy."""
+    return 1 + secrets.randbelow((1 << RUN_ID_BITS) - 1)
 
 
 def frame_record(msg: can.Message) -> bytes:
@@ -114,6 +130,8 @@ class SilTick:
         :func:`digest` of the frames the tick closes, 0..2**32-1.
     version : int
         :data:`PROTOCOL_VERSION` of the sender, 0..15.
+    run : int
+        ``RunId`` of the run, 0..65535 (:data:`NO_RUN`: none).
     """
 
     tick: int
@@ -122,6 +140,7 @@ class SilTick:
     gap: int = 0
     digest: int = 0
     version: int = PROTOCOL_VERSION
+    run: int = NO_RUN
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +159,8 @@ class SilAck:
         :func:`digest` of the answer's frames, 0..2**32-1.
     version : int
         :data:`PROTOCOL_VERSION` of the sender, 0..15.
+    run : int
+        ``RunId`` of the tick answered, 0..65535.
     """
 
     tick: int
@@ -147,6 +168,7 @@ class SilAck:
     flags: int = 0
     digest: int = 0
     version: int = PROTOCOL_VERSION
+    run: int = NO_RUN
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,10 +182,14 @@ class SilRequest:
         :data:`NO_TICK` (2**32-1) when none yet.
     kind : int
         :data:`REQUEST_FRAMES_MISSING` (1) or :data:`REQUEST_WAITING` (2).
+    run : int
+        ``RunId`` of the ECU's run, 0..65535 (:data:`NO_RUN`: none yet; every
+        plant answers it).
     """
 
     after_tick: int
     kind: int
+    run: int = NO_RUN
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,10 +202,13 @@ class SilControl:
         0 NONE, 1 START, 2 STOP, 3 ABORT.
     reason : int
         0 NONE, 1 END_OF_SCENARIO, 2 USER_INTERRUPT, 3 PEER_LOST, 4 ERROR.
+    run : int
+        ``RunId`` of the run the command is for, 0..65535.
     """
 
     command: int
     reason: int = 0
+    run: int = NO_RUN
 
 
 SIL_FRAMES: tuple[FrameSpec, ...] = (
@@ -187,15 +216,17 @@ SIL_FRAMES: tuple[FrameSpec, ...] = (
         "SIL_Tick",
         SilTick,
         {"tick": "TickIndex", "flags": "TickFlags", "count": "FrameCount", "gap": "TickGap",
-         "digest": "SegmentDigest", "version": "ProtocolVersion"},
+         "digest": "SegmentDigest", "version": "ProtocolVersion", "run": "RunId"},
     ),
     FrameSpec(
         "SIL_Ack",
         SilAck,
         {"tick": "AckTickIndex", "count": "AckFrameCount", "flags": "AckFlags",
-         "digest": "AckDigest", "version": "AckProtocolVersion"},
+         "digest": "AckDigest", "version": "AckProtocolVersion", "run": "AckRunId"},
     ),
-    FrameSpec("SIL_Request", SilRequest, {"after_tick": "RequestAfterTick", "kind": "RequestKind"}),
-    FrameSpec("SIL_Control", SilControl, {"command": "SilCommand", "reason": "SilReason"}),
+    FrameSpec("SIL_Request", SilRequest,
+              {"after_tick": "RequestAfterTick", "kind": "RequestKind", "run": "RequestRunId"}),
+    FrameSpec("SIL_Control", SilControl,
+              {"command": "SilCommand", "reason": "SilReason", "run": "ControlRunId"}),
 )
 """The harness frames, identical in every bundled matrix."""

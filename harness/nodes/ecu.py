@@ -55,6 +55,7 @@ import can
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import (
+    NO_RUN,
     SilAck,
     SilControl,
     SilRequest,
@@ -326,7 +327,12 @@ def _cycle(codec: Codec, name: str) -> float | None:
 
 @dataclass
 class EcuResult:
-    """What the ECU node reports when it ends (written to ``ecu.json``)."""
+    """What the ECU node reports when it ends (written to ``ecu.json``).
+
+    ``run_id``: the ``RunId`` the ECU served (given, or adopted from the first
+    ``SIL_Tick``); ``foreign_sil_frames``: ``SIL_Tick``/``SIL_Control`` frames of
+    another run heard and not acted on.
+    """
 
     cycles: int = 0
     frames_sent: int = 0
@@ -345,6 +351,8 @@ class EcuResult:
     incarnation: int = 0
     faults: list[dict[str, Any]] = field(default_factory=list)
     own_stalls: dict[str, Any] = field(default_factory=dict)
+    run_id: int = 0
+    foreign_sil_frames: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -393,6 +401,11 @@ class EcuNode(NodeBase):
     incarnation : int
         0 for the ECU a run starts with, 1 for one started again after the
         scenario killed it (it does not kill itself again).
+    run_id : int
+        The run's ``RunId``: the ECU acts only on ``SIL_*`` frames of this run and
+        sends it in its own. :data:`~steer_sil.harness.can.sil.NO_RUN` (an ECU
+        started by hand): it adopts the ``RunId`` of the first ``SIL_Tick`` it
+        hears (docs/protocol.md).
     """
 
     def __init__(
@@ -413,8 +426,10 @@ class EcuNode(NodeBase):
         pace: float = 1.0,
         faults: SendPath | None = None,
         incarnation: int = 0,
+        run_id: int = NO_RUN,
     ) -> None:
         self._setup(bus, scenario, mode, stop, dt_s, system, codec)
+        self.run_id = run_id
         self.core = EcuCore(make_ecu(self.system, scenario, self.codec, ecu_class),
                             self.codec, dt_s)
         self.allow_self_kill = allow_self_kill
@@ -425,7 +440,7 @@ class EcuNode(NodeBase):
         self._kill_at = kill.start_s if kill is not None else None
         self.now = 0.0
         """The node's current time (run time, simulated seconds), for the send path."""
-        self.result: EcuResult = EcuResult(incarnation=incarnation)
+        self.result: EcuResult = EcuResult(incarnation=incarnation, run_id=run_id)
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
@@ -433,7 +448,8 @@ class EcuNode(NodeBase):
     def _request(self, after: int | None, kind: int) -> None:
         """A lockstep request (protocol traffic: not counted among the frames sent)."""
         self.faults.send(self.bus, [self.codec.encode(
-            SilRequest(after_tick=NO_TICK if after is None else after, kind=kind))],
+            SilRequest(after_tick=NO_TICK if after is None else after, kind=kind,
+                       run=self.run_id))],
             counted=False, t=self.now)
         self.result.requests_sent += 1
 
@@ -445,13 +461,23 @@ class EcuNode(NodeBase):
             raise _KilledError(f"killed by the scenario at t = {t:.3f} s (the ECU thread ends)")
 
     def _is_stop(self, msg: can.Message) -> bool:
+        """A ``SIL_Control`` STOP/ABORT of this run (one of another run is counted).
+
+        An ECU without a run yet (started by hand, before any ``SIL_Tick``) takes
+        any run's stop: it cannot tell them apart.
+        """
         if msg.arbitration_id != self._ids["SIL_Control"] or msg.is_extended_id:
             return False
         try:
             d = self.codec.decode(msg)
         except CodecError:
             return False
-        return isinstance(d.frame, SilControl) and d.frame.command in (2, 3)
+        if not isinstance(d.frame, SilControl):
+            return False
+        if self.run_id not in (NO_RUN, d.frame.run):
+            self.result.foreign_sil_frames += 1
+            return False
+        return d.frame.command in (2, 3)
 
     # -- loops -------------------------------------------------------------------
     def run(self) -> EcuResult:
@@ -531,8 +557,13 @@ class EcuNode(NodeBase):
                 elif aid != ids["SIL_Tick"]:
                     continue  # another ECU's ack or request
                 else:
-                    started = True
                     tick = self._decode_tick(msg)
+                    if self.run_id == NO_RUN and tick.run != NO_RUN:
+                        self.run_id = self.result.run_id = tick.run  # started by hand: adopt
+                    if tick.run != self.run_id:
+                        self.result.foreign_sil_frames += 1  # another run's plant
+                        continue
+                    started = True
                     j = tick.tick
                     if last_complete is not None and j <= last_complete:
                         # a copy of a tick we hold: the plant lost (part of) our answer
@@ -565,7 +596,8 @@ class EcuNode(NodeBase):
                     self._maybe_die(t)
                     out = canonical(core.cycle(t, core.due_at_tick(j)))
                     out.append(self.codec.encode(SilAck(
-                        tick=j, count=len(out), digest=digest(frame_record(m) for m in out))))
+                        tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
+                        run=self.run_id)))
                     self._send(out)
                     cache, cache_tick = out, j
                     self.result.cycles += 1

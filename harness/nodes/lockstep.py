@@ -90,6 +90,10 @@ MAX_TRIES = 4096
 """Most candidate sets a :class:`Pool` tries against one digest (else: not complete yet)."""
 
 
+MARKER_LENGTHS = {"SIL_Tick": 16, "SIL_Ack": 12}
+"""Lengths of this version's lockstep markers (CAN FD frames), bytes."""
+
+
 class ProtocolVersionError(RuntimeError):
     """A peer speaks another version of the lockstep protocol (one line for the user)."""
 
@@ -98,16 +102,19 @@ def check_version(name: str, msg: can.Message, version: int | None, peer: str) -
     """Raise :class:`ProtocolVersionError` unless ``msg`` is a marker of this version.
 
     ``version`` is the decoded version field, None when the frame did not decode
-    (a version 1 marker is 8 bytes (``SIL_Tick``) or 6 (``SIL_Ack``), not 12).
+    (a version 1 marker is 8 bytes (``SIL_Tick``) or 6 (``SIL_Ack``), a version 2
+    ``SIL_Tick`` 12 bytes; this version's are 16 and 12).
     """
     if version == PROTOCOL_VERSION:
         return
     if version is None:
         n = len(msg.data)
-        spoken = {("SIL_Tick", 8): "1", ("SIL_Ack", 6): "1"}.get((name, n), "an unknown one")
+        spoken = {("SIL_Tick", 8): "1", ("SIL_Ack", 6): "1",
+                  ("SIL_Tick", 12): "2"}.get((name, n), "an unknown one")
+        mine = MARKER_LENGTHS[name]
         raise ProtocolVersionError(
             f"{peer} speaks lockstep protocol {spoken} ({name} of {n} bytes); this steer-sil "
-            f"speaks protocol {PROTOCOL_VERSION} ({name} of 12 bytes, CAN FD): see "
+            f"speaks protocol {PROTOCOL_VERSION} ({name} of {mine} bytes, CAN FD): see "
             "docs/protocol.md")
     raise ProtocolVersionError(
         f"{peer} speaks lockstep protocol {version} ({name}); this steer-sil speaks "

@@ -50,12 +50,14 @@ import can
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import (
+    NO_RUN,
     SilAck,
     SilControl,
     SilRequest,
     SilTick,
     canonical,
     digest,
+    draw_run_id,
     frame_record,
 )
 from steer_sil.harness.faults.inject import ecu_kill
@@ -215,6 +217,10 @@ class PlantNode(NodeBase):
         it (:class:`~steer_sil.harness.faults.inject.FaultInjector`).
     peer_alive : callable, optional
         Lockstep, ECU in a thread: False once the ECU thread has ended.
+    run_id : int, optional
+        The run's ``RunId`` (1..65535), sent in every ``SIL_*`` frame; ``SIL_*``
+        frames of another run are counted (``foreign_sil_frames``) and not acted
+        on. Default: a new one (:func:`~steer_sil.harness.can.sil.draw_run_id`).
     """
 
     def __init__(
@@ -236,8 +242,10 @@ class PlantNode(NodeBase):
         progress: Progress | None = None,
         faults: SendPath | None = None,
         peer_alive: Callable[[], bool] | None = None,
+        run_id: int | None = None,
     ) -> None:
         self._setup(bus, scenario, mode, stop, dt_s, system, codec)
+        self.run_id = draw_run_id() if run_id is None else run_id
         self.out_dir = out_dir
         self.core = PlantCore(self.system, scenario, self.codec, dt_s)
         self.peer_pid = peer_pid
@@ -251,7 +259,7 @@ class PlantNode(NodeBase):
                            else kill.start_s + kill.restart_after_s)
         self.now = 0.0
         """The node's current time (simulated seconds), for the send path."""
-        self.result: PlantResult = PlantResult()
+        self.result: PlantResult = PlantResult(run_id=self.run_id)
         self.n_ticks = round(scenario.duration_s / dt_s)
         self.answer_every = max(1, round(self.core.command_period_s / dt_s))
         self._stop_sent = False
@@ -262,6 +270,8 @@ class PlantNode(NodeBase):
         self._answers = Pool()  # ECU frames no answer has taken yet
         self._sil_request = self.codec.frame_id("SIL_Request")
         self._sil_control = self.codec.frame_id("SIL_Control")
+        self._sil_tick = self.codec.frame_id("SIL_Tick")
+        self._sil_all = frozenset(self.codec.frame_id(n) for n in _sil_messages(self.codec))
         # realtime: which tick read which frame is wall timing; the truth says it
         rx = [RX_FRAMES_COLUMN] if mode is Mode.REALTIME else []
         self._truth = _Truth(out_dir / "plant_truth.csv" if out_dir is not None else None,
@@ -281,7 +291,8 @@ class PlantNode(NodeBase):
         if self.result.peer_lost_at_s is not None:
             reason = SIL_REASON_PEER_LOST
         try:
-            self._send([self.codec.encode(SilControl(command=SIL_STOP, reason=reason))])
+            self._send([self.codec.encode(SilControl(command=SIL_STOP, reason=reason,
+                                                      run=self.run_id))])
         except (can.CanError, OSError):
             pass
 
@@ -374,7 +385,7 @@ class PlantNode(NodeBase):
                     gap = 0 if prev_tick is None else k - prev_tick
                     marker = self.codec.encode(SilTick(
                         tick=k, flags=flags, count=len(frames), gap=gap,
-                        digest=digest(frame_record(m) for m in frames)))
+                        digest=digest(frame_record(m) for m in frames), run=self.run_id))
                     segment = [*frames, marker]
                     self._send(segment)
                     if lost:
@@ -467,9 +478,14 @@ class PlantNode(NodeBase):
         """One received frame in lockstep; True when it made the plant send again."""
         self.result.frames_received += 1
         aid = msg.arbitration_id
-        peer.heard()
         if aid == self._sil_request and not msg.is_extended_id:
-            return self._on_request(msg, k, answer, history)
+            d = self.codec.decode(msg)
+            assert isinstance(d.frame, SilRequest)
+            if d.frame.run not in (self.run_id, NO_RUN):  # another run's ECU
+                self.result.foreign_sil_frames += 1
+                return False
+            peer.heard()
+            return self._on_request(d.frame, msg, k, answer, history)
         if aid == self._sil_ack and not msg.is_extended_id:
             try:
                 ack = self.codec.decode(msg).frame
@@ -478,15 +494,21 @@ class PlantNode(NodeBase):
                 raise
             assert isinstance(ack, SilAck)
             check_version("SIL_Ack", msg, ack.version, "the ECU")
+            if ack.run != self.run_id:  # another run's ECU
+                self.result.foreign_sil_frames += 1
+                return False
+            peer.heard()
             if answer is not None and ack.tick == answer.tick:
                 answer.on_ack(ack.count, ack.digest)
             return False
-        if aid == self._sil_control and not msg.is_extended_id:
-            d = self.codec.decode(msg)
-            assert isinstance(d.frame, SilControl)
-            if d.frame.command in (2, 3):
+        if aid in (self._sil_control, self._sil_tick) and not msg.is_extended_id:
+            frame = _decoded(self.codec, msg)
+            if getattr(frame, "run", None) != self.run_id:  # another run's plant
+                self.result.foreign_sil_frames += 1
+            elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
+        peer.heard()
         # an ECU frame: it counts once identified as part of the answer (a late copy of
         # an earlier answer never is)
         if answer is not None:
@@ -496,12 +518,10 @@ class PlantNode(NodeBase):
         return False
 
     def _on_request(
-        self, msg: can.Message, k: int, answer: _Answer | None,
+        self, req: SilRequest, msg: can.Message, k: int, answer: _Answer | None,
         history: OrderedDict[int, tuple[list[can.Message], float]],
     ) -> bool:
-        d = self.codec.decode(msg)
-        assert isinstance(d.frame, SilRequest)
-        after, kind = d.frame.after_tick, d.frame.kind
+        after, kind = req.after_tick, req.kind
         self.result.resend_requests += 1
         stamp = float(msg.timestamp)
         missing = [j for j in history if after == NO_TICK or j > after]
@@ -633,12 +653,12 @@ class PlantNode(NodeBase):
         """
         self.result.frames_received += 1
         aid = msg.arbitration_id
-        if aid == self._sil_control and not msg.is_extended_id:
-            try:
-                d = self.codec.decode(msg)
-            except CodecError:
-                return False
-            if isinstance(d.frame, SilControl) and d.frame.command in (2, 3):
+        if aid in self._sil_all and not msg.is_extended_id:
+            frame = _decoded(self.codec, msg)
+            run = getattr(frame, "run", None)
+            if run != self.run_id and not (isinstance(frame, SilRequest) and run == NO_RUN):
+                self.result.foreign_sil_frames += 1  # another run's (or undecodable)
+            elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
         other = msg.is_extended_id or aid not in self._own
@@ -653,6 +673,14 @@ class PlantNode(NodeBase):
         if name == self._status_name:
             self.result.ecu_status_frames += 1
         return other
+
+
+def _decoded(codec: Codec, msg: can.Message) -> object:
+    """The frame of ``msg``, or None when it does not decode."""
+    try:
+        return codec.decode(msg).frame
+    except CodecError:
+        return None
 
 
 class _Answer:

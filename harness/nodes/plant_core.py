@@ -76,6 +76,16 @@ def plant_outputs(system: System, codec: Codec) -> list[str]:
     ]
 
 
+def ecu_outputs(system: System, codec: Codec) -> list[str]:
+    """Messages the ECU sends: those the system's ECU nodes transmit, except ``SIL_*``."""
+    sil = _sil_messages(codec)
+    nodes = set(system.ecu_nodes)
+    return [
+        n for n in codec.message_names
+        if n not in sil and nodes.intersection(codec.matrix.message(n).senders)
+    ]
+
+
 class PlantCore:
     """The plant node without a bus (see the module docstring).
 
@@ -235,9 +245,13 @@ class PlantResult:
     ``rx_frames`` counts those taken in at each tick, and ``rx_first`` /
     ``rx_last`` name the first and the last of them (id, extended, data, receive
     stamp), so that a replay reads every frame at the tick the plant read it.
+    ``run_id``: the run's ``RunId``; ``foreign_sil_frames``: ``SIL_*`` frames of
+    another run (another ``RunId``) heard and not acted on.
     """
 
     ticks: int = 0
+    run_id: int = 0
+    foreign_sil_frames: int = 0
     sim_time_s: float = 0.0
     wall_time_s: float = 0.0
     frames_sent: int = 0

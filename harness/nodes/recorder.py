@@ -23,6 +23,18 @@ frames counted missing. Telling the plant's frames from the
 ECU's needs the system (its plant nodes in the DBC); without one the recorder
 logs every frame as it comes (and says so in its report).
 
+**Foreign frames.** A run hears only its own run. Frames of another run are
+written to ``foreign.log`` (beside the log) instead of the log, and counted per
+kind (:data:`FOREIGN_KINDS`) in the report: ``other_run``, ``SIL_*`` frames
+whose ``RunId`` is not this run's (or that do not decode: another protocol
+version); ``not_sent_here``, frames of an id that no node of this run sends
+(the system's DBC senders: plant, ECU, ``SIL_*``); ``unclaimed`` (lockstep), frames
+of this run's ids that no segment or answer of this run took and that are no
+copy of a frame it logged. A frame byte-identical to one of this run's (another
+run of the same scenario at the same tick) cannot be told from a copy by its
+content: it is a copy (``retransmissions.log``), and the other run's ``SIL_*``
+frames still show it.
+
 **Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
 the epoch) and are logged as they come.
 
@@ -59,24 +71,40 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.sil import TICK_ANSWER, SilAck, SilTick
+from steer_sil.harness.can.sil import (
+    NO_RUN,
+    TICK_ANSWER,
+    SilAck,
+    SilControl,
+    SilRequest,
+    SilTick,
+    frame_record,
+)
 from steer_sil.harness.logs.copy import UNREPRESENTABLE
 from steer_sil.harness.nodes.lockstep import Pool
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.transport import BusSpec, log_channel
 from steer_sil.harness.transport.io import recv_ready
 
-__all__ = ["LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
+__all__ = ["FOREIGN_KINDS", "LOGICAL_CHANNEL", "Recorder", "RecorderResult"]
 
 LOGICAL_CHANNEL = "can0"
 """Channel name written for transports without an interface name."""
+FOREIGN_KINDS = ("other_run", "not_sent_here", "unclaimed")
+"""Kinds of foreign frames (see the module docstring)."""
 LAG_TICKS = 2000
 """Ticks the run may move on past a segment this recorder cannot identify yet."""
 
 
 @dataclass
 class RecorderResult:
-    """What the recorder reports (``recorder.json``)."""
+    """What the recorder reports (``recorder.json``).
+
+    ``run_id``: the run's ``RunId`` (given, or adopted from the first ``SIL_*``
+    frame of a run heard); ``foreign_frames``: frames of another run, in
+    ``foreign.log``, by kind (:data:`FOREIGN_KINDS`) and by message
+    (``<unknown>`` for ids the DBC does not have).
+    """
 
     frames: int = 0
     frames_by_message: dict[str, int] = field(default_factory=dict)
@@ -89,6 +117,10 @@ class RecorderResult:
     drained_after_stop: int = 0
     canonical: bool = False
     end_reason: str = ""
+    run_id: int = 0
+    foreign_frames: int = 0
+    foreign_by_kind: dict[str, int] = field(default_factory=dict)
+    foreign_by_message: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -140,6 +172,14 @@ class Recorder:
     also : sequence of Path
         Further logs written with the same frames (the suffix selects the format,
         as in ``can.Logger``: ``.asc``, ``.blf``, ``.trc``, ``.csv``, ...).
+    run_id : int
+        The run's ``RunId``; :data:`~steer_sil.harness.can.sil.NO_RUN`: the first
+        one heard in a ``SIL_Tick`` or ``SIL_Control``.
+    ecu_ids : collection of int, optional
+        Ids the ECU sends; with ``plant_ids``, frames of every other id are
+        foreign (``not_sent_here``). None: not judged by id.
+    foreign_path : Path, optional
+        Where foreign frames go (default ``foreign.log`` beside ``path``).
     """
 
     def __init__(
@@ -162,6 +202,9 @@ class Recorder:
         allow_self_kill: bool = True,
         pace: float = 1.0,
         also: Sequence[Path] = (),
+        run_id: int = NO_RUN,
+        ecu_ids: set[int] | frozenset[int] | None = None,
+        foreign_path: Path | None = None,
     ) -> None:
         self.bus = bus
         self.path = path
@@ -201,6 +244,19 @@ class Recorder:
         self._pools = {True: Pool(), False: Pool()}  # plant's frames, ECU's frames
         self._held: dict[bool, dict[int, _Held]] = {True: {}, False: {}}
         self._control: list[can.Message] = []
+        self.run_id = run_id
+        self.result.run_id = run_id
+        self.foreign_path = foreign_path or path.with_name("foreign.log")
+        self._foreign: Any = None
+        self._foreign_kinds: Counter[str] = Counter()
+        self._foreign_names: Counter[str] = Counter()
+        sil_ids = {self._tick, self._ack, self._ctrl, self._req}
+        self._sil_ids = frozenset(sil_ids)
+        self._own_ids: frozenset[int] | None = (
+            None if plant_ids is None or ecu_ids is None
+            else frozenset({*plant_ids, *ecu_ids, *sil_ids}))
+        self._logged: set[int] = set()  # hash of the record of every frame logged (lockstep)
+        self._unclaimed: list[can.Message] = []  # dropped by a pool, not (yet) a copy
 
     # -- writing -----------------------------------------------------------------
     def _write(self, msg: can.Message, t: float | None = None) -> None:
@@ -218,6 +274,51 @@ class Recorder:
         r.last_timestamp = msg.timestamp
         name = None if msg.is_extended_id else self._names.get(msg.arbitration_id)
         self._counts[name or "<unknown>"] += 1
+        if self.result.canonical:
+            self._logged.add(hash(frame_record(msg)))
+
+    def _write_foreign(self, msg: can.Message, kind: str) -> None:
+        """A frame of another run: to ``foreign.log``, counted by kind and message."""
+        if self._foreign is None:
+            self._foreign = can.Logger(str(self.foreign_path))
+        msg.channel = self.channel
+        if self.mode is Mode.LOCKSTEP:
+            msg.timestamp = self._sim_t
+        self._foreign.on_message_received(msg)
+        self.result.foreign_frames += 1
+        self._foreign_kinds[kind] += 1
+        name = None if msg.is_extended_id else self._names.get(msg.arbitration_id)
+        self._foreign_names[name or "<unknown>"] += 1
+
+    def _foreign_kind(self, msg: can.Message) -> str | None:
+        """Why ``msg`` is another run's (a kind of :data:`FOREIGN_KINDS`), or None.
+
+        A ``SIL_Tick``/``SIL_Control`` of a run, heard first by a recorder without
+        one, gives it its run.
+        """
+        aid = -1 if msg.is_extended_id else msg.arbitration_id
+        if aid not in self._sil_ids:
+            if self._own_ids is not None and aid not in self._own_ids:
+                return "not_sent_here"
+            return None
+        try:
+            frame = self.codec.decode(msg).frame
+        except CodecError:
+            return "other_run"  # another protocol version: no run of this steer-sil
+        run = getattr(frame, "run", None)
+        if self.run_id == NO_RUN and run and isinstance(frame, (SilTick, SilControl)):
+            self.run_id = self.result.run_id = run
+        if run == self.run_id or (run == NO_RUN and isinstance(frame, SilRequest)):
+            return None  # (an ECU without a run yet asks any plant)
+        return "other_run"
+
+    def _dropped(self, msgs: Sequence[can.Message]) -> None:
+        """Frames a pool dropped: copies of logged frames, or unclaimed (judged at the end)."""
+        for m in msgs:
+            if hash(frame_record(m)) in self._logged:
+                self._write_copy(m)
+            else:
+                self._unclaimed.append(m)
 
     def _write_copy(self, msg: can.Message, *, protocol: bool = False) -> None:
         if self._retx is None:
@@ -238,6 +339,10 @@ class Recorder:
         return frame if isinstance(frame, (SilTick, SilAck)) else None
 
     def _lockstep(self, msg: can.Message) -> None:
+        kind = self._foreign_kind(msg)
+        if kind is not None:
+            self._write_foreign(msg, kind)
+            return
         aid = -1 if msg.is_extended_id else msg.arbitration_id
         if aid == self._req:
             self._write_copy(msg, protocol=True)
@@ -247,9 +352,7 @@ class Recorder:
             return
         if aid in (self._tick, self._ack):
             mark = self._marker(msg)
-            if mark is None:  # another protocol version: as it comes
-                self._write(msg, self._sim_t)
-                return
+            assert mark is not None  # else foreign (_foreign_kind)
             plant = isinstance(mark, SilTick)
             if plant:
                 self._maybe_die(mark.tick * self.dt_s)
@@ -281,8 +384,7 @@ class Recorder:
             held = self._held[plant][tick]
             if held.frames is None:
                 held.frames = pool.take(held.count, held.digest)
-        for m in pool.drain_dropped():
-            self._write_copy(m)
+        self._dropped(pool.drain_dropped())
 
     def _advance(self, *, final: bool) -> None:
         """Log what is identified, tick by tick: segment k, then the answer to k.
@@ -361,12 +463,21 @@ class Recorder:
         self._control = []
         for plant in (True, False):
             unfinished, copies = self._pools[plant].rest()
-            for m in copies + unfinished if stopped else copies:
-                self._write_copy(m)
+            self._dropped(copies + unfinished if stopped else copies)
             for m in () if stopped else unfinished:
                 self._write(m, self._sim_t)
+        for m in self._unclaimed:  # no segment of this run took them: another run's
+            if hash(frame_record(m)) in self._logged:
+                self._write_copy(m)
+            else:
+                self._write_foreign(m, "unclaimed")
+        self._unclaimed = []
 
     def _realtime(self, msg: can.Message) -> None:
+        kind = self._foreign_kind(msg)
+        if kind is not None:
+            self._write_foreign(msg, kind)
+            return
         if self.kill_at_s is not None and self.plant_ids is not None \
                 and not msg.is_extended_id and msg.arbitration_id in self.plant_ids:
             if self._first_plant_ts is None:
@@ -381,6 +492,17 @@ class Recorder:
         if self.allow_self_kill:
             os.kill(os.getpid(), signal.SIGKILL)  # a crashed recorder: no flush
         raise _StoppedError(f"killed by the scenario at t = {t:.3f} s (the recorder thread stops)")
+
+    def _is_own_stop(self, msg: can.Message) -> bool:
+        """A ``SIL_Control`` STOP/ABORT of this run (or of any run, before one is known)."""
+        if msg.is_extended_id or msg.arbitration_id != self._ctrl:
+            return False
+        try:
+            frame = self.codec.decode(msg).frame
+        except CodecError:
+            return False
+        return (isinstance(frame, SilControl) and frame.command in (2, 3)
+                and self.run_id in (NO_RUN, frame.run))
 
     # -- run -------------------------------------------------------------------
     def run(self) -> RecorderResult:
@@ -415,8 +537,7 @@ class Recorder:
                         if self.kill_at_s is not None and self._killed:
                             break
                         if (self.stop_on_control and draining_since is None
-                                and not m.is_extended_id and m.arbitration_id == self._ctrl
-                                and len(m.data) >= 1 and m.data[0] in (2, 3)):
+                                and self._is_own_stop(m)):
                             self.result.end_reason = "SIL_Control stop received"
                             draining_since = now
                         try:
@@ -447,11 +568,21 @@ class Recorder:
                 w.stop()
             if self._retx is not None:
                 self._retx.stop()
+            if self._foreign is not None:
+                self._foreign.stop()
             self.result.frames_by_message = dict(sorted(self._counts.items()))
+            self.result.foreign_by_kind = {k: self._foreign_kinds[k] for k in FOREIGN_KINDS
+                                           if self._foreign_kinds[k]}
+            self.result.foreign_by_message = dict(sorted(self._foreign_names.items()))
         return self.result
 
     def _raw_lockstep(self, msg: can.Message) -> None:
-        """Lockstep without the system: simulated time from SIL_Tick, frames as they come."""
+        """Lockstep without the system: simulated time from SIL_Tick, frames as they come
+        (another run's ``SIL_*`` frames to ``foreign.log``)."""
+        kind = self._foreign_kind(msg)
+        if kind is not None:
+            self._write_foreign(msg, kind)
+            return
         if not msg.is_extended_id and msg.arbitration_id == self._tick:
             mark = self._marker(msg)
             if isinstance(mark, SilTick):

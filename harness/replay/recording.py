@@ -22,7 +22,8 @@ count, e.g. a frame lost on the way); repeats are dropped by content and the
 segment's frames are identified by the marker's digest, as the nodes do
 (:class:`~steer_sil.harness.nodes.lockstep.Pool`). A recorder's
 ``retransmissions.log`` is read the same way for such copies. A log of lockstep
-protocol 1 (markers without a digest) is read by the counts, as that version was.
+protocol 1 (markers without a digest) is read by the counts, as that version was;
+one of protocol 2 (a 12-byte ``SIL_Tick`` without the run's id) by its digests.
 
 Realtime recordings
 -------------------
@@ -344,15 +345,21 @@ def _dedup(frames: list[tuple[int, can.Message]]) -> list[tuple[int, can.Message
     return out
 
 
-def _version1_marker(m: can.Message, tick: bool) -> SilTick | SilAck | None:
-    """A marker of lockstep protocol 1 (8-byte ``SIL_Tick``, 6-byte ``SIL_Ack``: no
-    digest; read by count as that version was), or None."""
+def _older_marker(m: can.Message, tick: bool) -> SilTick | SilAck | None:
+    """A marker of an older lockstep protocol, or None: 1 (8-byte ``SIL_Tick``, 6-byte
+    ``SIL_Ack``: no digest; read by count as that version was), 2 (a 12-byte
+    ``SIL_Tick`` without ``RunId``; its 12-byte ``SIL_Ack`` decodes as this
+    version's, with ``RunId`` 0)."""
     d = bytes(m.data)
     if tick and len(d) == 8:
         return SilTick(tick=int.from_bytes(d[0:4], "little"), flags=d[4], count=d[5],
                        gap=int.from_bytes(d[6:8], "little"), version=1)
     if not tick and len(d) == 6:
         return SilAck(tick=int.from_bytes(d[0:4], "little"), count=d[4], flags=d[5], version=1)
+    if tick and len(d) == 12 and d[4] >> 4 == 2:  # protocol 2: no RunId (12 bytes)
+        return SilTick(tick=int.from_bytes(d[0:4], "little"), flags=d[4] & 0x0F, count=d[5],
+                       gap=int.from_bytes(d[6:8], "little"),
+                       digest=int.from_bytes(d[8:12], "little"), version=2)
     return None
 
 
@@ -396,7 +403,7 @@ def _cut(
             try:
                 f: SilTick | SilAck | object = codec.decode(m).frame
             except CodecError:
-                f = _version1_marker(m, aid == tick_id)
+                f = _older_marker(m, aid == tick_id)
                 if f is None:
                     notes.append(f"log frame {i}: undecodable {codec.name_of_id(aid)} skipped")
                     continue

@@ -21,10 +21,11 @@ from __future__ import annotations
 import contextlib
 import csv
 import dataclasses
+import heapq
 import json
 import math
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -296,6 +297,27 @@ def recorder_completeness(
     )
 
 
+def foreign_frames(rec: dict[str, Any], limit: int) -> Criterion:
+    """``foreign_frames``: frames of another run the recorder heard (``foreign.log``).
+
+    A recorder report without the count (a run of an older steer-sil) fails: that
+    run was not judged on it.
+    """
+    n = rec.get("foreign_frames")
+    if not isinstance(n, int):
+        return Criterion("foreign_frames", "frames of another run on the bus (foreign.log)",
+                         None, limit, False,
+                         note="recorder.json has no foreign_frames: the run was not judged on it")
+    kinds = rec.get("foreign_by_kind") or {}
+    names = rec.get("foreign_by_message") or {}
+    desc = "frames of another run on the bus (foreign.log)"
+    if n:
+        by_kind = ", ".join(f"{k} {v}" for k, v in kinds.items())
+        top = ", ".join(f"{k} {v}" for k, v in sorted(names.items(), key=lambda kv: -kv[1])[:4])
+        desc += f": {by_kind}; {top}"
+    return Criterion("foreign_frames", desc, n, limit, n <= limit)
+
+
 def ecu_alive(plant: dict[str, Any], mode: Mode) -> Criterion:
     """``ecu_alive`` from what the plant saw (an external ECU is judged the same way).
 
@@ -369,6 +391,7 @@ def analyse(
                               ticks, expected_ticks, ticks == expected_ticks))
     criteria.append(recorder_completeness(plant, ecu if has_ecu_report else None, rec,
                                           data.frame_counts, lockstep=mode is Mode.LOCKSTEP))
+    criteria.append(foreign_frames(rec, c.foreign_frames_max))
 
     sim_t = float(plant.get("sim_time_s", 0.0))
     wall_t = float(plant.get("wall_time_s", 0.0))
@@ -388,6 +411,9 @@ def analyse(
             "losses_recovered": plant.get("lost_frames_recovered", 0),
             "repeats_in_transit": rec.get("repeats"),
             "recorder_missing_in_segments": rec.get("missing_in_segments"),
+            "foreign": rec.get("foreign_frames", 0),
+            "foreign_by_kind": rec.get("foreign_by_kind", {}),
+            "foreign_by_message": rec.get("foreign_by_message", {}),
         },
         "e2e_errors": {"total": e2e_total, "ecu_inputs": ecu_e2e, "plant_command": plant_e2e},
         "timing": {"plant": plant.get("timing", {}), "ecu": ecu.get("timing", {})},
@@ -463,6 +489,24 @@ def _run_window(data: RunData, ctx: RunContext) -> tuple[float, float] | None:
     return float(wall[0]), float(wall[-1]) + ctx.dt_s / ctx.pace
 
 
+def bus_frames(run_dir: Path) -> Generator[can.Message, None, None]:
+    """Realtime: every frame the recorder heard on the bus, in receive order.
+
+    ``bus.log`` merged with ``foreign.log`` (frames of another run, by their
+    receive stamps): the bus's load and timing are those of everything on it,
+    the run's frames alone are in ``bus.log``. Close the generator (or exhaust
+    it) to close the files.
+    """
+    logs = [read_log(run_dir / "bus.log")]
+    if (run_dir / "foreign.log").is_file():
+        logs.append(read_log(run_dir / "foreign.log"))
+    try:
+        yield from heapq.merge(*logs, key=lambda m: float(m.timestamp))
+    finally:
+        for g in logs:
+            g.close()
+
+
 def measure_bus_latency(
     run_dir: Path, system: System, codec: Codec, ctx: RunContext, data: RunData
 ) -> dict[str, Any]:
@@ -487,7 +531,7 @@ def measure_bus_latency(
                                                  response=system.command_message),))
     spec = build_spec(codec.db, limits, time_scale=ctx.pace, start_s=window[0],
                       end_s=window[1])
-    frames = read_log(log)
+    frames = bus_frames(run_dir)
     try:
         result = analyse_timing(frames, spec)
     finally:
@@ -500,7 +544,10 @@ def judge_bus_timing(
     run_dir: Path, scen: Scenario, codec: Codec, ctx: RunContext, data: RunData,
     *, plots: bool = True, system: System | None = None,
 ) -> tuple[dict[str, Any], Criterion | None]:
-    """The scenario's ``[timing]`` limits judged on the run's bus log (realtime runs).
+    """The scenario's ``[timing]`` limits judged on the run's bus (realtime runs).
+
+    The frames are ``bus.log``'s and ``foreign.log``'s (:func:`bus_frames`): a
+    bus shared with other traffic carries its load.
 
     The window is the plant's run (its first tick to its last, from the plant
     truth's wall times), expected times are scaled by the pace; ``timing.json``
@@ -531,7 +578,7 @@ def judge_bus_timing(
     spec = build_spec(codec.db, limits, time_scale=ctx.pace,
                       dbc_name=codec.path.name if codec.path is not None else "",
                       start_s=float(wall[0]), end_s=float(wall[-1]) + period)
-    frames = read_log(log)
+    frames = bus_frames(run_dir)
     try:
         result = analyse_timing(frames, spec)
     finally:

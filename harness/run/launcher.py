@@ -61,6 +61,8 @@ except ImportError:  # pragma: no cover - not POSIX: run folders are not locked
     fcntl = None  # type: ignore[assignment]
 
 from steer_sil.harness import systems
+from steer_sil.harness.can.codec import Codec
+from steer_sil.harness.can.sil import NO_RUN, draw_run_id
 from steer_sil.harness.faults.inject import ecu_kill, recorder_kill
 from steer_sil.harness.nodes import spawn
 from steer_sil.harness.nodes.clock import try_realtime_priority, work_factor
@@ -81,7 +83,7 @@ from steer_sil.harness.nodes.node import (
     write_json,
 )
 from steer_sil.harness.nodes.plant import PlantNode
-from steer_sil.harness.nodes.plant_core import plant_outputs
+from steer_sil.harness.nodes.plant_core import ecu_outputs, plant_outputs
 from steer_sil.harness.nodes.recorder import LOGICAL_CHANNEL, Recorder, channel_name
 from steer_sil.harness.run.summary import (
     DT_S,
@@ -90,6 +92,7 @@ from steer_sil.harness.run.summary import (
     write_outputs,
 )
 from steer_sil.harness.scenario.model import Scenario, ScenarioError, load_scenario, to_toml
+from steer_sil.harness.systems.base import System
 from steer_sil.harness.timing.build import build_spec
 from steer_sil.harness.timing.limits import TimingLimitsError, limits_from_dict
 from steer_sil.harness.timing.spec import TimingConfigError
@@ -423,6 +426,11 @@ def _die_with_parent() -> None:
         libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
 
 
+def _ecu_ids(system: System, codec: Codec) -> set[int]:
+    """Ids the ECU of a run sends (the DBC's senders; ``SIL_*`` excluded)."""
+    return {codec.frame_id(n) for n in ecu_outputs(system, codec)}
+
+
 def node_main(
     role: str,
     *,
@@ -446,12 +454,15 @@ def node_main(
     ecu_class_path: str | None = None,
     incarnation: int = 0,
     wait_go: bool = False,
+    run_id: int | None = None,
 ) -> int:
     """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
 
     With ``wait_go`` (and ``lifeline``) the node opens its bus, says READY and
     waits for the launcher's ``GO`` line before it runs: the launcher starts
     every node at once and lets the plant go once the others are ready.
+    ``run_id``: the run's ``RunId`` (None: the plant draws one, the ECU and the
+    recorder adopt the first one they hear).
 
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
     (peer lost), :data:`EXIT_PROTOCOL` (2) the peer speaks another version of the
@@ -484,14 +495,16 @@ def node_main(
             node = PlantNode(b, scen, mode, out_dir, stop, dt_s=DT_S, system=system,
                              codec=codec, peer_pid=peer_pid, peer_timeout_s=timeout,
                              rt_priority=rt_priority, pace=pace,
-                             progress=report if progress else None, faults=faults)
+                             progress=report if progress else None, faults=faults,
+                             run_id=run_id)
         elif role == "ecu":
             assert scen is not None and system is not None
 
             cls = load_ecu_class(ecu_class_path) if ecu_class_path else None
             node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
                            ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
-                           pace=pace, faults=faults, incarnation=incarnation)
+                           pace=pace, faults=faults, incarnation=incarnation,
+                           run_id=run_id or NO_RUN)
         elif role == "record":
             if codec is None:
                 codec = systems.codec_for(systems.get(systems.DEFAULT))
@@ -508,7 +521,8 @@ def node_main(
                             channel=channel_name(spec),
                             stop_on_control=stop_on_control,
                             kill_at_s=kill.start_s if kill is not None else None, pace=pace,
-                            also=also_logs)
+                            also=also_logs, run_id=run_id or NO_RUN,
+                            ecu_ids=_ecu_ids(system, codec) if system is not None else None)
         else:  # pragma: no cover - guarded by argparse choices
             raise ValueError(f"unknown node role {role!r}")
         if ready:
@@ -636,6 +650,7 @@ class _Launch:
     ecu_class: type | None
     ecu_restart_after_s: float | None = None
     log_formats: tuple[str, ...] = ()
+    run_id: int = NO_RUN
 
     def also_logs(self) -> list[Path]:
         """The logs written beside bus.log (``--log-format``)."""
@@ -648,7 +663,7 @@ def _run_processes(
     base: list[str] = []  # steer-sil's command line after the program name
     lau = launch
     common = ["--bus", str(lau.spec), "--mode", lau.mode.value, "--out", str(lau.run_dir),
-              "--ready", "--lifeline", "--pace", repr(lau.pace)]
+              "--ready", "--lifeline", "--pace", repr(lau.pace), "--run-id", str(lau.run_id)]
     if lau.batch:
         common.append("--batch")
     if lau.peer_timeout_s is not None:
@@ -755,14 +770,14 @@ def _run_threads(
                        dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
                        stop_on_control=False, allow_self_kill=False, pace=lau.pace,
                        kill_at_s=rec_kill.start_s if rec_kill is not None else None,
-                       also=lau.also_logs())
+                       also=lau.also_logs(), run_id=lau.run_id, ecu_ids=_ecu_ids(system, codec))
 
         def make_ecu(incarnation: int) -> EcuNode:
             return EcuNode(
                 buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system,
                 codec=codec, ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
                 faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout,
-                incarnation=incarnation)
+                incarnation=incarnation, run_id=lau.run_id)
 
         ecu = None if lau.external_ecu else make_ecu(0)
         ecu_thread: dict[str, threading.Thread] = {}
@@ -776,7 +791,8 @@ def _run_threads(
                           dt_s=DT_S, system=system, codec=codec, pace=lau.pace,
                           progress=progress, faults=TransportFaults(lau.inject.get("plant", "")),
                           peer_timeout_s=peer_timeout,
-                          peer_alive=ecu_alive if kill is not None and ecu is not None else None)
+                          peer_alive=ecu_alive if kill is not None and ecu is not None else None,
+                          run_id=lau.run_id)
 
         def body(name: str, node: Any) -> None:
             try:
@@ -882,6 +898,7 @@ def run_scenario(
     inject: Mapping[str, str] | None = None,
     log_formats: Sequence[str] = (),
     cancel: Cancel | None = None,
+    run_id: int | None = None,
 ) -> RunOutcome:
     """Run a scenario and build its run folder.
 
@@ -919,6 +936,12 @@ def run_scenario(
         Asked about twice a second while the nodes run; when its ``is_set()`` is true
         the run stops as on SIGINT ("cancelled"): a campaign stops its running
         variants that way (a ``multiprocessing`` or Dask event).
+    run_id
+        The run's ``RunId`` (1..65535), carried in every ``SIL_*`` frame; the
+        nodes act only on frames of their own run (docs/protocol.md). Default: a
+        new random one. Two lockstep runs of one scenario with the same
+        ``run_id`` log byte-identical ``bus.log`` files; with other ids their
+        ``SIL_*`` frames differ in that field.
 
     Raises
     ------
@@ -927,6 +950,8 @@ def run_scenario(
     """
     scen = load_scenario(scenario)
     _check_work_factor()
+    if run_id is not None and not 1 <= run_id <= 0xFFFF:
+        raise ScenarioError(f"run_id must be 1..65535, got {run_id!r}")
     spec = parse_bus_spec(bus)
     private = False
     own = None if shared_port else private_spec(spec, _free_udp_port())
@@ -962,7 +987,7 @@ def run_scenario(
             external_ecu=external_ecu, batch=private and not external_ecu,
             inject=dict(inject or {}), ecu_class=ecu_class,
             ecu_restart_after_s=kill.restart_after_s if kill is not None else None,
-            log_formats=formats,
+            log_formats=formats, run_id=draw_run_id() if run_id is None else run_id,
         )
         interrupted = StopFlag()
         old: dict[int, Any] = {}

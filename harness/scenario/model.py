@@ -129,11 +129,16 @@ class Criteria:
         Largest allowed number of scheduler overruns (realtime mode only).
     lost_frames_max : int
         Largest allowed number of transport losses that could not be recovered.
+    foreign_frames_max : int
+        Largest allowed number of frames of another run heard on the run's bus
+        (another run's ``RunId`` in a ``SIL_*`` frame, an id no node of this run
+        sends, a frame no segment of this run took), logged in ``foreign.log``.
     """
 
     e2e_errors_max: int = 0
     overruns_max: int = 0
     lost_frames_max: int = 0
+    foreign_frames_max: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -631,7 +636,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
     common_keys, own_keys = _split_keys(crit_table, [Criteria, system.criteria], "criteria", src)
     criteria = build_table(Criteria, common_keys, "criteria", src)
     system_criteria: object = build_table(system.criteria, own_keys, "criteria", src)
-    for key in ("e2e_errors_max", "overruns_max", "lost_frames_max"):
+    for key in ("e2e_errors_max", "overruns_max", "lost_frames_max", "foreign_frames_max"):
         value = getattr(criteria, key)
         check(value >= 0, f"{src}: criteria.{key} must be >= 0, got {value!r}")
 

@@ -19,6 +19,17 @@ from steer_sil.harness.transport import add_bus_argument
 __all__ = ["add_node_subparser"]
 
 
+def _run_id(text: str) -> int:
+    """``--run-id``: an integer 1..65535."""
+    try:
+        value = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer 1..65535, got {text!r}") from None
+    if not 1 <= value <= 0xFFFF:
+        raise argparse.ArgumentTypeError(f"expected an integer 1..65535, got {value}")
+    return value
+
+
 def add_node_subparser(
     subparsers: Any, role: str, help_text: str, description: str
 ) -> argparse.ArgumentParser:
@@ -56,6 +67,11 @@ def add_node_subparser(
         p.add_argument("--ecu-class", default=None, metavar="MODULE:CLASS",
                        help="a Python ECU class instead of the scenario's ECU")
         p.add_argument("--incarnation", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--run-id", type=_run_id, default=None, metavar="N",
+                   help="the run's RunId, 1..65535, carried in every SIL_* frame (used by "
+                   "`run`); "
+                   + ("default: a new one" if role == "plant" else
+                      "default: the RunId of the first SIL_Tick heard"))
     p.add_argument("--peer-timeout", type=float, default=None, metavar="S",
                    help="lockstep liveness timeout (default 60 s)")
     p.add_argument("--ready", action="store_true",
@@ -93,6 +109,7 @@ def add_node_subparser(
             ecu_class_path=getattr(args, "ecu_class", None),
             incarnation=getattr(args, "incarnation", 0),
             wait_go=args.wait_go,
+            run_id=args.run_id,
         )
 
     p.set_defaults(func=run)

@@ -77,6 +77,9 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--peer-timeout", type=float, default=None, metavar="S",
                    help="lockstep liveness timeout: a peer silent this long is lost "
                    "(default 60 s)")
+    p.add_argument("--run-id", type=int, default=None, metavar="N",
+                   help="the run's RunId, 1..65535, carried in every SIL_* frame (default: a "
+                   "new random one; give the same one to get byte-identical logs of two runs)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--log-format", action="append", default=[], metavar="FMT",
                    choices=("log", "asc", "blf", "trc", "csv"),
@@ -166,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
             start_timeout_s=_positive("--start-timeout", args.start_timeout) or 120.0,
             peer_timeout_s=_positive("--peer-timeout", args.peer_timeout),
             progress=line, on_start=started, log_formats=tuple(args.log_format),
+            run_id=args.run_id,
         )
     finally:
         if line is not None:
