@@ -42,8 +42,8 @@ def test_eps_schedule_within_limit() -> None:
     by_name = {f.name: f for f in report.frames}
     assert by_name["ECU_MotorCmd"].bits == 135
     assert by_name["ECU_MotorCmd"].load == pytest.approx(0.135)
-    # the lockstep markers: 12-byte CAN FD frames, never on a realtime bus
-    assert [(f.name, f.bits) for f in report.lockstep] == [("SIL_Tick", 187), ("SIL_Ack", 187)]
+    # the lockstep markers: CAN FD frames of 16 and 12 bytes, never on a realtime bus
+    assert [(f.name, f.bits) for f in report.lockstep] == [("SIL_Tick", 227), ("SIL_Ack", 187)]
     # 1 ms: 95 + 115 + 135 bits, 10 ms: 115 + 135 + 135 + 135
     assert report.total == pytest.approx((345 + 52) / 1000)
     assert report.total <= 0.70
@@ -123,7 +123,7 @@ def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     assert run_cli(["busload"]) == 0
     out = capsys.readouterr().out
     assert "total 39.70 % of 1000000 bit/s" in out
-    assert "lockstep only, not in the total: SIL_Tick (187 bits CAN FD)" in out
+    assert "lockstep only, not in the total: SIL_Tick (227 bits CAN FD)" in out
     assert "sporadic, not in the total: SIL_Control, SIL_Request" in out
     assert "ECU_MotorCmd" in out
 

@@ -33,6 +33,7 @@ from steer_sil.harness.can.sil import (
     TICK_ANSWER,
     TICK_END,
     SilAck,
+    SilControl,
     SilRequest,
     SilTick,
 )
@@ -197,7 +198,7 @@ def test_decode_types_and_round_trip_with_e2e_keys(eps: Matrix) -> None:
     # a decoded dict (E2E signals included) encodes back to the same payload
     assert m.encode(values, counter=9) == data
     assert m.check(data) == (9, True)
-    assert eps.message("SIL_Tick").check(bytes(12)) == (None, None)
+    assert eps.message("SIL_Tick").check(bytes(16)) == (None, None)
 
 
 def test_sign_recomputes_the_crc(eps: Matrix) -> None:
@@ -301,7 +302,8 @@ def test_missing_signals_and_counter_on_unprotected(eps: Matrix) -> None:
         '"ECU_MotorCmd"'
     )
     with pytest.raises(CodecError) as info:
-        eps.message("SIL_Control").encode({"SilCommand": 1, "SilReason": 0}, counter=1)
+        eps.message("SIL_Control").encode({"SilCommand": 1, "SilReason": 0, "ControlRunId": 0},
+                                          counter=1)
     assert str(info.value) == (
         'message "SIL_Control" is not E2E protected; expected counter None, got 1'
     )
@@ -804,20 +806,25 @@ def test_post_init_of_a_frame_type_runs_on_decode(tmp_path: Path) -> None:
 
 def test_sil_frames_of_the_lockstep_protocol() -> None:
     codec = bundled_codec("eps")
-    tick = SilTick(tick=41, flags=TICK_ANSWER | TICK_END, count=5, gap=3, digest=0x12345678)
+    tick = SilTick(tick=41, flags=TICK_ANSWER | TICK_END, count=5, gap=3, digest=0x12345678,
+                   run=0xBEEF)
     msg = codec.encode(tick)
-    # flags in bits 32-35, the protocol version (2) in 36-39, the digest in bytes 8-11
-    assert bytes(msg.data) == bytes([41, 0, 0, 0, 0x23, 5, 3, 0, 0x78, 0x56, 0x34, 0x12])
-    assert msg.is_fd and msg.dlc == 12
+    # flags in bits 32-35, the protocol version (3) in 36-39, the digest in bytes 8-11,
+    # the RunId in bytes 12-13, bytes 14-15 reserved
+    assert bytes(msg.data) == bytes([41, 0, 0, 0, 0x33, 5, 3, 0, 0x78, 0x56, 0x34, 0x12,
+                                     0xEF, 0xBE, 0, 0])
+    assert msg.is_fd and msg.dlc == 16
     assert codec.decode(msg).frame == tick
-    ack = SilAck(tick=7, count=2, digest=0xCAFEF00D)
+    ack = SilAck(tick=7, count=2, digest=0xCAFEF00D, run=0xBEEF)
     msg = codec.encode(ack)
-    assert bytes(msg.data) == bytes([7, 0, 0, 0, 2, 0x20, 0x0D, 0xF0, 0xFE, 0xCA, 0, 0])
+    assert bytes(msg.data) == bytes([7, 0, 0, 0, 2, 0x30, 0x0D, 0xF0, 0xFE, 0xCA, 0xEF, 0xBE])
     assert codec.decode(msg).frame == ack
-    request = SilRequest(after_tick=NO_TICK, kind=REQUEST_FRAMES_MISSING)
+    request = SilRequest(after_tick=NO_TICK, kind=REQUEST_FRAMES_MISSING, run=0xBEEF)
     msg = codec.encode(request)
-    assert (msg.arbitration_id, bytes(msg.data)) == (0x7F3, b"\xff\xff\xff\xff\x01")
+    assert (msg.arbitration_id, bytes(msg.data)) == (0x7F3, b"\xff\xff\xff\xff\x01\xef\xbe")
     assert codec.decode(msg).frame == request
+    control = SilControl(command=2, reason=1, run=0xBEEF)
+    assert bytes(codec.encode(control).data) == b"\x02\x01\xef\xbe"
     with pytest.raises(CodecError, match=r'^SilRequest: Expected signal "RequestKind" value '):
         codec.encode(SilRequest(after_tick=0, kind=0))
 

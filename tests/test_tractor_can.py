@@ -39,10 +39,10 @@ EXPECTED = {
     "AS_ValveCmd": (0x100, "AS_ECU", {"VLV"}, 5, 10, True),
     "AS_Status": (0x108, "AS_ECU", {"SIL"}, 8, 10, True),
     "AS_Diag": (0x109, "AS_ECU", {"SIL"}, 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 12, 10, False),
+    "SIL_Tick": (0x7F0, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 16, 10, False),
     "SIL_Ack": (0x7F1, "AS_ECU", {"SIL"}, 12, 10, False),
-    "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 2, None, False),
-    "SIL_Request": (0x7F3, "AS_ECU", {"SIL"}, 5, None, False),  # spontaneous
+    "SIL_Control": (0x7F2, "SIL", {"WAS", "VLV", "TGW", "AS_ECU"}, 4, None, False),
+    "SIL_Request": (0x7F3, "AS_ECU", {"SIL"}, 7, None, False),  # spontaneous
 }
 
 

@@ -351,6 +351,17 @@ def orders(records: tuple[bytes, ...] | list[bytes]) -> Iterator[list[bytes]]:
     return itertools.islice(each(list(groups.values())), 4096)
 
 
+def newest_first(recs: list[bytes], count: int) -> Iterator[tuple[bytes, ...]]:
+    """The count-sets of recs (oldest first), those within the newest w frames first."""
+    if count == 0:
+        yield ()
+        return
+    for w in range(count, len(recs) + 1):
+        oldest = recs[len(recs) - w]
+        for rest in itertools.combinations(recs[len(recs) - w + 1:], count - 1):
+            yield (oldest, *rest)
+
+
 class Pool:
     """Plant frames no segment has taken yet, without repeats (section 3)."""
 
@@ -360,13 +371,14 @@ class Pool:
 
     def add(self, msg: can.Message) -> None:
         self.frames.setdefault(record(msg), (msg, 0))
+        if len(self.frames) > 512:  # the oldest goes (another run's frames, a flood)
+            del self.frames[next(iter(self.frames))]
 
     def take(self, count: int, want: int) -> list[can.Message] | None:
         recs = list(self.frames)
         if len(recs) < count:
             return None
-        sets = [recs] if len(recs) == count else itertools.islice(
-            itertools.combinations(recs, count), 4096)
+        sets = [recs] if len(recs) == count else itertools.islice(newest_first(recs, count), 4096)
         for combo in sets:
             chosen = next((o for o in orders(combo) if digest(o) == want), None)
             if chosen is not None:
@@ -403,24 +415,25 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         bus.send(ecu.sil("SIL_Request", {"RequestAfterTick": after, "RequestKind": kind,
                                          "RequestRunId": run_id}))
 
+    idle_from = t_start  # idle: no SIL_Tick of our run since (other traffic does not count)
     while True:
-        msg = bus.recv(timeout=wait_s)
+        now = time.monotonic()
+        if started and now - last_rx > peer_timeout_s:
+            print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)
+            return 1
+        if not started and now - t_start > start_timeout_s:
+            print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
+            return 1
+        msg = bus.recv(timeout=max(0.0, idle_from + wait_s - now))
         if msg is None:
-            idle = time.monotonic() - last_rx
-            if started and idle > peer_timeout_s:
-                print(f"plant lost: silent for {idle:.1f} s", file=sys.stderr)
-                return 1
-            if not started and time.monotonic() - t_start > start_timeout_s:
-                print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
-                return 1
+            if time.monotonic() < idle_from + wait_s:
+                continue
             request(WAITING)  # only here: the receive queue is empty
             wait_s = min(2.0 * wait_s, 1.0)
+            idle_from = time.monotonic()
             continue
-        wait_s = 0.020
         aid = msg.arbitration_id
         if ecu.is_plant_frame(msg):
-            last_rx = time.monotonic()
-            started = True
             pool.add(msg)
             if held is None:
                 continue
@@ -447,7 +460,8 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             if tick["RunId"] != run_id:
                 continue  # another run's plant on the same bus
             started = True
-            last_rx = time.monotonic()
+            wait_s = 0.020
+            last_rx = idle_from = time.monotonic()
             k = tick["TickIndex"]
             if last_complete is not None and k <= last_complete:
                 if cache and cache_tick == k:  # rule 1: a copy; the plant lost our answer

@@ -521,28 +521,31 @@ class EcuNode(NodeBase):
         started = False
         stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
         sil = (ids["SIL_Tick"], ids["SIL_Control"], ids["SIL_Ack"], ids["SIL_Request"])
+        # idle means: no SIL_Tick of this run for wait_s (another run's traffic on a
+        # shared bus does not count); the request goes out when the queue is empty
+        idle_from = last_rx
         while not self.stop.is_set():
-            msgs = waiter.wait(wait_s)
+            msgs = waiter.wait(max(0.0, idle_from + wait_s - self.clock()))
+            now = self.clock()
+            if started and now - last_rx > self.peer_timeout_s:
+                self.result.end_reason = (
+                    f"plant lost: no SIL_Tick of this run for {now - last_rx:.1f} s "
+                    f"(liveness timeout {self.peer_timeout_s:g} s)")
+                return
             if not msgs:
-                idle = self.clock() - last_rx
-                if started and idle > self.peer_timeout_s:
-                    self.result.end_reason = (
-                        f"plant lost: no frame for {idle:.1f} s "
-                        f"(liveness timeout {self.peer_timeout_s:g} s)")
-                    return
+                if now < idle_from + wait_s:
+                    continue
                 # idle with an empty queue: say what we wait for (before the plant's
                 # first frame too: its first segment may be what was lost)
                 self._request(last_complete, REQUEST_WAITING)
                 wait_s = min(2.0 * wait_s, WAITING_MAX_S)
+                idle_from = now
                 continue
-            wait_s = WAITING_FIRST_S
-            last_rx = self.clock()
             for msg in msgs:
                 self.result.frames_received += 1
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
-                    started = True
                     if not pool.add(msg):
                         self.result.duplicate_frames += 1
                         continue
@@ -564,6 +567,8 @@ class EcuNode(NodeBase):
                         self.result.foreign_sil_frames += 1  # another run's plant
                         continue
                     started = True
+                    wait_s = WAITING_FIRST_S
+                    last_rx = idle_from = self.clock()
                     j = tick.tick
                     if last_complete is not None and j <= last_complete:
                         # a copy of a tick we hold: the plant lost (part of) our answer

@@ -57,6 +57,7 @@ from steer_sil.harness.can.sil import (
 __all__ = [
     "CROSSING_S",
     "MAX_AGE",
+    "MAX_POOL",
     "MAX_TRIES",
     "NO_TICK",
     "PEER_TIMEOUT_S",
@@ -88,6 +89,10 @@ MAX_AGE = 8
 """Closings a frame may wait in a :class:`Pool` without being taken before it is dropped."""
 MAX_TRIES = 4096
 """Most candidate sets a :class:`Pool` tries against one digest (else: not complete yet)."""
+MAX_POOL = 512
+"""Most frames a :class:`Pool` holds: beyond, the oldest is dropped (another run's
+frames flooding a shared bus cannot pile up; a frame dropped too early only costs a
+repair)."""
 
 
 MARKER_LENGTHS = {"SIL_Tick": 16, "SIL_Ack": 12}
@@ -161,6 +166,10 @@ class Pool:
             return False
         self._frames[rec] = msg
         self._age[rec] = 0
+        if len(self._frames) > MAX_POOL:  # the oldest first (insertion order)
+            old = next(iter(self._frames))
+            self._dropped.append(self._frames.pop(old))
+            del self._age[old]
         return True
 
     def take(self, count: int, want: int) -> list[can.Message] | None:
@@ -177,11 +186,13 @@ class Pool:
             sets: Iterable[Sequence[bytes]] = (recs,)
         else:
             # the likeliest sets first: what came since the last marker, then the
-            # pool without late copies of recent segments, then any set
+            # pool without late copies of recent segments, then any set, those of the
+            # newest frames first (a segment is sent just before its marker; other
+            # traffic, e.g. another run's, lies between and before)
             newest = [r for r in recs if self._age[r] == 0]
             fresh = [r for r in recs if r not in self._recent_set]
             sets = chain((s for s in (newest, fresh) if len(s) == count),
-                         combinations(recs, count))
+                         _newest_first(recs, count))
         chosen: list[bytes] | None = None
         tries = 0
         for candidate in sets:
@@ -261,6 +272,19 @@ class Pool:
 
     def __len__(self) -> int:
         return len(self._frames)
+
+
+def _newest_first(recs: Sequence[bytes], count: int) -> Iterator[tuple[bytes, ...]]:
+    """Every ``count``-subset of ``recs`` (oldest first) once, those within the newest
+    ``w`` frames before any reaching further back (``w`` = count, count + 1, ...)."""
+    if count == 0:
+        yield ()
+        return
+    n = len(recs)
+    for w in range(count, n + 1):
+        oldest = recs[n - w]  # the subsets whose oldest frame is the w-th newest
+        for rest in combinations(recs[n - w + 1:], count - 1):
+            yield (oldest, *rest)
 
 
 def _orders(records: Sequence[bytes]) -> Iterator[list[bytes]]:

@@ -424,7 +424,7 @@ class PlantNode(NodeBase):
         """Wait for the ECU's complete answer to tick ``k``; the loss reason, or None."""
         answer = _Answer(k, self._answers)
         resent = False
-        last_probe = self.clock()
+        last_probe = last_check = self.clock()
         while True:
             if answer.frames is not None:
                 self.result.answered += 1
@@ -447,7 +447,9 @@ class PlantNode(NodeBase):
             msgs = waiter.wait(0.1, peer.fds())
             if peer.alive is not None and not peer.alive():
                 return "ECU thread ended"  # a thread has no pidfd: asked on every wake-up
-            if not msgs:
+            if not msgs or self.clock() - last_check >= 0.1:
+                # also amid traffic: another run's on a shared bus never lets it be quiet
+                last_check = self.clock()
                 why = peer.gone()
                 if why is not None:
                     return why
@@ -458,6 +460,7 @@ class PlantNode(NodeBase):
                     last_probe = self.clock()
                     for seg, _ in history.values():
                         self._send(list(seg), resend=True)
+            if not msgs:
                 continue
             for m in msgs:
                 if self._handle(m, t, k, answer, history, peer):
@@ -508,9 +511,9 @@ class PlantNode(NodeBase):
             elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
-        peer.heard()
         # an ECU frame: it counts once identified as part of the answer (a late copy of
-        # an earlier answer never is)
+        # an earlier answer never is); the ECU is heard by its run's SIL_Ack and
+        # SIL_Request only (frames of its ids may be another run's)
         if answer is not None:
             answer.on_frame(msg)
         elif not self._answers.add(msg):
