@@ -51,8 +51,10 @@ def scenario(system: str, *faults: dict[str, Any], **values: Any) -> Scenario:
 
 
 def run(tmp: Path, scen: Scenario, *, bus: str = "virtual", mode: Mode = Mode.LOCKSTEP,
-        name: str = "run", pace: float = 1.0) -> tuple[int, dict[str, Any]]:
-    out = run_scenario(scen, bus=bus, mode=mode, out_dir=tmp / name, report=False, pace=pace)
+        name: str = "run", pace: float = 1.0, run_id: int | None = None,
+        ) -> tuple[int, dict[str, Any]]:
+    out = run_scenario(scen, bus=bus, mode=mode, out_dir=tmp / name, report=False, pace=pace,
+                       run_id=run_id)
     return out.status, out.summary
 
 
@@ -201,8 +203,8 @@ def test_lockstep_runs_with_faults_are_deterministic(tmp_path: Path) -> None:
                      "start_s": 0.5, "end_s": 0.56},
                     {"kind": "crc", "target": "ECU_MotorCmd", "start_s": 0.7, "frames": 2},
                     duration_s=0.9)
-    run(tmp_path, scen, name="a")
-    run(tmp_path, scen, name="b")
+    run(tmp_path, scen, name="a", run_id=0x0F0F)
+    run(tmp_path, scen, name="b", run_id=0x0F0F)
     a, b = ((tmp_path / n / "bus.log").read_bytes() for n in ("a", "b"))
     assert a == b
     frames = list(can.LogReader(str(tmp_path / "a" / "bus.log")))

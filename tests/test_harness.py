@@ -118,14 +118,22 @@ def _files(run_dir: Path) -> dict[str, bytes]:
 
 def test_lockstep_virtual_is_deterministic_and_writes_the_run_folder(tmp_path: Path) -> None:
     scen = _scenario(tmp_path, duration=1.2)
-    a = run_scenario(scen, bus="virtual", mode=Mode.LOCKSTEP, out_dir=tmp_path / "a")
+    a = run_scenario(scen, bus="virtual", mode=Mode.LOCKSTEP, out_dir=tmp_path / "a",
+                     run_id=0x0A0B)
     b = run_scenario(scen, bus="virtual", mode=Mode.LOCKSTEP, out_dir=tmp_path / "b",
-                     report=False)
+                     report=False, run_id=0x0A0B)
     for name in ("bus.log", "decoded_signals.csv", "plant_truth.csv", "summary.json",
                  "report.png", "scenario.toml"):
         assert (a.run_dir / name).is_file(), name
     assert _files(a.run_dir) == _files(b.run_dir)
     assert (a.run_dir / "bus.log").read_bytes() == (b.run_dir / "bus.log").read_bytes()
+    # another RunId: the same simulation; the log differs in the RunId of SIL_* frames only
+    c = run_scenario(scen, bus="virtual", mode=Mode.LOCKSTEP, out_dir=tmp_path / "c",
+                     report=False, run_id=0x0C0D)
+    assert _files(c.run_dir) == _files(a.run_dir)
+    la, lc = ((r / "bus.log").read_text().splitlines() for r in (a.run_dir, c.run_dir))
+    differ = {x.split()[2].split("#")[0] for x, y in zip(la, lc, strict=True) if x != y}
+    assert differ == {"7F0", "7F1", "7F2"}, differ
     s = json.loads((a.run_dir / "summary.json").read_text())
     assert s["mode"] == "lockstep" and s["sim_time_s"] == pytest.approx(1.2)
     assert s["realtime_factor"] > 0

@@ -8,11 +8,15 @@ port with a separate process on the same bus:
   limits: cycle-time rule, timeouts, jitter, E2E counters and CRCs, the sensor ->
   command latency) must hold; the bus load limit must be broken (38 % of the run's
   own realtime frames + 50 % is more than the 70 % a real bus may carry, and the
-  analyser must see it).
+  analyser must see it, on the whole bus: ``bus.log`` and ``foreign.log``). The
+  background is no frame of the run (ids no node of it sends): it is in
+  ``foreign.log``, not in ``bus.log``, and fails ``foreign_frames``.
 * a cloned torque sensor: a process sending ``TAS_Torque`` with its own alive
   counters (valid CRCs) at 1.1 times the cycle rate. The ECU must raise its
   counter DTCs (``metrics.dtc_ever``) and ``steer-sil timing`` must report the
-  counter gaps/repeats and early gaps of TAS_Torque.
+  counter gaps/repeats and early gaps of TAS_Torque. In realtime a frame of the
+  run's own id cannot be told from the run's by the recorder (no segments): it is
+  in ``bus.log`` and ``foreign_frames`` stays 0; the ECU and the timing tell it.
 
 The pace is the one this host keeps right now (:mod:`steer_sil.harness.timing.pacing`,
 the trivial sender and the plant alone on the same bus, as in the vcan VM),
@@ -49,6 +53,7 @@ from helpers import free_udp_port
 from hoststall import Witnesses
 from pace import LADDER, realtime_pace
 
+from steer_sil.harness import systems
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.model import load_scenario
@@ -229,9 +234,11 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     per = bt["frames"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     crit = {c["name"]: c for c in s["criteria"]}
+    rec = s["nodes"]["recorder"]
     figures(
         "STRESS",
-        f"background 50 %: pace {pace:g} ({baseline}); generator: {gen_out.strip()}",
+        f"background 50 %: pace {pace:g} ({baseline}); generator: {gen_out.strip()}; "
+        f"foreign frames {rec['foreign_frames']} {rec['foreign_by_kind']}",
         f"background 50 %: run {s['reason']}; bus load max {bt['bus_load']['max']:.3f} "
         f"(limit {bt['bus_load']['limit']:.3f}); violations "
         + ", ".join(f"{n} {v['violations']}" for n, v in per.items())
@@ -245,6 +252,14 @@ def test_eps_frame_timing_holds_under_50_percent_background_load(
     assert len(timing["unknown_ids"]) > 500
     assert load is not None and load["value"] > load["limit"], bt["bus_load"]
     assert crit["e2e_errors"]["passed"] and crit["recorder_complete"]["passed"]
+    # the background is no frame of the run: logged apart, counted, and it fails the run
+    assert set(rec["foreign_by_kind"]) == {"not_sent_here"}, rec["foreign_by_kind"]
+    assert rec["foreign_frames"] > 500 and not crit["foreign_frames"]["passed"]
+    codec = systems.codec_for(systems.get("eps"))
+    dbc_ids = {codec.frame_id(n) for n in codec.message_names}
+    with (tmp_path / "run" / "bus.log").open(encoding="ascii") as fh:
+        in_log = {int(line.split()[2].split("#", 1)[0], 16) for line in fh}
+    assert in_log <= dbc_ids, sorted(in_log - dbc_ids)[:5]
     # the run's own frame timing holds at its pace, except where the host stalled: seen
     # by the witnesses, or by a node itself (its own absences: not scheduled, though its
     # work was done and its sleep over; clock.OwnStalls)
@@ -292,6 +307,9 @@ def test_a_cloned_torque_sensor_is_detected_by_the_ecu_and_by_timing(
         f"{tas['violations']['early']}, late {tas['violations']['late']}; run {s['reason']}",
     )
     assert rc == 0 and clone_out.startswith("sent ")
+    # the recorder cannot tell a realtime frame of the run's own id from the run's
+    crit = {c["name"]: c for c in s["criteria"]}
+    assert crit["foreign_frames"]["value"] == 0, crit["foreign_frames"]
     # the ECU: counter supervision of TAS_Torque
     assert {"TAS_COUNTER", "TAS_REPEATED"} & set(dtcs), dtcs
     # the timing analyser on the log: two senders of one id

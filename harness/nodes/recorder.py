@@ -154,8 +154,8 @@ class Recorder:
         Also stop (after draining) on the plant's ``SIL_Control`` stop frame.
     quiet_s : float
         Draining ends after this long without a frame of the system's DBC, s
-        (frames of other ids, background traffic on a shared bus, are logged
-        but do not keep the drain going).
+        (frames of other ids, background traffic on a shared bus, go to
+        ``foreign.log`` and do not keep the drain going).
     max_drain_s : float
         Draining ends after this long in any case, s.
     poll_s : float

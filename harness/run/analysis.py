@@ -152,6 +152,11 @@ def _frames_of(log: Path) -> Iterator[can.Message]:
                              "expected the log the recorder wrote") from None
 
 
+RUN_ID_SIGNALS = frozenset({("SIL_Tick", "RunId"), ("SIL_Ack", "AckRunId"),
+                            ("SIL_Control", "ControlRunId"), ("SIL_Request", "RequestRunId")})
+"""The ``RunId`` signals, not written to ``decoded_signals.csv``."""
+
+
 def decode_log(
     log: Path, out_csv: Path | None, mode: Mode, codec: Codec, *, row_message: str
 ) -> RunData:
@@ -169,11 +174,16 @@ def decode_log(
         The system's codec.
     row_message : str
         Opens a row in realtime mode.
+
+    The ``RunId`` signals of the ``SIL_*`` frames (:data:`RUN_ID_SIGNALS`) are left
+    out: they name the run, not its simulation, so two runs of a scenario give the
+    same rows whatever their run ids.
     """
     matrix = codec.matrix
     columns: list[str] = ["t_s"]
     for name in codec.message_names:
-        columns.extend(f"{name}.{s}" for s in codec.signal_names(name))
+        columns.extend(f"{name}.{s}" for s in codec.signal_names(name)
+                       if (name, s) not in RUN_ID_SIGNALS)
     index = {c: i for i, c in enumerate(columns)}
     current: list[str] = [""] * len(columns)
     row_id = codec.frame_id(row_message)
@@ -220,7 +230,9 @@ def decode_log(
                 s = series.setdefault(mc.name, {"t": []})
                 s["t"].append(ts)
                 for sig, val in values.items():
-                    current[index[f"{mc.name}.{sig}"]] = _fmt(val)
+                    col = index.get(f"{mc.name}.{sig}")
+                    if col is not None:
+                        current[col] = _fmt(val)
                     s.setdefault(sig, []).append(float(val))
             if started and w is not None:
                 w.writerow(current)
