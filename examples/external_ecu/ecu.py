@@ -19,8 +19,9 @@ Protocol (docs/protocol.md, version 3): E2E profile 2 on every protected frame
 repeats; a segment is the ``FrameCount`` frames of the pool whose CRC-32 digest
 is ``SegmentDigest``, and its ``TickGap`` must fit; the answer, then ``SIL_Ack``
 with its count and digest; byte-identical resends of the cached answer;
-``SIL_Request`` FRAMES_MISSING / WAITING), the realtime contract of section 4,
-and the end on ``SIL_Control`` STOP/ABORT.
+``SIL_Request`` FRAMES_MISSING / WAITING), the run's ``RunId`` taken from the
+first ``SIL_Tick`` and every other run's frames ignored (section 1), the realtime
+contract of section 4, and the end on ``SIL_Control`` STOP/ABORT.
 
 ``--drop P`` (with ``--seed``, ``--drop-what answers|acks``) makes this ECU lose
 its own frames on the way out, each with probability P: the frames of its
