@@ -371,15 +371,18 @@ class Pool:
         self.recent: list[set[bytes]] = []  # records of the last 8 segments taken
 
     def add(self, msg: can.Message) -> None:
-        self.frames.setdefault(record(msg), (msg, 0))
+        rec = record(msg)
+        self.frames.pop(rec, None)  # a copy: the one here becomes the newest
+        self.frames[rec] = (msg, 0)
         if len(self.frames) > 512:  # the oldest goes (another run's frames, a flood)
             del self.frames[next(iter(self.frames))]
 
-    def take(self, count: int, want: int) -> list[can.Message] | None:
+    def take(self, count: int, want: int, tries: int = 4096) -> list[can.Message] | None:
         recs = list(self.frames)
         if len(recs) < count:
             return None
-        sets = [recs] if len(recs) == count else itertools.islice(newest_first(recs, count), 4096)
+        sets = [recs] if len(recs) == count else itertools.islice(newest_first(recs, count),
+                                                                  tries)
         for combo in sets:
             chosen = next((o for o in orders(combo) if digest(o) == want), None)
             if chosen is not None:
@@ -470,7 +473,8 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
                 continue
         k, flags, gap = tick["TickIndex"], tick["TickFlags"], tick["TickGap"]
         gap_ok = gap == 0 if last_complete is None else k - gap == last_complete
-        segment = pool.take(tick["FrameCount"], tick["SegmentDigest"]) if gap_ok else None
+        tries = 64 if tick is held else 4096  # a frame for the held tick: the newest sets
+        segment = pool.take(tick["FrameCount"], tick["SegmentDigest"], tries) if gap_ok else None
         if segment is None:  # rule 2
             if tick is not held:
                 pool.age()

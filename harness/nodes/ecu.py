@@ -68,10 +68,12 @@ from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
+    MAX_TRIES,
     NO_TICK,
     PEER_TIMEOUT_S,
     REQUEST_FRAMES_MISSING,
     REQUEST_WAITING,
+    RETRY_TRIES,
     TICK_ANSWER,
     WAITING_FIRST_S,
     WAITING_MAX_S,
@@ -579,7 +581,8 @@ class EcuNode(NodeBase):
                 j = tick.tick
                 prev_ok = (last_complete is None and tick.gap == 0) or (
                     last_complete is not None and j - tick.gap == last_complete)
-                frames = pool.take(tick.count, tick.digest) if prev_ok else None
+                frames = pool.take(tick.count, tick.digest, RETRY_TRIES if tick is held
+                                   else MAX_TRIES) if prev_ok else None
                 if frames is None:
                     if tick is not held:
                         pool.age()  # a new marker whose frames were not taken

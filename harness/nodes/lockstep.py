@@ -89,6 +89,10 @@ MAX_AGE = 8
 """Closings a frame may wait in a :class:`Pool` without being taken before it is dropped."""
 MAX_TRIES = 4096
 """Most candidate sets a :class:`Pool` tries against one digest (else: not complete yet)."""
+RETRY_TRIES = 64
+"""Candidate sets tried when a frame arrives for a marker already held (the newest
+sets, which hold it, first): a flood of other frames (another run's) must not cost
+:data:`MAX_TRIES` each; a set not found so is found when the marker comes again."""
 MAX_POOL = 512
 """Most frames a :class:`Pool` holds: beyond, the oldest is dropped (another run's
 frames flooding a shared bus cannot pile up; a frame dropped too early only costs a
@@ -160,9 +164,15 @@ class Pool:
         self._dropped: list[can.Message] = []
 
     def add(self, msg: can.Message) -> bool:
-        """Add a frame; False (not added) when an identical one is already here."""
+        """Add a frame; False (not added) when an identical one is already here.
+
+        A copy makes the frame here the newest again (a segment sent again is then
+        the newest set, whatever traffic came since the first copy).
+        """
         rec = frame_record(msg)
         if rec in self._frames:
+            self._frames[rec] = self._frames.pop(rec)
+            self._age[rec] = 0
             return False
         self._frames[rec] = msg
         self._age[rec] = 0
@@ -172,11 +182,11 @@ class Pool:
             del self._age[old]
         return True
 
-    def take(self, count: int, want: int) -> list[can.Message] | None:
+    def take(self, count: int, want: int, tries: int = MAX_TRIES) -> list[can.Message] | None:
         """The ``count`` frames whose digest is ``want``, in canonical order, or None.
 
         The frames are removed; the rest age by one closing. None: no such set
-        (yet) among the frames here; nothing changes.
+        (yet) among the frames here, within ``tries`` candidate orders; nothing changes.
         """
         recs = list(self._frames)
         n = len(recs)
@@ -194,14 +204,14 @@ class Pool:
             sets = chain((s for s in (newest, fresh) if len(s) == count),
                          _newest_first(recs, count))
         chosen: list[bytes] | None = None
-        tries = 0
+        max_tries, tries = tries, 0
         for candidate in sets:
             for order in _orders(candidate):
                 tries += 1
                 if digest(order) == want:
                     chosen = order
                     break
-                if tries >= MAX_TRIES:
+                if tries >= max_tries:
                     return None
             if chosen is not None:
                 break

@@ -65,9 +65,11 @@ from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
     CROSSING_S,
+    MAX_TRIES,
     NO_TICK,
     PEER_TIMEOUT_S,
     REQUEST_FRAMES_MISSING,
+    RETRY_TRIES,
     TICK_ANSWER,
     TICK_END,
     Pool,
@@ -713,8 +715,8 @@ class _Answer:
 
     def on_frame(self, msg: can.Message) -> None:
         if self.pool.add(msg):
-            self._try()
+            self._try(RETRY_TRIES)
 
-    def _try(self) -> None:
+    def _try(self, tries: int = MAX_TRIES) -> None:
         if self.frames is None and self.expected is not None:
-            self.frames = self.pool.take(self.expected, self.digest)
+            self.frames = self.pool.take(self.expected, self.digest, tries)

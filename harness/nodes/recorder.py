@@ -81,7 +81,7 @@ from steer_sil.harness.can.sil import (
     frame_record,
 )
 from steer_sil.harness.logs.copy import UNREPRESENTABLE
-from steer_sil.harness.nodes.lockstep import Pool
+from steer_sil.harness.nodes.lockstep import MAX_TRIES, RETRY_TRIES, Pool
 from steer_sil.harness.nodes.node import Mode, StopFlag
 from steer_sil.harness.transport import BusSpec, log_channel
 from steer_sil.harness.transport.io import recv_ready
@@ -360,10 +360,13 @@ class Recorder:
             last = self._last_tick if plant else self._last_ack
             if mark.tick <= last or mark.tick in held:
                 self._write_copy(msg)  # a copy (or the plant asking for an answer again)
+                if mark.tick in held and held[mark.tick].frames is None:
+                    self._identify(plant, full=mark.tick)  # its frames sent again, the newest
+                    self._advance(final=False)
                 return
             new = held[mark.tick] = _Held(mark, msg)
             self._newest = max(self._newest, mark.tick)
-            self._identify(plant)
+            self._identify(plant, full=mark.tick)
             if new.frames is None:
                 self._pools[plant].age()  # a marker whose frames were not taken (yet)
             self._advance(final=False)
@@ -377,13 +380,19 @@ class Recorder:
             self._identify(plant)
             self._advance(final=False)
 
-    def _identify(self, plant: bool) -> None:
-        """Find the frames of the held markers of one sender, oldest first."""
+    def _identify(self, plant: bool, full: int | None = None, final: bool = False) -> None:
+        """Find the frames of the held markers of one sender, oldest first.
+
+        The marker of tick ``full`` (one that just came) and, ``final``, every one is
+        searched with :data:`MAX_TRIES` candidates, the others (tried again for a
+        frame that came) with :data:`RETRY_TRIES`.
+        """
         pool = self._pools[plant]
         for tick in sorted(self._held[plant]):
             held = self._held[plant][tick]
             if held.frames is None:
-                held.frames = pool.take(held.count, held.digest)
+                tries = MAX_TRIES if final or tick == full else RETRY_TRIES
+                held.frames = pool.take(held.count, held.digest, tries)
         self._dropped(pool.drain_dropped())
 
     def _advance(self, *, final: bool) -> None:
@@ -451,8 +460,8 @@ class Recorder:
         that came after their sender's last marker were its unfinished segment,
         on the bus, and are logged as they are.
         """
-        self._identify(True)
-        self._identify(False)
+        self._identify(True, final=True)
+        self._identify(False, final=True)
         self._advance(final=True)
         for plant in (True, False):
             for tick in sorted(self._held[plant]):
