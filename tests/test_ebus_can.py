@@ -218,7 +218,7 @@ def test_round_trip_within_half_a_step(
     msg = codec.encode(frame, counter=counter, timestamp=0.5)
     name = codec.message_name(type(frame))
     message = codec.db.get_message_by_name(name)
-    assert msg.dlc == message.length == len(msg.data) <= (12 if message.is_fd else 8)
+    assert msg.dlc == message.length == len(msg.data) <= (16 if message.is_fd else 8)
     decoded = codec.decode(msg)
     assert (decoded.name, decoded.counter, decoded.timestamp) == (name, counter, 0.5)
     assert decoded.crc_ok is (None if counter is None else True)

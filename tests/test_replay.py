@@ -117,7 +117,7 @@ def eps_log(path: Path, seconds: float) -> int:
             events.append((k * m.cycle_time / 1000, int(m.frame_id), bytes(data), m.is_fd))
     stop = db.get_message_by_name("SIL_Control")
     events.append((seconds, int(stop.frame_id),
-                   bytes(stop.encode({"SilCommand": 2, "SilReason": 1})), False))
+                   bytes(stop.encode({"SilCommand": 2, "SilReason": 1, "ControlRunId": 0})), False))
     events.sort(key=lambda e: (e[0], e[1]))
     write_log(path, [can.Message(timestamp=t, arbitration_id=i, is_extended_id=False, data=d,
                                  is_fd=fd) for t, i, d, fd in events])

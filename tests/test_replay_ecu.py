@@ -243,7 +243,8 @@ def _candump_with_loss(run: Path, out: Path, tick: int, *, copy: bool) -> None:
             rows.append(m)
             if copy:
                 rows.append(matrix.encode("SIL_Request", {"RequestAfterTick": tick - 1,
-                                                          "RequestKind": 1}))
+                                                          "RequestKind": 1,
+                                                          "RequestRunId": 0}))
                 rows.extend([*seg, m])
             seg = []
             continue
