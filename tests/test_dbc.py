@@ -27,10 +27,10 @@ EXPECTED = {
     "INV_Status": (0x0C0, "INV", 8, 10, True),
     "ECU_Status": (0x098, "EPS_ECU", 8, 10, True),
     "ECU_Diag": (0x099, "EPS_ECU", 8, 10, True),
-    "SIL_Tick": (0x7F0, "SIL", 12, 1, False),
+    "SIL_Tick": (0x7F0, "SIL", 16, 1, False),
     "SIL_Ack": (0x7F1, "EPS_ECU", 12, 1, False),
-    "SIL_Control": (0x7F2, "SIL", 2, None, False),  # spontaneous
-    "SIL_Request": (0x7F3, "EPS_ECU", 5, None, False),  # spontaneous
+    "SIL_Control": (0x7F2, "SIL", 4, None, False),  # spontaneous
+    "SIL_Request": (0x7F3, "EPS_ECU", 7, None, False),  # spontaneous
 }
 
 

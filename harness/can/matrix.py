@@ -82,11 +82,12 @@ class Matrix:
     Examples
     --------
     >>> m = Matrix("tractor")
-    >>> msg = m.encode("SIL_Request", {"RequestAfterTick": 41, "RequestKind": 1})
+    >>> msg = m.encode("SIL_Request", {"RequestAfterTick": 41, "RequestKind": 1,
+    ...                                "RequestRunId": 0x1234})
     >>> hex(msg.arbitration_id), msg.data.hex()
-    ('0x7f3', '2900000001')
+    ('0x7f3', '29000000013412')
     >>> m.decode(msg).signals
-    {'RequestAfterTick': 41, 'RequestKind': 1}
+    {'RequestAfterTick': 41, 'RequestKind': 1, 'RequestRunId': 4660}
     """
 
     __slots__ = ("_by_key", "db", "messages", "nodes", "path", "source")
