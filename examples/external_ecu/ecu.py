@@ -14,13 +14,14 @@ and indirect rotor-flux-oriented control with a rotor-flux current model and flu
 weakening above 110 rad/s. Parameters: the ``eps`` plant's motor (a derived 12 V
 EPS-class set) and engineering estimates for the assist; see :class:`Params`.
 
-Protocol (docs/protocol.md, version 2): E2E profile 2 on every protected frame
+Protocol (docs/protocol.md, version 3): E2E profile 2 on every protected frame
 (section 2), the lockstep rules of section 3 (a pool of plant frames without
 repeats; a segment is the ``FrameCount`` frames of the pool whose CRC-32 digest
 is ``SegmentDigest``, and its ``TickGap`` must fit; the answer, then ``SIL_Ack``
 with its count and digest; byte-identical resends of the cached answer;
-``SIL_Request`` FRAMES_MISSING / WAITING), the realtime contract of section 4,
-and the end on ``SIL_Control`` STOP/ABORT.
+``SIL_Request`` FRAMES_MISSING / WAITING), the run's ``RunId`` taken from the
+first ``SIL_Tick`` and every other run's frames ignored (section 1), the realtime
+contract of section 4, and the end on ``SIL_Control`` STOP/ABORT.
 
 ``--drop P`` (with ``--seed``, ``--drop-what answers|acks``) makes this ECU lose
 its own frames on the way out, each with probability P: the frames of its
@@ -52,7 +53,7 @@ from cantools.autosar import compute_profile2_crc
 
 NODE = "EPS_ECU"
 DT_S = 1e-3  # base tick, s (docs/protocol.md section 1)
-PROTOCOL_VERSION = 2  # docs/protocol.md: SIL_Tick.ProtocolVersion, SIL_Ack.AckProtocolVersion
+PROTOCOL_VERSION = 3  # docs/protocol.md: SIL_Tick.ProtocolVersion, SIL_Ack.AckProtocolVersion
 NO_TICK = 0xFFFF_FFFF
 ANSWER, END = 0x01, 0x02
 FRAMES_MISSING, WAITING = 1, 2
@@ -293,9 +294,12 @@ class Ecu:
         e = self.by_id[msg.arbitration_id]
         return {k: int(v) for k, v in e.msg.decode(bytes(msg.data), decode_choices=False).items()}
 
-    def is_stop(self, msg: can.Message) -> bool:
-        return msg.arbitration_id == self.id["SIL_Control"] and not msg.is_extended_id \
-            and self.decode_sil(msg)["SilCommand"] in (STOP, ABORT)
+    def is_stop(self, msg: can.Message, run_id: int) -> bool:
+        """STOP/ABORT of our run (of any run while we have none: 0)."""
+        if msg.arbitration_id != self.id["SIL_Control"] or msg.is_extended_id:
+            return False
+        ctrl = self.decode_sil(msg)
+        return ctrl["SilCommand"] in (STOP, ABORT) and run_id in (0, ctrl["ControlRunId"])
 
 
 # ------------------------------------------------------------------ the two modes
@@ -348,6 +352,17 @@ def orders(records: tuple[bytes, ...] | list[bytes]) -> Iterator[list[bytes]]:
     return itertools.islice(each(list(groups.values())), 4096)
 
 
+def newest_first(recs: list[bytes], count: int) -> Iterator[tuple[bytes, ...]]:
+    """The count-sets of recs (oldest first), those within the newest w frames first."""
+    if count == 0:
+        yield ()
+        return
+    for w in range(count, len(recs) + 1):
+        oldest = recs[len(recs) - w]
+        for rest in itertools.combinations(recs[len(recs) - w + 1:], count - 1):
+            yield (oldest, *rest)
+
+
 class Pool:
     """Plant frames no segment has taken yet, without repeats (section 3)."""
 
@@ -356,14 +371,18 @@ class Pool:
         self.recent: list[set[bytes]] = []  # records of the last 8 segments taken
 
     def add(self, msg: can.Message) -> None:
-        self.frames.setdefault(record(msg), (msg, 0))
+        rec = record(msg)
+        self.frames.pop(rec, None)  # a copy: the one here becomes the newest
+        self.frames[rec] = (msg, 0)
+        if len(self.frames) > 512:  # the oldest goes (another run's frames, a flood)
+            del self.frames[next(iter(self.frames))]
 
-    def take(self, count: int, want: int) -> list[can.Message] | None:
+    def take(self, count: int, want: int, tries: int = 4096) -> list[can.Message] | None:
         recs = list(self.frames)
         if len(recs) < count:
             return None
-        sets = [recs] if len(recs) == count else itertools.islice(
-            itertools.combinations(recs, count), 4096)
+        sets = [recs] if len(recs) == count else itertools.islice(newest_first(recs, count),
+                                                                  tries)
         for combo in sets:
             chosen = next((o for o in orders(combo) if digest(o) == want), None)
             if chosen is not None:
@@ -393,29 +412,32 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
     wait_s = 0.020
     t_start = last_rx = time.monotonic()
     started = False
+    run_id = 0  # none yet: the RunId of the first SIL_Tick heard (section 1)
 
     def request(kind: int) -> None:
         after = NO_TICK if last_complete is None else last_complete
-        bus.send(ecu.sil("SIL_Request", {"RequestAfterTick": after, "RequestKind": kind}))
+        bus.send(ecu.sil("SIL_Request", {"RequestAfterTick": after, "RequestKind": kind,
+                                         "RequestRunId": run_id}))
 
+    idle_from = t_start  # idle: no SIL_Tick of our run since (other traffic does not count)
     while True:
-        msg = bus.recv(timeout=wait_s)
+        now = time.monotonic()
+        if started and now - last_rx > peer_timeout_s:
+            print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)
+            return 1
+        if not started and now - t_start > start_timeout_s:
+            print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
+            return 1
+        msg = bus.recv(timeout=max(0.0, idle_from + wait_s - now))
         if msg is None:
-            idle = time.monotonic() - last_rx
-            if started and idle > peer_timeout_s:
-                print(f"plant lost: silent for {idle:.1f} s", file=sys.stderr)
-                return 1
-            if not started and time.monotonic() - t_start > start_timeout_s:
-                print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
-                return 1
+            if time.monotonic() < idle_from + wait_s:
+                continue
             request(WAITING)  # only here: the receive queue is empty
             wait_s = min(2.0 * wait_s, 1.0)
+            idle_from = time.monotonic()
             continue
-        wait_s = 0.020
         aid = msg.arbitration_id
         if ecu.is_plant_frame(msg):
-            last_rx = time.monotonic()
-            started = True
             pool.add(msg)
             if held is None:
                 continue
@@ -423,13 +445,11 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         else:
             if msg.is_extended_id or aid in ecu.own_ids:
                 continue  # our own echo, or another ECU's ack/request
-            last_rx = time.monotonic()
-            if ecu.is_stop(msg):
+            if ecu.is_stop(msg, run_id):
                 return 0
             if aid != tick_id:
                 continue
-            started = True
-            if len(msg.data) != 12:
+            if len(msg.data) != 16:
                 print(f"the plant speaks another lockstep protocol (SIL_Tick of "
                       f"{len(msg.data)} bytes); this ECU speaks {PROTOCOL_VERSION}",
                       file=sys.stderr)
@@ -439,6 +459,13 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
                 print(f"the plant speaks lockstep protocol {tick['ProtocolVersion']}; this "
                       f"ECU speaks {PROTOCOL_VERSION}", file=sys.stderr)
                 return 2
+            if run_id == 0:
+                run_id = tick["RunId"]  # our run from now on
+            if tick["RunId"] != run_id:
+                continue  # another run's plant on the same bus
+            started = True
+            wait_s = 0.020
+            last_rx = idle_from = time.monotonic()
             k = tick["TickIndex"]
             if last_complete is not None and k <= last_complete:
                 if cache and cache_tick == k:  # rule 1: a copy; the plant lost our answer
@@ -446,7 +473,8 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
                 continue
         k, flags, gap = tick["TickIndex"], tick["TickFlags"], tick["TickGap"]
         gap_ok = gap == 0 if last_complete is None else k - gap == last_complete
-        segment = pool.take(tick["FrameCount"], tick["SegmentDigest"]) if gap_ok else None
+        tries = 64 if tick is held else 4096  # a frame for the held tick: the newest sets
+        segment = pool.take(tick["FrameCount"], tick["SegmentDigest"], tries) if gap_ok else None
         if segment is None:  # rule 2
             if tick is not held:
                 pool.age()
@@ -466,7 +494,7 @@ def run_lockstep(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             out.append(ecu.sil("SIL_Ack", {
                 "AckTickIndex": k, "AckFrameCount": len(out), "AckFlags": 0,
                 "AckProtocolVersion": PROTOCOL_VERSION,
-                "AckDigest": digest([record(m) for m in out])}))
+                "AckDigest": digest([record(m) for m in out]), "AckRunId": run_id}))
             sender.send_all(out)
             cache, cache_tick = out, k
 
@@ -484,7 +512,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
         msg = bus.recv(timeout=0.1)
         if msg is not None and ecu.is_plant_frame(msg):
             break
-        if msg is not None and ecu.is_stop(msg):
+        if msg is not None and ecu.is_stop(msg, 0):
             return 0
         if time.monotonic() - t0 > start_timeout_s:
             print(f"no plant within {start_timeout_s:g} s", file=sys.stderr)
@@ -506,7 +534,7 @@ def run_realtime(bus: can.BusABC, ecu: Ecu, start_timeout_s: float,
             if ecu.is_plant_frame(m):
                 ecu.feed(m, t)
                 last_rx = now
-            elif ecu.is_stop(m):
+            elif ecu.is_stop(m, 0):
                 return 0
         if now - last_rx > peer_timeout_s:
             print(f"plant lost: silent for {now - last_rx:.1f} s", file=sys.stderr)

@@ -55,6 +55,7 @@ import can
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.sil import (
+    NO_RUN,
     SilAck,
     SilControl,
     SilRequest,
@@ -67,10 +68,12 @@ from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
 from steer_sil.harness.nodes.lockstep import (
+    MAX_TRIES,
     NO_TICK,
     PEER_TIMEOUT_S,
     REQUEST_FRAMES_MISSING,
     REQUEST_WAITING,
+    RETRY_TRIES,
     TICK_ANSWER,
     WAITING_FIRST_S,
     WAITING_MAX_S,
@@ -318,7 +321,12 @@ def _cycle(codec: Codec, name: str) -> float | None:
 
 @dataclass
 class EcuResult:
-    """What the ECU node reports when it ends (written to ``ecu.json``)."""
+    """What the ECU node reports when it ends (written to ``ecu.json``).
+
+    ``run_id``: the ``RunId`` the ECU served (given, or adopted from the first
+    ``SIL_Tick``); ``foreign_sil_frames``: ``SIL_Tick``/``SIL_Control`` frames of
+    another run heard and not acted on.
+    """
 
     cycles: int = 0
     frames_sent: int = 0
@@ -337,6 +345,8 @@ class EcuResult:
     incarnation: int = 0
     faults: list[dict[str, Any]] = field(default_factory=list)
     own_stalls: dict[str, Any] = field(default_factory=dict)
+    run_id: int = 0
+    foreign_sil_frames: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -385,6 +395,11 @@ class EcuNode(NodeBase):
     incarnation : int
         0 for the ECU a run starts with, 1 for one started again after the
         scenario killed it (it does not kill itself again).
+    run_id : int
+        The run's ``RunId``: the ECU acts only on ``SIL_*`` frames of this run and
+        sends it in its own. :data:`~steer_sil.harness.can.sil.NO_RUN` (an ECU
+        started by hand): it adopts the ``RunId`` of the first ``SIL_Tick`` it
+        hears (docs/protocol.md).
     """
 
     def __init__(
@@ -405,8 +420,10 @@ class EcuNode(NodeBase):
         pace: float = 1.0,
         faults: SendPath | None = None,
         incarnation: int = 0,
+        run_id: int = NO_RUN,
     ) -> None:
         self._setup(bus, scenario, mode, stop, dt_s, system, codec)
+        self.run_id = run_id
         self.core = EcuCore(make_ecu(self.system, scenario, self.codec, ecu_class),
                             self.codec, dt_s)
         self.allow_self_kill = allow_self_kill
@@ -417,7 +434,7 @@ class EcuNode(NodeBase):
         self._kill_at = kill.start_s if kill is not None else None
         self.now = 0.0
         """The node's current time (run time, simulated seconds), for the send path."""
-        self.result: EcuResult = EcuResult(incarnation=incarnation)
+        self.result: EcuResult = EcuResult(incarnation=incarnation, run_id=run_id)
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
@@ -425,7 +442,8 @@ class EcuNode(NodeBase):
     def _request(self, after: int | None, kind: int) -> None:
         """A lockstep request (protocol traffic: not counted among the frames sent)."""
         self.faults.send(self.bus, [self.codec.encode(
-            SilRequest(after_tick=NO_TICK if after is None else after, kind=kind))],
+            SilRequest(after_tick=NO_TICK if after is None else after, kind=kind,
+                       run=self.run_id))],
             counted=False, t=self.now)
         self.result.requests_sent += 1
 
@@ -437,13 +455,23 @@ class EcuNode(NodeBase):
             raise _KilledError(f"killed by the scenario at t = {t:.3f} s (the ECU thread ends)")
 
     def _is_stop(self, msg: can.Message) -> bool:
+        """A ``SIL_Control`` STOP/ABORT of this run (one of another run is counted).
+
+        An ECU without a run yet (started by hand, before any ``SIL_Tick``) takes
+        any run's stop: it cannot tell them apart.
+        """
         if msg.arbitration_id != self._ids["SIL_Control"] or msg.is_extended_id:
             return False
         try:
             d = self.codec.decode(msg)
         except CodecError:
             return False
-        return isinstance(d.frame, SilControl) and d.frame.command in (2, 3)
+        if not isinstance(d.frame, SilControl):
+            return False
+        if self.run_id not in (NO_RUN, d.frame.run):
+            self.result.foreign_sil_frames += 1
+            return False
+        return d.frame.command in (2, 3)
 
     # -- loops -------------------------------------------------------------------
     def run(self) -> EcuResult:
@@ -487,28 +515,31 @@ class EcuNode(NodeBase):
         started = False
         stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
         sil = (ids["SIL_Tick"], ids["SIL_Control"], ids["SIL_Ack"], ids["SIL_Request"])
+        # idle means: no SIL_Tick of this run for wait_s (another run's traffic on a
+        # shared bus does not count); the request goes out when the queue is empty
+        idle_from = last_rx
         while not self.stop.is_set():
-            msgs = waiter.wait(wait_s)
+            msgs = waiter.wait(max(0.0, idle_from + wait_s - self.clock()))
+            now = self.clock()
+            if started and now - last_rx > self.peer_timeout_s:
+                self.result.end_reason = (
+                    f"plant lost: no SIL_Tick of this run for {now - last_rx:.1f} s "
+                    f"(liveness timeout {self.peer_timeout_s:g} s)")
+                return
             if not msgs:
-                idle = self.clock() - last_rx
-                if started and idle > self.peer_timeout_s:
-                    self.result.end_reason = (
-                        f"plant lost: no frame for {idle:.1f} s "
-                        f"(liveness timeout {self.peer_timeout_s:g} s)")
-                    return
+                if now < idle_from + wait_s:
+                    continue
                 # idle with an empty queue: say what we wait for (before the plant's
                 # first frame too: its first segment may be what was lost)
                 self._request(last_complete, REQUEST_WAITING)
                 wait_s = min(2.0 * wait_s, WAITING_MAX_S)
+                idle_from = now
                 continue
-            wait_s = WAITING_FIRST_S
-            last_rx = self.clock()
             for msg in msgs:
                 self.result.frames_received += 1
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
-                    started = True
                     if not pool.add(msg):
                         self.result.duplicate_frames += 1
                         continue
@@ -523,8 +554,15 @@ class EcuNode(NodeBase):
                 elif aid != ids["SIL_Tick"]:
                     continue  # another ECU's ack or request
                 else:
-                    started = True
                     tick = decode_marker(self.codec, msg, SilTick, "the plant")
+                    if self.run_id == NO_RUN and tick.run != NO_RUN:
+                        self.run_id = self.result.run_id = tick.run  # started by hand: adopt
+                    if tick.run != self.run_id:
+                        self.result.foreign_sil_frames += 1  # another run's plant
+                        continue
+                    started = True
+                    wait_s = WAITING_FIRST_S
+                    last_rx = idle_from = self.clock()
                     j = tick.tick
                     if last_complete is not None and j <= last_complete:
                         # a copy of a tick we hold: the plant lost (part of) our answer
@@ -535,7 +573,8 @@ class EcuNode(NodeBase):
                 j = tick.tick
                 prev_ok = (last_complete is None and tick.gap == 0) or (
                     last_complete is not None and j - tick.gap == last_complete)
-                frames = pool.take(tick.count, tick.digest) if prev_ok else None
+                frames = pool.take(tick.count, tick.digest, RETRY_TRIES if tick is held
+                                   else MAX_TRIES) if prev_ok else None
                 if frames is None:
                     if tick is not held:
                         pool.age()  # a new marker whose frames were not taken
@@ -557,7 +596,8 @@ class EcuNode(NodeBase):
                     self._maybe_die(t)
                     out = canonical(core.cycle(t, core.due_at_tick(j)))
                     out.append(self.codec.encode(SilAck(
-                        tick=j, count=len(out), digest=digest(frame_record(m) for m in out))))
+                        tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
+                        run=self.run_id)))
                     self._send(out)
                     cache, cache_tick = out, j
                     self.result.cycles += 1

@@ -64,6 +64,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CROSSING_S",
     "MAX_AGE",
+    "MAX_POOL",
     "MAX_TRIES",
     "NO_TICK",
     "PEER_TIMEOUT_S",
@@ -97,6 +98,18 @@ MAX_AGE = 8
 """Closings a frame may wait in a :class:`Pool` without being taken before it is dropped."""
 MAX_TRIES = 4096
 """Most candidate sets a :class:`Pool` tries against one digest (else: not complete yet)."""
+RETRY_TRIES = 64
+"""Candidate sets tried when a frame arrives for a marker already held (the newest
+sets, which hold it, first): a flood of other frames (another run's) must not cost
+:data:`MAX_TRIES` each; a set not found so is found when the marker comes again."""
+MAX_POOL = 512
+"""Most frames a :class:`Pool` holds: beyond, the oldest is dropped (another run's
+frames flooding a shared bus cannot pile up; a frame dropped too early only costs a
+repair)."""
+
+
+MARKER_LENGTHS = {"SIL_Tick": 16, "SIL_Ack": 12}
+"""Lengths of this version's lockstep markers (CAN FD frames), bytes."""
 
 
 class ProtocolVersionError(RuntimeError):
@@ -107,16 +120,19 @@ def check_version(name: str, msg: can.Message, version: int | None, peer: str) -
     """Raise :class:`ProtocolVersionError` unless ``msg`` is a marker of this version.
 
     ``version`` is the decoded version field, None when the frame did not decode
-    (a version 1 marker is 8 bytes (``SIL_Tick``) or 6 (``SIL_Ack``), not 12).
+    (a version 1 marker is 8 bytes (``SIL_Tick``) or 6 (``SIL_Ack``), a version 2
+    ``SIL_Tick`` 12 bytes; this version's are 16 and 12).
     """
     if version == PROTOCOL_VERSION:
         return
     if version is None:
         n = len(msg.data)
-        spoken = {("SIL_Tick", 8): "1", ("SIL_Ack", 6): "1"}.get((name, n), "an unknown one")
+        spoken = {("SIL_Tick", 8): "1", ("SIL_Ack", 6): "1",
+                  ("SIL_Tick", 12): "2"}.get((name, n), "an unknown one")
+        mine = MARKER_LENGTHS[name]
         raise ProtocolVersionError(
             f"{peer} speaks lockstep protocol {spoken} ({name} of {n} bytes); this steer-sil "
-            f"speaks protocol {PROTOCOL_VERSION} ({name} of 12 bytes, CAN FD): see "
+            f"speaks protocol {PROTOCOL_VERSION} ({name} of {mine} bytes, CAN FD): see "
             "docs/protocol.md")
     raise ProtocolVersionError(
         f"{peer} speaks lockstep protocol {version} ({name}); this steer-sil speaks "
@@ -199,19 +215,29 @@ class Pool:
         self._dropped: list[can.Message] = []
 
     def add(self, msg: can.Message) -> bool:
-        """Add a frame; False (not added) when an identical one is already here."""
+        """Add a frame; False (not added) when an identical one is already here.
+
+        A copy makes the frame here the newest again (a segment sent again is then
+        the newest set, whatever traffic came since the first copy).
+        """
         rec = frame_record(msg)
         if rec in self._frames:
+            self._frames[rec] = self._frames.pop(rec)
+            self._age[rec] = 0
             return False
         self._frames[rec] = msg
         self._age[rec] = 0
+        if len(self._frames) > MAX_POOL:  # the oldest first (insertion order)
+            old = next(iter(self._frames))
+            self._dropped.append(self._frames.pop(old))
+            del self._age[old]
         return True
 
-    def take(self, count: int, want: int) -> list[can.Message] | None:
+    def take(self, count: int, want: int, tries: int = MAX_TRIES) -> list[can.Message] | None:
         """The ``count`` frames whose digest is ``want``, in canonical order, or None.
 
         The frames are removed; the rest age by one closing. None: no such set
-        (yet) among the frames here; nothing changes.
+        (yet) among the frames here, within ``tries`` candidate orders; nothing changes.
         """
         recs = list(self._frames)
         n = len(recs)
@@ -221,20 +247,22 @@ class Pool:
             sets: Iterable[Sequence[bytes]] = (recs,)
         else:
             # the likeliest sets first: what came since the last marker, then the
-            # pool without late copies of recent segments, then any set
+            # pool without late copies of recent segments, then any set, those of the
+            # newest frames first (a segment is sent just before its marker; other
+            # traffic, e.g. another run's, lies between and before)
             newest = [r for r in recs if self._age[r] == 0]
             fresh = [r for r in recs if r not in self._recent_set]
             sets = chain((s for s in (newest, fresh) if len(s) == count),
-                         combinations(recs, count))
+                         _newest_first(recs, count))
         chosen: list[bytes] | None = None
-        tries = 0
+        max_tries, tries = tries, 0
         for candidate in sets:
             for order in _orders(candidate):
                 tries += 1
                 if digest(order) == want:
                     chosen = order
                     break
-                if tries >= MAX_TRIES:
+                if tries >= max_tries:
                     return None
             if chosen is not None:
                 break
@@ -305,6 +333,19 @@ class Pool:
 
     def __len__(self) -> int:
         return len(self._frames)
+
+
+def _newest_first(recs: Sequence[bytes], count: int) -> Iterator[tuple[bytes, ...]]:
+    """Every ``count``-subset of ``recs`` (oldest first) once, those within the newest
+    ``w`` frames before any reaching further back (``w`` = count, count + 1, ...)."""
+    if count == 0:
+        yield ()
+        return
+    n = len(recs)
+    for w in range(count, n + 1):
+        oldest = recs[n - w]  # the subsets whose oldest frame is the w-th newest
+        for rest in combinations(recs[n - w + 1:], count - 1):
+            yield (oldest, *rest)
 
 
 def _orders(records: Sequence[bytes]) -> Iterator[list[bytes]]:
