@@ -174,7 +174,7 @@ class Recorder:
         as in ``can.Logger``: ``.asc``, ``.blf``, ``.trc``, ``.csv``, ...).
     run_id : int
         The run's ``RunId``; :data:`~steer_sil.harness.can.sil.NO_RUN`: the first
-        one heard in a ``SIL_Tick`` or ``SIL_Control``.
+        one heard in a ``SIL_Tick``, ``SIL_Ack`` or ``SIL_Control``.
     ecu_ids : collection of int, optional
         Ids the ECU sends; with ``plant_ids``, frames of every other id are
         foreign (``not_sent_here``). None: not judged by id.
@@ -293,8 +293,9 @@ class Recorder:
     def _foreign_kind(self, msg: can.Message) -> str | None:
         """Why ``msg`` is another run's (a kind of :data:`FOREIGN_KINDS`), or None.
 
-        A ``SIL_Tick``/``SIL_Control`` of a run, heard first by a recorder without
-        one, gives it its run.
+        A ``SIL_Tick``, ``SIL_Ack`` or ``SIL_Control`` of a run, heard first by a
+        recorder without one, gives it its run (an answer may reach the recorder
+        before the segment it answers).
         """
         aid = -1 if msg.is_extended_id else msg.arbitration_id
         if aid not in self._sil_ids:
@@ -306,7 +307,7 @@ class Recorder:
         except CodecError:
             return "other_run"  # another protocol version: no run of this steer-sil
         run = getattr(frame, "run", None)
-        if self.run_id == NO_RUN and run and isinstance(frame, (SilTick, SilControl)):
+        if self.run_id == NO_RUN and run and isinstance(frame, (SilTick, SilAck, SilControl)):
             self.run_id = self.result.run_id = run
         if run == self.run_id or (run == NO_RUN and isinstance(frame, SilRequest)):
             return None  # (an ECU without a run yet asks any plant)
