@@ -99,9 +99,13 @@ def load_database(dbc: str | Path) -> Any:
     CodecError
         The file is not a valid CAN database (cantools' message included).
     """
-    path = _resolve(dbc)
+    return _load(_resolve(dbc), strict=True)
+
+
+def _load(path: Path, *, strict: bool) -> Any:
+    """``path`` loaded by cantools (``strict`` or not); a :class:`CodecError` if it is none."""
     try:
-        db = cantools.database.load_file(str(path), strict=True)
+        db = cantools.database.load_file(str(path), strict=strict)
     except Exception as e:  # cantools raises parser, KeyError and ValueError variants
         raise CodecError(f"cannot load CAN matrix {str(path)!r}: {_one_line(e)}") from e
     if not isinstance(db, cantools.database.can.Database):
@@ -140,12 +144,7 @@ def load_dbc(dbc: str | Path) -> tuple[Any, tuple[str, ...]]:
         return load_database(path), ()
     except CodecError as e:
         strict_error = e.__cause__ if e.__cause__ is not None else e
-    try:
-        db = cantools.database.load_file(str(path), strict=False)
-    except Exception as e:  # cantools raises parser, KeyError and ValueError variants
-        raise CodecError(f"cannot load CAN matrix {str(path)!r}: {_one_line(e)}") from e
-    if not isinstance(db, cantools.database.can.Database):
-        raise CodecError(f"{str(path)!r} is not a CAN database, got {type(db).__name__}")
+    db = _load(path, strict=False)
     return db, (f"{path.name} loaded non-strictly: {_one_line(strict_error)}",)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,24 +67,24 @@ def _sil_messages(codec: Codec) -> set[str]:
     return {n for n in codec.message_names if n.startswith("SIL_")}
 
 
-def plant_outputs(system: System, codec: Codec) -> list[str]:
-    """Messages the plant process sends: those its DBC nodes transmit, except ``SIL_*``."""
+def _sent_by(codec: Codec, nodes: Collection[str]) -> list[str]:
+    """Messages that one of ``nodes`` transmits per the DBC, except ``SIL_*``."""
     sil = _sil_messages(codec)
-    nodes = set(system.plant_nodes)
+    wanted = set(nodes)
     return [
         n for n in codec.message_names
-        if n not in sil and nodes.intersection(codec.matrix.message(n).senders)
+        if n not in sil and wanted.intersection(codec.matrix.message(n).senders)
     ]
+
+
+def plant_outputs(system: System, codec: Codec) -> list[str]:
+    """Messages the plant process sends: those its DBC nodes transmit, except ``SIL_*``."""
+    return _sent_by(codec, system.plant_nodes)
 
 
 def ecu_outputs(system: System, codec: Codec) -> list[str]:
     """Messages the ECU sends: those the system's ECU nodes transmit, except ``SIL_*``."""
-    sil = _sil_messages(codec)
-    nodes = set(system.ecu_nodes)
-    return [
-        n for n in codec.message_names
-        if n not in sil and nodes.intersection(codec.matrix.message(n).senders)
-    ]
+    return _sent_by(codec, system.ecu_nodes)
 
 
 class PlantCore:
