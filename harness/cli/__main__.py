@@ -2,6 +2,6 @@
 
 import sys
 
-from steer_sil.harness.cli.main import main
+from steer_sil.harness.cli.console import main
 
 sys.exit(main())

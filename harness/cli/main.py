@@ -11,8 +11,11 @@ import errno
 import importlib
 import os
 import pkgutil
+import signal
 import sys
+import threading
 from collections.abc import Sequence
+from types import FrameType
 from typing import NoReturn
 
 from steer_sil.ecu.calibration import CalibrationError
@@ -94,12 +97,59 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived during a command that does not handle it itself: stop as Ctrl-C does."""
+
+    def __str__(self) -> str:
+        return "SIGTERM: interrupted"
+
+
+def _terminate_as_interrupt() -> signal._HANDLER | None:
+    """Make SIGTERM raise :class:`Terminated` in this process; the old handler (None: unchanged).
+
+    Only where SIGTERM has its default action (not ignored, no handler of the caller's)
+    and in the main thread. A process forked from this one (a campaign's pool worker)
+    inherits the handler; there SIGTERM keeps its default action, ending the process.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return None
+    pid = os.getpid()
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if os.getpid() != pid:  # a forked child: the default action, as it expects
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return
+        raise Terminated()
+
+    return signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
 
     usage_errors = (ScenarioError, TransportError, CalibrationError, ConfigError,
                     FileNotFoundError, RunError, SystemNotFoundError, EcuConfigError, CodecError,
                     RunFolderError)
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    old_term = _terminate_as_interrupt()
+    try:
+        return _dispatch(argv, usage_errors, debug)
+    except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, a signal during a run's analysis
+        if debug:
+            raise
+        print(f"error: {e or 'interrupted'}", file=sys.stderr)
+        return 130
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def _dispatch(argv: Sequence[str] | None, usage_errors: tuple[type[BaseException], ...],
+              debug: bool) -> int:
+    """Parse ``argv`` and run its subcommand inside the error boundary of :func:`main`."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -125,11 +175,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: a file given is not UTF-8 text (byte 0x{e.object[e.start]:02x} at "
               f"offset {e.start}); expected UTF-8", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as e:  # Ctrl-C, or a signal during a run's analysis (its line)
-        if args.debug:
-            raise
-        print(f"error: {e or 'interrupted'}", file=sys.stderr)
-        return 130
     return status
 
 

@@ -543,6 +543,8 @@ def node_main(
     finally:
         b.shutdown()
     if stop.reason in ("SIGINT", "SIGTERM", "launcher gone"):
+        sys.stderr.write(f"error: {stop.reason}: the {role} stopped before the end of the run; "
+                         f"what it did is in {out_dir}\n")
         return 130
     return status
 
