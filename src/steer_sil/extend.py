@@ -11,7 +11,9 @@ Systems
     :class:`EcuAdapter` and :class:`EcuBase` (a base for user ECUs),
     :class:`Section` (a scenario table a system adds), :class:`Criterion` and
     :class:`Evaluation` (pass criteria), :class:`Panel` (a report panel),
-    :class:`RunContext` and :class:`RunData` (what evaluation and panels get);
+    :class:`RunContext` and :class:`RunData` (what evaluation and panels get),
+    :func:`torque_tracking_error` and :func:`no_tracking` (the metrics of a
+    torque-tracking criterion);
     :func:`get_system`, :func:`available_systems` and :func:`register_system`.
 CAN
     :class:`Codec`, :class:`Decoded`, :class:`FrameSpec` and :func:`saturating` (a
@@ -58,6 +60,7 @@ from steer_sil.harness.systems.eps.frames import (
     TasTorque,
     VgwVehicle,
 )
+from steer_sil.harness.systems.tracking import no_tracking, torque_tracking_error
 
 __all__ = [
     "CalibrationError",
@@ -89,6 +92,8 @@ __all__ = [
     "check",
     "get_system",
     "load_ecu_class",
+    "no_tracking",
     "register_system",
     "saturating",
+    "torque_tracking_error",
 ]

@@ -40,6 +40,7 @@ from steer_sil.harness.systems.eps.plant import (
     build_course,
     build_eps_plant,
 )
+from steer_sil.harness.systems.tracking import no_tracking, torque_tracking_error
 from steer_sil.plant.car import CarParams
 from steer_sil.plant.driver import SineReference
 from steer_sil.plant.track import cone_hits
@@ -560,8 +561,6 @@ def torque_tracking(
     tr = data.truth
     st_t, state = data.signal("ECU_Status", "EcuState")
     _, motor = data.signal("ECU_Status", "MotorTorqueRef")
-    none = {"samples": 0, "rms_error_Nm": None, "peak_ref_Nm": None,
-            "rms_error_of_peak": None}
     mask = state == STATE_ASSIST
     if fault_windows and tr and "t_s" in tr and st_t.size:
         sim = st_t if ctx.mode is Mode.LOCKSTEP else np.interp(
@@ -569,9 +568,8 @@ def torque_tracking(
         for lo, hi in fault_windows:
             mask = mask & ~((sim >= lo) & (sim <= hi))
     if not tr or "air_gap_torque_Nm" not in tr or not mask.any():
-        return {**none, "note": "no ECU_Status sample in ASSIST"
-                + (" outside the fault windows" if fault_windows else "")}
-    ref = motor[mask]
+        return no_tracking("no ECU_Status sample in ASSIST"
+                           + (" outside the fault windows" if fault_windows else ""))
     dt = ctx.dt_s
     if ctx.mode is Mode.LOCKSTEP:
         t_eval = st_t[mask] + 2.0 * dt
@@ -579,21 +577,7 @@ def torque_tracking(
     else:
         t_eval = st_t[mask] + 1.5 * dt / ctx.pace
         t_truth = tr["wall_time_s"]
-    inside = (t_eval >= t_truth[0]) & (t_eval <= t_truth[-1])
-    ref = ref[inside]
-    if ref.size == 0:
-        return {**none, "note": "no assisted sample inside the plant truth"}
-    act = np.interp(t_eval[inside], t_truth, tr["air_gap_torque_Nm"])
-    err = act - ref
-    pk = float(np.max(np.abs(ref)))
-    rms = float(np.sqrt(np.mean(err**2)))
-    return {
-        "samples": int(ref.size),
-        "rms_error_Nm": rms,
-        "max_abs_error_Nm": float(np.max(np.abs(err))),
-        "peak_ref_Nm": pk,
-        "rms_error_of_peak": rms / pk if pk > 0 else None,
-    }
+    return torque_tracking_error(t_eval, motor[mask], t_truth, tr["air_gap_torque_Nm"])
 
 
 def _vehicle_metrics(tr: Mapping[str, np.ndarray]) -> dict[str, Any]:

@@ -34,6 +34,8 @@ from steer_sil.extend import (
     Section,
     build_table,
     check,
+    no_tracking,
+    torque_tracking_error,
 )
 from steer_sil_dc_column.ecu import CALIBRATIONS, AssistCalibration, ColumnEcu
 from steer_sil_dc_column.frames import FRAMES
@@ -282,25 +284,13 @@ def assist_tracking(data: RunData, ctx: RunContext) -> dict[str, Any]:
     st_t, state = data.signal("ECU_Status", "EcuState")
     _, ref = data.signal("ECU_Status", "AssistTorqueRef")
     mask = state == ASSIST
-    none: dict[str, Any] = {"samples": 0, "rms_error_Nm": None, "peak_ref_Nm": None,
-                            "rms_error_of_peak": None}
     if not tr or "motor_torque_column_Nm" not in tr or not mask.any():
-        return {**none, "note": "no ECU_Status sample in ASSIST"}
+        return no_tracking("no ECU_Status sample in ASSIST")
     from steer_sil.extend import Mode
 
     t_truth = tr["t_s"] if ctx.mode is Mode.LOCKSTEP else tr["wall_time_s"]
     t_eval = st_t[mask] + 2.0 * ctx.dt_s / (1.0 if ctx.mode is Mode.LOCKSTEP else ctx.pace)
-    inside = (t_eval >= t_truth[0]) & (t_eval <= t_truth[-1])
-    r = ref[mask][inside]
-    if r.size == 0:
-        return {**none, "note": "no assisted sample inside the plant truth"}
-    act = np.interp(t_eval[inside], t_truth, tr["motor_torque_column_Nm"])
-    err = act - r
-    pk = float(np.max(np.abs(r)))
-    rms = float(np.sqrt(np.mean(err**2)))
-    return {"samples": int(r.size), "rms_error_Nm": rms,
-            "max_abs_error_Nm": float(np.max(np.abs(err))), "peak_ref_Nm": pk,
-            "rms_error_of_peak": rms / pk if pk > 0 else None}
+    return torque_tracking_error(t_eval, ref[mask], t_truth, tr["motor_torque_column_Nm"])
 
 
 SYSTEM = DcColumnSystem()
