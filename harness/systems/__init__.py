@@ -21,12 +21,11 @@ asked for. :func:`register` adds one in code (tests, notebooks).
 
 from __future__ import annotations
 
-import importlib
-from importlib import metadata
 from typing import Any
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.sil import SIL_FRAMES
+from steer_sil.harness.registry import entry_points, load_target
 from steer_sil.harness.systems.base import System
 
 __all__ = [
@@ -64,14 +63,10 @@ class SystemNotFoundError(LookupError, ValueError):
     """No system of that name is registered, or its entry point is broken."""
 
 
-def _entry_points() -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
-
-
 def available() -> dict[str, str]:
     """Registered system names → where they come from (``builtin``, a distribution, ``code``)."""
     out = {name: "builtin" for name in BUILTIN}
-    for name, ep in _entry_points().items():
+    for name, ep in entry_points(ENTRY_POINT_GROUP).items():
         dist = ep.dist.name if ep.dist is not None else "entry point"
         out.setdefault(name, dist)
     for name in _registered:
@@ -107,11 +102,8 @@ def _check(obj: Any, where: str) -> System:
 
 
 def _load(target: str, where: str) -> System:
-    module_name, _, attr = target.partition(":")
     try:
-        obj: Any = importlib.import_module(module_name)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
+        obj = load_target(target)
     except (ImportError, AttributeError) as e:
         raise SystemNotFoundError(f"cannot load system {where} from {target!r}: {e}") from e
     if callable(obj) and not isinstance(obj, System):
@@ -134,7 +126,7 @@ def get(name: str) -> System:
     if name in BUILTIN:
         system = _load(BUILTIN[name], repr(name))
     else:
-        ep = _entry_points().get(name)
+        ep = entry_points(ENTRY_POINT_GROUP).get(name)
         if ep is None:
             raise SystemNotFoundError(
                 f"unknown system {name!r}; expected one of {', '.join(available())} "

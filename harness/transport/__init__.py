@@ -44,13 +44,12 @@ BusSpec(interface='udp_multicast', channel='239.1.2.3', port=5000, hop_limit=0)
 from __future__ import annotations
 
 import argparse
-import importlib
 import weakref
-from importlib import metadata
 from typing import Any, Protocol, runtime_checkable
 
 import can
 
+from steer_sil.harness.registry import entry_points, load_target
 from steer_sil.harness.transport.spec import (
     BusSpec,
     BusSpecError,
@@ -156,14 +155,10 @@ _loaded: dict[str, Transport] = {}
 _registered: dict[str, Transport] = {}
 
 
-def _entry_points() -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
-
-
 def available() -> list[str]:
     """Names of the transports: the built-in ones first, then entry points and registered ones."""
     names = list(BUILTIN)
-    for name in [*_entry_points(), *_registered]:
+    for name in [*entry_points(ENTRY_POINT_GROUP), *_registered]:
         if name not in names:
             names.append(name)
     return names
@@ -195,14 +190,13 @@ def get(name: str) -> Transport:
     target: str | None = BUILTIN.get(name)
     where = f"built-in transport {name!r}"
     if target is None:
-        ep = _entry_points().get(name)
+        ep = entry_points(ENTRY_POINT_GROUP).get(name)
         if ep is None:
             raise BusSpecError(f"unknown transport {name!r}; expected one of "
                                f"{', '.join(available())}")
         target, where = ep.value, f"entry point {name!r} of {ENTRY_POINT_GROUP}"
-    module, _, attr = target.partition(":")
     try:
-        obj = getattr(importlib.import_module(module), attr)
+        obj = load_target(target)
     except Exception as e:
         raise BusSpecError(f"{where} ({target}) does not load: {type(e).__name__}: {e}") from e
     if not isinstance(obj, Transport):
