@@ -75,6 +75,11 @@ class TorqueLead:
         self._d = 0.0
         self._started = False
 
+    def retune(self, p: CompensationParams) -> None:
+        """Take new parameters, keeping the filter's state (a calibration change)."""
+        self._tl = p.lead_time_s
+        self._a = self._dt / (p.derivative_filter_s + self._dt)
+
     def reset(self, value: float = 0.0) -> None:
         """Restart with the derivative at zero and ``value`` as the last sample."""
         self._prev = value

@@ -385,6 +385,44 @@ class EpsController:
         """
         self._diag.on_invalid_frame(input_name, t, reason)
 
+    # -- calibration ------------------------------------------------------------
+
+    def recalibrate(self, cal: EpsCalibration) -> None:
+        """Run on ``cal`` from the next :meth:`step` on (a calibration write, at a cycle boundary).
+
+        The support map, the torque-lead compensation and the torque limits of
+        :class:`~steer_sil.ecu.safety.TorqueLimiter` change; the controller's state
+        (filters, last command, ramps, DTCs, counts) is kept.
+
+        Parameters
+        ----------
+        cal : EpsCalibration
+            The new calibration; its motor, FOC, diagnostic and gear parameters and
+            the safety section's rotor-plausibility parameters must equal the
+            current ones (they set up state that is not re-derived while running).
+
+        Raises
+        ------
+        ValueError
+            A part that cannot change while running differs (names it).
+        """
+        old = self.cal
+        fixed = [n for n in ("motor", "foc", "diagnostics", "gear")
+                 if getattr(cal, n) != getattr(old, n)]
+        fixed += [f"safety.{n}" for n in ("torsion_bar_stiffness_Nm_rad",
+                                          "rotor_plausibility_tolerance_rad_s",
+                                          "rotor_plausibility_tolerance_ratio",
+                                          "rotor_plausibility_checks",
+                                          "rotor_plausibility_gross_factor")
+                  if getattr(cal.safety, n) != getattr(old.safety, n)]
+        if fixed:
+            raise ValueError(f"EpsController.recalibrate: {', '.join(fixed)} cannot change "
+                             "while the ECU runs")
+        self.cal = cal
+        self._map = cal.support_map.evaluate
+        self._lead.retune(cal.compensation)
+        self._limiter.retune(cal.safety)
+
     # -- cycle ----------------------------------------------------------------
 
     @property

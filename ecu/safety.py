@@ -209,12 +209,7 @@ class TorqueLimiter:
     )
 
     def __init__(self, p: EpsSafetyParams) -> None:
-        self._max = p.max_motor_torque_Nm
-        self._up = p.max_torque_rate_up_Nm_per_cycle
-        self._down = p.max_torque_rate_down_Nm_per_cycle
-        self._allow = p.driver_allowance_Nm
-        self._over = p.driver_override_Nm
-        self._inv_span = 1.0 / (p.driver_override_Nm - p.driver_allowance_Nm)
+        self.retune(p)
         self.last_Nm = 0.0
         self.torque_limited = False
         self.driver_limited = False
@@ -222,6 +217,15 @@ class TorqueLimiter:
         self.driver_override = False
         self.counts = {"torque_limited": 0, "driver_limited": 0, "rate_limited": 0,
                        "driver_override": 0}  # fmt: skip
+
+    def retune(self, p: EpsSafetyParams) -> None:
+        """Take new limits, keeping the last command and the counts (a calibration change)."""
+        self._max = p.max_motor_torque_Nm
+        self._up = p.max_torque_rate_up_Nm_per_cycle
+        self._down = p.max_torque_rate_down_Nm_per_cycle
+        self._allow = p.driver_allowance_Nm
+        self._over = p.driver_override_Nm
+        self._inv_span = 1.0 / (p.driver_override_Nm - p.driver_allowance_Nm)
 
     def reset(self) -> None:
         """Forget the last command (the inverter is off: the next one starts from 0)."""
