@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Collection, Sequence
 
 from steer_sil.ecu.calibration import EpsCalibration
-from steer_sil.ecu.controller import EpsController
+from steer_sil.ecu.controller import EcuOutput, EpsController
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
 from steer_sil.harness.systems.eps.frames import (
@@ -51,6 +51,8 @@ class EpsEcu(ControllerEcu):
         self.controller: EpsController
         super().__init__(EpsController(calibration, dt_s=period_s, assist_enabled=assist),
                          period_s)
+        self.last_output: EcuOutput | None = None
+        """The controller's output of the last cycle (what an XCP slave publishes)."""
 
     def routes(self) -> Sequence[Route]:
         """The four input frames, each to its controller method."""
@@ -68,7 +70,7 @@ class EpsEcu(ControllerEcu):
 
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One control cycle at ``t``; the command and, when due, the status."""
-        y = self.controller.step(t)
+        y = self.last_output = self.controller.step(t)
         out: list[object] = []
         if "ECU_MotorCmd" in due:
             out.append(MotorCmd(ids_ref_A=y.ids_ref_A, iqs_ref_A=y.iqs_ref_A,
