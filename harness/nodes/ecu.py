@@ -86,6 +86,8 @@ from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuAdapter, System
 from steer_sil.harness.transport.io import Waiter, recv_ready
 from steer_sil.harness.transport.sendpath import SendPath
+from steer_sil.harness.xcp.can import XcpCanSettings
+from steer_sil.harness.xcp.ecu import XcpEcu, XcpUnavailableError
 
 __all__ = [
     "EcuConfigError",
@@ -400,6 +402,13 @@ class EcuNode(NodeBase):
         sends it in its own. :data:`~steer_sil.harness.can.sil.NO_RUN` (an ECU
         started by hand): it adopts the ``RunId`` of the first ``SIL_Tick`` it
         hears (docs/protocol.md).
+    xcp : XcpCanSettings, optional
+        Serve XCP on CAN with these ids (:class:`~steer_sil.harness.xcp.ecu.XcpEcu`;
+        the bundled EPS and e-bus ECUs only). Default: none, and the node is as
+        without XCP. Commands are answered at the node's time when they arrive
+        (lockstep: the last tick's time), a calibration write takes effect at the
+        next control cycle, the DAQ frames of a cycle follow its outputs (lockstep:
+        after its ``SIL_Ack``; they are no part of the answer).
     """
 
     def __init__(
@@ -421,11 +430,24 @@ class EcuNode(NodeBase):
         faults: SendPath | None = None,
         incarnation: int = 0,
         run_id: int = NO_RUN,
+        xcp: XcpCanSettings | None = None,
     ) -> None:
         self._setup(bus, scenario, mode, stop, dt_s, system, codec)
         self.run_id = run_id
-        self.core = EcuCore(make_ecu(self.system, scenario, self.codec, ecu_class),
-                            self.codec, dt_s)
+        adapter = make_ecu(self.system, scenario, self.codec, ecu_class)
+        self.xcp: XcpEcu | None = None
+        """The ECU's XCP slave (with ``xcp`` settings), else None."""
+        if xcp is not None:
+            try:
+                adapter = self.xcp = XcpEcu(adapter, xcp)
+            except XcpUnavailableError as e:
+                raise EcuConfigError(str(e)) from None
+            ids = {self.codec.frame_id(n) for n in self.codec.message_names}
+            for name, i in (("request", xcp.request_id), ("response", xcp.response_id)):
+                if i in ids and not xcp.extended:
+                    raise EcuConfigError(f"XCP {name} id 0x{i:X} is a frame of the system's "
+                                         "DBC; choose another")
+        self.core = EcuCore(adapter, self.codec, dt_s)
         self.allow_self_kill = allow_self_kill
         self._setup_pacing(peer_timeout_s, clock, rt_priority, pace)
         self._setup_send_path("ecu", faults)
@@ -439,6 +461,11 @@ class EcuNode(NodeBase):
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
 
     # -- output ------------------------------------------------------------------
+    def _send_xcp(self, msgs: list[can.Message]) -> None:
+        """XCP responses and DAQ frames (not counted among the frames sent)."""
+        if msgs:
+            self.faults.send(self.bus, msgs, counted=False, t=self.now)
+
     def _request(self, after: int | None, kind: int) -> None:
         """A lockstep request (protocol traffic: not counted among the frames sent)."""
         self.faults.send(self.bus, [self.codec.encode(
@@ -515,6 +542,7 @@ class EcuNode(NodeBase):
         started = False
         stretch = WorkStretch()  # 1 unless a test stretches the work (STEER_SIL_WORK_FACTOR)
         sil = (ids["SIL_Tick"], ids["SIL_Control"], ids["SIL_Ack"], ids["SIL_Request"])
+        xcp = self.xcp
         # idle means: no SIL_Tick of this run for wait_s (another run's traffic on a
         # shared bus does not count); the request goes out when the queue is empty
         idle_from = last_rx
@@ -537,6 +565,9 @@ class EcuNode(NodeBase):
                 continue
             for msg in msgs:
                 self.result.frames_received += 1
+                if xcp is not None and xcp.binding.accepts(msg):
+                    self._send_xcp(xcp.on_frame(msg, self.now))
+                    continue
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
@@ -599,6 +630,8 @@ class EcuNode(NodeBase):
                         tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
                         run=self.run_id)))
                     self._send(out)
+                    if xcp is not None:
+                        self._send_xcp(xcp.take_daq())
                     cache, cache_tick = out, j
                     self.result.cycles += 1
                 stretch(t_work)
@@ -625,6 +658,7 @@ class EcuNode(NodeBase):
         stalls = OwnStalls(period / self.pace, self.pace)
         self.result.own_stalls = stalls.to_dict()
         last_c = -math.inf
+        xcp = self.xcp
         while not self.stop.is_set():
             info = rt.sched.wait_next()
             if first:
@@ -656,9 +690,14 @@ class EcuNode(NodeBase):
                     arrival = min(t_c, max(last_c, (stamp - epoch0) * self.pace
                                            - stalls.warp_at(stamp)))
                 last_c = arrival
+                if xcp is not None and xcp.binding.accepts(msg):
+                    self._send_xcp(xcp.on_frame(msg, arrival))
+                    continue
                 if core.feed(msg, arrival) and run_t0 is None:
                     run_t0 = t  # the run starts with the plant's first frame
             self._send(core.cycle(t_c, core.schedule.due_on_clock(t)))
+            if xcp is not None:
+                self._send_xcp(xcp.take_daq())
             self.result.cycles += 1
             if stalls.count != self.result.own_stalls["count"]:
                 self.result.own_stalls = stalls.to_dict()

@@ -106,6 +106,7 @@ from steer_sil.harness.transport import (
 )
 from steer_sil.harness.transport.io import recv_ready
 from steer_sil.harness.transport.sendpath import TransportFaults
+from steer_sil.harness.xcp.can import XcpCanSettings
 
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
@@ -455,6 +456,7 @@ def node_main(
     incarnation: int = 0,
     wait_go: bool = False,
     run_id: int | None = None,
+    xcp: XcpCanSettings | None = None,
 ) -> int:
     """Body of ``steer-sil plant|ecu|record``: one node on a bus until the run ends.
 
@@ -462,7 +464,8 @@ def node_main(
     waits for the launcher's ``GO`` line before it runs: the launcher starts
     every node at once and lets the plant go once the others are ready.
     ``run_id``: the run's ``RunId`` (None: the plant draws one, the ECU and the
-    recorder adopt the first one they hear).
+    recorder adopt the first one they hear). ``xcp``: the ECU serves XCP on CAN
+    with these settings (:class:`~steer_sil.harness.nodes.ecu.EcuNode`).
 
     Returns the process exit status: 0 normal end, 1 the run ended abnormally
     (peer lost), :data:`EXIT_PROTOCOL` (2) the peer speaks another version of the
@@ -504,7 +507,7 @@ def node_main(
             node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
                            ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
                            pace=pace, faults=faults, incarnation=incarnation,
-                           run_id=run_id or NO_RUN)
+                           run_id=run_id or NO_RUN, xcp=xcp)
         elif role == "record":
             if codec is None:
                 codec = systems.codec_for(systems.get(systems.DEFAULT))

@@ -15,6 +15,7 @@ from steer_sil.harness.cli.commands.run import (
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.run.launcher import node_main
 from steer_sil.harness.transport import add_bus_argument
+from steer_sil.harness.xcp.can import DEFAULT_REQUEST_ID, DEFAULT_RESPONSE_ID, XcpCanSettings
 
 __all__ = ["add_node_subparser"]
 
@@ -28,6 +29,16 @@ def _run_id(text: str) -> int:
     if not 1 <= value <= 0xFFFF:
         raise argparse.ArgumentTypeError(f"expected an integer 1..65535, got {value}")
     return value
+
+
+def _xcp(text: str) -> XcpCanSettings:
+    """``--xcp REQ:RESP``: the XCP on CAN ids (integers, e.g. ``0x7B0:0x7B1``)."""
+    req, sep, resp = text.partition(":")
+    try:
+        return XcpCanSettings(int(req, 0), int(resp, 0)) if sep else XcpCanSettings()
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected REQUEST_ID:RESPONSE_ID (e.g. 0x7B0:0x7B1), "
+                                         f"got {text!r}: {e}") from None
 
 
 def add_node_subparser(
@@ -67,6 +78,11 @@ def add_node_subparser(
         p.add_argument("--ecu-class", default=None, metavar="MODULE:CLASS",
                        help="a Python ECU class instead of the scenario's ECU")
         p.add_argument("--incarnation", type=int, default=0, help=argparse.SUPPRESS)
+        p.add_argument("--xcp", type=_xcp, nargs="?", default=None, metavar="REQ:RESP",
+                       const=XcpCanSettings(),
+                       help="serve XCP on CAN (EPS/e-bus ECU) with these ids (default "
+                       f"0x{DEFAULT_REQUEST_ID:X}:0x{DEFAULT_RESPONSE_ID:X}; "
+                       "`steer-sil a2l` writes its A2L)")
     p.add_argument("--run-id", type=_run_id, default=None, metavar="N",
                    help="the run's RunId, 1..65535, carried in every SIL_* frame (used by "
                    "`run`); "
@@ -110,6 +126,7 @@ def add_node_subparser(
             incarnation=getattr(args, "incarnation", 0),
             wait_go=args.wait_go,
             run_id=args.run_id,
+            xcp=getattr(args, "xcp", None),
         )
 
     p.set_defaults(func=run)
