@@ -9,9 +9,7 @@ a generous bound for a loaded machine.
 
 from __future__ import annotations
 
-import logging
 import struct
-import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -23,9 +21,9 @@ import pytest
 pytest.importorskip("pyxcp")
 
 from helpers import bundled_codec
-from pyxcp.config import create_application_from_config
-from pyxcp.daq_stim import DaqList, DaqOnlinePolicy
+from pyxcp.daq_stim import DaqList
 from pyxcp.master import Master
+from xcp_master import WAIT_S, Collect, app, download
 
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.harness.can.codec import Codec
@@ -34,53 +32,6 @@ from steer_sil.harness.systems.eps.ecu import EpsEcu
 from steer_sil.harness.systems.eps.frames import EcuStatus
 from steer_sil.harness.xcp.can import XcpServer
 from steer_sil.harness.xcp.ecu import XcpEcu
-
-WAIT_S = 60.0
-"""Longest wait for pyxcp to have taken the DAQ packets sent (a loaded machine), s."""
-
-
-def _download(x: Any, address: int, data: bytes) -> None:
-    """SET_MTA, then DOWNLOAD by 6 bytes, each answered before the next.
-
-    (pyxcp 0.29's ``push`` sends every chunk but the last without waiting for its
-    answer when the slave has no master block mode, and the answers left over
-    are taken as the answers of the commands after it.)
-    """
-    x.setMta(address)
-    for i in range(0, len(data), 6):
-        x.download(data[i:i + 6])
-
-
-def _app() -> Any:
-    app = create_application_from_config(
-        {"Transport": {"CAN": {"interface": "virtual", "channel": "unused",
-                               "can_id_master": 0x7B0, "can_id_slave": 0x7B1}}},
-        log_level=logging.WARNING)
-    app.transport.layer = "CAN"
-    app.transport.timeout = 10.0  # a loaded machine may answer late; nothing is timed
-    return app
-
-
-class _Collect(DaqOnlinePolicy):  # type: ignore[misc]
-    """Keeps every DAQ list sample pyxcp decodes."""
-
-    def __init__(self, lists: list[Any], expect: int) -> None:
-        super().__init__(lists, logger=logging.getLogger("test.xcp"))
-        self.pid_off = False
-        self.rows: list[tuple[int, int, list[Any]]] = []
-        self.expect = expect
-        self.done = threading.Event()
-
-    def initialize(self) -> None:
-        pass
-
-    def finalize(self) -> None:
-        pass
-
-    def on_daq_list(self, daq_list: int, ts0: int, ts1: int, payload: list[Any]) -> None:
-        self.rows.append((daq_list, ts1, list(payload)))
-        if len(self.rows) >= self.expect:
-            self.done.set()
 
 
 @dataclass
@@ -147,7 +98,7 @@ def _rig(channel: str) -> Iterator[tuple[_Rig, can.BusABC]]:
 
 
 def test_pyxcp_connects_reads_the_id_and_uploads_and_downloads_a_value() -> None:
-    with _rig("xcp-updown") as (rig, bus), Master("can", config=_app(),
+    with _rig("xcp-updown") as (rig, bus), Master("can", config=app(),
                                                   transport_layer_interface=bus) as x:
         res = x.connect()
         assert res.resource.calpag and res.resource.daq and res.maxCto == 8
@@ -158,7 +109,7 @@ def test_pyxcp_connects_reads_the_id_and_uploads_and_downloads_a_value() -> None
         v = rig.ecu.image.memory["Safety_MaxMotorTorque"]
         x.setMta(v.address)
         assert struct.unpack("<d", x.fetch(8))[0] == 4.2
-        _download(x, v.address, struct.pack("<d", 1.5))
+        download(x, v.address, struct.pack("<d", 1.5))
         assert x.shortUpload(4, v.address)[:4] == struct.pack("<d", 1.5)[:4]
         x.setMta(v.address)
         assert struct.unpack("<d", x.fetch(8))[0] == 1.5
@@ -183,8 +134,8 @@ def _daq_list(rig: _Rig) -> Any:
 def test_pyxcp_daq_list_at_10ms_for_1s_loses_no_odt() -> None:
     with _rig("xcp-daq") as (rig, bus):
         lst = _daq_list(rig)
-        policy = _Collect([lst], expect=100)
-        with Master("can", config=_app(), policy=policy, transport_layer_interface=bus) as x:
+        policy = Collect([lst], expect=100)
+        with Master("can", config=app(), policy=policy, transport_layer_interface=bus) as x:
             x.connect()
             x.getCommModeInfo()
             policy.setup()
@@ -204,14 +155,14 @@ def test_pyxcp_daq_list_at_10ms_for_1s_loses_no_odt() -> None:
 
 
 def test_a_calibration_write_by_pyxcp_changes_the_commands_on_the_bus() -> None:
-    with _rig("xcp-cal") as (rig, bus), Master("can", config=_app(),
+    with _rig("xcp-cal") as (rig, bus), Master("can", config=app(),
                                                transport_layer_interface=bus) as x:
         x.connect()
         rig.run(1000)  # flux built, assist ramped up
         before = rig.motor_torque_ref[-1][1]
         assert before > 1.0
         v = rig.ecu.image.memory["Safety_MaxMotorTorque"]
-        _download(x, v.address, struct.pack("<d", 0.5))
+        download(x, v.address, struct.pack("<d", 0.5))
         n = len(rig.motor_torque_ref)
         rig.run(100)
         after = [m for _, m in rig.motor_torque_ref[n:]]
