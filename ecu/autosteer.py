@@ -394,6 +394,26 @@ class AutosteerController:
             self._stuck_faults += 1
             self._stuck_t0 = None
 
+    def recalibrate(self, cal: AutosteerCalibration) -> None:
+        """Run on ``cal`` from the next :meth:`step` on (a calibration write, at a cycle boundary).
+
+        Only the loop's gains and limits change
+        (:attr:`ValveController.RETUNABLE <steer_sil.ecu.valve_control.ValveController.RETUNABLE>`);
+        the loop's state is kept.
+
+        Raises
+        ------
+        ValueError
+            Another part of ``cal`` differs from the current calibration (named).
+        """
+        fixed = [n for n in ("sensor", "diagnostics", "dtc_bits", "safety")
+                 if getattr(cal, n) != getattr(self.cal, n)]
+        if fixed:
+            raise ValueError(f"AutosteerController.recalibrate: {', '.join(fixed)} cannot "
+                             "change while the ECU runs")
+        self._vc.retune(cal.control)
+        self.cal = cal
+
     def step(self, t: float) -> AutosteerOutput:
         """One 10 ms cycle at time ``t`` (s)."""
         self._cycles += 1

@@ -67,6 +67,7 @@ predictor takes **≈ 1.7 µs** (best of 5 × 20 000); see
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -332,6 +333,18 @@ class ValveController:
         # plant-equivalent gain per direction, relative to the model's (weak side) K
         self._gain_pos = g if p.strong_direction == "left" else 1.0
         self._gain_neg = 1.0 if p.strong_direction == "left" else g
+        self._set_loop(p)
+        self._lim = p.angle_limit_deg
+        self._ufull = p.u_full_V
+        self.reset()
+
+    RETUNABLE = ("kp_V_per_deg", "ki_V_per_deg_s", "integral_band_deg", "integral_limit_V",
+                 "antiwindup_time_s", "dead_band_V", "dead_band_error_deg", "u_max_V",
+                 "rate_limit_V_s")
+    """The fields :meth:`retune` takes while running (the PI loop, the dead band, the
+    limits); the others set up the model, the predictor and the buffers."""
+
+    def _set_loop(self, p: ValveControlParams) -> None:
         self._kp = p.kp_V_per_deg
         self._ki = p.ki_V_per_deg_s
         self._band = p.integral_band_deg
@@ -341,9 +354,22 @@ class ValveController:
         self._eband = p.dead_band_error_deg
         self._umax = p.u_max_V
         self._du = p.rate_limit_V_s * self.dt_s
-        self._lim = p.angle_limit_deg
-        self._ufull = p.u_full_V
-        self.reset()
+
+    def retune(self, p: ValveControlParams) -> None:
+        """Take new loop gains and limits, keeping the state (a calibration change).
+
+        Raises
+        ------
+        ValueError
+            A field outside :attr:`RETUNABLE` differs from the current one (named).
+        """
+        fixed = [f for f in _FIELDS if f not in self.RETUNABLE
+                 and getattr(p, f) != getattr(self.p, f)]
+        if fixed:
+            raise ValueError(f"ValveController.retune: {', '.join(fixed)} cannot change "
+                             "while the loop runs")
+        self.p = p
+        self._set_loop(p)
 
     def reset(self) -> None:
         """Zero the model, the delay buffer, the filter, the integrator and u_prev."""
@@ -513,3 +539,7 @@ class ValveController:
         self._i = 0.0
         self._advance(u)
         return self._output(u, th_p, u != u_V, u_V > umax or u_V < -umax, False)
+
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(ValveControlParams))
+"""The fields of :class:`ValveControlParams`, in order."""

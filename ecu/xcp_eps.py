@@ -22,7 +22,7 @@ calibration's own checks decide whether it is valid) and gives it to
 after it, the same cycle for the same sequence of writes and cycles.
 
 The event channels (:func:`eps_events`): 0 every control cycle, 1 every 10 ms
-(the ``ECU_Status`` cycle). Pure: no I/O.
+(the ``ECU_Status`` cycle); ``GET_ID`` 1 (the A2L's name): ``steer_sil_eps``. Pure: no I/O.
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ import math
 from steer_sil.ecu.calibration import EpsCalibration
 from steer_sil.ecu.controller import EcuOutput, EpsController
 from steer_sil.ecu.support_map import SupportMap
-from steer_sil.ecu.xcp_memory import MemoryImage, Variable
-from steer_sil.ecu.xcp_slave import EventChannel, XcpSlave
+from steer_sil.ecu.xcp_memory import ControllerImage, MemoryImage, Variable
+from steer_sil.ecu.xcp_slave import EventChannel
 
 __all__ = ["EpsXcpImage", "eps_events", "eps_table", "eps_values"]
 
@@ -134,8 +134,9 @@ def eps_events(dt_s: float) -> tuple[EventChannel, EventChannel]:
     return EventChannel(f"cycle_{ms}ms", ms, 0), EventChannel("cycle_10ms", 10, 0)
 
 
-class EpsXcpImage:
-    """The XCP memory of one EPS controller (see the module docstring).
+class EpsXcpImage(ControllerImage):
+    """The XCP memory of one EPS controller (see the module docstring and
+    :class:`~steer_sil.ecu.xcp_memory.ControllerImage`).
 
     Parameters
     ----------
@@ -148,31 +149,15 @@ class EpsXcpImage:
         What the slave serves.
     events : tuple of EventChannel
         The event channels (:func:`eps_events`).
-    applied, refused : int
-        Page changes the controller took / that were no valid calibration.
-    last_refusal : str
-        Why the last refused page was refused ("" if none).
     """
 
     def __init__(self, controller: EpsController) -> None:
+        cal = controller.cal
+        super().__init__(controller, MemoryImage(eps_table(cal), eps_values(cal)),
+                         eps_events(controller.dt_s),
+                         {0: f"steer-sil EPS ECU, calibration {cal.name}", 1: "steer_sil_eps"})
         self.controller = controller
-        self.reference = controller.cal
-        self.memory = MemoryImage(eps_table(controller.cal), eps_values(controller.cal))
-        self.events = eps_events(controller.dt_s)
-        self._every = [round(e.cycle_ms * 1e-3 / controller.dt_s) for e in self.events]
-        self.applied = 0
-        self.refused = 0
-        self.last_refusal = ""
-        self._status = 0
-        self.cycles = 0
-
-    def slave(self, identification: dict[int, str] | None = None) -> XcpSlave:
-        """A new :class:`XcpSlave` on this memory (``GET_ID`` texts: a default set)."""
-        ids = identification if identification is not None else {
-            0: f"steer-sil EPS ECU, calibration {self.reference.name}",
-            1: "steer_sil_eps",
-        }
-        return XcpSlave(self.memory, self.events, ids)
+        self.reference: EpsCalibration = cal
 
     def calibration(self, page: int | None = None) -> EpsCalibration:
         """The calibration a page's values make (default: the ECU's page).
@@ -182,70 +167,22 @@ class EpsXcpImage:
         ValueError
             The values are no valid calibration (the calibration's own message).
         """
-        mem = self.memory
         ref = self.reference
-
-        def val(name: str) -> float:
-            x = mem.value(name, page)
-            assert isinstance(x, float)
-            return x
-
-        def vals(name: str) -> tuple[float, ...]:
-            x = mem.value(name, page)
-            assert isinstance(x, tuple)
-            return x
-
-        mh, v = vals(_AXIS_MH), vals(_AXIS_V)
-        flat = vals("SupportMap")
+        mh, v = self.values(_AXIS_MH, page), self.values(_AXIS_V, page)
+        flat = self.values("SupportMap", page)
         rows = tuple(flat[j * len(mh):(j + 1) * len(mh)] for j in range(len(v)))
         smap = SupportMap(mh, v, rows, ref.support_map.max_support_Nm)
         sections: dict[str, dict[str, float]] = {}
         for name, sec, fld, *_ in _VALUES:
-            sections.setdefault(sec, {})[fld] = val(name)
+            sections.setdefault(sec, {})[fld] = self.values(name, page)[0]
         parts = {sec: dataclasses.replace(getattr(ref, sec), **kw)
                  for sec, kw in sections.items()}
         return dataclasses.replace(ref, support_map=smap, **parts)
 
-    def apply(self) -> bool:
-        """At a cycle boundary: give the controller its page's values if they changed.
-
-        Returns
-        -------
-        bool
-            Whether the controller took a new calibration now.
-        """
-        mem = self.memory
-        if not mem.ecu_dirty:
-            return False
-        mem.taken()
-        try:
-            cal = self.calibration()
-            self.controller.recalibrate(cal)
-        except ValueError as e:
-            self.refused += 1
-            self.last_refusal = str(e)
-            self._status = 1
-            return False
-        self.applied += 1
-        self._status = 0
-        return True
-
-    def publish(self, y: EcuOutput) -> list[int]:
-        """After a control cycle: store its live values; the event channels due now.
-
-        Parameters
-        ----------
-        y : EcuOutput
-            The cycle's output.
-
-        Returns
-        -------
-        list of int
-            The event channels whose cycle ends with this control cycle (channel 0
-            every cycle; channel 1 every 10 ms, from the first cycle on).
-        """
+    def live(self, y: EcuOutput) -> dict[str, float]:
+        """The measurements after a cycle with output ``y``."""
         c = self.controller
-        self.memory.publish({
+        return {
             "HandTorque": c.hand_torque_Nm,
             "VehicleSpeed": c.vehicle_speed_kph,
             "RotorSpeed": c.rotor_speed_rad_s,
@@ -260,14 +197,5 @@ class EpsXcpImage:
             "AssistFactor": c.assist_factor,
             "EcuState": int(y.state),
             "Dtc": y.dtc,
-            "XcpCalStatus": self._status,
-        })
-        k = self.cycles
-        self.cycles += 1
-        return [i for i, n in enumerate(self._every) if k % n == 0]
-
-    def stats(self) -> dict[str, object]:
-        """Counts for the ECU's report."""
-        return {"applied": self.applied, "refused": self.refused,
-                "last_refusal": self.last_refusal, "writes": self.memory.writes,
-                "ecu_page": self.memory.ecu_page}
+            "XcpCalStatus": self.status,
+        }

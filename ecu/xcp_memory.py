@@ -33,6 +33,7 @@ import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 from steer_sil.ecu.xcp_slave import (
     ERR_ACCESS_DENIED,
@@ -41,7 +42,9 @@ from steer_sil.ecu.xcp_slave import (
     ERR_PAGE_NOT_VALID,
     ERR_SEGMENT_NOT_VALID,
     ERR_WRITE_PROTECTED,
+    EventChannel,
     XcpError,
+    XcpSlave,
 )
 
 __all__ = [
@@ -51,7 +54,9 @@ __all__ = [
     "MEAS_BASE",
     "REFERENCE_PAGE",
     "WORKING_PAGE",
+    "ControllerImage",
     "MemoryImage",
+    "Recalibratable",
     "Variable",
 ]
 
@@ -364,3 +369,137 @@ class MemoryImage:
         if segment != 0:
             raise XcpError(ERR_SEGMENT_NOT_VALID, f"segment {segment} (only 0)")
         return self.ecu_page if ecu else self.xcp_page
+
+
+class Recalibratable(Protocol):
+    """A controller an XCP image can drive: its period, its calibration, a new one taken."""
+
+    dt_s: float
+
+    @property
+    def cal(self) -> Any:
+        """The calibration it runs on."""
+        ...
+
+    def recalibrate(self, cal: Any) -> None:
+        """Run on ``cal`` from the next cycle on (raises ValueError if it cannot)."""
+        ...
+
+
+class ControllerImage:
+    """A controller's XCP memory: what the EPS and the autosteer images share.
+
+    A subclass gives the table (through the constructor), how a page's values make a
+    calibration (:meth:`calibration`) and which live values a cycle publishes
+    (:meth:`live`).
+
+    Parameters
+    ----------
+    controller : Recalibratable
+        The ECU software; its calibration is the reference page.
+    memory : MemoryImage
+        The table placed, with the controller's calibration values.
+    events : sequence of EventChannel
+        The event channels; each cycle must be a multiple of the control period.
+    identification : dict of int to str
+        ``GET_ID`` texts (:class:`~steer_sil.ecu.xcp_slave.XcpSlave`).
+
+    Attributes
+    ----------
+    applied, refused : int
+        Page changes the controller took / that were no valid calibration.
+    last_refusal : str
+        Why the last refused page was refused ("" if none).
+    """
+
+    def __init__(self, controller: Recalibratable, memory: MemoryImage,
+                 events: Sequence[EventChannel], identification: dict[int, str]) -> None:
+        self.ctrl = controller
+        self.reference = controller.cal
+        self.memory = memory
+        self.events = tuple(events)
+        self.identification = dict(identification)
+        every = []
+        for e in self.events:
+            n = round(e.cycle_ms * 1e-3 / controller.dt_s)
+            if n < 1 or not math.isclose(n * controller.dt_s, e.cycle_ms * 1e-3):
+                raise ValueError(f"event channel {e.name}: its cycle {e.cycle_ms} ms is no "
+                                 f"multiple of the control period {controller.dt_s * 1e3:g} ms")
+            every.append(n)
+        self._every = every
+        self.applied = 0
+        self.refused = 0
+        self.last_refusal = ""
+        self.status = 0
+        """0: the ECU runs on its page's values; 1: they were refused (``XcpCalStatus``)."""
+        self.cycles = 0
+        """Cycles published."""
+
+    def slave(self, identification: dict[int, str] | None = None) -> XcpSlave:
+        """A new :class:`XcpSlave` on this memory (default ``GET_ID`` texts: the image's)."""
+        ids = self.identification if identification is None else identification
+        return XcpSlave(self.memory, self.events, ids)
+
+    def calibration(self, page: int | None = None) -> Any:
+        """The calibration a page's values make (default: the ECU's page); ValueError if
+        they make none (override)."""
+        raise NotImplementedError
+
+    def live(self, y: Any) -> dict[str, float]:
+        """The measurement values after a cycle with output ``y`` (override)."""
+        raise NotImplementedError
+
+    def values(self, name: str, page: int | None = None) -> tuple[float, ...]:
+        """A calibration variable's elements on a page (flat, ``x`` fastest)."""
+        x = self.memory.value(name, page)
+        return x if isinstance(x, tuple) else (x,)
+
+    def apply(self) -> bool:
+        """At a cycle boundary: give the controller its page's values if they changed.
+
+        Returns
+        -------
+        bool
+            Whether the controller took a new calibration now. A page that makes no
+            valid calibration is refused (counted, :attr:`last_refusal`,
+            ``XcpCalStatus`` 1) and the controller keeps the last valid one.
+        """
+        mem = self.memory
+        if not mem.ecu_dirty:
+            return False
+        mem.taken()
+        try:
+            self.ctrl.recalibrate(self.calibration())
+        except ValueError as e:
+            self.refused += 1
+            self.last_refusal = str(e)
+            self.status = 1
+            return False
+        self.applied += 1
+        self.status = 0
+        return True
+
+    def publish(self, y: Any) -> list[int]:
+        """After a control cycle: store its live values; the event channels due now.
+
+        Parameters
+        ----------
+        y
+            The cycle's output.
+
+        Returns
+        -------
+        list of int
+            The event channels whose cycle ends with this control cycle (counted
+            from the first cycle, which every channel samples).
+        """
+        self.memory.publish(self.live(y))
+        k = self.cycles
+        self.cycles += 1
+        return [i for i, n in enumerate(self._every) if k % n == 0]
+
+    def stats(self) -> dict[str, object]:
+        """Counts for the ECU's report."""
+        return {"applied": self.applied, "refused": self.refused,
+                "last_refusal": self.last_refusal, "writes": self.memory.writes,
+                "ecu_page": self.memory.ecu_page}

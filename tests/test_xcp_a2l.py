@@ -11,16 +11,21 @@ from typing import Any
 
 import pytest
 
-pya2l = pytest.importorskip("pya2l")
-model = pytest.importorskip("pya2l.model")
+pytest.importorskip("pya2l")
 
-from steer_sil.ecu import xcp_slave as x  # noqa: E402
-from steer_sil.ecu.calibration import load_calibration  # noqa: E402
-from steer_sil.ecu.controller import EpsController  # noqa: E402
-from steer_sil.ecu.xcp_eps import EpsXcpImage  # noqa: E402
-from steer_sil.ecu.xcp_memory import DATATYPES  # noqa: E402
-from steer_sil.harness.xcp.a2l import eps_a2l, write_a2l  # noqa: E402
-from steer_sil.harness.xcp.can import XcpCanSettings  # noqa: E402
+import pya2l
+import pya2l.model as model
+
+from steer_sil.ecu import xcp_slave as x
+from steer_sil.ecu.autosteer import AutosteerController, AutosteerState
+from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
+from steer_sil.ecu.calibration import load_calibration
+from steer_sil.ecu.controller import EpsController
+from steer_sil.ecu.xcp_eps import EpsXcpImage
+from steer_sil.ecu.xcp_memory import DATATYPES
+from steer_sil.ecu.xcp_tractor import TractorXcpImage
+from steer_sil.harness.xcp.a2l import eps_a2l, tractor_a2l, write_a2l
+from steer_sil.harness.xcp.can import XcpCanSettings
 
 _SIZES = {k: n for k, (_, n) in DATATYPES.items()}
 _CODES = {k: c for k, (c, _) in DATATYPES.items()}
@@ -158,11 +163,35 @@ def test_settings_reach_the_if_data(tmp_path: Path) -> None:
 def test_the_cli_writes_the_file(tmp_path: Path) -> None:
     out = tmp_path / "x.a2l"
     p = subprocess.run([sys.executable, "-m", "steer_sil.harness.cli", "a2l", "-o", str(out),
+                        "--system", "tractor",
                         "--request-id", "0x7A0", "--response-id", "0x7A1"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "CAN_ID_MASTER 0x7A0 CAN_ID_SLAVE 0x7A1" in out.read_text()
+    assert "/begin PROJECT steer_sil_tractor" in out.read_text()
     bad = subprocess.run([sys.executable, "-m", "steer_sil.harness.cli", "a2l",
                           "--request-id", "0x7A0", "--response-id", "0x7A0"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("error: XcpCanSettings")
+
+
+def test_the_tractor_a2l_matches_its_slave(tmp_path: Path) -> None:
+    cal = load_tractor_calibration("tractor")
+    s = _parse(tmp_path, tractor_a2l(cal))
+    img = TractorXcpImage(AutosteerController(cal))
+    slave = img.slave()
+    slave.command(bytes([0xFF, 0]), 0.0)
+    chars = s.query(model.Characteristic).all()
+    meas = s.query(model.Measurement).all()
+    assert {c.name for c in chars} | {m.name for m in meas} == {
+        v.name for v in img.memory.variables}
+    for c in chars:
+        v = img.memory[c.name]
+        assert (c.type, c.address) == ("VALUE", v.address)
+        assert struct.unpack("<d", _upload(slave, c.address, 8))[0] == img.memory.value(c.name)
+    for m in meas:
+        assert m.ecu_address.address == img.memory[m.name].address
+    vtab = s.query(model.CompuVtab).filter_by(name="VT_AsState").one()
+    assert [p.outVal for p in vtab.pairs] == [st.name for st in AutosteerState]
+    assert "CAN_ID_MASTER 0x7B0" in _if_data(s) and '"cycle_100ms"' in _if_data(s)
+    assert img.memory.value("Ctrl_Kp") == cal.control.kp_V_per_deg

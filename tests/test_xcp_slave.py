@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import doctest
 import struct
 
@@ -10,11 +11,15 @@ import pytest
 import steer_sil.ecu.xcp_eps
 import steer_sil.ecu.xcp_memory
 import steer_sil.ecu.xcp_slave
+import steer_sil.ecu.xcp_tractor
 from steer_sil.ecu import xcp_slave as x
+from steer_sil.ecu.autosteer import AutosteerController
+from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.ecu.controller import EpsController
 from steer_sil.ecu.xcp_eps import EpsXcpImage
 from steer_sil.ecu.xcp_memory import CAL_BASE, MEAS_BASE
+from steer_sil.ecu.xcp_tractor import TractorXcpImage
 
 
 def _image() -> EpsXcpImage:
@@ -72,7 +77,8 @@ def _download(s: x.XcpSlave, addr: int, data: bytes) -> None:
 
 
 def test_doctests() -> None:
-    for m in (steer_sil.ecu.xcp_slave, steer_sil.ecu.xcp_memory, steer_sil.ecu.xcp_eps):
+    for m in (steer_sil.ecu.xcp_slave, steer_sil.ecu.xcp_memory, steer_sil.ecu.xcp_eps,
+              steer_sil.ecu.xcp_tractor):
         assert doctest.testmod(m).failed == 0, m.__name__
 
 
@@ -263,3 +269,34 @@ def test_the_same_writes_and_cycles_give_the_same_outputs() -> None:
     a, b = run(), run()
     assert a == b
     assert a[299] > 0.0 and a[301] == pytest.approx(0.5 * a[299], rel=0.05)
+
+
+def test_the_tractor_image_retunes_the_loop_and_refuses_an_invalid_limit() -> None:
+    c = AutosteerController(load_tractor_calibration("tractor"))
+    img = TractorXcpImage(c)
+    s = img.slave()
+    _ok(s, 0xFF, 0)
+    n = struct.unpack_from("<I", _ok(s, 0xFA, 1), 4)[0]
+    assert _pull(s, n) == b"steer_sil_tractor"
+    kp = img.memory["Ctrl_Kp"]
+    assert struct.unpack("<d", _upload(s, kp.address, 8))[0] == c.cal.control.kp_V_per_deg
+    _download(s, kp.address, struct.pack("<d", 0.3))
+    assert img.apply() and c.cal.control.kp_V_per_deg == 0.3
+    _download(s, img.memory["Ctrl_UMax"].address, struct.pack("<d", 10.0))  # 100 % duty
+    assert not img.apply() and "max_duty_pct" in img.last_refusal
+    assert c.cal.control.u_max_V == img.reference.control.u_max_V
+    assert [e.cycle_ms for e in img.events] == [10, 100]
+    assert img.publish(c.step(0.0)) == [0, 1]
+    assert all(img.publish(c.step(0.01 * k)) == [0] for k in range(1, 10))
+    assert img.memory.measurement("XcpCalStatus") == 1.0
+
+
+def test_the_valve_loop_refuses_a_model_change_while_running() -> None:
+    c = AutosteerController(load_tractor_calibration("tractor"))
+    cal = c.cal
+    with pytest.raises(ValueError, match="model_delay_s cannot change"):
+        c.recalibrate(dataclasses.replace(cal, control=dataclasses.replace(
+            cal.control, model_delay_s=0.2)))
+    with pytest.raises(ValueError, match="sensor cannot change"):
+        c.recalibrate(dataclasses.replace(cal, sensor=dataclasses.replace(
+            cal.sensor, pot_offset_mm=1.0)))

@@ -404,7 +404,7 @@ class EcuNode(NodeBase):
         hears (docs/protocol.md).
     xcp : XcpCanSettings, optional
         Serve XCP on CAN with these ids (:class:`~steer_sil.harness.xcp.ecu.XcpEcu`;
-        the bundled EPS and e-bus ECUs only). Default: none, and the node is as
+        the bundled EPS, e-bus and tractor ECUs only). Default: none, and the node is as
         without XCP. Commands are answered at the node's time when they arrive
         (lockstep: the last tick's time), a calibration write takes effect at the
         next control cycle, the DAQ frames of a cycle follow its outputs (lockstep:

@@ -17,7 +17,8 @@ the slave serves (so every address in the file is one the slave serves):
   channel, the calibration pages (``PAG``, ``SEGMENT``/``PAGE``) and
   ``XCP_ON_CAN`` with the CAN ids and the baud rate.
 
-:func:`eps_a2l` is the EPS ECU's file (``steer-sil a2l`` writes it).
+:func:`eps_a2l` is the EPS (and e-bus) ECU's file, :func:`tractor_a2l` the
+autosteer ECU's (``steer-sil a2l`` writes them).
 """
 
 from __future__ import annotations
@@ -26,8 +27,10 @@ from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 
+from steer_sil.ecu.autosteer import AutosteerController, AutosteerState, GuidanceMode
+from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
 from steer_sil.ecu.calibration import EpsCalibration
-from steer_sil.ecu.controller import EpsController
+from steer_sil.ecu.controller import EcuState, EpsController
 from steer_sil.ecu.xcp_eps import EpsXcpImage
 from steer_sil.ecu.xcp_memory import CAL_BASE, MEAS_BASE, MemoryImage, Variable
 from steer_sil.ecu.xcp_slave import (
@@ -38,10 +41,11 @@ from steer_sil.ecu.xcp_slave import (
     TIMESTAMP_UNIT_US,
     EventChannel,
 )
+from steer_sil.ecu.xcp_tractor import TractorXcpImage
 from steer_sil.harness.logs.strict_json import atomic_output
 from steer_sil.harness.xcp.can import XcpCanSettings
 
-__all__ = ["a2l_text", "eps_a2l", "write_a2l"]
+__all__ = ["a2l_text", "eps_a2l", "tractor_a2l", "write_a2l"]
 
 _OPTIONAL_CMDS = (
     "GET_COMM_MODE_INFO", "GET_ID", "SET_MTA", "UPLOAD", "SHORT_UPLOAD", "DOWNLOAD",
@@ -53,8 +57,12 @@ _OPTIONAL_CMDS = (
 )  # fmt: skip
 """The optional commands the slave serves (besides CONNECT, DISCONNECT, GET_STATUS, SYNCH)."""
 
-_STATES = ("INIT", "FLUX_BUILD", "ASSIST", "RAMP_DOWN", "FAULT", "ASSIST_OFF")
+_STATES = tuple(s.name for s in EcuState)
 """``EcuState`` values 0..5 (steer_sil.ecu.controller.EcuState)."""
+_AS_STATES = tuple(s.name for s in AutosteerState)
+"""``AsState`` values 0..4 (steer_sil.ecu.autosteer.AutosteerState)."""
+_MODES = tuple(m.name for m in GuidanceMode)
+"""``GuidanceMode`` values (steer_sil.ecu.autosteer.GuidanceMode)."""
 
 
 def _q(text: str) -> str:
@@ -263,6 +271,26 @@ def eps_a2l(cal: EpsCalibration, settings: XcpCanSettings | None = None,
                     project="steer_sil_eps", module="EPS_ECU",
                     description=f"steer-sil EPS ECU, calibration {cal.name}",
                     version=_version(), enums={"EcuState": _STATES})
+
+
+def tractor_a2l(cal: AutosteerCalibration, settings: XcpCanSettings | None = None,
+                period_s: float = 0.01) -> str:
+    """The A2L file of the tractor's autosteer ECU with calibration ``cal``.
+
+    Parameters
+    ----------
+    cal : AutosteerCalibration
+    settings : XcpCanSettings, optional
+        CAN ids and baud rate (default: 0x7B0 / 0x7B1, 500 kbit/s).
+    period_s : float
+        The ECU's control period, s (its first event channel).
+    """
+    img = TractorXcpImage(AutosteerController(cal, dt_s=period_s))
+    return a2l_text(img.memory, img.events, settings or XcpCanSettings(),
+                    project="steer_sil_tractor", module="AS_ECU",
+                    description=f"steer-sil autosteer ECU, calibration {cal.name}",
+                    version=_version(),
+                    enums={"AsState": _AS_STATES, "GuidanceMode": _MODES})
 
 
 def _version() -> str:

@@ -1,12 +1,15 @@
-"""An ECU adapter with an XCP slave: the bundled EPS (and e-bus) ECU, calibratable over CAN.
+"""An ECU adapter with an XCP slave: the bundled ECUs, calibratable over CAN.
 
 :class:`XcpEcu` wraps the system's ECU adapter
-(:class:`~steer_sil.harness.systems.eps.ecu.EpsEcu`): it passes the inputs and
+(:class:`~steer_sil.harness.systems.eps.ecu.EpsEcu` of ``eps`` and ``ebus`` with
+:class:`~steer_sil.ecu.xcp_eps.EpsXcpImage`,
+:class:`~steer_sil.harness.systems.tractor.ecu.AutosteerEcu` of ``tractor`` with
+:class:`~steer_sil.ecu.xcp_tractor.TractorXcpImage`): it passes the inputs and
 outputs through unchanged and runs each control cycle inside the slave's cycle
 boundary (:meth:`~steer_sil.harness.xcp.can.XcpOnCan.cycle_boundary`):
 
 1. the calibration writes since the last cycle are taken
-   (:meth:`steer_sil.ecu.xcp_eps.EpsXcpImage.apply`),
+   (:meth:`steer_sil.ecu.xcp_memory.ControllerImage.apply`),
 2. the wrapped ECU runs its cycle,
 3. its live values are published and the DAQ lists of the event channels due
    sample them; their frames wait in :attr:`XcpEcu.daq` until the node sends
@@ -25,15 +28,35 @@ from typing import Any
 import can
 
 from steer_sil.ecu.xcp_eps import EpsXcpImage
+from steer_sil.ecu.xcp_memory import ControllerImage
+from steer_sil.ecu.xcp_tractor import TractorXcpImage
 from steer_sil.harness.can.codec import Decoded
 from steer_sil.harness.systems.eps.ecu import EpsEcu
+from steer_sil.harness.systems.tractor.ecu import AutosteerEcu
 from steer_sil.harness.xcp.can import XcpCanSettings, XcpOnCan
 
-__all__ = ["XcpEcu", "XcpUnavailableError"]
+__all__ = ["XcpEcu", "XcpUnavailableError", "xcp_image"]
 
 
 class XcpUnavailableError(ValueError):
-    """The ECU has no XCP memory table (only the EPS and e-bus ECUs have one)."""
+    """The ECU has no XCP memory table (only the bundled ECUs have one)."""
+
+
+def xcp_image(adapter: object) -> ControllerImage:
+    """The XCP image of a bundled ECU adapter's controller.
+
+    Raises
+    ------
+    XcpUnavailableError
+        ``adapter`` is no bundled ECU (e.g. a user's ``[ecu] class``).
+    """
+    if isinstance(adapter, EpsEcu):
+        return EpsXcpImage(adapter.controller)
+    if isinstance(adapter, AutosteerEcu):
+        return TractorXcpImage(adapter.controller)
+    raise XcpUnavailableError(
+        f"XCP is served by the bundled EPS, e-bus and tractor ECUs only, not by "
+        f"{type(adapter).__module__}.{type(adapter).__qualname__}")
 
 
 class XcpEcu:
@@ -42,7 +65,8 @@ class XcpEcu:
     Parameters
     ----------
     inner : object
-        The system's ECU adapter: an :class:`EpsEcu` (``eps``, ``ebus``).
+        The system's ECU adapter: an :class:`EpsEcu` (``eps``, ``ebus``) or an
+        :class:`AutosteerEcu` (``tractor``).
     settings : XcpCanSettings, optional
         CAN ids and baud rate (default: 0x7B0 / 0x7B1, 500 kbit/s).
 
@@ -53,12 +77,9 @@ class XcpEcu:
     """
 
     def __init__(self, inner: object, settings: XcpCanSettings | None = None) -> None:
-        if not isinstance(inner, EpsEcu):
-            raise XcpUnavailableError(
-                f"XCP is served by the bundled EPS and e-bus ECUs only, not by "
-                f"{type(inner).__module__}.{type(inner).__qualname__}")
-        self.inner = inner
-        self.image = EpsXcpImage(inner.controller)
+        self.image = xcp_image(inner)
+        assert isinstance(inner, (EpsEcu, AutosteerEcu))
+        self.inner: EpsEcu | AutosteerEcu = inner
         self.binding = XcpOnCan(self.image.slave(), settings, apply=self.image.apply)
         self.inputs: tuple[str, ...] = tuple(inner.inputs)
         self.outputs: tuple[str, ...] = tuple(inner.outputs)

@@ -80,7 +80,7 @@ def add_node_subparser(
         p.add_argument("--incarnation", type=int, default=0, help=argparse.SUPPRESS)
         p.add_argument("--xcp", type=_xcp, nargs="?", default=None, metavar="REQ:RESP",
                        const=XcpCanSettings(),
-                       help="serve XCP on CAN (EPS/e-bus ECU) with these ids (default "
+                       help="serve XCP on CAN (a bundled ECU) with these ids (default "
                        f"0x{DEFAULT_REQUEST_ID:X}:0x{DEFAULT_RESPONSE_ID:X}; "
                        "`steer-sil a2l` writes its A2L)")
     p.add_argument("--run-id", type=_run_id, default=None, metavar="N",

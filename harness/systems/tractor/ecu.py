@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 
-from steer_sil.ecu.autosteer import AutosteerController
+from steer_sil.ecu.autosteer import AutosteerController, AutosteerOutput
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
@@ -45,6 +45,8 @@ class AutosteerEcu(ControllerEcu):
         period_s = self.period_of(codec)
         self.controller: AutosteerController
         super().__init__(AutosteerController(calibration, dt_s=period_s), period_s)
+        self.last_output: AutosteerOutput | None = None
+        """The controller's output of the last cycle (what an XCP slave publishes)."""
 
     def routes(self) -> Sequence[Route]:
         """The three input frames, each to its controller method."""
@@ -59,7 +61,7 @@ class AutosteerEcu(ControllerEcu):
 
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One 10 ms control cycle; the valve command and the status when due."""
-        y = self.controller.step(t)
+        y = self.last_output = self.controller.step(t)
         out: list[object] = []
         if "AS_ValveCmd" in due:
             out.append(ValveCmd(duty_a_pct=y.duty_a_pct, duty_b_pct=y.duty_b_pct,
