@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import doctest
 import re
 import struct
 import subprocess
@@ -22,9 +23,10 @@ from steer_sil.ecu.autosteer_calibration import load_tractor_calibration
 from steer_sil.ecu.calibration import load_calibration
 from steer_sil.ecu.controller import EpsController
 from steer_sil.ecu.xcp_eps import EpsXcpImage
-from steer_sil.ecu.xcp_memory import DATATYPES
+from steer_sil.ecu.xcp_memory import DATATYPES, MemoryImage, Variable
 from steer_sil.ecu.xcp_tractor import TractorXcpImage
-from steer_sil.harness.xcp.a2l import eps_a2l, tractor_a2l, write_a2l
+from steer_sil.harness.xcp import a2l as a2l_module
+from steer_sil.harness.xcp.a2l import a2l_text, eps_a2l, tractor_a2l, write_a2l
 from steer_sil.harness.xcp.can import XcpCanSettings
 
 _SIZES = {k: n for k, (_, n) in DATATYPES.items()}
@@ -195,3 +197,13 @@ def test_the_tractor_a2l_matches_its_slave(tmp_path: Path) -> None:
     assert [p.outVal for p in vtab.pairs] == [st.name for st in AutosteerState]
     assert "CAN_ID_MASTER 0x7B0" in _if_data(s) and '"cycle_100ms"' in _if_data(s)
     assert img.memory.value("Ctrl_Kp") == cal.control.kp_V_per_deg
+
+
+def test_doctests_and_unit_names() -> None:
+    assert doctest.testmod(a2l_module).failed == 0
+    img = EpsXcpImage(EpsController(load_calibration("eps")))
+    rows = [Variable("a", "MEASUREMENT", "UBYTE", "km/h", "a", 0, 1),
+            Variable("b", "MEASUREMENT", "UBYTE", "km_h", "b", 0, 1)]
+    with pytest.raises(ValueError, match="same COMPU_METHOD name"):
+        a2l_text(MemoryImage(rows, {}), img.events, XcpCanSettings(), project="p",
+                 module="m", description="d", version="0")

@@ -75,10 +75,14 @@ def _num(x: float) -> str:
 
 
 def _cm(unit: str) -> str:
-    """The COMPU_METHOD of a unit."""
+    """The COMPU_METHOD of a unit (``%`` spelt ``pct``, other signs ``_``).
+
+    >>> _cm("km/h"), _cm("%"), _cm("")
+    ('CM_km_h', 'CM_pct', 'CM_IDENTICAL')
+    """
     if not unit:
         return "CM_IDENTICAL"
-    return "CM_" + "".join(c if c.isalnum() else "_" for c in unit)
+    return "CM_" + "".join(c if c.isalnum() else "_" for c in unit.replace("%", "pct"))
 
 
 def _layout(v: Variable) -> str:
@@ -164,6 +168,11 @@ def a2l_text(
     w("    /end MOD_PAR")
     _if_data(w, events, settings)
     units = sorted({v.unit for v in memory.variables} | {""})
+    names = [_cm(u) for u in units]
+    clash = sorted({n for n in names if names.count(n) > 1})
+    if clash:
+        raise ValueError(f"A2L: units {[u for u in units if _cm(u) in clash]} give the same "
+                         f"COMPU_METHOD name(s) {clash}; rename one")
     for unit in units:
         w(f"    /begin COMPU_METHOD {_cm(unit)} {_q('physical value ' + (unit or '(no unit)'))}"
           f" IDENTICAL {_q('%10.6')} {_q(unit)}")
