@@ -45,7 +45,9 @@ def test_eps_schedule_within_limit() -> None:
     report = bus_load(load_database("eps"))
     assert report.bitrate == 1_000_000
     assert len(report.frames) == 7
-    assert report.sporadic == ("SIL_Control", "SIL_Request")  # spontaneous: not in the total
+    # spontaneous: not in the total
+    assert report.sporadic == ("SIL_Control", "SIL_Request", "UDS_PhysReq", "UDS_FuncReq",
+                               "UDS_Resp")
     by_name = {f.name: f for f in report.frames}
     assert by_name["ECU_MotorCmd"].bits == 135
     assert by_name["ECU_MotorCmd"].load == pytest.approx(0.135)
@@ -144,7 +146,8 @@ def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "total 39.70 % of 1000000 bit/s" in out
     assert "lockstep only, not in the total: SIL_Tick (227 bits CAN FD)" in out
-    assert "no cycle time, not in the total: 2 of 11 messages (SIL_Control, SIL_Request)" in out
+    assert ("no cycle time, not in the total: 5 of 14 messages (SIL_Control, SIL_Request, "
+            "UDS_PhysReq, UDS_FuncReq, UDS_Resp)") in out
     assert "ECU_MotorCmd" in out
 
 

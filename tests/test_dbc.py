@@ -31,6 +31,9 @@ EXPECTED = {
     "SIL_Ack": (0x7F1, "EPS_ECU", 12, 1, False),
     "SIL_Control": (0x7F2, "SIL", 4, None, False),  # spontaneous
     "SIL_Request": (0x7F3, "EPS_ECU", 7, None, False),  # spontaneous
+    "UDS_PhysReq": (0x7A0, "TESTER", 8, None, False),  # diagnostics: spontaneous
+    "UDS_FuncReq": (0x7DF, "TESTER", 8, None, False),
+    "UDS_Resp": (0x7A8, "EPS_ECU", 8, None, False),
 }
 
 
@@ -59,7 +62,7 @@ def test_bus_attributes(db: Any) -> None:
     assert attrs["BusType"].value == "CAN"
     assert db.buses[0].baudrate == 1_000_000
     assert "1 Mbit/s" in db.buses[0].comment
-    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL"}
+    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER"}
     assert all(n.comment for n in db.nodes)
 
 
@@ -114,7 +117,7 @@ def test_e2e_layout_on_every_product_frame(db: Any) -> None:
     data_ids = []
     for m in db.messages:
         protected = EXPECTED[m.name][4]
-        assert protected == (not m.name.startswith("SIL_")), m.name
+        assert protected == (not m.name.startswith(("SIL_", "UDS_"))), m.name
         assert ("E2EDataID" in m.dbc.attributes) == protected, m.name
         if not protected:
             assert "CRC" not in [s.name for s in m.signals]

@@ -71,6 +71,7 @@ from typing import Any, get_type_hints
 import can
 
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import DIAG_FRAMES
 from steer_sil.harness.can.frames import FrameSpec, message_of_type
 from steer_sil.harness.can.generate import _compile, _message_lines
 from steer_sil.harness.can.matrix import Matrix
@@ -255,6 +256,10 @@ class Codec:
         source = self.matrix.source
         stem = self.path.stem if self.path is not None else ""
         specs = tuple(frames)
+        mapped = {s.message for s in specs}
+        # the diagnostic frames of a matrix that has them need no mapping by the system
+        specs += tuple(s for s in DIAG_FRAMES
+                       if s.message in self.matrix.messages and s.message not in mapped)
         self.system = system or stem or "<unnamed>"
         by_message: dict[str, FrameSpec] = {}
         by_type: dict[type, FrameSpec] = {}

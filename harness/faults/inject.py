@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any
 import can
 
 from steer_sil.harness import systems
+from steer_sil.harness.can.diag import is_diag
 from steer_sil.harness.can.sil import canonical, digest, frame_record
 from steer_sil.harness.faults.kinds import (
     CHECK_OF_KIND,
@@ -173,7 +174,8 @@ def diagnosis_of(system: System, scenario: Scenario) -> Diagnosis | None:
 
 
 def _sil(name: str) -> bool:
-    return name.startswith("SIL_")
+    """A harness frame or a diagnostic frame: no product message of a node's cycle."""
+    return name.startswith("SIL_") or is_diag(name)
 
 
 def node_messages(system: System, codec: Codec, node: str) -> list[str]:

@@ -49,6 +49,7 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import diag_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     SilAck,
@@ -274,6 +275,8 @@ class PlantNode(NodeBase):
         self._sil_control = self.codec.frame_id("SIL_Control")
         self._sil_tick = self.codec.frame_id("SIL_Tick")
         self._sil_all = frozenset(self.codec.frame_id(n) for n in _sil_messages(self.codec))
+        diag = diag_ids(self.codec.frame_ids)
+        self._diag = diag.all if diag is not None else frozenset()
         # realtime: which tick read which frame is wall timing; the truth says it
         rx = [RX_FRAMES_COLUMN] if mode is Mode.REALTIME else []
         self._truth = _Truth(out_dir / "plant_truth.csv" if out_dir is not None else None,
@@ -507,6 +510,8 @@ class PlantNode(NodeBase):
             elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
+        if aid in self._diag and not msg.is_extended_id:
+            return False  # a tester's request or the ECU's response: no part of an answer
         # an ECU frame: it counts once identified as part of the answer (a late copy of
         # an earlier answer never is); the ECU is heard by its run's SIL_Ack and
         # SIL_Request only (frames of its ids may be another run's)
@@ -660,7 +665,7 @@ class PlantNode(NodeBase):
             elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
-        other = msg.is_extended_id or aid not in self._own
+        other = msg.is_extended_id or (aid not in self._own and aid not in self._diag)
         if other:
             if self._rx_first is None:
                 self._rx_first = msg

@@ -11,6 +11,7 @@ import can
 from steer_sil.ecu.e2e import E2EMonitor, E2EStatus
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import DIAG_MESSAGES
 from steer_sil.harness.nodes.node import Periodic
 from steer_sil.harness.nodes.outputs import OutputEncoder
 from steer_sil.harness.scenario.model import Scenario
@@ -68,8 +69,12 @@ def _sil_messages(codec: Codec) -> set[str]:
 
 
 def _sent_by(codec: Codec, nodes: Collection[str]) -> list[str]:
-    """Messages that one of ``nodes`` transmits per the DBC, except ``SIL_*``."""
-    sil = _sil_messages(codec)
+    """Messages that one of ``nodes`` transmits per the DBC, except ``SIL_*`` and ``UDS_*``.
+
+    The diagnostic frames (:mod:`steer_sil.harness.can.diag`) are no output of a
+    cycle: the ECU's diagnostic endpoint sends them.
+    """
+    sil = _sil_messages(codec) | set(DIAG_MESSAGES)
     wanted = set(nodes)
     return [
         n for n in codec.message_names
@@ -78,12 +83,12 @@ def _sent_by(codec: Codec, nodes: Collection[str]) -> list[str]:
 
 
 def plant_outputs(system: System, codec: Codec) -> list[str]:
-    """Messages the plant process sends: those its DBC nodes transmit, except ``SIL_*``."""
+    """Messages the plant process sends: those its DBC nodes transmit (:func:`_sent_by`)."""
     return _sent_by(codec, system.plant_nodes)
 
 
 def ecu_outputs(system: System, codec: Codec) -> list[str]:
-    """Messages the ECU sends: those the system's ECU nodes transmit, except ``SIL_*``."""
+    """Messages of the ECU's cycles: those its DBC nodes transmit (:func:`_sent_by`)."""
     return _sent_by(codec, system.ecu_nodes)
 
 

@@ -35,6 +35,12 @@ run of the same scenario at the same tick) cannot be told from a copy by its
 content: it is a copy (``retransmissions.log``), and the other run's ``SIL_*``
 frames still show it.
 
+**Diagnostic frames.** A tester's UDS requests and the ECU's responses
+(``UDS_*``, :mod:`steer_sil.harness.can.diag`) are no part of the lockstep
+protocol: in lockstep they are logged as they come, stamped with the simulated
+time of the newest tick logged, and belong to the run (its DBC's ids), never
+to ``foreign.log``.
+
 **Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
 the epoch) and are logged as they come.
 
@@ -71,6 +77,7 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import diag_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     TICK_ANSWER,
@@ -252,9 +259,11 @@ class Recorder:
         self._foreign_names: Counter[str] = Counter()
         sil_ids = {self._tick, self._ack, self._ctrl, self._req}
         self._sil_ids = frozenset(sil_ids)
+        diag = diag_ids(codec.frame_ids)
+        self._diag_ids = diag.all if diag is not None else frozenset()
         self._own_ids: frozenset[int] | None = (
             None if plant_ids is None or ecu_ids is None
-            else frozenset({*plant_ids, *ecu_ids, *sil_ids}))
+            else frozenset({*plant_ids, *ecu_ids, *sil_ids, *self._diag_ids}))
         self._logged: set[int] = set()  # hash of the record of every frame logged (lockstep)
         self._unclaimed: list[can.Message] = []  # dropped by a pool, not (yet) a copy
 
@@ -371,6 +380,9 @@ class Recorder:
             if new.frames is None:
                 self._pools[plant].age()  # a marker whose frames were not taken (yet)
             self._advance(final=False)
+            return
+        if aid in self._diag_ids:
+            self._write(msg, self._sim_t)  # a tester's traffic: no segment, no answer
             return
         assert self.plant_ids is not None
         plant = aid in self.plant_ids

@@ -46,6 +46,7 @@ import numpy.typing as npt
 from steer_sil.harness import systems
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import is_diag
 from steer_sil.harness.can.sil import SilAck, SilTick, digest, frame_record
 from steer_sil.harness.logs.read import ReadStats, read_log
 from steer_sil.harness.nodes.lockstep import Pool, frame_key
@@ -167,7 +168,7 @@ def _node_ids(system: System, codec: Codec, nodes: Iterable[str]) -> frozenset[i
     wanted = set(nodes)
     return frozenset(
         codec.frame_id(n) for n in codec.message_names
-        if not n.startswith("SIL_") and wanted.intersection(codec.senders(n)))
+        if not n.startswith("SIL_") and not is_diag(n) and wanted.intersection(codec.senders(n)))
 
 
 def load_recording(

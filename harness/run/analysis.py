@@ -36,6 +36,7 @@ import numpy.typing as npt
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import is_diag
 from steer_sil.harness.logs.read import read_log
 from steer_sil.harness.logs.strict_json import atomic_output
 from steer_sil.harness.nodes.node import Mode
@@ -177,11 +178,15 @@ def decode_log(
 
     The ``RunId`` signals of the ``SIL_*`` frames (:data:`RUN_ID_SIGNALS`) are left
     out: they name the run, not its simulation, so two runs of a scenario give the
-    same rows whatever their run ids.
+    same rows whatever their run ids. So are the diagnostic frames (``UDS_*``, a
+    tester's ISO-TP traffic: bytes of a transport, no signals of the run); they are
+    counted per message like any frame.
     """
     matrix = codec.matrix
     columns: list[str] = ["t_s"]
     for name in codec.message_names:
+        if is_diag(name):
+            continue
         columns.extend(f"{name}.{s}" for s in codec.signal_names(name)
                        if (name, s) not in RUN_ID_SIGNALS)
     index = {c: i for i, c in enumerate(columns)}
