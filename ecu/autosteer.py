@@ -311,6 +311,23 @@ class AutosteerController:
             self.pot_voltage_V = pot_voltage_V
             self.angle_deg = angle
 
+    @property
+    def stuck_time_s(self) -> float:
+        """The WAS_STUCK detection time in use, s."""
+        return self._stuck_s
+
+    def set_stuck_time(self, stuck_time_s: float) -> None:
+        """Change the WAS_STUCK detection time while running (a calibration write), s.
+
+        Raises
+        ------
+        ValueError
+            Not a finite time > 0 s.
+        """
+        if not 0.0 < stuck_time_s < float("inf"):
+            raise ValueError(f"stuck_time_s must be a finite time > 0 s, got {stuck_time_s}")
+        self._stuck_s = float(stuck_time_s)
+
     def on_vehicle(self, t: float, counter: int, crc_ok: bool, ground_speed_kph: float) -> None:
         """TGW_Vehicle: ground speed, km/h."""
         ok = self._slo <= ground_speed_kph <= self._shi

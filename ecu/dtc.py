@@ -468,6 +468,12 @@ class DtcStore:
             self.records[n] = DtcRecord()
         self._last_word = None
 
+    @property
+    def last_word(self) -> int | None:
+        """The DTC word the statuses were last updated from (None: none since a clear,
+        a new operation cycle, or while the DTC setting is off)."""
+        return self._last_word if self.setting_enabled else None
+
     def update(self, word: int, env: Mapping[str, float]) -> None:
         """One ECU cycle's test results: bit set in ``word`` → failed, clear → passed.
 

@@ -75,6 +75,7 @@ __all__ = [
     "MAX_ATTEMPTS",
     "P2_S",
     "P2_STAR_S",
+    "RESET_TIME_S",
     "ROUTINES",
     "S3_S",
     "TRACTOR_CALIBRATION",
@@ -98,6 +99,9 @@ MAX_ATTEMPTS = 3
 """Wrong keys in a row before SecurityAccess locks out (0x36)."""
 LOCKOUT_S = 10.0
 """After :data:`MAX_ATTEMPTS` wrong keys, requests for a seed get 0x37 for this long, s."""
+RESET_TIME_S = 0.25
+"""A hard reset (ECUReset 0x01) keeps the ECU software off this long, s: it sends
+nothing and serves no request until it starts again."""
 RESET_MAX_SPEED_KPH = 3.0
 """ECUReset is refused (0x22) above this vehicle speed, km/h."""
 SECURITY_XOR = 0x5A3C96E1
@@ -320,6 +324,9 @@ class UdsServer:
     _pending: _Pending | None = field(init=False, default=None)
     _routines: dict[int, _RoutineRun] = field(init=False, default_factory=dict)
     _dids: dict[int, DataField] = field(init=False)
+    _sample: Callable[[], Mapping[str, float]] | None = field(init=False, default=None)
+    _time_s: float = field(init=False, default=0.0)
+
     _cal: dict[int, CalibrationField] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -332,12 +339,39 @@ class UdsServer:
             raise ValueError(f"DIDs {sorted(hex(d) for d in clash)} are defined twice")
 
     # -- the ECU's side ------------------------------------------------------------
-    def cycle(self, t: float, word: int, env: Mapping[str, float]) -> None:
-        """One ECU cycle at ``t`` (s): the DTC word and the live values ``env``."""
+    def cycle(self, t: float, word: int,
+              env: Mapping[str, float] | Callable[[], Mapping[str, float]]) -> None:
+        """One ECU cycle at ``t`` (s): the DTC word and the live values.
+
+        Parameters
+        ----------
+        t : float
+            Cycle time, s.
+        word : int
+            The ECU's DTC word.
+        env : mapping or callable
+            The live values (names of the DID and snapshot tables), or what gives
+            them: called only when the DTC word changed (a snapshot may be taken)
+            and when a request reads them, so that an unchanged word costs nothing.
+        """
+        self._time_s = t
+        if callable(env):
+            self._sample = env
+            if word == self.dtcs.last_word:
+                return  # the store would change nothing
+            env = env()
+        else:
+            self._sample = None
         e = self.env
         e.update(env)
         e["time_s"] = t
         self.dtcs.update(word, e)
+
+    def _refresh(self) -> None:
+        """The live values of the latest cycle (before a request reads them)."""
+        if self._sample is not None:
+            self.env.update(self._sample())
+        self.env["time_s"] = self._time_s
 
     def power_up(self, t: float) -> None:
         """The ECU software (re)starts at ``t`` (s): a new operation cycle, default session."""
@@ -382,6 +416,7 @@ class UdsServer:
         self.poll(t)
         if not data:
             return []
+        self._refresh()
         sid = data[0]
         self._last_request = t
         if self._pending is not None:

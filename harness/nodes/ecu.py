@@ -26,6 +26,19 @@ outputs are due in a cycle comes from their DBC cycle times.
   stamp where the bus gives one), runs the ECU software and sends the due
   outputs, scheduled on the clock (skipped cycles do not stretch their period).
 
+Diagnostics: an ECU adapter with a UDS server
+(:class:`~steer_sil.harness.systems.controller_ecu.Diagnosable`, the bundled ECUs) on
+a matrix with the diagnostic frames serves UDS on ISO-TP
+(:class:`~steer_sil.harness.diag.endpoint.DiagEndpoint`) in both time modes: the
+frames of the request ids go to the endpoint, never into a lockstep segment; after
+each cycle the server gets the DTC word; its time is the node's (simulated in
+lockstep). A hard reset (ECUReset) restarts the ECU software: a new adapter, which
+sends nothing for :data:`~steer_sil.ecu.uds.RESET_TIME_S` (in lockstep: answers of
+no frames), so the plant sees the command stream stop, as with a ``kill``; the
+DTC memory and the calibration values written survive it.
+CommunicationControl's disabled transmission leaves the cycle's frames unsent
+(their alive counters run on), disabled reception leaves the inputs unfed.
+
 Faults: the scenario's ``[[faults]]`` on the ECU's own frames are injected in
 its transmit path (:class:`~steer_sil.harness.faults.inject.FaultInjector`); a
 ``kill`` of the ECU ends the process with SIGKILL at its start time (lockstep:
@@ -52,8 +65,10 @@ from typing import Any
 
 import can
 
+from steer_sil.ecu.uds import RESET_TIME_S
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.diag import diag_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     SilAck,
@@ -64,6 +79,7 @@ from steer_sil.harness.can.sil import (
     digest,
     frame_record,
 )
+from steer_sil.harness.diag.endpoint import DiagEndpoint
 from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
@@ -84,6 +100,7 @@ from steer_sil.harness.nodes.node import Mode, Periodic, StopFlag
 from steer_sil.harness.nodes.outputs import OutputEncoder
 from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.base import EcuAdapter, System
+from steer_sil.harness.systems.controller_ecu import Diagnosable
 from steer_sil.harness.transport.io import Waiter, recv_ready
 from steer_sil.harness.transport.sendpath import SendPath
 
@@ -325,7 +342,8 @@ class EcuResult:
 
     ``run_id``: the ``RunId`` the ECU served (given, or adopted from the first
     ``SIL_Tick``); ``foreign_sil_frames``: ``SIL_Tick``/``SIL_Control`` frames of
-    another run heard and not acted on.
+    another run heard and not acted on; ``diag``: UDS requests served, responses
+    sent and hard resets (only when there were any).
     """
 
     cycles: int = 0
@@ -347,6 +365,7 @@ class EcuResult:
     own_stalls: dict[str, Any] = field(default_factory=dict)
     run_id: int = 0
     foreign_sil_frames: int = 0
+    diag: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -437,6 +456,70 @@ class EcuNode(NodeBase):
         self.result: EcuResult = EcuResult(incarnation=incarnation, run_id=run_id)
         self._ids = {n: self.codec.frame_id(n)
                      for n in ("SIL_Tick", "SIL_Ack", "SIL_Control", "SIL_Request")}
+        self._ecu_class = ecu_class
+        self.diag: DiagEndpoint | None = None
+        """The UDS server on ISO-TP (None: the ECU or its matrix has none)."""
+        self._diag_ids: frozenset[int] = frozenset()
+        self._reset_until: float | None = None
+        self.resets = 0
+        ids = diag_ids(self.codec.frame_ids)
+        adapter = self.core.adapter
+        if ids is not None and isinstance(adapter, Diagnosable):
+            server = adapter.uds_server()
+            server.power_up(0.0)
+            self.diag = DiagEndpoint(server, ids, self.bus.send)
+            self._diag_ids = ids.all
+
+    # -- diagnostics -------------------------------------------------------------
+    def _cycle(self, t: float, due: Sequence[str]) -> list[can.Message]:
+        """The core's cycle at ``t`` (s), with the UDS server's part (module docstring)."""
+        diag = self.diag
+        if diag is None:
+            return self.core.cycle(t, due)
+        server = diag.server
+        if self._reset_until is not None:
+            if t < self._reset_until - 1e-9:
+                return []  # the ECU software restarts: nothing on the bus
+            self._reset_until = None
+            server.power_up(t)
+        out = self.core.cycle(t, due)
+        adapter = self.core.adapter
+        assert isinstance(adapter, Diagnosable)
+        word = adapter.uds_sample()[0]
+        server.cycle(t, word, lambda: adapter.uds_sample()[1])
+        return out if server.tx_enabled else []
+
+    def _diag_frame(self, msg: can.Message) -> bool:
+        """A diagnostic frame: to the endpoint (a request) or ignored (a response); True."""
+        if msg.is_extended_id or msg.arbitration_id not in self._diag_ids:
+            return False
+        diag = self.diag
+        if diag is not None and self._reset_until is None:
+            diag.feed(msg)
+        return True
+
+    def _serve_diag(self, t: float) -> None:
+        """Move the endpoint at node time ``t`` (s); a hard reset it answered starts here."""
+        diag = self.diag
+        if diag is None or self._reset_until is not None:
+            return
+        diag.service(t)
+        if diag.server.reset_requested:
+            diag.server.reset_requested = False
+            values = diag.server.values()
+            self.core.adapter = make_ecu(self.system, self.scenario, self.codec,
+                                         self._ecu_class)
+            adapter = self.core.adapter
+            if isinstance(adapter, Diagnosable):
+                for name, value in values.items():
+                    adapter.apply_calibration(name, value)
+            self._reset_until = t + RESET_TIME_S
+            self.resets += 1
+
+    def _diag_wait(self, wait_s: float) -> float:
+        """How long the node may block: briefly while a diagnostic transfer runs."""
+        diag = self.diag
+        return min(wait_s, 1e-3) if diag is not None and diag.busy else wait_s
 
     # -- output ------------------------------------------------------------------
     def _request(self, after: int | None, kind: int) -> None:
@@ -492,6 +575,10 @@ class EcuNode(NodeBase):
                 self.result.frames_sent_by_message = self.injector.adjust(
                     self.result.frames_sent_by_message)
             self.result.invalid_frames = self.core.invalid_frames
+            diag = self.diag
+            if diag is not None and (diag.requests or self.resets):
+                self.result.diag = {"requests": diag.requests, "responses": diag.responses,
+                                    "resets": self.resets}
             if not self.result.end_reason:
                 self.result.end_reason = self.stop.reason or "stopped"
         return self.result
@@ -519,7 +606,9 @@ class EcuNode(NodeBase):
         # shared bus does not count); the request goes out when the queue is empty
         idle_from = last_rx
         while not self.stop.is_set():
-            msgs = waiter.wait(max(0.0, idle_from + wait_s - self.clock()))
+            msgs = waiter.wait(self._diag_wait(max(0.0, idle_from + wait_s - self.clock())))
+            if self.diag is not None and self.diag.busy:
+                self._serve_diag(self.now)
             now = self.clock()
             if started and now - last_rx > self.peer_timeout_s:
                 self.result.end_reason = (
@@ -540,6 +629,9 @@ class EcuNode(NodeBase):
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
+                    if self._diag_frame(msg):
+                        self._serve_diag(self.now)
+                        continue
                     if not pool.add(msg):
                         self.result.duplicate_frames += 1
                         continue
@@ -588,19 +680,22 @@ class EcuNode(NodeBase):
                 t_work = time.perf_counter()
                 t = j * dt
                 self.now = t
-                for f in frames:
-                    core.feed(f, t)
+                if self.diag is None or self.diag.server.rx_enabled:
+                    for f in frames:
+                        core.feed(f, t)
                 last_complete = j
                 asked_after = -1
                 if tick.flags & TICK_ANSWER:
                     self._maybe_die(t)
-                    out = canonical(core.cycle(t, core.due_at_tick(j)))
+                    out = canonical(self._cycle(t, core.due_at_tick(j)))
                     out.append(self.codec.encode(SilAck(
                         tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
                         run=self.run_id)))
                     self._send(out)
                     cache, cache_tick = out, j
                     self.result.cycles += 1
+                    if self.diag is not None and not self.diag.idle:
+                        self._serve_diag(t)
                 stretch(t_work)
 
     def _run_realtime(self) -> None:
@@ -645,8 +740,12 @@ class EcuNode(NodeBase):
             elif run_t0 is not None and self.clock() - last_rx > self.peer_timeout_s:
                 self.result.end_reason = f"plant lost: no frame for {self.peer_timeout_s:g} s"
                 return
+            diag_rx = False
             for msg in msgs:
                 self.result.frames_received += 1
+                if self._diag_ids and self._diag_frame(msg):
+                    diag_rx = True
+                    continue
                 if self._is_stop(msg):
                     self.result.end_reason = "SIL_Control stop received"
                     return
@@ -656,9 +755,13 @@ class EcuNode(NodeBase):
                     arrival = min(t_c, max(last_c, (stamp - epoch0) * self.pace
                                            - stalls.warp_at(stamp)))
                 last_c = arrival
+                if self.diag is not None and not self.diag.server.rx_enabled:
+                    continue
                 if core.feed(msg, arrival) and run_t0 is None:
                     run_t0 = t  # the run starts with the plant's first frame
-            self._send(core.cycle(t_c, core.schedule.due_on_clock(t)))
+            if self.diag is not None and (diag_rx or not self.diag.idle):
+                self._serve_diag(t_c)
+            self._send(self._cycle(t_c, core.schedule.due_on_clock(t)))
             self.result.cycles += 1
             if stalls.count != self.result.own_stalls["count"]:
                 self.result.own_stalls = stalls.to_dict()

@@ -7,16 +7,59 @@ CRC verdict, which the controller supervises itself), a frame that cannot be dec
 is counted and reported to the controller, and ``ecu.json`` gets the controller's
 statistics with those counts. A subclass names its messages, builds its controller,
 lists which frame goes where (:meth:`ControllerEcu.routes`) and writes its cycle.
+
+Diagnostics: a subclass that has a UDS server builds it with :meth:`uds_server`
+(:func:`identity` gives its identification), says after each cycle what the
+server gets (:meth:`uds_sample`: the DTC word and the live values) and puts a
+written calibration value into its software (:meth:`apply_calibration`); the ECU
+node serves it on ISO-TP (:mod:`steer_sil.harness.diag.endpoint`).
 """
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Collection, Mapping, Sequence
-from typing import Any
+from importlib import metadata
+from typing import Any, Protocol, runtime_checkable
 
+from steer_sil.ecu.uds import EcuIdentity, UdsServer
 from steer_sil.harness.can.codec import Codec, Decoded
 
-__all__ = ["ControllerEcu", "Route"]
+__all__ = ["ControllerEcu", "Diagnosable", "Route", "identity"]
+
+
+@runtime_checkable
+class Diagnosable(Protocol):
+    """An ECU adapter with a UDS server (see the module docstring)."""
+
+    def uds_server(self) -> UdsServer:
+        """A new UDS server of this ECU (its DTC table, DIDs, identification)."""
+        ...
+
+    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
+        """After a cycle: the DTC word and the live values (names of the DID tables)."""
+        ...
+
+    def apply_calibration(self, name: str, value: float) -> None:
+        """Put a calibration value written by WriteDataByIdentifier into the software."""
+        ...
+
+
+def identity(system: str, calibration_name: str, calibration: object) -> EcuIdentity:
+    """The identification DIDs of a bundled ECU.
+
+    F187 ``SSIL-<SYSTEM>``, F189 the installed steer-sil version, F18C a fixed serial,
+    F1A0 the calibration's name, F1A1 the CRC-32 of the calibration's ``repr`` (its
+    every value).
+    """
+    try:
+        version = metadata.version("steer-sil")
+    except metadata.PackageNotFoundError:  # pragma: no cover - a checkout not installed
+        version = "0.0.0"
+    return EcuIdentity(spare_part=f"SSIL-{system.upper()}", software_version=version,
+                       serial=f"SSIL{system.upper()[:6]:0>6}0001",
+                       calibration_id=calibration_name,
+                       calibration_crc=zlib.crc32(repr(calibration).encode()))
 
 Route = tuple[type, Callable[[float, int, bool, Any], None]]
 """An input frame type and what takes it: ``(t, counter, crc_ok, frame)``."""
@@ -43,6 +86,8 @@ class ControllerEcu:
         self.period_s = period_s
         self.controller = controller
         self.invalid_frames: dict[str, int] = {}
+        self.last_input: dict[type, Any] = {}
+        """The last decoded frame of each input type (the live values of diagnostics)."""
         self._routes = tuple(self.routes())
 
     @classmethod
@@ -61,6 +106,7 @@ class ControllerEcu:
         for frame_type, take in self._routes:
             if isinstance(f, frame_type):
                 take(t, decoded.counter, decoded.crc_ok, f)
+                self.last_input[frame_type] = f
                 return
 
     def invalid(self, name: str, t: float, reason: str) -> None:

@@ -11,12 +11,15 @@ values saturate at the DBC ranges in the codec.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+import math
+from collections.abc import Collection, Mapping, Sequence
 
 from steer_sil.ecu.calibration import EpsCalibration
-from steer_sil.ecu.controller import EpsController
+from steer_sil.ecu.controller import EcuOutput, EpsController
+from steer_sil.ecu.dtc import EPS_DTCS, DtcStore
+from steer_sil.ecu.uds import EPS_CALIBRATION, EPS_LIVE, UdsServer
 from steer_sil.harness.can.codec import Codec
-from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
+from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route, identity
 from steer_sil.harness.systems.eps.frames import (
     EcuDiag,
     EcuStatus,
@@ -51,6 +54,8 @@ class EpsEcu(ControllerEcu):
         self.controller: EpsController
         super().__init__(EpsController(calibration, dt_s=period_s, assist_enabled=assist),
                          period_s)
+        self.calibration = calibration
+        self.last_output: EcuOutput | None = None
 
     def routes(self) -> Sequence[Route]:
         """The four input frames, each to its controller method."""
@@ -69,6 +74,7 @@ class EpsEcu(ControllerEcu):
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One control cycle at ``t``; the command and, when due, the status."""
         y = self.controller.step(t)
+        self.last_output = y
         out: list[object] = []
         if "ECU_MotorCmd" in due:
             out.append(MotorCmd(ids_ref_A=y.ids_ref_A, iqs_ref_A=y.iqs_ref_A,
@@ -84,3 +90,30 @@ class EpsEcu(ControllerEcu):
                                driver_limited=y.driver_limited,
                                motor_torque_request_Nm=y.motor_torque_request_Nm))
         return out
+
+    # -- diagnostics (steer_sil.harness.systems.controller_ecu.Diagnosable) ---------------
+    def uds_server(self) -> UdsServer:
+        """The EPS ECU's UDS server (DTC table :data:`steer_sil.ecu.dtc.EPS_DTCS`)."""
+        cal = self.calibration
+        return UdsServer(identity("eps", cal.name, cal), DtcStore(EPS_DTCS), EPS_LIVE,
+                         EPS_CALIBRATION,
+                         {"assist_enabled": float(self.controller.assist_enabled)},
+                         apply=self.apply_calibration)
+
+    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
+        """The DTC word and the live values after the last cycle."""
+        y = self.last_output
+        tas = self.last_input.get(TasTorque)
+        veh = self.last_input.get(VgwVehicle)
+        return (0 if y is None else y.dtc, {
+            "hand_torque_Nm": tas.hand_torque_Nm if tas is not None else math.nan,
+            "vehicle_speed_kph": veh.vehicle_speed_kph if veh is not None else math.nan,
+            "motor_torque_ref_Nm": y.motor_torque_ref_Nm if y is not None else math.nan,
+            "ecu_state": float(int(y.state)) if y is not None else 0.0,
+            "dtc_word": float(y.dtc) if y is not None else 0.0,
+        })
+
+    def apply_calibration(self, name: str, value: float) -> None:
+        """``assist_enabled``: 0 turns the assist off (ASSIST_OFF), 1 on."""
+        if name == "assist_enabled":
+            self.controller.assist_enabled = bool(value)

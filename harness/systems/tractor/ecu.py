@@ -9,12 +9,15 @@ cycle). Values saturate at the DBC ranges in the codec.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Sequence
+import math
+from collections.abc import Collection, Mapping, Sequence
 
-from steer_sil.ecu.autosteer import AutosteerController
+from steer_sil.ecu.autosteer import AutosteerController, AutosteerOutput
 from steer_sil.ecu.autosteer_calibration import AutosteerCalibration
+from steer_sil.ecu.dtc import DtcStore, tractor_dtcs
+from steer_sil.ecu.uds import TRACTOR_CALIBRATION, TRACTOR_LIVE, UdsServer
 from steer_sil.harness.can.codec import Codec
-from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route
+from steer_sil.harness.systems.controller_ecu import ControllerEcu, Route, identity
 from steer_sil.harness.systems.tractor.frames import (
     AutosteerDiag,
     AutosteerStatus,
@@ -45,6 +48,8 @@ class AutosteerEcu(ControllerEcu):
         period_s = self.period_of(codec)
         self.controller: AutosteerController
         super().__init__(AutosteerController(calibration, dt_s=period_s), period_s)
+        self.calibration = calibration
+        self.last_output: AutosteerOutput | None = None
 
     def routes(self) -> Sequence[Route]:
         """The three input frames, each to its controller method."""
@@ -60,6 +65,7 @@ class AutosteerEcu(ControllerEcu):
     def cycle(self, t: float, due: Collection[str]) -> Sequence[object]:
         """One 10 ms control cycle; the valve command and the status when due."""
         y = self.controller.step(t)
+        self.last_output = y
         out: list[object] = []
         if "AS_ValveCmd" in due:
             out.append(ValveCmd(duty_a_pct=y.duty_a_pct, duty_b_pct=y.duty_b_pct,
@@ -72,3 +78,29 @@ class AutosteerEcu(ControllerEcu):
             out.append(AutosteerDiag(dtc=y.dtc, duty_limited=y.duty_limited,
                                      rate_limited=y.rate_limited))
         return out
+
+    # -- diagnostics (steer_sil.harness.systems.controller_ecu.Diagnosable) ---------------
+    def uds_server(self) -> UdsServer:
+        """The autosteer ECU's UDS server (its DTC table for the calibration's bits)."""
+        cal = self.calibration
+        return UdsServer(identity("tractor", cal.name, cal),
+                         DtcStore(tractor_dtcs(cal.dtc_bits)), TRACTOR_LIVE,
+                         TRACTOR_CALIBRATION, {"stuck_time_s": self.controller.stuck_time_s},
+                         apply=self.apply_calibration)
+
+    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
+        """The DTC word and the live values after the last cycle."""
+        y = self.last_output
+        veh = self.last_input.get(TgwVehicle)
+        return (0 if y is None else y.dtc, {
+            "vehicle_speed_kph": veh.ground_speed_kph if veh is not None else math.nan,
+            "wheel_angle_deg": y.angle_deg if y is not None else math.nan,
+            "set_point_deg": y.set_point_deg if y is not None else math.nan,
+            "ecu_state": float(int(y.state)) if y is not None else 0.0,
+            "dtc_word": float(y.dtc) if y is not None else 0.0,
+        })
+
+    def apply_calibration(self, name: str, value: float) -> None:
+        """``stuck_time_s``: the WAS_STUCK detection time, s."""
+        if name == "stuck_time_s":
+            self.controller.set_stuck_time(value)
