@@ -9,7 +9,9 @@ a thread, as ``steer-sil run --bus virtual`` runs it.
 
 from __future__ import annotations
 
+import itertools
 import threading
+import time
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +20,8 @@ from typing import Any
 import can
 import isotp
 import pytest
+import udsoncan
+from helpers import free_udp_port
 from test_uds_server import _config
 from udsoncan.client import Client
 from udsoncan.connections import PythonIsoTpConnection
@@ -26,7 +30,7 @@ from udsoncan.exceptions import TimeoutException
 import steer_sil
 from steer_sil.ecu.diagnostics import Dtc
 from steer_sil.ecu.dtc import EPS_DTCS, DtcStore, dtc_number
-from steer_sil.ecu.uds import EPS_CALIBRATION, EPS_LIVE, EcuIdentity, UdsServer
+from steer_sil.ecu.uds import EPS_CALIBRATION, EPS_LIVE, P2_S, EcuIdentity, UdsServer
 from steer_sil.harness.can.diag import DiagIds
 from steer_sil.harness.diag.endpoint import PADDING, DiagEndpoint
 from steer_sil.harness.scenario import bundled
@@ -199,3 +203,152 @@ def test_a_tester_reads_and_clears_dtcs_while_a_lockstep_run_goes(
     assert ecu["diag"]["requests"] >= 5 and ecu["diag"]["resets"] == 0
     log = (tmp_path / "run" / "bus.log").read_text()
     assert " 7A0#" in log and " 7A8#" in log
+
+
+def _in_thread(work: Any) -> tuple[threading.Thread, list[BaseException]]:
+    errors: list[BaseException] = []
+
+    def guarded() -> None:
+        try:
+            work()
+        except BaseException as e:  # reported by the test
+            errors.append(e)
+
+    thread = threading.Thread(target=guarded, name="tester")
+    thread.start()
+    return thread, errors
+
+
+def _wait_for_ecu(client: Client) -> None:
+    for _ in range(200):  # a request before the ECU node is up is lost
+        try:
+            client.tester_present()
+            return
+        except TimeoutException:
+            continue
+    raise AssertionError("the ECU never answered")
+
+
+def _tractor_tester(bus: can.BusABC) -> Client:
+    address = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=0x7A1, rxid=0x7A9)
+    stack = isotp.CanStack(bus, address=address, params={"tx_padding": PADDING})
+    config: dict[str, Any] = _config()
+    config["data_identifiers"] = {**config["data_identifiers"], 0xFD10: _config_raw("H"),
+                                  0xDD04: _config_raw("h"), 0xF187: udsoncan.AsciiCodec(12)}
+    config["p2_timeout"] = 0.5
+    return Client(PythonIsoTpConnection(stack), config=config)
+
+
+def _config_raw(fmt: str) -> Any:
+    from test_uds_server import _Raw  # the test module's one-integer DID codec
+
+    return _Raw(fmt)
+
+
+def test_the_tractor_ecu_writes_calibration_runs_a_routine_and_resets_in_lockstep(
+        tmp_path: Path, channel: str, tester_bus: can.BusABC) -> None:
+    seen: dict[str, Any] = {}
+
+    def work() -> None:
+        with _tractor_tester(tester_bus) as client:
+            _wait_for_ecu(client)
+            ident = client.read_data_by_identifier([0xF187, 0xF1A0])
+            assert ident is not None
+            seen["part"] = ident.service_data.values[0xF187]
+            client.change_session(3)
+            client.unlock_security_access(1)
+            client.write_data_by_identifier(0xFD10, 150)  # 1.5 s
+            r = client.start_routine(0x0200)  # 0.3 s of simulated time: 0x78 first
+            seen["routine"] = r is not None and r.positive
+            reset = client.ecu_reset(1)
+            seen["reset"] = reset is not None and reset.positive
+            _wait_for_ecu(client)  # silent while the software restarts
+            after = client.read_data_by_identifier([0xF186, 0xFD10])
+            assert after is not None
+            seen["session_after_reset"] = after.service_data.values[0xF186]
+            seen["stuck_after_reset"] = after.service_data.values[0xFD10]
+            seen["done"] = True
+
+    thread, errors = _in_thread(work)
+    try:
+        result = steer_sil.run("tractor-step-left-4v", bus=f"virtual:{channel}",
+                               out_dir=tmp_path / "run", duration_s=20.0)
+    finally:
+        thread.join(60.0)
+    assert not errors, errors
+    assert seen.get("done"), seen
+    assert seen["part"] == "SSIL-TRACTOR" and seen["routine"] and seen["reset"]
+    assert seen["session_after_reset"] == 1  # a reset returns to the default session
+    assert seen["stuck_after_reset"] == 150  # the written value survives the reset
+    ecu = result.summary["nodes"]["ecu"]
+    assert ecu["diag"]["resets"] == 1
+    criteria = {c["name"]: c for c in result.summary["criteria"]}
+    for name in ("recorder_complete", "foreign_frames", "completed", "ecu_alive"):
+        assert criteria[name]["passed"], criteria[name]
+    # the command stream stopped for the restart (0.25 s) and came back
+    stamps = [float(line.split()[0].strip("()")) for line in
+              (tmp_path / "run" / "bus.log").read_text().splitlines() if " 100#" in line]
+    gaps = [b - a for a, b in itertools.pairwise(stamps)]
+    assert max(gaps) >= 0.25 - 1e-6 and stamps[-1] > stamps[gaps.index(max(gaps)) + 1] - 1e-9
+
+
+@pytest.mark.realtime
+def test_realtime_responses_come_within_p2(tmp_path: Path, channel: str,
+                                           tester_bus: can.BusABC) -> None:
+    times: list[float] = []
+
+    def work() -> None:
+        with _tester(tester_bus, p2_s=0.5) as client:
+            _wait_for_ecu(client)
+            for i in range(200):
+                t0 = time.perf_counter()
+                if i % 2:
+                    client.get_supported_dtc()  # a multi-frame response
+                else:
+                    client.read_data_by_identifier(0xDD02)
+                times.append(time.perf_counter() - t0)
+
+    thread, errors = _in_thread(work)
+    try:
+        steer_sil.run("eps-standstill-sine", bus=f"virtual:{channel}", mode="realtime",
+                      out_dir=tmp_path / "run", duration_s=8.0)
+    finally:
+        thread.join(60.0)
+    assert not errors, errors
+    times.sort()
+    p99 = times[int(0.99 * (len(times) - 1))]
+    print(f"UDS round trip on the virtual bus, realtime ECU: median "
+          f"{1e3 * times[len(times) // 2]:.2f} ms, p99 {1e3 * p99:.2f} ms (P2 {P2_S * 1e3:g} ms)")
+    assert len(times) == 200 and p99 < P2_S
+
+
+@pytest.mark.multiprocess
+def test_a_tester_reads_dtcs_of_an_ecu_process_on_udp_multicast(tmp_path: Path) -> None:
+    port = free_udp_port()
+    group = "239.74.163.20"
+    bus = can.Bus(interface="udp_multicast", channel=group, port=port, hop_limit=0)
+    seen: dict[str, Any] = {}
+
+    def work() -> None:
+        with _tester(bus, p2_s=0.5) as client:
+            _wait_for_ecu(client)
+            for _ in range(100_000):  # until the CRC fault of 0.5 s is confirmed
+                r = client.get_dtc_by_status_mask(0x08)
+                assert r is not None
+                if any(d.id == TAS_CRC for d in r.service_data.dtcs):
+                    break
+            seen["confirmed"] = True
+
+    thread, errors = _in_thread(work)
+    try:
+        result = steer_sil.run(_scenario(tmp_path), bus=f"udp_multicast:{group}:{port}",
+                               out_dir=tmp_path / "run", duration_s=10.0)
+    finally:
+        thread.join(60.0)
+        bus.shutdown()
+    assert not errors, errors
+    assert seen.get("confirmed")
+    criteria = {c["name"]: c for c in result.summary["criteria"]}
+    for name in ("recorder_complete", "foreign_frames", "completed", "ecu_alive"):
+        assert criteria[name]["passed"], criteria[name]
+    assert result.summary["nodes"]["ecu"]["diag"]["requests"] >= 2
