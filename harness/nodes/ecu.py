@@ -680,7 +680,8 @@ class EcuNode(NodeBase):
                 t_work = time.perf_counter()
                 t = j * dt
                 self.now = t
-                if self.diag is None or self.diag.server.rx_enabled:
+                if self.diag is None or (self.diag.server.rx_enabled
+                                         and self._reset_until is None):
                     for f in frames:
                         core.feed(f, t)
                 last_complete = j
@@ -755,8 +756,9 @@ class EcuNode(NodeBase):
                     arrival = min(t_c, max(last_c, (stamp - epoch0) * self.pace
                                            - stalls.warp_at(stamp)))
                 last_c = arrival
-                if self.diag is not None and not self.diag.server.rx_enabled:
-                    continue
+                if self.diag is not None and (not self.diag.server.rx_enabled
+                                              or self._reset_until is not None):
+                    continue  # reception off, or the software restarting
                 if core.feed(msg, arrival) and run_t0 is None:
                     run_t0 = t  # the run starts with the plant's first frame
             if self.diag is not None and (diag_rx or not self.diag.idle):
