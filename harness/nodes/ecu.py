@@ -461,6 +461,7 @@ class EcuNode(NodeBase):
         """The UDS server on ISO-TP (None: the ECU or its matrix has none)."""
         self._diag_ids: frozenset[int] = frozenset()
         self._reset_until: float | None = None
+        self._diag_adapter: Diagnosable | None = None
         self.resets = 0
         ids = diag_ids(self.codec.frame_ids)
         adapter = self.core.adapter
@@ -469,6 +470,7 @@ class EcuNode(NodeBase):
             server.power_up(0.0)
             self.diag = DiagEndpoint(server, ids, self.bus.send)
             self._diag_ids = ids.all
+            self._diag_adapter = adapter
 
     # -- diagnostics -------------------------------------------------------------
     def _cycle(self, t: float, due: Sequence[str]) -> list[can.Message]:
@@ -483,10 +485,9 @@ class EcuNode(NodeBase):
             self._reset_until = None
             server.power_up(t)
         out = self.core.cycle(t, due)
-        adapter = self.core.adapter
-        assert isinstance(adapter, Diagnosable)
-        word = adapter.uds_sample()[0]
-        server.cycle(t, word, lambda: adapter.uds_sample()[1])
+        adapter = self._diag_adapter
+        assert adapter is not None
+        server.cycle(t, adapter.uds_dtc_word(), adapter.uds_values)
         return out if server.tx_enabled else []
 
     def _diag_frame(self, msg: can.Message) -> bool:
@@ -510,9 +511,11 @@ class EcuNode(NodeBase):
             self.core.adapter = make_ecu(self.system, self.scenario, self.codec,
                                          self._ecu_class)
             adapter = self.core.adapter
-            if isinstance(adapter, Diagnosable):
-                for name, value in values.items():
-                    adapter.apply_calibration(name, value)
+            if not isinstance(adapter, Diagnosable):  # the same class as before
+                raise EcuConfigError(f"ECU {type(adapter).__name__} lost its diagnostics")
+            for name, value in values.items():
+                adapter.apply_calibration(name, value)
+            self._diag_adapter = adapter
             self._reset_until = t + RESET_TIME_S
             self.resets += 1
 

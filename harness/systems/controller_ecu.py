@@ -10,7 +10,8 @@ lists which frame goes where (:meth:`ControllerEcu.routes`) and writes its cycle
 
 Diagnostics: a subclass that has a UDS server builds it with :meth:`uds_server`
 (:func:`identity` gives its identification), says after each cycle what the
-server gets (:meth:`uds_sample`: the DTC word and the live values) and puts a
+server gets (:meth:`uds_dtc_word`; the live values, :meth:`uds_values`, are asked
+for only when needed) and puts a
 written calibration value into its software (:meth:`apply_calibration`); the ECU
 node serves it on ISO-TP (:mod:`steer_sil.harness.diag.endpoint`).
 """
@@ -36,8 +37,12 @@ class Diagnosable(Protocol):
         """A new UDS server of this ECU (its DTC table, DIDs, identification)."""
         ...
 
-    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
-        """After a cycle: the DTC word and the live values (names of the DID tables)."""
+    def uds_dtc_word(self) -> int:
+        """After a cycle: the ECU's DTC word."""
+        ...
+
+    def uds_values(self) -> Mapping[str, float]:
+        """After a cycle: the live values (names of the DID and snapshot tables)."""
         ...
 
     def apply_calibration(self, name: str, value: float) -> None:

@@ -100,18 +100,23 @@ class EpsEcu(ControllerEcu):
                          {"assist_enabled": float(self.controller.assist_enabled)},
                          apply=self.apply_calibration)
 
-    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
-        """The DTC word and the live values after the last cycle."""
+    def uds_dtc_word(self) -> int:
+        """The DTC word of the last cycle (0 before the first)."""
+        y = self.last_output
+        return 0 if y is None else y.dtc
+
+    def uds_values(self) -> Mapping[str, float]:
+        """The live values after the last cycle (NaN before the first frame of an input)."""
         y = self.last_output
         tas = self.last_input.get(TasTorque)
         veh = self.last_input.get(VgwVehicle)
-        return (0 if y is None else y.dtc, {
+        return {
             "hand_torque_Nm": tas.hand_torque_Nm if tas is not None else math.nan,
             "vehicle_speed_kph": veh.vehicle_speed_kph if veh is not None else math.nan,
             "motor_torque_ref_Nm": y.motor_torque_ref_Nm if y is not None else math.nan,
             "ecu_state": float(int(y.state)) if y is not None else 0.0,
             "dtc_word": float(y.dtc) if y is not None else 0.0,
-        })
+        }
 
     def apply_calibration(self, name: str, value: float) -> None:
         """``assist_enabled``: 0 turns the assist off (ASSIST_OFF), 1 on."""

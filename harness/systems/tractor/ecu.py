@@ -88,17 +88,22 @@ class AutosteerEcu(ControllerEcu):
                          TRACTOR_CALIBRATION, {"stuck_time_s": self.controller.stuck_time_s},
                          apply=self.apply_calibration)
 
-    def uds_sample(self) -> tuple[int, Mapping[str, float]]:
-        """The DTC word and the live values after the last cycle."""
+    def uds_dtc_word(self) -> int:
+        """The DTC word of the last cycle (0 before the first)."""
+        y = self.last_output
+        return 0 if y is None else y.dtc
+
+    def uds_values(self) -> Mapping[str, float]:
+        """The live values after the last cycle (NaN before the first frame of an input)."""
         y = self.last_output
         veh = self.last_input.get(TgwVehicle)
-        return (0 if y is None else y.dtc, {
+        return {
             "vehicle_speed_kph": veh.ground_speed_kph if veh is not None else math.nan,
             "wheel_angle_deg": y.angle_deg if y is not None else math.nan,
             "set_point_deg": y.set_point_deg if y is not None else math.nan,
             "ecu_state": float(int(y.state)) if y is not None else 0.0,
             "dtc_word": float(y.dtc) if y is not None else 0.0,
-        })
+        }
 
     def apply_calibration(self, name: str, value: float) -> None:
         """``stuck_time_s``: the WAS_STUCK detection time, s."""
