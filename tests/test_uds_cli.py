@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import threading
 import uuid
 from pathlib import Path
@@ -75,3 +76,13 @@ def test_usage_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert "error: --timeout must be > 0 s, got 0.0" in capsys.readouterr().err
     assert main(["uds", "--bus", "virtual:none", "--dbc", "nothere.dbc", "reset"]) == 2
     assert "error: --dbc nothere.dbc:" in capsys.readouterr().err
+
+
+def test_describe_prints_the_description_as_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["uds", "describe"]) == 0
+    desc = json.loads(capsys.readouterr().out)
+    assert desc["ecus"]["eps"]["dtcs"][0] == {
+        "code": "C0545-83", "number": 0x454583, "name": "TAS_CRC", "bit": 0, "warning": True,
+        "description": "TAS_Torque (hand-torque sensor): CRC error"}
+    assert desc["ecus"]["tractor"]["can_ids"]["physical"] == 0x7A1
+    assert {r["rid"] for r in desc["routines"]} == {0x0200, 0x0201, 0x0202}

@@ -20,6 +20,8 @@ action                     request
 ``routine RID [ACTION]``   0x31 (start, stop or result; the start after the
                            extended session and security)
 ``raw HEX``                any request; the response as hex
+``describe``               no request: the diagnostic description of the
+                           bundled ECUs as JSON (DTCs, DIDs, routines, ids)
 =========================  ==================================================
 
 Exit status 0 on a positive response, 1 on a negative one (``negative
@@ -30,6 +32,7 @@ response within the timeout.
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -49,14 +52,12 @@ from steer_sil.harness.can.database import CodecError
 from steer_sil.harness.can.diag import DiagIds, diag_ids
 from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import ConfigError
-from steer_sil.harness.diag.doc import SYSTEMS
+from steer_sil.harness.diag.doc import SYSTEMS, description
 from steer_sil.harness.diag.endpoint import PADDING
 from steer_sil.harness.transport import add_bus_argument, open_bus
 
 __all__ = ["add_subparser", "run"]
 
-_ACTIONS = ("read-dtc", "clear", "read-did", "write-did", "session", "security", "reset",
-            "routine", "raw")
 
 
 def _int(text: str) -> int:
@@ -110,6 +111,7 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
     a.add_argument("control", nargs="?", default="start", choices=("start", "stop", "result"))
     a = sub.add_parser("raw", help="any request, as hex")
     a.add_argument("request", type=_hex, metavar="HEX")
+    sub.add_parser("describe", help="the bundled ECUs' diagnostic description as JSON (no bus)")
     p.set_defaults(func=run)
     return p
 
@@ -216,6 +218,9 @@ def _serve(args: argparse.Namespace, client: Client, table: DtcTable | None,
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``uds``."""
+    if args.action == "describe":
+        print(json.dumps(description(), indent=1))
+        return 0
     if not args.timeout > 0:
         raise ConfigError(f"--timeout must be > 0 s, got {args.timeout}")
     ids, system = _target(args)
