@@ -21,7 +21,7 @@ import can
 import isotp
 import pytest
 import udsoncan
-from helpers import free_udp_port
+from helpers import bundled_codec, free_udp_port
 from test_uds_server import _config
 from udsoncan.client import Client
 from udsoncan.connections import PythonIsoTpConnection
@@ -30,8 +30,9 @@ from udsoncan.exceptions import TimeoutException
 import steer_sil
 from steer_sil.ecu.diagnostics import Dtc
 from steer_sil.ecu.dtc import EPS_DTCS, DtcStore, dtc_number
-from steer_sil.ecu.uds import EPS_CALIBRATION, EPS_LIVE, P2_S, EcuIdentity, UdsServer
+from steer_sil.ecu.uds import EPS_CALIBRATION, EPS_LIVE, P2_S, S3_S, EcuIdentity, UdsServer
 from steer_sil.harness.can.diag import DiagIds
+from steer_sil.harness.can.sil import SilTick
 from steer_sil.harness.diag.endpoint import PADDING, DiagEndpoint
 from steer_sil.harness.scenario import bundled
 
@@ -352,3 +353,54 @@ def test_a_tester_reads_dtcs_of_an_ecu_process_on_udp_multicast(tmp_path: Path) 
     for name in ("recorder_complete", "foreign_frames", "completed", "ecu_alive"):
         assert criteria[name]["passed"], criteria[name]
     assert result.summary["nodes"]["ecu"]["diag"]["requests"] >= 2
+
+
+def test_communication_control_stops_the_commands_until_s3_ends_the_session(
+        tmp_path: Path, channel: str, tester_bus: can.BusABC) -> None:
+    spy = can.Bus(interface="virtual", channel=channel)
+    codec = bundled_codec("eps")
+    tick_id = codec.frame_id("SIL_Tick")
+    seen: dict[str, Any] = {}
+
+    def sim_time() -> float:
+        """The newest SIL_Tick's time on the bus (the tester listens, sends nothing)."""
+        newest: float | None = None
+        while True:
+            msg = spy.recv(0.0 if newest is not None else 1.0)
+            if msg is None:
+                if newest is None:
+                    raise AssertionError("no SIL_Tick: the run ended")
+                return newest
+            if msg.arbitration_id == tick_id:
+                frame = codec.decode(msg).frame
+                assert isinstance(frame, SilTick)
+                newest = float(frame.tick) * 1e-3
+
+    def work() -> None:
+        with _tester(tester_bus, p2_s=0.5) as client:
+            _wait_for_ecu(client)
+            client.change_session(3)
+            client.communication_control(3, 1)  # disable rx and tx, normal messages
+            t0 = sim_time()
+            seen["t_disabled"] = t0
+            while sim_time() < t0 + S3_S + 0.5:  # silent for longer than S3
+                pass
+            r = client.read_data_by_identifier(0xF186)
+            assert r is not None
+            seen["session"] = r.service_data.values[0xF186]
+
+    thread, errors = _in_thread(work)
+    try:
+        steer_sil.run("eps-standstill-sine", bus=f"virtual:{channel}",
+                      out_dir=tmp_path / "run", duration_s=12.0)
+    finally:
+        thread.join(60.0)
+        spy.shutdown()
+    assert not errors, errors
+    assert seen["session"] == 1  # S3 ended the extended session
+    stamps = [float(line.split()[0].strip("()")) for line in
+              (tmp_path / "run" / "bus.log").read_text().splitlines() if " 090#" in line]
+    gap = max(itertools.pairwise(stamps), key=lambda ab: ab[1] - ab[0])
+    # no command from the disabling until S3 (5 s without a request) ended the session
+    assert gap[1] - gap[0] == pytest.approx(S3_S, abs=0.1)
+    assert gap[0] <= seen["t_disabled"] + 0.01 and stamps[-1] > gap[1]
