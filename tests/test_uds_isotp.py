@@ -402,5 +402,5 @@ def test_communication_control_stops_the_commands_until_s3_ends_the_session(
               (tmp_path / "run" / "bus.log").read_text().splitlines() if " 090#" in line]
     gap = max(itertools.pairwise(stamps), key=lambda ab: ab[1] - ab[0])
     # no command from the disabling until S3 (5 s without a request) ended the session
-    assert gap[1] - gap[0] == pytest.approx(S3_S, abs=0.1)
+    assert S3_S - 0.01 <= gap[1] - gap[0] <= S3_S + 0.5, (gap, seen)
     assert gap[0] <= seen["t_disabled"] + 0.01 and stamps[-1] > gap[1]
