@@ -14,6 +14,8 @@ from test_uds_isotp import _scenario
 
 import steer_sil
 from steer_sil.harness.cli.main import main
+from steer_sil.harness.systems import codec_for
+from steer_sil.harness.systems import get as get_system
 
 _lock = threading.Lock()
 
@@ -29,18 +31,19 @@ def test_the_tester_command_during_a_run(tmp_path: Path) -> None:
     channel = f"uds-cli-{uuid.uuid4().hex[:8]}"
     seen: dict[str, tuple[int, str]] = {}
     errors: list[BaseException] = []
+    stop = threading.Event()
 
     def tester() -> None:
         try:
             for _ in range(200):  # until the ECU node is up
                 rc, text = _uds(channel, "raw", "3E00")
-                if rc == 0:
+                if rc == 0 or stop.is_set():
                     break
             seen["raw"] = (rc, text)
             seen["read-did"] = _uds(channel, "read-did", "0xF187", "0xDD03")
             for _ in range(100_000):  # until the CRC fault at 0.5 s is confirmed
                 seen["read-dtc"] = _uds(channel, "read-dtc", "--mask", "0x08")
-                if "TAS_CRC" in seen["read-dtc"][1]:
+                if "TAS_CRC" in seen["read-dtc"][1] or stop.is_set():
                     break
             seen["session"] = _uds(channel, "session", "2")
             seen["routine"] = _uds(channel, "routine", "0x0200")
@@ -49,13 +52,19 @@ def test_the_tester_command_during_a_run(tmp_path: Path) -> None:
         except BaseException as e:  # reported by the test
             errors.append(e)
 
+    # imports, the parser and the codec made in this thread first: CPython 3.11 may fail
+    # to compile in two threads at once ("AST constructor recursion depth mismatch")
+    assert _uds(channel, "describe")[0] == 0
+    codec_for(get_system("eps"))
     thread = threading.Thread(target=tester, name="tester")
     thread.start()
     try:
         steer_sil.run(_scenario(tmp_path), bus=f"virtual:{channel}", out_dir=tmp_path / "run",
                       duration_s=10.0)
     finally:
+        stop.set()
         thread.join(60.0)
+    assert not thread.is_alive()
     assert not errors, errors
     assert seen["raw"] == (0, "7E00\n")
     rc, text = seen["read-did"]

@@ -191,7 +191,7 @@ def test_a_tester_reads_and_clears_dtcs_while_a_lockstep_run_goes(
                                out_dir=tmp_path / "run", duration_s=10.0)
     finally:
         thread.join(60.0)
-    assert not errors, errors
+    assert not thread.is_alive() and not errors, errors
     assert seen.get("done"), seen
     assert seen["calibration_id"] == "eps"
     assert 500 <= seen["snapshot_time_ms"] <= 600  # the fault's window, ECU time
@@ -276,7 +276,7 @@ def test_the_tractor_ecu_writes_calibration_runs_a_routine_and_resets_in_lockste
                                out_dir=tmp_path / "run", duration_s=20.0)
     finally:
         thread.join(60.0)
-    assert not errors, errors
+    assert not thread.is_alive() and not errors, errors
     assert seen.get("done"), seen
     assert seen["part"] == "SSIL-TRACTOR" and seen["routine"] and seen["reset"]
     assert seen["session_after_reset"] == 1  # a reset returns to the default session
@@ -315,7 +315,7 @@ def test_realtime_responses_come_within_p2(tmp_path: Path, channel: str,
                       out_dir=tmp_path / "run", duration_s=8.0)
     finally:
         thread.join(60.0)
-    assert not errors, errors
+    assert not thread.is_alive() and not errors, errors
     times.sort()
     p99 = times[int(0.99 * (len(times) - 1))]
     print(f"UDS round trip on the virtual bus, realtime ECU: median "
@@ -347,7 +347,7 @@ def test_a_tester_reads_dtcs_of_an_ecu_process_on_udp_multicast(tmp_path: Path) 
     finally:
         thread.join(60.0)
         bus.shutdown()
-    assert not errors, errors
+    assert not thread.is_alive() and not errors, errors
     assert seen.get("confirmed")
     criteria = {c["name"]: c for c in result.summary["criteria"]}
     for name in ("recorder_complete", "foreign_frames", "completed", "ecu_alive"):
@@ -378,7 +378,9 @@ def test_communication_control_stops_the_commands_until_s3_ends_the_session(
 
     def work() -> None:
         with _tester(tester_bus, p2_s=0.5) as client:
-            _wait_for_ecu(client)
+            _wait_for_ecu(client)  # (the ECU node answers before the run's first tick)
+            while sim_time() < 0.5:  # the run goes
+                pass
             client.change_session(3)
             client.communication_control(3, 1)  # disable rx and tx, normal messages
             t0 = sim_time()
@@ -396,7 +398,7 @@ def test_communication_control_stops_the_commands_until_s3_ends_the_session(
     finally:
         thread.join(60.0)
         spy.shutdown()
-    assert not errors, errors
+    assert not thread.is_alive() and not errors, errors
     assert seen["session"] == 1  # S3 ended the extended session
     stamps = [float(line.split()[0].strip("()")) for line in
               (tmp_path / "run" / "bus.log").read_text().splitlines() if " 090#" in line]

@@ -30,8 +30,8 @@ from steer_sil.ecu.uds import (
     TRACTOR_LIVE,
     CalibrationField,
 )
+from steer_sil.harness.can.database import load_database
 from steer_sil.harness.can.diag import diag_ids
-from steer_sil.harness.can.matrix import Matrix
 
 __all__ = ["BEGIN", "END", "SYSTEMS", "description", "reference_markdown"]
 
@@ -47,8 +47,7 @@ DIDs, calibration DIDs; the CAN ids come from the bundled matrix of the same nam
 
 
 def _ids(system: str) -> dict[str, int]:
-    matrix = Matrix(system)
-    found = diag_ids({name: m.frame_id for name, m in matrix.messages.items()})
+    found = diag_ids({m.name: m.frame_id for m in load_database(system).messages})
     assert found is not None, f"{system}.dbc has no UDS_* frames"
     return {"physical": found.physical, "functional": found.functional,
             "response": found.response}

@@ -48,9 +48,8 @@ from udsoncan.services.WriteDataByIdentifier import WriteDataByIdentifier
 
 from steer_sil.ecu.dtc import DataField, DtcTable, Status, dtc_code
 from steer_sil.ecu.uds import P2_S, P2_STAR_S, security_key
-from steer_sil.harness.can.database import CodecError
+from steer_sil.harness.can.database import CodecError, load_database
 from steer_sil.harness.can.diag import DiagIds, diag_ids
-from steer_sil.harness.can.matrix import Matrix
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.diag.doc import SYSTEMS, description
 from steer_sil.harness.diag.endpoint import PADDING
@@ -119,13 +118,13 @@ def add_subparser(subparsers: Any) -> argparse.ArgumentParser:
 def _target(args: argparse.Namespace) -> tuple[DiagIds, str | None]:
     """The diagnostic ids and the bundled system (None for a DBC file)."""
     source = args.dbc or args.system
-    try:
-        matrix = Matrix(source)
+    try:  # the ids only: cantools' database, no compiled codec
+        db = load_database(source)
     except (CodecError, FileNotFoundError) as e:
         raise ConfigError(f"--dbc {source}: {e}") from e
-    ids = diag_ids({n: m.frame_id for n, m in matrix.messages.items()})
+    ids = diag_ids({m.name: m.frame_id for m in db.messages})
     if ids is None:
-        raise ConfigError(f"{matrix.source} has no UDS_PhysReq, UDS_FuncReq and UDS_Resp; "
+        raise ConfigError(f"{source} has no UDS_PhysReq, UDS_FuncReq and UDS_Resp; "
                           "expected the diagnostic frames of docs/diagnostics.md")
     system = None if args.dbc else ("eps" if args.system == "ebus" else args.system)
     return ids, system
