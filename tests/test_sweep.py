@@ -196,6 +196,25 @@ def _node(name: str) -> Command:
                    not_here="stdout_full: it prints nothing unless asked to (--ready)")
 
 
+def _uds(action: str, args: list[str]) -> Command:
+    """A tester's action; with nobody on the bus it waits for its answer until the timeout."""
+    def argv(dbc: Path | str) -> list[str]:
+        return ["uds", "--bus", "virtual", "--dbc", str(dbc), "--timeout", "30", action, *args]
+
+    kinds: dict[str, Args] = {
+        "missing": lambda p: argv(p.root / "nope.dbc"),
+        "dir_as_file": lambda p: argv(p.adir),
+        "signal": lambda p: argv(p.dbc),
+    }
+    if action == "describe":
+        kinds = {"stdout_full": lambda p: ["uds", "describe"],
+                 "signal": lambda p: ["uds", "describe"]}
+        return Command(kinds=kinds, not_here="no file, in or out")
+    return Command(kinds=kinds, read=lambda p: p.dbc,
+                   not_here="no output file (its answer is one line on stdout, which needs "
+                            "an ECU); not_utf8: a DBC is cp1252 by the format's convention")
+
+
 COMMANDS: dict[str, Command] = {
     "run": Command(
         kinds={
@@ -395,6 +414,23 @@ COMMANDS: dict[str, Command] = {
                                     "--plant-seconds", "0.05", "--skip-e2e"]},
         not_here="no file, in or out; what it prints comes after minutes of measuring",
     ),
+    "a2l": Command(
+        kinds={
+            "missing": lambda p: ["a2l", "--calibration", str(p.root / "nope.toml"),
+                                  "-o", p.o("x.a2l")],
+            "not_utf8": lambda p: ["a2l", "--calibration", str(p.bad), "-o", p.o("x.a2l")],
+            "dir_as_file": lambda p: ["a2l", "-o", str(p.adir)],
+            "file_as_dir": lambda p: ["a2l", "-o", str(p.afile / "x.a2l")],
+            "full_disk": lambda p: ["a2l", "-o", str(p.disk / "x.a2l")] if p.disk else [],
+            "stdout_full": lambda p: ["a2l"],
+            "signal": lambda p: ["a2l", "-o", p.o("x.a2l")],
+        },
+        write=lambda p: p.root / "x.a2l",
+    ),
+    **{f"uds {action}": _uds(action, args) for action, args in (
+        ("read-dtc", []), ("clear", []), ("read-did", ["0xF187"]), ("write-did", ["0xF187", "00"]),
+        ("session", ["3"]), ("security", []), ("reset", []), ("routine", ["0x0201"]),
+        ("raw", ["1001"]), ("describe", []))},
     "plant": _node("plant"),
     "ecu": _node("ecu"),
     "record": _node("record"),
