@@ -7,9 +7,10 @@ above and below the system's priorities, random lengths and payloads, at
 
 Frames
     Classic CAN, 11-bit ids. By default the ids are drawn from two bands
-    outside the system's: *below* the lowest id of the DBC's own messages
-    (higher priority on a real bus) and *above* the highest one (lower
-    priority), each band with probability 1/2 (uniform within it), never an id
+    outside the system's: *below* the lowest id of the DBC's own control
+    messages (higher priority on a real bus) and *above* the highest one (lower
+    priority; ``busload --generate`` leaves the ``SIL_*`` and diagnostic frames
+    out of that span), each band with probability 1/2 (uniform within it), never an id
     the DBC has (its ``SIL_*`` frames included). ``allow_dbc_ids`` draws from
     the whole 11-bit range instead, the DBC's ids included. DLC uniform in
     ``min_dlc..max_dlc``, payload bytes uniform (a seeded

@@ -19,6 +19,7 @@ from typing import Any
 from steer_sil.harness.can.busgen import LoadGenerator, LoadPlan, id_bands
 from steer_sil.harness.can.busload import BAUDRATE_ATTRIBUTE, BusLoadError, BusLoadReport, bus_load
 from steer_sil.harness.can.database import CodecError, load_dbc
+from steer_sil.harness.can.diag import is_diag
 from steer_sil.harness.cli.main import ConfigError
 from steer_sil.harness.transport import add_bus_argument, open_bus
 
@@ -160,8 +161,9 @@ def generate(args: argparse.Namespace) -> int:
                 f"the DBC has no {BAUDRATE_ATTRIBUTE!r} attribute; expected --bitrate BIT/S")
         bitrate = int(float(attrs[BAUDRATE_ATTRIBUTE].value))
     dbc_ids = [int(m.frame_id) for m in db.messages if not m.is_extended_frame]
-    system_ids = [int(m.frame_id) for m in db.messages
-                  if not m.is_extended_frame and not str(m.name).startswith("SIL_")]
+    system_ids = [int(m.frame_id) for m in db.messages  # the control frames' priorities
+                  if not m.is_extended_frame and not str(m.name).startswith("SIL_")
+                  and not is_diag(str(m.name))]
     below, above = id_bands(dbc_ids, system_ids=system_ids, allow_dbc_ids=args.allow_dbc_ids)
     seed = args.seed if args.seed is not None else secrets.randbelow(1 << 31)
     lo, hi = _dlc_range(args.dlc)
