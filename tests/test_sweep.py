@@ -13,7 +13,11 @@ command: while it starts (the imports), once it works (its first own function), 
 it first reads its input and when it first writes its output. The signals are sent
 by the command's own process at that very moment (an audit hook on ``open`` and
 ``import``, a profile hook on the first call), so every case hits its phase every
-time; each case proves that it did.
+time; each case proves that it did. The signal cases run in a child forked from a
+process that has imported the command line once (:data:`ZYGOTE`, as ``steer-sil run``
+forks its nodes); the cases of the imports run the installed console script in a fresh
+interpreter (:data:`DRIVER`), and so do those on ``/dev/full`` (the interpreter's own
+flush at exit is part of them).
 
 Every case must end with: no traceback, exit status 2 (130 for a signal) and one
 ``error:`` line, nothing of the user's changed or deleted, and no ``*.tmp`` left.
@@ -22,6 +26,7 @@ Every case must end with: no traceback, exit status 2 (130 for a signal) and one
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -74,66 +79,113 @@ start_s = 0.1
 end_s = 0.15
 """
 
-DRIVER = r'''
+HOOKS = r'''
 import os, signal, sys
 
-SIG = getattr(signal, os.environ["SWEEP_SIGNAL"])
-PHASE = os.environ["SWEEP_PHASE"]
-TARGET = os.environ["SWEEP_TARGET"]
-MARK = os.environ["SWEEP_MARK"]
-fired = []
 
+def install_hooks():
+    # SWEEP_SIGNAL at the phase SWEEP_PHASE ("start": the import of SWEEP_TARGET; "read" /
+    # "write": the first open of SWEEP_TARGET (or below it) to read / write; "work": the
+    # first call of a command's own function, once armed), then a mark file SWEEP_MARK
+    sig = getattr(signal, os.environ["SWEEP_SIGNAL"])
+    phase = os.environ["SWEEP_PHASE"]
+    target = os.environ["SWEEP_TARGET"]
+    mark = os.environ["SWEEP_MARK"]
+    fired = []
 
-def fire():
-    fired.append(1)
-    with open(MARK, "w") as f:
-        f.write(PHASE)
-    os.kill(os.getpid(), SIG)
+    def fire():
+        fired.append(1)
+        with open(mark, "w") as f:
+            f.write(phase)
+        os.kill(os.getpid(), sig)
 
+    def writes(mode, flags):
+        if mode is not None:
+            return any(c in mode for c in "wxa+")
+        return bool(flags & (os.O_WRONLY | os.O_RDWR))
 
-def writes(mode, flags):
-    if mode is not None:
-        return any(c in mode for c in "wxa+")
-    return bool(flags & (os.O_WRONLY | os.O_RDWR))
-
-
-def audit(event, args):
-    if fired:
-        return
-    if PHASE == "start" and event == "import" and args[0] == TARGET:
-        fire()
-    elif PHASE in ("read", "write") and event == "open":
-        path, mode, flags = args
-        if not isinstance(path, (str, bytes, os.PathLike)):
+    def audit(event, args):
+        if fired:
             return
-        p = os.path.abspath(os.fsdecode(path))
-        w = writes(mode, flags)
-        if PHASE == "read" and not w and p == TARGET:
+        if phase == "start" and event == "import" and args[0] == target:
             fire()
-        elif PHASE == "write" and w and (p == TARGET or p.startswith(TARGET + os.sep)
-                                         or p.startswith(TARGET + ".")):
+        elif phase in ("read", "write") and event == "open":
+            path, mode, flags = args
+            if not isinstance(path, (str, bytes, os.PathLike)):
+                return
+            p = os.path.abspath(os.fsdecode(path))
+            w = writes(mode, flags)
+            if phase == "read" and not w and p == target:
+                fire()
+            elif phase == "write" and w and (p == target or p.startswith(target + os.sep)
+                                             or p.startswith(target + ".")):
+                fire()
+
+    def profile(frame, event, arg):
+        if fired or event != "call":
+            return
+        g = frame.f_globals.get("__name__", "")
+        if g.startswith("steer_sil.harness.cli.commands.") and \
+                frame.f_code.co_name not in ("<module>", "add_subparser", "add_node_subparser"):
+            sys.setprofile(None)
             fire()
 
+    sys.addaudithook(audit)
+    return (lambda: sys.setprofile(profile)) if phase == "work" else (lambda: None)
+'''
+"""The signal of a case at its phase (installed in the process of the case)."""
 
-def profile(frame, event, arg):
-    if fired or event != "call":
-        return
-    g = frame.f_globals.get("__name__", "")
-    if g.startswith("steer_sil.harness.cli.commands.") and \
-            frame.f_code.co_name not in ("<module>", "add_subparser", "add_node_subparser"):
-        sys.setprofile(None)
-        fire()
-
-
-sys.addaudithook(audit)
-if PHASE == "work":
-    sys.setprofile(profile)
+DRIVER = HOOKS + r'''
+arm = install_hooks()
 from importlib.metadata import entry_points
 
 (ep,) = entry_points(group="console_scripts", name="steer-sil")
 sys.argv = ["steer-sil", *sys.argv[1:]]
-sys.exit(ep.load()())
+command_line = ep.load()
+arm()  # from here on: the parser is built, then the command runs
+sys.exit(command_line())
 '''
+"""The console script as installed, in a fresh interpreter (the imports are a phase)."""
+
+ZYGOTE = HOOKS + r'''
+import json, traceback
+from steer_sil.harness.cli.main import build_parser, main
+
+build_parser()  # every command module imported once, as a forked node has them
+print("ready", flush=True)
+for line in sys.stdin:
+    req = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        status = 1
+        try:
+            os.chdir(req["cwd"])
+            os.environ.update(req["env"])
+            err = os.open(req["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+            os.dup2(err, 2)
+            out = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(out, 1)
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            arm = install_hooks()
+            sys.argv = ["steer-sil", *req["argv"]]
+            arm()
+            try:
+                status = main(req["argv"])
+            except SystemExit as e:
+                status = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except BaseException:  # what the interpreter prints of an exception that escaped
+            traceback.print_exc()
+            sys.stderr.flush()
+        os._exit(status)
+    _, code = os.waitpid(pid, 0)
+    print(json.dumps(os.waitstatus_to_exitcode(code)), flush=True)
+'''
+"""A process that has imported the command line and forks one child per case, as
+``steer-sil run`` forks its nodes: each child is a process of its own, with its own
+signals, exit status and standard error, without paying for the imports again."""
 
 
 @dataclass
@@ -577,6 +629,41 @@ def _in_a_process(argv: list[str], env: dict[str, str], stdout: int | object,
     return done.returncode, done.stderr
 
 
+class _Zygote:
+    """The :data:`ZYGOTE` process of one test worker; :meth:`run` forks a case from it."""
+
+    def __init__(self, tmp: Path) -> None:
+        script = tmp / "zygote.py"
+        script.write_text(ZYGOTE, encoding="utf-8")
+        self.proc = subprocess.Popen([sys.executable, str(script)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, cwd=tmp,
+                                     preexec_fn=_default_signals)
+        assert self.proc.stdout is not None and self.proc.stdout.readline() == "ready\n"
+
+    def run(self, argv: list[str], env: dict[str, str], tmp_path: Path) -> tuple[int, str]:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        err = tmp_path / "stderr.txt"
+        self.proc.stdin.write(json.dumps({"argv": argv, "env": env, "stderr": str(err),
+                                          "cwd": str(tmp_path)}) + "\n")
+        self.proc.stdin.flush()
+        status = json.loads(self.proc.stdout.readline())
+        return int(status), err.read_text(encoding="utf-8")
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        self.proc.wait(60)
+
+
+@pytest.fixture(scope="module")
+def zygote(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_Zygote]:
+    z = _Zygote(tmp_path_factory.mktemp("zygote"))
+    try:
+        yield z
+    finally:
+        z.close()
+
+
 def _default_signals() -> None:  # test workers may start children with SIGINT ignored
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -607,16 +694,15 @@ _SIGNAL_CASES = [(name, phase, sig) for name, c in COMMANDS.items() if "signal" 
 @pytest.mark.parametrize(("name", "phase", "sig"), _SIGNAL_CASES,
                          ids=[f"{n}-{p}-{s}" for n, p, s in _SIGNAL_CASES])
 def test_a_signal_at_each_phase_is_one_line_exit_130_and_harms_nothing(
-    place: Place, tmp_path: Path, name: str, phase: str, sig: str
+    place: Place, tmp_path: Path, zygote: _Zygote, name: str, phase: str, sig: str
 ) -> None:
     c = COMMANDS[name]
     target = "" if phase == "work" else str(getattr(c, phase)(place))
     mark = tmp_path / "fired"
     before = _snapshot(place.root)
-    status, err = _in_a_process(c.kinds["signal"](place),
-                                {"SWEEP_SIGNAL": sig, "SWEEP_PHASE": phase,
-                                 "SWEEP_TARGET": target, "SWEEP_MARK": str(mark)},
-                                subprocess.DEVNULL, tmp_path)
+    status, err = zygote.run(c.kinds["signal"](place),
+                             {"SWEEP_SIGNAL": sig, "SWEEP_PHASE": phase,
+                              "SWEEP_TARGET": target, "SWEEP_MARK": str(mark)}, tmp_path)
     assert mark.is_file(), (name, phase, "the phase never came", status, err)
     _check_ends_well(before, place.root, status, err, 130, f"{name} {phase} {sig}")
 
