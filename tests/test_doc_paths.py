@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
         *sorted((ROOT / "examples").glob("*/README.md"))]
 PATH_RE = re.compile(r"`((?:harness|plant|ecu|dbc|tests|examples|src|docs)/[A-Za-z0-9_./-]+)")
-COMMAND_RE = re.compile(r"`steer-sil ([a-z][a-z-]*)")
+COMMAND_RE = re.compile(r"`steer-sil ([a-z][a-z0-9-]*)")
 
 
 def _commands() -> set[str]:
