@@ -73,9 +73,11 @@ def test_every_key_of_every_bundled_scenario_is_documented() -> None:
             if table == "timing":  # nested tables, checked by the next test
                 continue
             assert table in keys, f"{name}: table [{table}] is not in the reference"
-            for key in values:
-                assert key in keys[table], f"{name}: {table}.{key} is not in the reference"
-                seen += 1
+            entries = values if isinstance(values, list) else [values]  # [[faults]], [[diag]]
+            for entry in entries:
+                for key in entry:
+                    assert key in keys[table], f"{name}: {table}.{key} is not in the reference"
+                    seen += 1
     assert seen > 50
 
 

@@ -38,6 +38,12 @@ no frames), so the plant sees the command stream stop, as with a ``kill``; the
 DTC memory and the calibration values written survive it.
 CommunicationControl's disabled transmission leaves the cycle's frames unsent
 (their alive counters run on), disabled reception leaves the inputs unfed.
+With a scenario's ``[[diag]]`` steps in lockstep the plant node is the run's
+tester: the request frames are then plant frames of the segments (fed to the
+endpoint at the segment's tick, the endpoint served at every segment) and the
+endpoint's frames part of the next answer (before its ``SIL_Ack``), so that the
+diagnostic traffic is as deterministic as the rest of the run; another tester's
+requests are then no part of any segment and go unanswered.
 
 Faults: the scenario's ``[[faults]]`` on the ECU's own frames are injected in
 its transmit path (:class:`~steer_sil.harness.faults.inject.FaultInjector`); a
@@ -487,10 +493,15 @@ class EcuNode(NodeBase):
         self.resets = 0
         ids = diag_ids(self.codec.frame_ids)
         adapter = self.core.adapter
+        self._diag_out: list[can.Message] = []
+        self._diag_in_segments = False
+        """Lockstep with ``[[diag]]`` steps: diagnostic frames travel in segments and answers."""
         if ids is not None and isinstance(adapter, Diagnosable):
             server = adapter.uds_server()
             server.power_up(0.0)
-            self.diag = DiagEndpoint(server, ids, self.bus.send)
+            self._diag_in_segments = mode is Mode.LOCKSTEP and bool(scenario.diag)
+            send = self._diag_out.append if self._diag_in_segments else self.bus.send
+            self.diag = DiagEndpoint(server, ids, send)
             self._diag_ids = ids.all
             self._diag_adapter = adapter
 
@@ -544,7 +555,15 @@ class EcuNode(NodeBase):
     def _diag_wait(self, wait_s: float) -> float:
         """How long the node may block: briefly while a diagnostic transfer runs."""
         diag = self.diag
-        return min(wait_s, 1e-3) if diag is not None and diag.busy else wait_s
+        if diag is None or self._diag_in_segments:
+            return wait_s  # served at the segments' ticks
+        return min(wait_s, 1e-3) if diag.busy else wait_s
+
+    def _diag_answer(self) -> list[can.Message]:
+        """The endpoint's frames since the last answer (diagnostics in segments)."""
+        out = list(self._diag_out)
+        self._diag_out.clear()
+        return out
 
     # -- output ------------------------------------------------------------------
     def _send_xcp(self, msgs: list[can.Message]) -> None:
@@ -638,7 +657,7 @@ class EcuNode(NodeBase):
         idle_from = last_rx
         while not self.stop.is_set():
             msgs = waiter.wait(self._diag_wait(max(0.0, idle_from + wait_s - self.clock())))
-            if self.diag is not None and self.diag.busy:
+            if self.diag is not None and self.diag.busy and not self._diag_in_segments:
                 self._serve_diag(self.now)
             now = self.clock()
             if started and now - last_rx > self.peer_timeout_s:
@@ -663,7 +682,11 @@ class EcuNode(NodeBase):
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
-                    if self._diag_frame(msg):
+                    if self._diag_in_segments:
+                        if aid in self._diag_ids and not msg.is_extended_id \
+                                and self.diag is not None and aid == self.diag.ids.response:
+                            continue  # an echo of our own response: no plant frame
+                    elif self._diag_frame(msg):
                         self._serve_diag(self.now)
                         continue
                     if not pool.add(msg):
@@ -714,15 +737,24 @@ class EcuNode(NodeBase):
                 t_work = time.perf_counter()
                 t = j * dt
                 self.now = t
-                if self.diag is None or (self.diag.server.rx_enabled
-                                         and self._reset_until is None):
+                diag = self.diag
+                if diag is None or (diag.server.rx_enabled and self._reset_until is None):
                     for f in frames:
-                        core.feed(f, t)
+                        if not (self._diag_in_segments and f.arbitration_id in self._diag_ids):
+                            core.feed(f, t)
+                if self._diag_in_segments:
+                    for f in frames:
+                        if f.arbitration_id in self._diag_ids and not f.is_extended_id:
+                            self._diag_frame(f)
+                    self._serve_diag(t)
                 last_complete = j
                 asked_after = -1
                 if tick.flags & TICK_ANSWER:
                     self._maybe_die(t)
-                    out = canonical(self._cycle(t, core.due_at_tick(j)))
+                    out = self._cycle(t, core.due_at_tick(j))
+                    if self._diag_in_segments:
+                        out = [*out, *self._diag_answer()]
+                    out = canonical(out)
                     out.append(self.codec.encode(SilAck(
                         tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
                         run=self.run_id)))
@@ -731,7 +763,8 @@ class EcuNode(NodeBase):
                         self._send_xcp(xcp.take_daq())
                     cache, cache_tick = out, j
                     self.result.cycles += 1
-                    if self.diag is not None and not self.diag.idle:
+                    if self.diag is not None and not self.diag.idle \
+                            and not self._diag_in_segments:
                         self._serve_diag(t)
                 stretch(t_work)
 

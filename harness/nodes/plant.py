@@ -33,6 +33,14 @@ due at a tick comes from their DBC cycle times.
 
 The command computed from tick k's samples is realised from tick k+1 in both
 modes (zero-order hold, one period of transport delay as on a real bus).
+
+Diagnostic steps: a scenario's ``[[diag]]`` steps make the plant node the run's
+tester (:class:`~steer_sil.harness.diag.tester.StepTester`, the matrix's
+``TESTER`` node). In lockstep its ISO-TP frames are part of the tick's segment
+(counted and digested by ``SIL_Tick``) and the ECU's response frames part of
+its answer, so a step's request and response sit at the same ticks in every
+run; in realtime it sends at its tick on the clock and takes the responses as
+they arrive. Without steps the node ignores the diagnostic frames.
 """
 
 from __future__ import annotations
@@ -61,6 +69,7 @@ from steer_sil.harness.can.sil import (
     draw_run_id,
     frame_record,
 )
+from steer_sil.harness.diag.tester import StepTester
 from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
@@ -277,6 +286,9 @@ class PlantNode(NodeBase):
         self._sil_all = frozenset(self.codec.frame_id(n) for n in _sil_messages(self.codec))
         diag = diag_ids(self.codec.frame_ids)
         self._diag = diag.all if diag is not None else frozenset()
+        self.tester: StepTester | None = (
+            StepTester(scenario.diag, diag) if scenario.diag and diag is not None else None)
+        """The run's tester of the scenario's ``[[diag]]`` steps (None: no steps)."""
         # realtime: which tick read which frame is wall timing; the truth says it
         rx = [RX_FRAMES_COLUMN] if mode is Mode.REALTIME else []
         self._truth = _Truth(out_dir / "plant_truth.csv" if out_dir is not None else None,
@@ -332,6 +344,9 @@ class PlantNode(NodeBase):
             r, core = self.result, self.core
             r.sim_time_s = r.ticks * self.dt_s
             r.frames_sent_by_message = dict(core.encoder.sent_by_message)
+            if self.tester is not None:
+                r.frames_sent_by_message.update(self.tester.frames_by_message)
+                r.diag_steps = self.tester.report()
             r.command_crc_errors = core.monitor.crc_errors
             r.command_sequence_errors = core.monitor.sequence_errors
             r.command_repeats = core.monitor.repeats
@@ -363,7 +378,11 @@ class PlantNode(NodeBase):
                 t_work = time.perf_counter()
                 t = k * dt
                 self.now = t
-                frames = canonical(core.frames(k, core.due_at_tick(k)))
+                frames = core.frames(k, core.due_at_tick(k))
+                if self.tester is not None:
+                    frames = canonical([*frames, *self.tester.frames(t)])
+                else:
+                    frames = canonical(frames)
                 if lost and self._rejoin_at is not None and t >= self._rejoin_at - 1e-9 \
                         and k % self.answer_every == 0:
                     # the killed ECU is started again: this segment starts the protocol
@@ -434,7 +453,11 @@ class PlantNode(NodeBase):
             if answer.frames is not None:
                 self.result.answered += 1
                 by_message = self.result.answer_frames_by_message
+                tester = self.tester
                 for m in answer.frames:  # the answer's frames, identified, in canonical order
+                    if tester is not None and tester.receive(m):
+                        by_message["UDS_Resp"] = by_message.get("UDS_Resp", 0) + 1
+                        continue
                     name = self.core.receive(m, t)
                     if name == self._status_name:
                         self.result.ecu_status_frames += 1
@@ -510,7 +533,8 @@ class PlantNode(NodeBase):
             elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
-        if aid in self._diag and not msg.is_extended_id:
+        if aid in self._diag and not msg.is_extended_id and (
+                self.tester is None or aid != self.tester.response_id):
             return False  # a tester's request or the ECU's response: no part of an answer
         # an ECU frame: it counts once identified as part of the answer (a late copy of
         # an earlier answer never is); the ECU is heard by its run's SIL_Ack and
@@ -606,6 +630,8 @@ class PlantNode(NodeBase):
                         rx += self._rt_receive(m, t, epoch0)
                     core.latch(t)
                     frames = core.frames(k, core.schedule.due_on_clock(t))
+                    if self.tester is not None:
+                        frames = [*frames, *self.tester.frames(t)]
                     if frames:
                         self._send(frames)
                     elif self._idle is not None:
@@ -665,6 +691,8 @@ class PlantNode(NodeBase):
             elif isinstance(frame, SilControl) and frame.command in (2, 3):
                 self.stop.set("SIL_Control stop received")
             return False
+        if self.tester is not None and self.tester.receive(msg):
+            return False  # the ECU's response to the run's tester
         other = msg.is_extended_id or (aid not in self._own and aid not in self._diag)
         if other:
             if self._rx_first is None:

@@ -241,7 +241,10 @@ class PlantResult:
     ``rx_last`` name the first and the last of them (id, extended, data, receive
     stamp), so that a replay reads every frame at the tick the plant read it.
     ``run_id``: the run's ``RunId``; ``foreign_sil_frames``: ``SIL_*`` frames of
-    another run (another ``RunId``) heard and not acted on.
+    another run (another ``RunId``) heard and not acted on. ``diag_steps``: per
+    ``[[diag]]`` step, what the plant's tester sent and reassembled
+    (:meth:`~steer_sil.harness.diag.tester.StepTester.report`; empty without
+    steps).
     """
 
     ticks: int = 0
@@ -283,6 +286,7 @@ class PlantResult:
     waits: dict[str, int] = field(default_factory=dict)
     end_reason: str = "end of scenario"
     timing: dict[str, Any] = field(default_factory=dict)
+    diag_steps: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""

@@ -39,7 +39,11 @@ frames still show it.
 (``UDS_*``, :mod:`steer_sil.harness.can.diag`) are no part of the lockstep
 protocol: in lockstep they are logged as they come, stamped with the simulated
 time of the newest tick logged, and belong to the run (its DBC's ids), never
-to ``foreign.log``.
+to ``foreign.log``. With a scenario's ``[[diag]]`` steps in lockstep
+(``diag_in_segments``) the plant is the tester and they are part of the
+protocol: the requests (and the tester's flow control) are frames of the
+plant's segments, the responses frames of the ECU's answers, each logged once
+at its tick like every other frame.
 
 **Realtime.** Frames keep their receive time stamps (the kernel's, seconds since
 the epoch) and are logged as they come.
@@ -187,6 +191,10 @@ class Recorder:
         foreign (``not_sent_here``). None: not judged by id.
     foreign_path : Path, optional
         Where foreign frames go (default ``foreign.log`` beside ``path``).
+    diag_in_segments : bool
+        Lockstep: the diagnostic requests are frames of the plant's segments and
+        the responses frames of the ECU's answers (a scenario with ``[[diag]]``
+        steps); else they are logged as they come.
     """
 
     def __init__(
@@ -212,6 +220,7 @@ class Recorder:
         run_id: int = NO_RUN,
         ecu_ids: set[int] | frozenset[int] | None = None,
         foreign_path: Path | None = None,
+        diag_in_segments: bool = False,
     ) -> None:
         self.bus = bus
         self.path = path
@@ -261,6 +270,9 @@ class Recorder:
         self._sil_ids = frozenset(sil_ids)
         diag = diag_ids(codec.frame_ids)
         self._diag_ids = diag.all if diag is not None else frozenset()
+        self._diag_in_segments = diag_in_segments and diag is not None
+        self._tester_ids = (frozenset((diag.physical, diag.functional))
+                            if diag is not None and self._diag_in_segments else frozenset())
         self._own_ids: frozenset[int] | None = (
             None if plant_ids is None or ecu_ids is None
             else frozenset({*plant_ids, *ecu_ids, *sil_ids, *self._diag_ids}))
@@ -381,11 +393,11 @@ class Recorder:
                 self._pools[plant].age()  # a marker whose frames were not taken (yet)
             self._advance(final=False)
             return
-        if aid in self._diag_ids:
+        if aid in self._diag_ids and not self._diag_in_segments:
             self._write(msg, self._sim_t)  # a tester's traffic: no segment, no answer
             return
         assert self.plant_ids is not None
-        plant = aid in self.plant_ids
+        plant = aid in self.plant_ids or aid in self._tester_ids
         if not self._pools[plant].add(msg):
             self._write_copy(msg)
             return

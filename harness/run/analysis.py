@@ -36,7 +36,8 @@ import numpy.typing as npt
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.diag import is_diag
+from steer_sil.harness.can.diag import diag_ids, is_diag
+from steer_sil.harness.diag.steps import judge_steps
 from steer_sil.harness.logs.read import read_log
 from steer_sil.harness.logs.strict_json import atomic_output
 from steer_sil.harness.nodes.node import Mode
@@ -382,6 +383,9 @@ def analyse(
     c = scen.criteria
     ev = system.evaluate(data, scen, ctx)
     criteria: list[Criterion] = list(ev.criteria)
+    if scen.diag:  # the [[diag]] steps, judged on the log (docs/diagnostics.md)
+        criteria += judge_steps(scen.diag, read_log(run_dir / "bus.log"),
+                                diag_ids(codec.frame_ids))
     criteria += [
         Criterion("e2e_errors", "CRC + counter + length + timeout errors over all receivers",
                   e2e_total, c.e2e_errors_max, e2e_total <= c.e2e_errors_max),

@@ -525,7 +525,8 @@ def node_main(
                             stop_on_control=stop_on_control,
                             kill_at_s=kill.start_s if kill is not None else None, pace=pace,
                             also=also_logs, run_id=run_id or NO_RUN,
-                            ecu_ids=_ecu_ids(system, codec) if system is not None else None)
+                            ecu_ids=_ecu_ids(system, codec) if system is not None else None,
+                            diag_in_segments=scen is not None and bool(scen.diag))
         else:  # pragma: no cover - guarded by argparse choices
             raise ValueError(f"unknown node role {role!r}")
         if ready:
@@ -775,7 +776,8 @@ def _run_threads(
                        dt_s=DT_S, codec=codec, plant_ids=plant_ids, channel=LOGICAL_CHANNEL,
                        stop_on_control=False, allow_self_kill=False, pace=lau.pace,
                        kill_at_s=rec_kill.start_s if rec_kill is not None else None,
-                       also=lau.also_logs(), run_id=lau.run_id, ecu_ids=_ecu_ids(system, codec))
+                       also=lau.also_logs(), run_id=lau.run_id, ecu_ids=_ecu_ids(system, codec),
+                       diag_in_segments=bool(scen.diag))
 
         def make_ecu(incarnation: int) -> EcuNode:
             return EcuNode(

@@ -17,6 +17,9 @@ Tables owned by the harness (the same for every system):
     ECU keys (:attr:`System.ecu_options`).
 ``[[faults]]``
     :class:`FaultSpec` (an array of tables: one per fault).
+``[[diag]]``
+    :class:`~steer_sil.harness.scenario.diag.DiagStep` (an array of tables: one
+    tester request per step, judged as criterion ``diag_<i>``).
 ``[criteria]``
     :class:`Criteria` (common to every system) plus the system's own keys
     (:attr:`System.criteria`).
@@ -63,6 +66,7 @@ from typing import Any, TypeVar
 from steer_sil.harness import systems
 from steer_sil.harness.faults.inject import check_faults
 from steer_sil.harness.faults.kinds import FAULT_KINDS, SIGNAL_KINDS, FaultSpec
+from steer_sil.harness.scenario.diag import DiagStep, parse_steps
 from steer_sil.harness.scenario.errors import ScenarioError
 from steer_sil.harness.scenario.tomlfile import tomllib
 from steer_sil.harness.systems.base import System
@@ -74,6 +78,7 @@ __all__ = [
     "SIGNAL_KINDS",
     "CompareSpec",
     "Criteria",
+    "DiagStep",
     "EcuSpec",
     "FaultSpec",
     "Scenario",
@@ -150,7 +155,7 @@ class CompareSpec:
     scenario: str = ""
 
 
-HARNESS_TABLES = ("scenario", "ecu", "faults", "criteria", "timing", "compare")
+HARNESS_TABLES = ("scenario", "ecu", "faults", "diag", "criteria", "timing", "compare")
 """Tables every scenario may have, whatever its system."""
 
 _HEAD_KEYS = ("name", "system", "duration_s", "description")
@@ -182,6 +187,8 @@ class Scenario:
         The harness tables.
     faults : tuple of FaultSpec
         The ``[[faults]]`` entries, in the order given.
+    diag : tuple of DiagStep
+        The ``[[diag]]`` steps, in time order.
     system_criteria : object
         The system's ``[criteria]`` keys (its ``criteria`` dataclass).
     timing : mapping or None
@@ -202,6 +209,7 @@ class Scenario:
     source: str = ""
     ecu: EcuSpec = field(default_factory=EcuSpec)
     faults: tuple[FaultSpec, ...] = ()
+    diag: tuple[DiagStep, ...] = ()
     criteria: Criteria = field(default_factory=Criteria)
     system_criteria: object = None
     timing: Mapping[str, Any] | None = None
@@ -638,6 +646,7 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
         check(value >= 0, f"{src}: criteria.{key} must be >= 0, got {value!r}")
 
     faults = _faults(data.get("faults", []), src)
+    diag = parse_steps(data.get("diag", []), src, float(duration), build_table)
     compare = build_table(CompareSpec, data["compare"], "compare", src) if "compare" in data \
         else None
     timing = data.get("timing")
@@ -661,7 +670,8 @@ def scenario_from_dict(data: Mapping[str, Any], *, source: str = "<mapping>") ->
 
     scen = Scenario(
         name=name, system=system.name, duration_s=float(duration), description=description,
-        source=src, ecu=ecu, faults=faults, criteria=criteria, system_criteria=system_criteria,
+        source=src, ecu=ecu, faults=faults, diag=diag, criteria=criteria,
+        system_criteria=system_criteria,
         timing=dict(timing) if timing is not None else None, compare=compare,
         sections=sections, data=copy.deepcopy(dict(data)),
     )
