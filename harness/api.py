@@ -129,6 +129,8 @@ class RunResult:
         Exit status of ``steer-sil run``: 0 passed, 1 failed, 130 interrupted.
     run_dir : Path
         The run folder (kept: a temporary folder by default).
+    tester : object
+        What the ``sil`` fixture's ``uds`` tester returned (None otherwise).
     """
 
     def __init__(self, scenario: Scenario, summary: dict[str, Any], status: int,
@@ -137,6 +139,7 @@ class RunResult:
         self.summary = summary
         self.status = status
         self.run_dir = run_dir
+        self.tester: Any = None
 
     @property
     def passed(self) -> bool:

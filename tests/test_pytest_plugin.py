@@ -75,3 +75,35 @@ def test_sil_bus_option_sets_the_default_bus(pytester: pytest.Pytester) -> None:
     res.assert_outcomes(passed=1)
     assert "--sil-bus" in "\n".join(
         pytester.runpytest(*_plugin_args(), "--help").stdout.lines)
+
+
+def test_sil_gives_a_uds_client_on_the_runs_bus(pytester: pytest.Pytester) -> None:
+    pytester.makepyfile(test_user="""
+        import pytest
+        from udsoncan.exceptions import NegativeResponseException
+
+        def test_uds(sil):
+            def tester(uds):
+                part = uds.read_data_by_identifier(0xF187).service_data.values[0xF187]
+                cal = uds.read_data_by_identifier(0xF1A0).service_data.values[0xF1A0]
+                uds.clear_dtc(0xFFFFFF)
+                dtcs = uds.get_dtc_by_status_mask(0x08).service_data.dtcs
+                with pytest.raises(NegativeResponseException) as e:
+                    uds.routine_control(0x0201, 1)  # default session: refused
+                return part, cal, [d.id for d in dtcs], e.value.response.code
+
+            result = sil("eps-standstill-sine", duration_s=1.5, uds=tester)
+            assert result.passed, result.reason
+            assert result.tester == ("SSIL-EPS", "eps", [], 0x7F)
+            assert result.summary["bus"].startswith("virtual:sil-")
+            assert result.summary["nodes"]["ecu"]["diag"]["requests"] >= 5
+
+        def test_tester_error(sil):
+            def tester(uds):
+                raise KeyError("in the tester")
+
+            with pytest.raises(KeyError, match="in the tester"):
+                sil("eps-standstill-sine", duration_s=1.5, uds=tester)
+    """)
+    res = pytester.runpytest(*_plugin_args(), "-p", "no:cacheprovider", "-n", "0")
+    res.assert_outcomes(passed=2)
