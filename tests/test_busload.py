@@ -47,7 +47,7 @@ def test_eps_schedule_within_limit() -> None:
     assert len(report.frames) == 7
     # spontaneous: not in the total
     assert report.sporadic == ("SIL_Control", "SIL_Request", "UDS_PhysReq", "UDS_FuncReq",
-                               "UDS_Resp")
+                               "UDS_Resp", "XCP_Req", "XCP_Resp")
     by_name = {f.name: f for f in report.frames}
     assert by_name["ECU_MotorCmd"].bits == 135
     assert by_name["ECU_MotorCmd"].load == pytest.approx(0.135)
@@ -146,8 +146,8 @@ def test_cli_eps_ok(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     assert "total 39.70 % of 1000000 bit/s" in out
     assert "lockstep only, not in the total: SIL_Tick (227 bits CAN FD)" in out
-    assert ("no cycle time, not in the total: 5 of 14 messages (SIL_Control, SIL_Request, "
-            "UDS_PhysReq, UDS_FuncReq, UDS_Resp)") in out
+    assert ("no cycle time, not in the total: 7 of 16 messages (SIL_Control, SIL_Request, "
+            "UDS_PhysReq, UDS_FuncReq, UDS_Resp, XCP_Req, XCP_Resp)") in out
     assert "ECU_MotorCmd" in out
 
 

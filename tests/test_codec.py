@@ -299,7 +299,7 @@ def test_helpers(codec: Codec) -> None:
         codec.cycle_time_s("SIL_Control")  # spontaneous
     assert codec.protected("ECU_MotorCmd") and not codec.protected("SIL_Tick")
     assert codec.data_id("SIL_Tick") is None
-    assert len(codec.message_names) == 14  # with the three UDS_* frames
+    assert len(codec.message_names) == 16  # with the three UDS_* and the two XCP_* frames
     assert codec.cycle_time_s("SIL_Tick") == 0.001
     assert codec.senders("SIL_Request") == ("EPS_ECU",)
     with pytest.raises(CodecError, match=r"^message 'SIL_Request' has no GenMsgCycleTime"):

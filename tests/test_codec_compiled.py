@@ -496,7 +496,7 @@ def test_matrix_from_a_loaded_database(eps: Matrix) -> None:
     m = Matrix(eps.db)
     assert (m.path, m.source) == (None, 'database "eps"')
     assert list(m.messages) == list(eps.messages)
-    assert m.nodes == ("TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER")
+    assert m.nodes == ("TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER", "CALTOOL")
     assert m.senders("SIL_Tick") == ("SIL",)
     assert (m.protected("TAS_Torque"), m.data_id("TAS_Torque"), m.data_id("SIL_Ack")) == (
         True,
@@ -843,7 +843,7 @@ def test_codec_compiles_once_per_spec() -> None:
     codec = bundled_codec("eps")
     assert isinstance(codec.matrix.message("TAS_Torque"), MessageCodec)
     assert repr(codec) == "Codec('eps.dbc', system='eps')"
-    assert repr(codec.matrix) == "Matrix('eps.dbc', 14 messages)"
+    assert repr(codec.matrix) == "Matrix('eps.dbc', 16 messages)"
 
 
 # -------------------------------------------------------------------------- bench

@@ -34,6 +34,8 @@ EXPECTED = {
     "UDS_PhysReq": (0x7A0, "TESTER", 8, None, False),  # diagnostics: spontaneous
     "UDS_FuncReq": (0x7DF, "TESTER", 8, None, False),
     "UDS_Resp": (0x7A8, "EPS_ECU", 8, None, False),
+    "XCP_Req": (0x7B0, "CALTOOL", 8, None, False),  # calibration: spontaneous
+    "XCP_Resp": (0x7B1, "EPS_ECU", 8, None, False),
 }
 
 
@@ -62,7 +64,8 @@ def test_bus_attributes(db: Any) -> None:
     assert attrs["BusType"].value == "CAN"
     assert db.buses[0].baudrate == 1_000_000
     assert "1 Mbit/s" in db.buses[0].comment
-    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER"}
+    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER",
+                                                 "CALTOOL"}
     assert all(n.comment for n in db.nodes)
 
 
@@ -117,7 +120,7 @@ def test_e2e_layout_on_every_product_frame(db: Any) -> None:
     data_ids = []
     for m in db.messages:
         protected = EXPECTED[m.name][4]
-        assert protected == (not m.name.startswith(("SIL_", "UDS_"))), m.name
+        assert protected == (not m.name.startswith(("SIL_", "UDS_", "XCP_"))), m.name
         assert ("E2EDataID" in m.dbc.attributes) == protected, m.name
         if not protected:
             assert "CRC" not in [s.name for s in m.signals]

@@ -8,6 +8,7 @@ nodes as threads), short variants of the bundled diagnostic scenarios.
 from __future__ import annotations
 
 import copy
+import csv
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ import steer_sil
 from steer_sil.harness.can.diag import DiagIds
 from steer_sil.harness.diag.steps import judge_steps, reassemble
 from steer_sil.harness.diag.tester import WAIT_S, StepTester
+from steer_sil.harness.replay.ecu import replay_ecu
 from steer_sil.harness.run.launcher import run_scenario
 from steer_sil.harness.scenario.diag import DiagStep, request_bytes
 from steer_sil.harness.scenario.model import ScenarioError, load_scenario, scenario_from_dict
@@ -50,7 +52,13 @@ def test_request_forms(text: str, want: str) -> None:
 
 @pytest.mark.parametrize(("step", "message"), [
     ({"request": "19 02 08"}, "missing key diag.0.at_s"),
-    ({"at_s": 0.1}, "missing key diag.0.request"),
+    ({"at_s": 0.1}, "give request (UDS) or xcp"),
+    ({"at_s": 0.1, "request": "3E 00", "xcp": "download Comp_LeadTime 0"},
+     "give one of request, xcp"),
+    ({"at_s": 0.1, "xcp": "upload Comp_LeadTime"}, "xcp must be 'download NAME VALUE'"),
+    ({"at_s": 0.1, "xcp": "download Comp_LeadTime 0", "nrc": 0x31},
+     "an xcp step takes xcp_error only, got nrc"),
+    ({"at_s": 0.1, "request": "3E 00", "xcp_error": 0x23}, "xcp_error needs xcp"),
     ({"at_s": 0.1, "request": "19 02", "expect": "59"}, "unknown key diag.0.expect; expected one "
      "of at_s, description, dtcs, functional, nrc, request, response, status_mask"),
     ({"at_s": 0.1, "request": "zz"}, "request must be hex bytes, got 'zz'"),
@@ -288,3 +296,70 @@ def test_the_steps_are_served_in_realtime(tmp_path: Path) -> None:
     assert not crit["diag_2"]["passed"]  # a wrong expectation fails in realtime too
     plant = strict_json(tmp_path / "plant.json")
     assert all(s["responses"] for s in plant["diag_steps"])
+
+
+# --------------------------------------------------------------------- XCP steps
+
+
+def _motor_torque_peak(run_dir: Path, after_s: float) -> float:
+    with open(run_dir / "decoded_signals.csv", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    return max(abs(float(r["ECU_Status.MotorTorqueRef"])) for r in rows
+               if float(r["t_s"]) > after_s)
+
+
+def test_an_xcp_step_changes_the_assist_at_its_tick_and_replays(tmp_path: Path) -> None:
+    runs = [run_scenario(load_scenario("eps-xcp-torque-limit"), bus="virtual",
+                         out_dir=tmp_path / f"r{i}", report=False, run_id=4242)
+            for i in range(2)]
+    crit = _criteria(tmp_path / "r0")
+    assert runs[0].status == 0, runs[0].summary["reason"]
+    assert crit["diag_1"]["value"] == "FF→FF 05, F6→FF 00, F0→FF 00, F0→FF 00"
+    logs = [(tmp_path / f"r{i}" / "bus.log").read_bytes() for i in range(2)]
+    assert logs[0] == logs[1]
+    lines = logs[0].decode().splitlines()
+    # one command per tick from 1.000 s, its response in the ECU's answer of that tick
+    assert [line.split()[0] for line in lines if " 7B0#" in line] == [
+        "(1.000000)", "(1.001000)", "(1.002000)", "(1.003000)"]
+    assert sum(" 7B1#" in line for line in lines) == 4
+    assert _motor_torque_peak(tmp_path / "r0", 1.01) == pytest.approx(1.0)
+    base = load_scenario(_without_xcp())
+    run_scenario(base, bus="virtual", out_dir=tmp_path / "base", report=False)
+    assert _motor_torque_peak(tmp_path / "base", 1.01) > 1.5  # 4.2 N·m limit
+    replayed = replay_ecu(tmp_path / "r0")
+    assert replayed.comparison.same, replayed.comparison.first_divergence
+
+
+def _without_xcp() -> dict[str, Any]:
+    data = copy.deepcopy(dict(load_scenario("eps-xcp-torque-limit").data))
+    data["diag"] = [s for s in data["diag"] if "xcp" not in s]
+    return data
+
+
+def test_a_wrong_xcp_expectation_fails_its_criterion(
+        tmp_path: Path) -> None:
+    data = copy.deepcopy(dict(load_scenario("eps-xcp-torque-limit").data))
+    data["scenario"]["duration_s"] = 1.2
+    data["diag"] = [{"at_s": 1.0, "xcp": "download Safety_MaxMotorTorque 1.0",
+                     "xcp_error": 0x23},
+                    {"at_s": 1.1, "request": "read_dtc 0x08", "dtcs": []}]
+    steer_sil.run(data, out_dir=tmp_path)
+    crit = _criteria(tmp_path)
+    assert not crit["diag_0"]["passed"] and crit["diag_1"]["passed"]
+
+
+@pytest.mark.parametrize(("step", "message"), [
+    ({"at_s": 0.5, "xcp": "download NoSuchValue 1.0"}, "diag.0.xcp: 'NoSuchValue' is no "
+     "variable of the ECU's A2L"),
+    ({"at_s": 0.5, "xcp": "download SupportMap 1.0"}, "diag.0.xcp: 'SupportMap' is no "
+     "calibration VALUE"),
+])
+def test_a_bad_xcp_step_is_one_line_before_the_run(tmp_path: Path, step: dict[str, Any],
+                                                   message: str) -> None:
+    data = copy.deepcopy(dict(load_scenario("eps-xcp-torque-limit").data))
+    data["diag"] = [step]
+    with pytest.raises(ScenarioError) as e:
+        run_scenario(load_scenario(data), bus="virtual", out_dir=tmp_path / "run",
+                     report=False)
+    assert message in str(e.value) and "\n" not in str(e.value)
+    assert not (tmp_path / "run").exists()

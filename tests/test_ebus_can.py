@@ -62,7 +62,8 @@ def test_bus_attributes(db: Any) -> None:
     assert attrs["BusType"].value == "CAN"
     assert attrs["DBName"].value == "ebus"
     assert "1 Mbit/s" in db.buses[0].comment and "E19101" in db.buses[0].comment
-    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER"}
+    assert {n.name for n in db.nodes} == {"TAS", "INV", "VGW", "EPS_ECU", "SIL", "TESTER",
+                                                 "CALTOOL"}
     assert all(n.comment for n in db.nodes)
 
 
@@ -125,7 +126,7 @@ def test_bus_ranges(db: Any) -> None:
 def test_e2e_layout_and_distinct_data_ids(db: Any, eps_db: Any) -> None:
     data_ids = []
     for m in db.messages:
-        protected = not m.name.startswith(("SIL_", "UDS_"))
+        protected = not m.name.startswith(("SIL_", "UDS_", "XCP_"))
         assert ("E2EDataID" in m.dbc.attributes) == protected, m.name
         if not protected:
             assert {"CRC", "Counter"}.isdisjoint(s.name for s in m.signals)
@@ -150,7 +151,7 @@ def test_bus_load_within_limit(db: Any) -> None:
     assert report.total == pytest.approx((345 + 52) / 1000)
     assert [f.name for f in report.lockstep] == ["SIL_Tick", "SIL_Ack"]
     assert report.sporadic == ("SIL_Control", "SIL_Request", "UDS_PhysReq", "UDS_FuncReq",
-                               "UDS_Resp")
+                               "UDS_Resp", "XCP_Req", "XCP_Resp")
     assert report.total <= 0.70
 
 

@@ -17,7 +17,7 @@ from steer_sil import dbc
 from steer_sil.harness.can.busload import bus_load
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError, load_database
-from steer_sil.harness.can.diag import UdsFuncReq, UdsPhysReq, UdsResp
+from steer_sil.harness.can.diag import UdsFuncReq, UdsPhysReq, UdsResp, XcpReq, XcpResp
 from steer_sil.harness.can.frames import FrameSpec
 from steer_sil.harness.can.sil import SilAck, SilControl, SilRequest, SilTick
 from steer_sil.harness.cli.commands import busload as busload_cmd
@@ -47,6 +47,8 @@ EXPECTED = {
     "UDS_PhysReq": (0x7A1, "TESTER", {"AS_ECU"}, 8, None, False),  # diagnostics: spontaneous
     "UDS_FuncReq": (0x7DF, "TESTER", {"AS_ECU"}, 8, None, False),
     "UDS_Resp": (0x7A9, "AS_ECU", {"TESTER"}, 8, None, False),
+    "XCP_Req": (0x7B0, "CALTOOL", {"AS_ECU"}, 8, None, False),  # calibration: spontaneous
+    "XCP_Resp": (0x7B1, "AS_ECU", {"CALTOOL"}, 8, None, False),
 }
 
 
@@ -82,7 +84,8 @@ def test_bus_attributes(db: Any) -> None:
     assert db.buses[0].baudrate == 250_000
     comment = db.buses[0].comment
     assert "250 kbit/s" in comment and "ISOBUS" in comment and "J1939" in comment
-    assert {n.name for n in db.nodes} == {"WAS", "VLV", "TGW", "AS_ECU", "SIL", "TESTER"}
+    assert {n.name for n in db.nodes} == {"WAS", "VLV", "TGW", "AS_ECU", "SIL", "TESTER",
+                                                 "CALTOOL"}
     assert all(n.comment for n in db.nodes)
 
 
@@ -120,7 +123,7 @@ def test_signal_layout_and_scaling(db: Any) -> None:
     layout = {
         m.name: {s.name: (s.start, s.length, s.is_signed, s.scale) for s in m.signals}
         for m in db.messages
-        if not m.name.startswith(("SIL_", "UDS_"))
+        if not m.name.startswith(("SIL_", "UDS_", "XCP_"))
     }
     e2e = {"CRC": (0, 8, False, 1), "Counter": (8, 4, False, 1)}
     assert layout == {
@@ -165,7 +168,7 @@ def test_e2e_layout_on_every_product_frame(db: Any, eps_db: Any) -> None:
     data_ids = []
     for m in db.messages:
         protected = EXPECTED[m.name][5]
-        assert protected == (not m.name.startswith(("SIL_", "UDS_"))), m.name
+        assert protected == (not m.name.startswith(("SIL_", "UDS_", "XCP_"))), m.name
         assert ("E2EDataID" in m.dbc.attributes) == protected, m.name
         if not protected:
             assert {"CRC", "Counter"}.isdisjoint(s.name for s in m.signals)
@@ -232,7 +235,7 @@ def test_bus_load_within_limit(db: Any) -> None:
     assert len(report.frames) == 6
     # spontaneous: not in the total
     assert report.sporadic == ("SIL_Control", "SIL_Request", "UDS_PhysReq", "UDS_FuncReq",
-                               "UDS_Resp")
+                               "UDS_Resp", "XCP_Req", "XCP_Resp")
     assert [f.name for f in report.lockstep] == ["SIL_Tick", "SIL_Ack"]  # lockstep only
     # 10 ms: 95 + 105 + 135 + 135 + 115 bits, 100 ms: 95 bits (worst-case stuffing)
     assert report.total == pytest.approx((585 / 10e-3 + 95 / 100e-3) / 250_000)
@@ -322,6 +325,8 @@ def test_frame_types_and_helpers(codec: Codec) -> None:
         UdsPhysReq,
         UdsFuncReq,
         UdsResp,
+        XcpReq,
+        XcpResp,
     )
     assert codec.cycle_time_s("SIL_Tick") == 0.010
     assert codec.cycle_time_s("TGW_Vehicle") == 0.100
@@ -424,7 +429,8 @@ def test_cross_dbc_frames_are_rejected(codec: Codec) -> None:
     assert str(info.value) == (
         'frame type ValveCmd (message "AS_ValveCmd") is not in eps.dbc; expected one of '
         "TasTorque, InvRotor, VgwVehicle, MotorCmd, InvStatus, EcuStatus, EcuDiag, "
-        "SilTick, SilAck, SilControl, SilRequest, UdsPhysReq, UdsFuncReq, UdsResp"
+        "SilTick, SilAck, SilControl, SilRequest, UdsPhysReq, UdsFuncReq, UdsResp, XcpReq, "
+        "XcpResp"
     )
     with pytest.raises(CodecError, match=r'^frame type TasTorque \(message "TAS_Torque"\) is not '):
         codec.encode(TasTorque(hand_torque_Nm=1.0), counter=0)

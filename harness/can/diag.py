@@ -1,4 +1,4 @@
-"""The diagnostic frames (``UDS_*``): ISO-TP frames of UDS between a tester and an ECU.
+"""The diagnostic frames (``UDS_*``, ``XCP_*``): UDS on ISO-TP and XCP on CAN to an ECU.
 
 A matrix that carries them (every bundled one) has a ``TESTER`` node sending
 ``UDS_PhysReq`` (physically addressed requests to the ECU) and ``UDS_FuncReq``
@@ -11,6 +11,12 @@ whenever it likes), and the recorder logs them as they come
 (:mod:`steer_sil.harness.nodes.recorder`). :data:`DIAG_FRAMES` maps them onto the
 DBC like any frames; every codec (:class:`steer_sil.harness.can.codec.Codec`) maps them
 by itself when its DBC has them.
+
+The bundled matrices also carry XCP on CAN (docs/xcp.md): a ``CALTOOL`` node
+sending ``XCP_Req`` (command packets, 0x7B0) and the ECU sending ``XCP_Resp``
+(responses, errors, DAQ packets, 0x7B1), one packet per frame padded to 8 bytes.
+They count as diagnostic frames (:func:`is_diag`): the recorder logs them as it
+logs the ``UDS_*`` frames, the decoded signals leave them out.
 """
 
 from __future__ import annotations
@@ -26,19 +32,29 @@ __all__ = [
     "FUNCTIONAL_MESSAGE",
     "PHYSICAL_MESSAGE",
     "RESPONSE_MESSAGE",
+    "XCP_MESSAGES",
+    "XCP_REQUEST_MESSAGE",
+    "XCP_RESPONSE_MESSAGE",
     "DiagIds",
     "UdsFuncReq",
     "UdsPhysReq",
     "UdsResp",
+    "XcpReq",
+    "XcpResp",
     "diag_ids",
     "is_diag",
+    "xcp_ids",
 ]
 
 PHYSICAL_MESSAGE = "UDS_PhysReq"
 FUNCTIONAL_MESSAGE = "UDS_FuncReq"
 RESPONSE_MESSAGE = "UDS_Resp"
-DIAG_MESSAGES = (PHYSICAL_MESSAGE, FUNCTIONAL_MESSAGE, RESPONSE_MESSAGE)
-"""The diagnostic messages of a matrix, by name."""
+XCP_REQUEST_MESSAGE = "XCP_Req"
+XCP_RESPONSE_MESSAGE = "XCP_Resp"
+XCP_MESSAGES = (XCP_REQUEST_MESSAGE, XCP_RESPONSE_MESSAGE)
+"""The XCP messages of a matrix, by name."""
+DIAG_MESSAGES = (PHYSICAL_MESSAGE, FUNCTIONAL_MESSAGE, RESPONSE_MESSAGE, *XCP_MESSAGES)
+"""The diagnostic messages of a matrix (UDS and XCP), by name."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,12 +86,24 @@ class UdsResp(_IsoTpFrame):
     """``UDS_Resp``: a frame of the ECU's response."""
 
 
+@dataclass(frozen=True, slots=True)
+class XcpReq(_IsoTpFrame):
+    """``XCP_Req``: an XCP command packet (``b0`` the command code)."""
+
+
+@dataclass(frozen=True, slots=True)
+class XcpResp(_IsoTpFrame):
+    """``XCP_Resp``: an XCP response, error or DAQ packet (``b0`` the packet id)."""
+
+
 _BYTES = {f"b{i}": f"Byte{i}" for i in range(8)}
 
 DIAG_FRAMES: tuple[FrameSpec, ...] = (
     FrameSpec(PHYSICAL_MESSAGE, UdsPhysReq, _BYTES),
     FrameSpec(FUNCTIONAL_MESSAGE, UdsFuncReq, _BYTES),
     FrameSpec(RESPONSE_MESSAGE, UdsResp, _BYTES),
+    FrameSpec(XCP_REQUEST_MESSAGE, XcpReq, _BYTES),
+    FrameSpec(XCP_RESPONSE_MESSAGE, XcpResp, _BYTES),
 )
 """The diagnostic frames of a matrix that has them."""
 
@@ -118,3 +146,15 @@ def diag_ids(frame_ids: dict[str, int] | Iterable[tuple[str, int]]) -> DiagIds |
     if not all(n in ids for n in DIAG_MESSAGES):
         return None
     return DiagIds(ids[PHYSICAL_MESSAGE], ids[FUNCTIONAL_MESSAGE], ids[RESPONSE_MESSAGE])
+
+
+def xcp_ids(frame_ids: dict[str, int] | Iterable[tuple[str, int]]) -> tuple[int, int] | None:
+    """(request, response) ids of a matrix's XCP frames, None when it has none.
+
+    >>> xcp_ids({"XCP_Req": 0x7B0, "XCP_Resp": 0x7B1})
+    (1968, 1969)
+    """
+    ids = dict(frame_ids)
+    if not all(n in ids for n in XCP_MESSAGES):
+        return None
+    return ids[XCP_REQUEST_MESSAGE], ids[XCP_RESPONSE_MESSAGE]

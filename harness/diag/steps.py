@@ -9,6 +9,10 @@ response of SID + 0x40, or 0x7F SID NRC; a response pending, NRC 0x78, is not
 final) that the log holds after that request and before the next one. The
 same judgement serves both time modes: in lockstep the log places each frame at
 its tick, in realtime at its receive time.
+
+An XCP step's commands are the ``XCP_Req`` frames from its ``CONNECT`` (the i-th
+``CONNECT`` of the log opens the i-th XCP step) to the next one; each command's
+answer is the next response or error packet (PID 0xFF, 0xFE) on ``XCP_Resp``.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ from steer_sil.harness.can.diag import DiagIds
 from steer_sil.harness.scenario.diag import DiagStep
 from steer_sil.harness.systems.base import Criterion
 
-__all__ = ["Transfer", "judge_steps", "reassemble"]
+__all__ = ["Transfer", "judge_steps", "reassemble", "xcp_exchanges"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,8 +139,46 @@ def _verdict(step: DiagStep, response: bytes | None) -> tuple[bool, str]:
     return sid_ok, text
 
 
+def xcp_exchanges(frames: Sequence[can.Message],
+                  ids: tuple[int, int]) -> list[list[tuple[bytes, bytes | None]]]:
+    """The log's XCP commands grouped from each ``CONNECT``, each with its answer (or None)."""
+    groups: list[list[tuple[bytes, bytes | None]]] = []
+    pending: list[tuple[int, int]] = []  # (group, index) of the commands not answered yet
+    for msg in frames:
+        if msg.is_extended_id:
+            continue
+        data = bytes(msg.data)
+        if msg.arbitration_id == ids[0] and data:
+            if data[0] == 0xFF:
+                groups.append([])
+            if groups:
+                groups[-1].append((data, None))
+                pending.append((len(groups) - 1, len(groups[-1]) - 1))
+        elif msg.arbitration_id == ids[1] and data[:1] in (b"\xff", b"\xfe") and pending:
+            g, j = pending.pop(0)
+            groups[g][j] = (groups[g][j][0], data)
+    return groups
+
+
+def _judge_xcp(i: int, step: DiagStep, desc: str,
+               group: list[tuple[bytes, bytes | None]] | None) -> Criterion:
+    if group is None:
+        return Criterion(f"diag_{i}", desc, None, step.expects, False,
+                         note="the XCP commands are not in bus.log")
+    words = [f"{c[0]:02X}→" + ("none" if r is None else r[:2].hex(" ").upper())
+             for c, r in group]
+    answers = [r for _, r in group]
+    if step.xcp_error is None:
+        passed = bool(answers) and all(r is not None and r[0] == 0xFF for r in answers)
+    else:
+        last = answers[-1] if answers else None
+        passed = last is not None and last[:2] == bytes([0xFE, step.xcp_error])
+    return Criterion(f"diag_{i}", desc, ", ".join(words), step.expects, passed,
+                     note=f"{len(group)} commands")
+
+
 def judge_steps(steps: Sequence[DiagStep], frames: Iterable[can.Message],
-                ids: DiagIds | None) -> list[Criterion]:
+                ids: DiagIds | None, xcp: tuple[int, int] | None = None) -> list[Criterion]:
     """The criteria ``diag_<i>`` of ``steps`` from the frames of a run's log, in log order.
 
     Parameters
@@ -147,24 +189,36 @@ def judge_steps(steps: Sequence[DiagStep], frames: Iterable[can.Message],
         The run's bus log.
     ids : DiagIds or None
         The matrix's diagnostic ids (None: it has none, every step fails).
+    xcp : (int, int) or None
+        The matrix's XCP request and response ids (None: XCP steps fail).
     """
     if not steps:
         return []
-    transfers = reassemble(frames, ids) if ids is not None else []
+    log = list(frames)
+    transfers = reassemble(log, ids) if ids is not None else []
     requests = [k for k, tr in enumerate(transfers) if tr.request]
+    groups = xcp_exchanges(log, xcp) if xcp is not None else []
     out: list[Criterion] = []
+    n_uds = n_xcp = 0
     for i, step in enumerate(steps):
+        what = step.xcp if step.xcp is not None else step.payload.hex(" ").upper()
         desc = (f"{step.description}: " if step.description else "") + (
-            f"at {step.at_s:g} s, {step.payload.hex(' ').upper()} → {step.expects}")
+            f"at {step.at_s:g} s, {what} → {step.expects}")
+        if step.xcp is not None:
+            out.append(_judge_xcp(i, step, desc, groups[n_xcp] if n_xcp < len(groups)
+                                  else None))
+            n_xcp += 1
+            continue
+        u, n_uds = n_uds, n_uds + 1
         if ids is None:
             out.append(Criterion(f"diag_{i}", desc, None, step.expects, False,
                                  note="the system's matrix has no diagnostic frames"))
             continue
-        if i >= len(requests):
+        if u >= len(requests):
             out.append(Criterion(f"diag_{i}", desc, None, step.expects, False,
                                  note="the request is not in bus.log"))
             continue
-        k = requests[i]
+        k = requests[u]
         request = transfers[k]
         if request.data != step.payload:
             out.append(Criterion(f"diag_{i}", desc, request.data.hex(" ").upper(),
@@ -172,7 +226,7 @@ def judge_steps(steps: Sequence[DiagStep], frames: Iterable[can.Message],
                                  note="the log's request of this step is another one "
                                       "(another tester on the bus?)"))
             continue
-        end = requests[i + 1] if i + 1 < len(requests) else len(transfers)
+        end = requests[u + 1] if u + 1 < len(requests) else len(transfers)
         sid = step.payload[0]
         response = next((tr for tr in transfers[k + 1:end]
                          if not tr.request and not _pending(tr.data)

@@ -74,7 +74,7 @@ import can
 from steer_sil.ecu.uds import RESET_TIME_S
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.diag import diag_ids
+from steer_sil.harness.can.diag import diag_ids, xcp_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     SilAck,
@@ -467,9 +467,11 @@ class EcuNode(NodeBase):
                 adapter = self.xcp = XcpEcu(adapter, xcp)
             except XcpUnavailableError as e:
                 raise EcuConfigError(str(e)) from None
+            own = xcp_ids(self.codec.frame_ids)  # the matrix's XCP_Req / XCP_Resp
             dbc_ids = {self.codec.frame_id(n) for n in self.codec.message_names}
-            for name, i in (("request", xcp.request_id), ("response", xcp.response_id)):
-                if i in dbc_ids and not xcp.extended:
+            for k, (name, i) in enumerate((("request", xcp.request_id),
+                                           ("response", xcp.response_id))):
+                if i in dbc_ids and not xcp.extended and (own is None or own[k] != i):
                     raise EcuConfigError(f"XCP {name} id 0x{i:X} is a frame of the system's "
                                          "DBC; choose another")
         self.core = EcuCore(adapter, self.codec, dt_s)
@@ -494,12 +496,15 @@ class EcuNode(NodeBase):
         ids = diag_ids(self.codec.frame_ids)
         adapter = self.core.adapter
         self._diag_out: list[can.Message] = []
+        self._own_diag: frozenset[int] = frozenset()
         self._diag_in_segments = False
         """Lockstep with ``[[diag]]`` steps: diagnostic frames travel in segments and answers."""
         if ids is not None and isinstance(adapter, Diagnosable):
             server = adapter.uds_server()
             server.power_up(0.0)
             self._diag_in_segments = mode is Mode.LOCKSTEP and bool(scenario.diag)
+            self._own_diag = frozenset({ids.response, *(
+                (self.xcp.settings.response_id,) if self.xcp is not None else ())})
             send = self._diag_out.append if self._diag_in_segments else self.bus.send
             self.diag = DiagEndpoint(server, ids, send)
             self._diag_ids = ids.all
@@ -676,15 +681,14 @@ class EcuNode(NodeBase):
                 continue
             for msg in msgs:
                 self.result.frames_received += 1
-                if xcp is not None and xcp.binding.accepts(msg):
+                if xcp is not None and xcp.binding.accepts(msg) and not self._diag_in_segments:
                     self._send_xcp(xcp.on_frame(msg, self.now))
                     continue
                 aid = msg.arbitration_id
                 tick: SilTick | None
                 if msg.is_extended_id or aid not in sil:
                     if self._diag_in_segments:
-                        if aid in self._diag_ids and not msg.is_extended_id \
-                                and self.diag is not None and aid == self.diag.ids.response:
+                        if not msg.is_extended_id and aid in self._own_diag:
                             continue  # an echo of our own response: no plant frame
                     elif self._diag_frame(msg):
                         self._serve_diag(self.now)
@@ -740,11 +744,15 @@ class EcuNode(NodeBase):
                 diag = self.diag
                 if diag is None or (diag.server.rx_enabled and self._reset_until is None):
                     for f in frames:
-                        if not (self._diag_in_segments and f.arbitration_id in self._diag_ids):
+                        if not (self._diag_in_segments and (
+                                f.arbitration_id in self._diag_ids
+                                or (xcp is not None and xcp.binding.accepts(f)))):
                             core.feed(f, t)
                 if self._diag_in_segments:
                     for f in frames:
-                        if f.arbitration_id in self._diag_ids and not f.is_extended_id:
+                        if xcp is not None and xcp.binding.accepts(f):
+                            self._diag_out.extend(xcp.on_frame(f, t))
+                        elif f.arbitration_id in self._diag_ids and not f.is_extended_id:
                             self._diag_frame(f)
                     self._serve_diag(t)
                 last_complete = j
@@ -752,14 +760,15 @@ class EcuNode(NodeBase):
                 if tick.flags & TICK_ANSWER:
                     self._maybe_die(t)
                     out = self._cycle(t, core.due_at_tick(j))
-                    if self._diag_in_segments:
-                        out = [*out, *self._diag_answer()]
+                    if self._diag_in_segments:  # the diagnostic frames of the tick, and DAQ
+                        out = [*out, *self._diag_answer(),
+                               *(xcp.take_daq() if xcp is not None else ())]
                     out = canonical(out)
                     out.append(self.codec.encode(SilAck(
                         tick=j, count=len(out), digest=digest(frame_record(m) for m in out),
                         run=self.run_id)))
                     self._send(out)
-                    if xcp is not None:
+                    if xcp is not None and not self._diag_in_segments:
                         self._send_xcp(xcp.take_daq())
                     cache, cache_tick = out, j
                     self.result.cycles += 1

@@ -57,7 +57,7 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.diag import diag_ids
+from steer_sil.harness.can.diag import diag_ids, xcp_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     SilAck,
@@ -73,6 +73,7 @@ from steer_sil.harness.diag.tester import StepTester
 from steer_sil.harness.faults.inject import ecu_kill
 from steer_sil.harness.nodes.base import NodeBase
 from steer_sil.harness.nodes.clock import OwnStalls, RealtimeLoop, WorkStretch
+from steer_sil.harness.nodes.ecu import make_ecu
 from steer_sil.harness.nodes.lockstep import (
     CROSSING_S,
     MAX_TRIES,
@@ -108,6 +109,7 @@ from steer_sil.harness.systems.base import (
 )
 from steer_sil.harness.transport.io import Waiter, recv_ready
 from steer_sil.harness.transport.sendpath import SendPath
+from steer_sil.harness.xcp.ecu import xcp_values
 
 __all__ = ["PlantNode"]
 
@@ -285,9 +287,13 @@ class PlantNode(NodeBase):
         self._sil_tick = self.codec.frame_id("SIL_Tick")
         self._sil_all = frozenset(self.codec.frame_id(n) for n in _sil_messages(self.codec))
         diag = diag_ids(self.codec.frame_ids)
-        self._diag = diag.all if diag is not None else frozenset()
-        self.tester: StepTester | None = (
-            StepTester(scenario.diag, diag) if scenario.diag and diag is not None else None)
+        xcp = xcp_ids(self.codec.frame_ids)
+        self._diag = frozenset({*(diag.all if diag is not None else ()), *(xcp or ())})
+        self.tester: StepTester | None = None
+        if scenario.diag and diag is not None:
+            resolve = xcp_values(make_ecu(self.system, scenario, self.codec)) if any(
+                s.xcp is not None for s in scenario.diag) else None
+            self.tester = StepTester(scenario.diag, diag, xcp, resolve)
         """The run's tester of the scenario's ``[[diag]]`` steps (None: no steps)."""
         # realtime: which tick read which frame is wall timing; the truth says it
         rx = [RX_FRAMES_COLUMN] if mode is Mode.REALTIME else []
@@ -456,7 +462,8 @@ class PlantNode(NodeBase):
                 tester = self.tester
                 for m in answer.frames:  # the answer's frames, identified, in canonical order
                     if tester is not None and tester.receive(m):
-                        by_message["UDS_Resp"] = by_message.get("UDS_Resp", 0) + 1
+                        key = self.codec.name_of_id(m.arbitration_id) or "<unknown>"
+                        by_message[key] = by_message.get(key, 0) + 1
                         continue
                     name = self.core.receive(m, t)
                     if name == self._status_name:
@@ -534,7 +541,7 @@ class PlantNode(NodeBase):
                 self.stop.set("SIL_Control stop received")
             return False
         if aid in self._diag and not msg.is_extended_id and (
-                self.tester is None or aid != self.tester.response_id):
+                self.tester is None or aid not in self.tester.response_ids):
             return False  # a tester's request or the ECU's response: no part of an answer
         # an ECU frame: it counts once identified as part of the answer (a late copy of
         # an earlier answer never is); the ECU is heard by its run's SIL_Ack and

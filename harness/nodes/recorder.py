@@ -36,7 +36,7 @@ content: it is a copy (``retransmissions.log``), and the other run's ``SIL_*``
 frames still show it.
 
 **Diagnostic frames.** A tester's UDS requests and the ECU's responses
-(``UDS_*``, :mod:`steer_sil.harness.can.diag`) are no part of the lockstep
+(``UDS_*``, and XCP's ``XCP_*``: :mod:`steer_sil.harness.can.diag`) are no part of the lockstep
 protocol: in lockstep they are logged as they come, stamped with the simulated
 time of the newest tick logged, and belong to the run (its DBC's ids), never
 to ``foreign.log``. With a scenario's ``[[diag]]`` steps in lockstep
@@ -81,7 +81,7 @@ import can
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.diag import diag_ids
+from steer_sil.harness.can.diag import diag_ids, xcp_ids
 from steer_sil.harness.can.sil import (
     NO_RUN,
     TICK_ANSWER,
@@ -269,10 +269,12 @@ class Recorder:
         sil_ids = {self._tick, self._ack, self._ctrl, self._req}
         self._sil_ids = frozenset(sil_ids)
         diag = diag_ids(codec.frame_ids)
-        self._diag_ids = diag.all if diag is not None else frozenset()
+        xcp = xcp_ids(codec.frame_ids)
+        self._diag_ids = frozenset({*(diag.all if diag is not None else ()), *(xcp or ())})
         self._diag_in_segments = diag_in_segments and diag is not None
-        self._tester_ids = (frozenset((diag.physical, diag.functional))
-                            if diag is not None and self._diag_in_segments else frozenset())
+        self._tester_ids = frozenset(
+            {*((diag.physical, diag.functional) if diag is not None else ()),
+             *((xcp[0],) if xcp is not None else ())}) if self._diag_in_segments else frozenset()
         self._own_ids: frozenset[int] | None = (
             None if plant_ids is None or ecu_ids is None
             else frozenset({*plant_ids, *ecu_ids, *sil_ids, *self._diag_ids}))

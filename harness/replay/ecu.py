@@ -65,6 +65,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import can
+
 from steer_sil.harness.nodes.ecu import EcuCore, load_ecu_class
 from steer_sil.harness.nodes.lockstep import TICK_ANSWER
 from steer_sil.harness.nodes.node import Mode
@@ -89,6 +91,7 @@ from steer_sil.harness.replay.recording import (
 )
 from steer_sil.harness.replay.verdict import write_replay_verdict
 from steer_sil.harness.scenario.model import Scenario
+from steer_sil.harness.xcp.ecu import XcpEcu
 
 __all__ = ["default_out_dir", "replay_ecu", "write_verdict"]
 # --------------------------------------------------------------------------- lockstep
@@ -100,10 +103,19 @@ def _replay_lockstep(
     dt = rec.dt_s
     t0 = rec.t0
     cycles = 0
+    xcp = core.adapter if isinstance(core.adapter, XcpEcu) else None
+    commands: dict[int, list[can.Message]] = {}  # the XCP steps' commands by tick
+    if xcp is not None:
+        for m in rec.frames:
+            if xcp.binding.accepts(m):
+                commands.setdefault(round(float(m.timestamp) / dt), []).append(m)
     for tick in lockstep_ticks(rec):
         t = tick.k * dt
         for _, m in tick.plant:
             core.feed(m, t)
+        if xcp is not None:
+            for m in commands.get(tick.k, ()):  # before the cycle, as the ECU node does
+                xcp.on_frame(m, t)
         recorded = [m for _, m in tick.ecu or []]
         index = {id(m): i for i, m in tick.ecu or []}
         if tick.flags & TICK_ANSWER:

@@ -8,7 +8,7 @@ from typing import Any
 
 import can
 
-from steer_sil.harness.nodes.ecu import EcuCore, make_ecu
+from steer_sil.harness.nodes.ecu import EcuConfigError, EcuCore, make_ecu
 from steer_sil.harness.replay.compare import (
     Comparison,
     Tolerances,
@@ -25,6 +25,7 @@ from steer_sil.harness.replay.verdict import (
     verdict_head,
 )
 from steer_sil.harness.scenario.model import Scenario
+from steer_sil.harness.xcp.ecu import XcpEcu, XcpUnavailableError, xcp_for_steps
 
 __all__ = ["REASON_CYCLE", "REASON_STAMPS", "EcuReplayResult", "TimingReport"]
 
@@ -158,7 +159,14 @@ class EcuReplayResult:
 def _ecu_for(
     rec: Recording, scen: Scenario, ecu_class: type | None, dt_s: float,
 ) -> EcuCore:
-    return EcuCore(make_ecu(rec.system, scen, rec.codec, ecu_class), rec.codec, dt_s)
+    adapter = make_ecu(rec.system, scen, rec.codec, ecu_class)
+    settings = xcp_for_steps(scen, rec.codec) if ecu_class is None else None
+    if settings is not None:  # the run's XCP steps: the recorded commands are replayed
+        try:
+            adapter = XcpEcu(adapter, settings)
+        except XcpUnavailableError as e:
+            raise EcuConfigError(str(e)) from None
+    return EcuCore(adapter, rec.codec, dt_s)
 
 
 def _describe_ecu(core: EcuCore, scen: Scenario, rec: Recording, tag: str | None

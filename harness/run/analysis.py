@@ -36,7 +36,7 @@ import numpy.typing as npt
 
 from steer_sil.harness.can.codec import Codec
 from steer_sil.harness.can.database import CodecError
-from steer_sil.harness.can.diag import diag_ids, is_diag
+from steer_sil.harness.can.diag import diag_ids, is_diag, xcp_ids
 from steer_sil.harness.diag.steps import judge_steps
 from steer_sil.harness.logs.read import read_log
 from steer_sil.harness.logs.strict_json import atomic_output
@@ -385,7 +385,7 @@ def analyse(
     criteria: list[Criterion] = list(ev.criteria)
     if scen.diag:  # the [[diag]] steps, judged on the log (docs/diagnostics.md)
         criteria += judge_steps(scen.diag, read_log(run_dir / "bus.log"),
-                                diag_ids(codec.frame_ids))
+                                diag_ids(codec.frame_ids), xcp_ids(codec.frame_ids))
     criteria += [
         Criterion("e2e_errors", "CRC + counter + length + timeout errors over all receivers",
                   e2e_total, c.e2e_errors_max, e2e_total <= c.e2e_errors_max),

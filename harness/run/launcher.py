@@ -107,6 +107,7 @@ from steer_sil.harness.transport import (
 from steer_sil.harness.transport.io import recv_ready
 from steer_sil.harness.transport.sendpath import TransportFaults
 from steer_sil.harness.xcp.can import XcpCanSettings
+from steer_sil.harness.xcp.ecu import XcpUnavailableError, xcp_for_steps, xcp_values
 
 __all__ = [
     "DEFAULT_START_TIMEOUT_S",
@@ -221,10 +222,31 @@ def _check_before_run(scen: Scenario, ecu_class: type | None, *, external_ecu: b
             load_scenario(scen.compare.scenario)
         except ScenarioError as e:
             raise ScenarioError(f"{scen.source}: [compare] scenario: {e}") from None
+    _check_xcp_steps(scen, system, codec)
     if not external_ecu:
         make_ecu(system, scen, codec, ecu_class)  # imports and builds it: fails early, clearly
         if ecu_class is not None and not in_process:
             ecu_class_spec(ecu_class)  # the ECU process must be able to import it
+
+
+def _check_xcp_steps(scen: Scenario, system: System, codec: Codec) -> None:
+    """The ``[[diag]]`` XCP steps: the matrix has XCP frames, the ECU an A2L with each
+    value (one line naming the step otherwise)."""
+    steps = [(i, s) for i, s in enumerate(scen.diag) if s.xcp is not None]
+    if not steps:
+        return
+    if xcp_for_steps(scen, codec) is None:
+        raise ScenarioError(f"{scen.source}: diag.{steps[0][0]}.xcp: the system's matrix has "
+                            "no XCP_Req/XCP_Resp frames")
+    try:
+        resolve = xcp_values(make_ecu(system, scen, codec))
+        for i, step in steps:
+            try:
+                resolve(*step.xcp_download)
+            except (XcpUnavailableError, ValueError) as e:
+                raise ScenarioError(f"{scen.source}: diag.{i}.xcp: {e}") from None
+    except XcpUnavailableError as e:
+        raise ScenarioError(f"{scen.source}: diag.{steps[0][0]}.xcp: {e}") from None
 
 
 def _check_disk_left(run_dir: Path) -> None:
@@ -507,7 +529,8 @@ def node_main(
             node = EcuNode(b, scen, mode, stop, dt_s=DT_S, system=system, codec=codec,
                            ecu_class=cls, peer_timeout_s=timeout, rt_priority=rt_priority,
                            pace=pace, faults=faults, incarnation=incarnation,
-                           run_id=run_id or NO_RUN, xcp=xcp)
+                           run_id=run_id or NO_RUN,
+                           xcp=xcp if xcp is not None else xcp_for_steps(scen, codec))
         elif role == "record":
             if codec is None:
                 codec = systems.codec_for(systems.get(systems.DEFAULT))
@@ -784,7 +807,7 @@ def _run_threads(
                 buses["ecu"], scen, lau.mode, stops["ecu"], dt_s=DT_S, system=system,
                 codec=codec, ecu_class=lau.ecu_class, allow_self_kill=False, pace=lau.pace,
                 faults=TransportFaults(lau.inject.get("ecu", "")), peer_timeout_s=peer_timeout,
-                incarnation=incarnation, run_id=lau.run_id)
+                incarnation=incarnation, run_id=lau.run_id, xcp=xcp_for_steps(scen, codec))
 
         ecu = None if lau.external_ecu else make_ecu(0)
         ecu_thread: dict[str, threading.Thread] = {}

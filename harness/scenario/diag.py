@@ -54,11 +54,21 @@ class DiagStep:
         When the request goes out, s of run time (simulated time in lockstep,
         the plant's clock in realtime), >= 0 and inside the run; required.
     request : str
-        The UDS request: hex bytes (``"19 02 08"``, ``"190208"``) or a named
+        The UDS request (or give ``xcp``): hex bytes (``"19 02 08"``, ``"190208"``) or a named
         form: ``read_dtc [MASK]``, ``read_dtc_supported``, ``clear [GROUP]``,
         ``read_did DID...``, ``write_did DID HEX``, ``session N``,
         ``tester_present``, ``reset``, ``routine RID [start|stop|result]``
-        (numbers in decimal or 0x hex); required.
+        (numbers in decimal or 0x hex).
+    xcp : str or None
+        Instead of ``request``, an XCP calibration write: ``download NAME VALUE``,
+        the A2L name of a calibration ``VALUE`` (``steer-sil a2l``, docs/xcp.md) and
+        its new physical value; the tester connects, sets the MTA to the value's
+        address and downloads its bytes (at most 6 per ``DOWNLOAD``), one command
+        per response. It passes when every command is answered positively (or
+        with ``xcp_error``).
+    xcp_error : int or None
+        With ``xcp``: the download must be refused with this XCP error code (e.g.
+        0x23 ERR_WRITE_PROTECTED).
     functional : bool
         Send it functionally addressed (``UDS_FuncReq``, a single frame of at
         most 7 bytes) instead of physically (``UDS_PhysReq``).
@@ -80,7 +90,9 @@ class DiagStep:
     """
 
     at_s: float
-    request: str
+    request: str = ""
+    xcp: str | None = None
+    xcp_error: int | None = None
     functional: bool = False
     response: str | None = None
     nrc: int | None = None
@@ -91,6 +103,13 @@ class DiagStep:
     def __post_init__(self) -> None:
         if not self.at_s >= 0.0:
             raise ValueError(f"at_s must be >= 0 s, got {self.at_s!r}")
+        if self.xcp is not None:
+            self._check_xcp()
+            return
+        if self.xcp_error is not None:
+            raise ValueError("xcp_error needs xcp")
+        if not self.request:
+            raise ValueError("give request (UDS) or xcp")
         payload = self.payload
         if self.functional and len(payload) > 7:
             raise ValueError(f"a functional request is one single frame (at most 7 bytes), "
@@ -113,6 +132,32 @@ class DiagStep:
             if not 0 <= self.status_mask <= 0xFF:
                 raise ValueError(f"status_mask must be 0..0xFF, got {self.status_mask!r}")
 
+    def _check_xcp(self) -> None:
+        if self.request:
+            raise ValueError("give one of request, xcp")
+        extra = [k for k in ("response", "nrc", "dtcs", "status_mask") if getattr(self, k)
+                 is not None]
+        if extra or self.functional:
+            raise ValueError(f"an xcp step takes xcp_error only, got "
+                             f"{', '.join(extra or ['functional'])}")
+        self.xcp_download  # noqa: B018 - checks the form
+        if self.xcp_error is not None and not 0 <= self.xcp_error <= 0xFF:
+            raise ValueError(f"xcp_error must be 0..0xFF, got {self.xcp_error!r}")
+
+    @property
+    def xcp_download(self) -> tuple[str, float]:
+        """``xcp``'s (A2L name, physical value)."""
+        words = (self.xcp or "").split()
+        if len(words) != 3 or words[0] != "download":
+            raise ValueError(f"xcp must be 'download NAME VALUE', got {self.xcp!r}")
+        try:
+            value = float(words[2])
+        except ValueError:
+            raise ValueError(f"xcp: VALUE must be a number, got {words[2]!r}") from None
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ValueError(f"xcp: VALUE must be finite, got {words[2]!r}")
+        return words[1], value
+
     @property
     def payload(self) -> bytes:
         """The request's bytes (:func:`request_bytes` of ``request``)."""
@@ -126,6 +171,9 @@ class DiagStep:
     @property
     def expects(self) -> str:
         """What the step expects, in words."""
+        if self.xcp is not None:
+            return ("every command answered positively" if self.xcp_error is None
+                    else f"XCP error 0x{self.xcp_error:02X}")
         if self.nrc is not None:
             return f"NRC 0x{self.nrc:02X}"
         if self.dtcs is not None:
@@ -250,7 +298,7 @@ def parse_steps(raw: Any, src: str, duration_s: float,
         where = f"diag.{i}"
         if not isinstance(table, Mapping):
             raise ScenarioError(f"{src}: {where} must be a table, got {table!r}")
-        for key in ("at_s", "request"):
+        for key in ("at_s",):
             if key not in table:
                 raise ScenarioError(f"{src}: missing key {where}.{key}")
         step: DiagStep = build(DiagStep, table, where, src)

@@ -22,20 +22,23 @@ ECU time.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any
 
 import can
 
+from steer_sil.ecu.uds import UdsServer
 from steer_sil.ecu.xcp_eps import EpsXcpImage
 from steer_sil.ecu.xcp_memory import ControllerImage
 from steer_sil.ecu.xcp_tractor import TractorXcpImage
-from steer_sil.harness.can.codec import Decoded
+from steer_sil.harness.can.codec import Codec, Decoded
+from steer_sil.harness.can.diag import xcp_ids
+from steer_sil.harness.scenario.model import Scenario
 from steer_sil.harness.systems.eps.ecu import EpsEcu
 from steer_sil.harness.systems.tractor.ecu import AutosteerEcu
 from steer_sil.harness.xcp.can import XcpCanSettings, XcpOnCan
 
-__all__ = ["XcpEcu", "XcpUnavailableError", "xcp_image"]
+__all__ = ["XcpEcu", "XcpUnavailableError", "xcp_for_steps", "xcp_image", "xcp_values"]
 
 
 class XcpUnavailableError(ValueError):
@@ -57,6 +60,43 @@ def xcp_image(adapter: object) -> ControllerImage:
     raise XcpUnavailableError(
         f"XCP is served by the bundled EPS, e-bus and tractor ECUs only, not by "
         f"{type(adapter).__module__}.{type(adapter).__qualname__}")
+
+
+def xcp_for_steps(scen: Scenario, codec: Codec | None) -> XcpCanSettings | None:
+    """The ECU's XCP slave for a scenario's ``[[diag]]`` XCP steps: on the matrix's
+    ``XCP_Req``/``XCP_Resp`` ids, frames padded to 8 bytes; None without such steps
+    (or without XCP frames in the matrix: then the steps fail)."""
+    if codec is None or not any(s.xcp is not None for s in scen.diag):
+        return None
+    ids = xcp_ids(codec.frame_ids)
+    if ids is None:
+        return None
+    return XcpCanSettings(request_id=ids[0], response_id=ids[1], pad=True)
+
+
+def xcp_values(adapter: object) -> Callable[[str, float], tuple[int, bytes]]:
+    """A calibration ``VALUE``'s A2L name and physical value → (address, bytes to write), in
+    the memory table of ``adapter``'s controller (the table its A2L is made from).
+
+    Raises
+    ------
+    XcpUnavailableError
+        ``adapter`` is no bundled ECU; the returned function: ``name`` is no calibration
+        ``VALUE`` of it (one line each).
+    """
+    image = xcp_image(adapter)
+
+    def resolve(name: str, value: float) -> tuple[int, bytes]:
+        try:
+            var = image.memory[name]
+        except KeyError:
+            raise XcpUnavailableError(f"{name!r} is no variable of the ECU's A2L "
+                                      "(steer-sil a2l)") from None
+        if not var.calibration or var.count != 1:
+            raise XcpUnavailableError(f"{name!r} is no calibration VALUE (a {var.kind})")
+        return var.address, var.pack(value)
+
+    return resolve
 
 
 class XcpEcu:
@@ -108,6 +148,23 @@ class XcpEcu:
             assert y is not None
             self.daq += self.binding.on_events(self.image.publish(y), t)
         return out
+
+    # the wrapped ECU's UDS server (Diagnosable), so that a node with XCP serves UDS too
+    def uds_server(self) -> UdsServer:
+        """The wrapped ECU's new UDS server."""
+        return self.inner.uds_server()
+
+    def uds_dtc_word(self) -> int:
+        """The wrapped ECU's DTC word after a cycle."""
+        return self.inner.uds_dtc_word()
+
+    def uds_values(self) -> Mapping[str, float]:
+        """The wrapped ECU's live values after a cycle."""
+        return self.inner.uds_values()
+
+    def apply_calibration(self, name: str, value: float) -> None:
+        """A value written by WriteDataByIdentifier, to the wrapped ECU."""
+        self.inner.apply_calibration(name, value)
 
     def take_daq(self) -> list[can.Message]:
         """The DAQ frames made since the last call, oldest first."""
