@@ -492,7 +492,7 @@ def test_channel_map_on_the_command_line(tmp_path: Path) -> None:
         (["--from-node", "TAS"], "error: --from-node needs --dbc (the DBC names each message's "
                                  "sender)"),
         (["--dbc", "eps", "--from-node", "ABS"],
-         "error: unknown node 'ABS' in eps; expected one of TAS, INV, VGW, EPS_ECU, SIL, TESTER"),
+         "error: unknown node 'ABS' in eps; expected one of TAS, INV, VGW, EPS_ECU, SIL, TESTER, CALTOOL"),
         (["--only-mapped"], "error: --only-mapped needs --channel-map"),
         (["--channel-map", "can0"], "error: expected --channel-map REC=TARGET (e.g. "
                                     "can0=vcan0), got 'can0'"),
