@@ -289,11 +289,13 @@ def test_a_hard_reset_step_restarts_the_ecu_and_the_run_says_so(tmp_path: Path) 
 def test_the_steps_are_served_in_realtime(tmp_path: Path) -> None:
     steps = [{"at_s": 0.2, "request": "read_did 0xF187", "response": "62 F1 87"},
              {"at_s": 0.3, "request": "session 2", "nrc": 0x7E},
-             {"at_s": 0.4, "request": "read_did 0xF187", "nrc": 0x31}]
-    steer_sil.run(_eps(0.6, steps, faults=False), mode="realtime", out_dir=tmp_path)
+             {"at_s": 0.4, "request": "read_did 0xF187", "nrc": 0x31},
+             {"at_s": 0.5, "xcp": "download Safety_MaxMotorTorque 3.0"}]
+    steer_sil.run(_eps(0.7, steps, faults=False), mode="realtime", out_dir=tmp_path)
     crit = _criteria(tmp_path)
     assert crit["diag_0"]["passed"] and crit["diag_1"]["passed"], crit
     assert not crit["diag_2"]["passed"]  # a wrong expectation fails in realtime too
+    assert crit["diag_3"]["passed"], crit["diag_3"]  # the XCP write, on the clock
     plant = strict_json(tmp_path / "plant.json")
     assert all(s["responses"] for s in plant["diag_steps"])
 
