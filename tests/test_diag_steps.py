@@ -265,10 +265,13 @@ def test_a_wrong_expectation_fails_its_criterion_in_lockstep(
     assert not result.passed and f"diag_{step}" in result.summary["reason"]
 
 
-def test_the_tractor_steps_pass_in_lockstep(tmp_path: Path) -> None:
-    result = steer_sil.run("tractor-diag-was-crc", out_dir=tmp_path)
+@pytest.mark.parametrize(("name", "steps"), [("tractor-diag-was-crc", 6),
+                                            ("ebus-diag-tas-crc", 5)])
+def test_the_tractor_and_ebus_steps_pass_in_lockstep(tmp_path: Path, name: str,
+                                                     steps: int) -> None:
+    result = steer_sil.run(name, out_dir=tmp_path)
     crit = _criteria(tmp_path)
-    assert sum(n.startswith("diag_") for n in crit) == 6
+    assert sum(n.startswith("diag_") for n in crit) == steps
     assert result.passed, result.summary["reason"]
 
 
