@@ -45,7 +45,9 @@ def test_bundled_scenario_replays(name: str, tmp_path: Path) -> None:
     e = replay_ecu(run)
     assert e.status == 0 and e.comparison.bit_exact and e.comparison.differences == 0
     p = replay_plant(run)
-    assert p.status == 0 and p.comparison.bit_exact and p.comparison.differences == 0
+    # the plant replay sends no [[faults]]: a corrupted frame's CRC byte is not replayed
+    assert p.status == 0 and (p.comparison.bit_exact or scen.faults) \
+        and p.comparison.differences == 0
     assert p.ticks == round(scen.duration_s / 1e-3)
     cal = scen.ecu.calibration or systems.get(scen.system).default_calibration
     w = replay_ecu(run, calibration=str(_what_if(tmp_path, scen.system, cal)))

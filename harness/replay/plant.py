@@ -47,6 +47,7 @@ from typing import Any
 import can
 import numpy as np
 
+from steer_sil.harness.can.diag import is_diag
 from steer_sil.harness.nodes.node import Mode
 from steer_sil.harness.nodes.plant_core import RX_COAST, RX_FRAMES_COLUMN, PlantCore
 from steer_sil.harness.replay.compare import (
@@ -167,7 +168,9 @@ def _replay_lockstep(rec: Recording, core: PlantCore, comp: Comparator
         t = k * dt
         out = core.frames(k, core.due_at_tick(k))
         tick = ticks.get(k)
-        recorded = [m for _, m in tick.plant] if tick is not None else []
+        # the run's tester ([[diag]] steps) sends in the plant's segments: not the model's
+        recorded = [m for _, m in tick.plant if not is_diag(rec.name_of(m) or "")] \
+            if tick is not None else []
         index = {id(m): i for i, m in tick.plant} if tick is not None else {}
         base = tick.tick_index if tick is not None else -1
         for name, r, p in pair_by_message(recorded, out, rec.name_of):
