@@ -59,6 +59,10 @@ PROCESSES = 2
 """ECU processes per ECU (each gets its share of the fuzz frames from a fresh start)."""
 SIL_IDS = range(0x7F0, 0x7F4)
 """The harness's lockstep frames: not fuzzed (the protocol itself is not under test)."""
+DIAG_IDS = frozenset({0x7A0, 0x7A1, 0x7A8, 0x7A9, 0x7DF, 0x7B0, 0x7B1})
+"""The matrices' UDS and XCP ids: not fuzzed here (a tester's requests may reset the ECU or
+stop its commands by design; malformed requests are tests/test_uds_server.py's and
+tests/test_xcp_slave.py's)."""
 
 
 @dataclass
@@ -92,6 +96,8 @@ class Fuzzer:
         self.kinds[kind] = self.kinds.get(kind, 0) + 1
         if kind == "random-id":
             fid = rng.randrange(0x7F0)
+            while fid in DIAG_IDS:
+                fid = rng.randrange(0x7F0)
             return can.Message(arbitration_id=fid, is_extended_id=False,
                                data=bytes(rng.getrandbits(8) for _ in range(rng.randrange(9))))
         if kind == "extended":
@@ -206,7 +212,7 @@ def _drive(fuzz: Fuzzer, system: str, scenario: str, tmp: Path, n_fuzz: int,
                         pending.append(m)
                 if done:
                     break
-                if not msgs and time.monotonic() > deadline:
+                if time.monotonic() > deadline:  # also while it keeps asking
                     rc = proc.poll()
                     pytest.fail(f"{system} ECU did not answer tick {tick} (exit status {rc}): "
                                 f"{err.read_text()[-2000:]}")
